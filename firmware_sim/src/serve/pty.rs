@@ -1,0 +1,1 @@
+//! The PSoC link on a pseudo-terminal (filled in below).
