@@ -1,0 +1,24 @@
+# The two set-up commands are `make demo` and `make test` (see README).
+.PHONY: demo test dev rust-test py-test lint fmt bench
+
+demo:            ## install, then run the main job on its default (the emulator)
+	bash scripts/demo.sh
+
+test:            ## install, then run every test (cargo + pytest)
+	bash scripts/test.sh
+
+dev:             ## rebuild the native module into .venv (release), serialised by a lock
+	flock $${TMPDIR:-/tmp}/psg-build.lock env VIRTUAL_ENV=$(CURDIR)/.venv PATH=$(CURDIR)/.venv/bin:$$PATH maturin develop --release --quiet
+
+rust-test:
+	cargo test --workspace --exclude psg_py --release
+
+py-test:
+	.venv/bin/python -m pytest -q
+
+lint:
+	cargo clippy --workspace --all-targets -- -D warnings
+	cargo fmt --all --check
+
+fmt:
+	cargo fmt --all

@@ -1,0 +1,11 @@
+//! The private native module `psg._psg_io`. One file per concern, each with a
+//! `register` function; this file only assembles them. Keep logic in the core
+//! crates: this layer converts types, releases the GIL around blocking calls
+//! and maps errors onto the Python exception hierarchy (errors.rs).
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _psg_io(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,1 @@
+"""Benchmarks: ``python -m psg.bench NAME [--json] ...``. One module per benchmark."""
