@@ -1,0 +1,161 @@
+//! Sensor streams that the sampler fuses: the PSoC link, the load cell, the
+//! motion capture. Every one implements [`Source`].
+//!
+//! The contract (others code against it; keep it in sync with the code):
+//!
+//! ```text
+//! #[derive(Clone, Debug)]
+//! pub struct Reading { pub host_ns: u64, pub device_us: Option<u64>, pub values: Vec<f64>, pub flags: u32 }
+//! #[derive(Clone, Debug, Default)]
+//! pub struct SourceStats { pub packets: u64, pub malformed: u64, pub gaps: u64, pub crc_errors: u64, pub disconnects: u64 }
+//! pub trait Source: Send {
+//!     fn name(&self) -> &str;                 // "psoc", "loadcell", "mocap": column prefix
+//!     fn channels(&self) -> &[String];        // fixed for the source's lifetime
+//!     fn poll(&mut self, now_ns: u64) -> Result<(), SourceError>;  // non-blocking
+//!     fn latest(&self) -> Option<&Reading>;
+//!     fn stats(&self) -> SourceStats;
+//! }
+//! pub fn open_source(url: &str) -> Result<Box<dyn Source>, SourceError>;
+//! ```
+//!
+//! Rules for implementers:
+//! - `poll(now_ns)` takes in everything that has arrived (read with a zero
+//!   timeout, decode every complete packet, keep the newest) and returns at
+//!   once. Periodic requests a protocol needs (an RDT request, a NatNet
+//!   keep-alive) are sent from `poll` too: it runs once per sampler tick.
+//! - `now_ns` is the sampler clock (monotonic, or virtual under the
+//!   emulator): stamp `Reading::host_ns` with it, never with the wall clock,
+//!   so the same code runs in virtual time.
+//! - `values.len() == channels().len()` always; a value that is missing in a
+//!   packet (an occluded marker) is `f64::NAN` and sets [`flags::MISSING`].
+//! - A malformed or truncated packet is counted in `stats().malformed` and
+//!   never changes `latest()`.
+//! - A lost link is `Err(SourceError::Disconnected)` from `poll` (the sampler
+//!   flags the row and keeps ticking, calling `poll` again later), never a
+//!   panic or a blocking wait.
+use std::fmt;
+
+use crate::transport::TransportError;
+
+/// Quality bits of one [`Reading`] (`Reading::flags`). Bits 0-15 are shared
+/// by every source and map onto the sampler's row flags; bits 16-31 are free
+/// for source-specific detail.
+pub mod flags {
+    /// A sensor reads at or beyond its range (the value is not clipped).
+    pub const SATURATED: u32 = 1 << 0;
+    /// The device reports its valves vented (duty forced to 0).
+    pub const VENTED: u32 = 1 << 1;
+    /// The device reported a fault with or before this reading.
+    pub const FAULT: u32 = 1 << 2;
+    /// At least one value is NaN (occluded marker, absent channel).
+    pub const MISSING: u32 = 1 << 3;
+    /// The device's own watchdog tripped since the previous reading.
+    pub const WATCHDOG: u32 = 1 << 4;
+    /// Mask of the bits shared by all sources.
+    pub const SHARED_MASK: u32 = 0xFFFF;
+}
+
+/// The newest decoded sample of one source, already in physical units.
+#[derive(Clone, Debug)]
+pub struct Reading {
+    /// Sampler-clock nanoseconds when this reading was taken in (the `now_ns`
+    /// of the `poll` that received it).
+    pub host_ns: u64,
+    /// The device's own timestamp in microseconds, unwrapped to 64 bits, when
+    /// the protocol carries one.
+    pub device_us: Option<u64>,
+    /// One value per entry of `Source::channels()`; NaN = missing.
+    pub values: Vec<f64>,
+    /// [`flags`] bits.
+    pub flags: u32,
+}
+
+/// Counters of one source's input, monotonically increasing.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct SourceStats {
+    /// Packets/frames accepted.
+    pub packets: u64,
+    /// Packets rejected as malformed or truncated.
+    pub malformed: u64,
+    /// Packets known lost (sequence gaps), counted in packets.
+    pub gaps: u64,
+    /// Packets rejected by their checksum.
+    pub crc_errors: u64,
+    /// Times the link was lost.
+    pub disconnects: u64,
+}
+
+/// One sensor stream.
+pub trait Source: Send {
+    /// Short name, used as the column prefix (`"psoc"`, `"loadcell"`, `"mocap"`).
+    fn name(&self) -> &str;
+    /// Column names of `Reading::values`, fixed for the source's lifetime.
+    fn channels(&self) -> &[String];
+    /// Take in everything that has arrived, without blocking.
+    fn poll(&mut self, now_ns: u64) -> Result<(), SourceError>;
+    /// The newest reading, if any arrived yet.
+    fn latest(&self) -> Option<&Reading>;
+    /// Input counters.
+    fn stats(&self) -> SourceStats;
+}
+
+/// Why a source could not be opened or polled.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SourceError {
+    /// The URL's scheme has no source behind it.
+    #[error("unsupported source URL {url:?}: expected one of {supported}")]
+    UnsupportedScheme { url: String, supported: &'static str },
+    /// The URL has the right scheme but cannot be parsed.
+    #[error("bad source URL {url:?}: {reason}")]
+    BadUrl { url: String, reason: String },
+    /// The link to the device is gone; polling again later may recover.
+    #[error("source {name:?} disconnected")]
+    Disconnected { name: String },
+    /// The device did not answer in time.
+    #[error("source {name:?} timed out: {what}")]
+    Timeout { name: String, what: String },
+    /// The device answered with something the protocol does not allow.
+    #[error("source {name:?}: protocol error: {detail}")]
+    Protocol { name: String, detail: String },
+    /// A byte-stream transport failed.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// A socket or file operation failed.
+    #[error("source I/O error: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// The URL schemes [`open_source`] understands, for error messages.
+pub const SUPPORTED_SCHEMES: &str = "(none yet)";
+
+/// Open a sensor stream by URL (`rdt://127.0.0.1:49152`, `natnet://...`).
+/// The PSoC is not opened here: it is a device session
+/// ([`crate::psoc::PsocLink`]) with commands, opened by port path.
+pub fn open_source(url: &str) -> Result<Box<dyn Source>, SourceError> {
+    match url.split_once("://").map(|(scheme, _)| scheme) {
+        // Source kinds add their arm here: Some("rdt") => ..., Some("natnet") => ...
+        _ => Err(SourceError::UnsupportedScheme {
+            url: url.to_string(),
+            supported: SUPPORTED_SCHEMES,
+        }),
+    }
+}
+
+impl fmt::Display for Reading {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "@{} ns {:?} flags {:#x}", self.host_ns, self.values, self.flags)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_scheme_is_a_typed_error_naming_the_url() {
+        let err = open_source("carrier-pigeon://coop").err().expect("must fail");
+        assert!(matches!(err, SourceError::UnsupportedScheme { .. }));
+        assert!(err.to_string().contains("carrier-pigeon://coop"));
+    }
+}
