@@ -1,0 +1,19 @@
+//! `psg_io`: the pure-Rust core of the psg host bridge.
+//!
+//! Layers, bottom up (see docs/protocol.md for the wire contract):
+//! - [`protocol`]: frame layout, message types, CRC and COBS (pure, no I/O);
+//! - [`codec`]: the chunk-fed stream decoder with its error counters;
+//! - [`sensors`]: raw ADC counts to physical units, per-unit calibration files;
+//! - `transport`: serial tty / pty, TCP, in-memory pair (the only layer that touches the OS);
+//! - `clock`, `source`, `sampler`: the fixed-rate deadline sampler that fuses every source.
+//!
+//! Nothing here links Python: `cargo test -p psg_io` runs without libpython.
+
+pub mod codec;
+pub mod error;
+pub mod protocol;
+pub mod sensors;
+pub mod clock;
+pub mod source;
+pub mod transport;
+pub mod dtw;
