@@ -58,7 +58,10 @@ impl Calibration {
     }
 
     pub fn from_json_str(text: &str) -> Result<Calibration, CalibrationError> {
-        let cal: Calibration = serde_json::from_str(text).map_err(|e| CalibrationError::Parse { source_name: "JSON".into(), message: e.to_string() })?;
+        // serde_json's own errors give only line/column: add the field path.
+        let mut de = serde_json::Deserializer::from_str(text);
+        let cal: Calibration = serde_path_to_error::deserialize(&mut de).map_err(|e| CalibrationError::Parse { source_name: "JSON".into(), message: format!("field `{}`: {}", e.path(), e.inner()) })?;
+        de.end().map_err(|e| CalibrationError::Parse { source_name: "JSON".into(), message: e.to_string() })?;
         cal.validate()?;
         Ok(cal)
     }
