@@ -1,0 +1,161 @@
+"""TimeGAN (Yoon, Jarrett, van der Schaar, NeurIPS 2019), faithful to jsyoon0823/TimeGAN, in PyTorch.
+
+Five per-step networks share one latent space of width H:
+
+    H  = e(X)        embedder       X (B, T, F) -> H (B, T, H)
+    X~ = r(H)        recovery       H -> X (reconstruction)
+    E^ = g(Z, C)     generator      Z ~ U[0, 1) (B, T, F) -> latent
+    H^ = s(E^)       supervisor     latent -> next-step latent
+    Y  = d(H, C)     discriminator  latent -> one logit per step (B, T, 1)
+
+Losses (constants from the authors' code, see docs/models.md), every BCE on logits:
+
+    E0 = 10 sqrt(MSE(X, r(e(X))))                      embedding phase, and inside E
+    GS = MSE(H[:, 1:], s(H)[:, :-1])                   one-step-ahead supervision
+    G  = BCE(1, d(H^)) + gamma BCE(1, d(E^)) + 100 sqrt(GS) + 100 V(r(H^), X)
+    E  = E0 + 0.1 GS
+    D  = BCE(1, d(H)) + BCE(0, d(H^)) + gamma BCE(0, d(E^))
+
+C is an optional one-hot condition repeated along time (CTTGAN); it is joined to the generator's noise
+and to the discriminator's input only.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from psg.models.nets import RecurrentNet
+
+MODES = ("embedding", "supervised", "generator", "embedder", "discriminator")
+
+
+@dataclass
+class TimeGANConfig:
+    n_features: int = 5  # F: features per time step; the noise Z has the same width, as in TimeGAN
+    seq_len: int = 24  # T: window length in steps
+    hidden: int = 24  # H: latent width, and the width of every recurrent layer
+    num_layers: int = 3  # depth of embedder, recovery, generator, discriminator; supervisor has num_layers - 1
+    cell: str = "gru"  # "gru" (default of both authors' codebases) or "lstm" (what the TTGAN paper text says)
+    n_labels: int = 0  # K: condition classes; 0 = unconditional, > 0 = one-hot C joined to g's and d's inputs
+    latent_activation: str = "sigmoid"  # output of g and s: "sigmoid" (TimeGAN, CTTGAN) or "linear" (ttgan.py)
+    gamma: float = 1.0  # weight of the adversarial terms on E^ (the path that bypasses the supervisor)
+
+
+def moment_loss(x_hat: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """V: mean |std difference| + mean |mean difference| over the batch axis, per step and feature."""
+    std_hat = torch.sqrt(x_hat.var(dim=0, unbiased=False) + 1e-6)  # (T, F)
+    std = torch.sqrt(x.var(dim=0, unbiased=False) + 1e-6)  # (T, F)
+    return (std_hat - std).abs().mean() + (x_hat.mean(dim=0) - x.mean(dim=0)).abs().mean()
+
+
+def bce(logits: torch.Tensor, target: float) -> torch.Tensor:
+    """Binary cross-entropy of per-step logits against a constant label, mean over batch x time."""
+    return F.binary_cross_entropy_with_logits(logits, torch.full_like(logits, target))
+
+
+class TimeGAN(nn.Module):
+    def __init__(self, cfg: TimeGANConfig):
+        super().__init__()
+        if cfg.num_layers < 2:
+            raise ValueError("num_layers must be >= 2 (the supervisor has num_layers - 1 layers)")
+        if cfg.latent_activation not in ("sigmoid", "linear"):
+            raise ValueError(f"latent_activation must be 'sigmoid' or 'linear', got {cfg.latent_activation!r}")
+        self.cfg = cfg
+        Fd, H, K, L = cfg.n_features, cfg.hidden, cfg.n_labels, cfg.num_layers
+        squash = cfg.latent_activation == "sigmoid"
+        self.embedder, self.recovery = self.build_autoencoder(cfg)
+        self.generator = RecurrentNet(Fd + K, H, H, L, cfg.cell, sigmoid=squash)  # (B,T,F+K) -> (B,T,H)
+        self.supervisor = RecurrentNet(H, H, H, L - 1, cfg.cell, sigmoid=squash)  # (B,T,H) -> (B,T,H)
+        self.discriminator = RecurrentNet(H + K, H, 1, L, cfg.cell, sigmoid=False)  # (B,T,H+K) -> (B,T,1)
+
+    def build_autoencoder(self, cfg: TimeGANConfig) -> tuple[nn.Module, nn.Module]:
+        """Embedder (B,T,F) -> (B,T,H) and recovery (B,T,H) -> (B,T,F); TTGAN overrides this."""
+        H, L = cfg.hidden, cfg.num_layers
+        return (RecurrentNet(cfg.n_features, H, H, L, cfg.cell, sigmoid=True),
+                RecurrentNet(H, H, cfg.n_features, L, cfg.cell, sigmoid=True))
+
+    def param_groups(self) -> dict[str, list[nn.Parameter]]:
+        """Which parameters each of the five TimeGAN optimisers moves."""
+        return {
+            "embedding": [*self.embedder.parameters(), *self.recovery.parameters()],  # E0 -> {e, r}
+            "supervised": [*self.supervisor.parameters()],  # GS -> {g, s}; only s receives a gradient
+            "generator": [*self.generator.parameters(), *self.supervisor.parameters()],  # G -> {g, s}
+            "embedder": [*self.embedder.parameters(), *self.recovery.parameters()],  # E -> {e, r}
+            "discriminator": [*self.discriminator.parameters()],  # D -> {d}
+        }
+
+    # --- pieces -------------------------------------------------------------------------------
+    def _with_condition(self, x: torch.Tensor, c: torch.Tensor | None) -> torch.Tensor:
+        """Join a one-hot label, repeated along time, to x: (B,T,I) + (B,) -> (B,T,I+K)."""
+        if self.cfg.n_labels == 0:
+            return x
+        if c is None:
+            raise ValueError("this model is conditional: pass a label per window")
+        onehot = F.one_hot(c.long(), self.cfg.n_labels).to(x.dtype)  # (B, K)
+        return torch.cat([x, onehot[:, None, :].expand(-1, x.shape[1], -1)], dim=2)
+
+    def generate_latent(self, z: torch.Tensor, c: torch.Tensor | None = None) -> torch.Tensor:
+        return self.generator(self._with_condition(z, c))  # (B,T,F) -> E^ (B,T,H)
+
+    def discriminate(self, h: torch.Tensor, c: torch.Tensor | None = None) -> torch.Tensor:
+        return self.discriminator(self._with_condition(h, c))  # (B,T,H) -> logits (B,T,1)
+
+    def supervised_mse(self, h: torch.Tensor) -> torch.Tensor:
+        """GS: s must predict the *next* latent, so s(H) at step t is compared with H at t + 1."""
+        return F.mse_loss(self.supervisor(h)[:, :-1], h[:, 1:])
+
+    # --- the five losses ----------------------------------------------------------------------
+    def forward(self, mode: str, x: torch.Tensor, z: torch.Tensor | None = None,
+                c: torch.Tensor | None = None) -> tuple[torch.Tensor, dict[str, float]]:
+        """Loss of one optimiser step (``mode`` in MODES) on real windows x (B,T,F) and noise z (B,T,F).
+
+        One entry point so that DistributedDataParallel sees every step as one forward call.
+        """
+        g = self.cfg.gamma
+        if mode == "embedding":
+            e0 = 10 * torch.sqrt(F.mse_loss(self.recovery(self.embedder(x)), x))
+            return e0, {"e0": e0.item()}
+        if mode == "supervised":
+            gs = self.supervised_mse(self.embedder(x))
+            return gs, {"gs": gs.item()}
+        if mode == "embedder":
+            h = self.embedder(x)  # (B, T, H)
+            e0 = 10 * torch.sqrt(F.mse_loss(self.recovery(h), x))
+            gs = self.supervised_mse(h)
+            e = e0 + 0.1 * gs
+            return e, {"e": e.item(), "e0": e0.item()}
+        assert z is not None, "generator and discriminator steps need noise"
+        if mode == "generator":
+            e_hat = self.generate_latent(z, c)  # (B, T, H)
+            h_hat = self.supervisor(e_hat)  # (B, T, H)
+            g_u = bce(self.discriminate(h_hat, c), 1.0)
+            g_u_e = bce(self.discriminate(e_hat, c), 1.0)
+            gs = self.supervised_mse(self.embedder(x))
+            v = moment_loss(self.recovery(h_hat), x)
+            loss = g_u + g * g_u_e + 100 * torch.sqrt(gs) + 100 * v
+            return loss, {"g": loss.item(), "g_u": g_u.item(), "g_u_e": g_u_e.item(), "gs": gs.item(), "v": v.item()}
+        if mode == "discriminator":
+            with torch.no_grad():  # only d moves in this step
+                h = self.embedder(x)
+                e_hat = self.generate_latent(z, c)
+                h_hat = self.supervisor(e_hat)
+            d = (bce(self.discriminate(h, c), 1.0) + bce(self.discriminate(h_hat, c), 0.0)
+                 + g * bce(self.discriminate(e_hat, c), 0.0))
+            return d, {"d": d.item()}
+        raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
+
+    @torch.no_grad()
+    def sample(self, n: int, c: torch.Tensor | None = None, generator: torch.Generator | None = None,
+               batch_size: int = 1024) -> torch.Tensor:
+        """n windows in the model's [0, 1] scale: X^ = r(s(g(Z, C))) with Z ~ U[0, 1). Returns (n, T, F)."""
+        device = next(self.parameters()).device
+        out = []
+        for start in range(0, n, batch_size):
+            b = min(batch_size, n - start)
+            z = torch.rand(b, self.cfg.seq_len, self.cfg.n_features, generator=generator).to(device)
+            cb = None if c is None else c[start:start + b].to(device)
+            out.append(self.recovery(self.supervisor(self.generate_latent(z, cb))))
+        return torch.cat(out) if out else torch.empty(0, self.cfg.seq_len, self.cfg.n_features)
