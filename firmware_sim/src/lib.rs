@@ -1,3 +1,15 @@
 //! `firmware_sim`: the software PSoC emulator and the rig's physical model.
+//!
+//! - [`firmware`]: the PSoC firmware (protocol v1 state machine) over a small HAL,
+//!   and the HAL emulated on the plant;
+//! - [`plant`]: the physics of the rig (hardware.md);
+//! - [`device`]: firmware + emulated HAL + plant, stepped in plant time;
+//! - [`serve`]: the PSoC link on a pty or TCP, stream faults, the real-time runner;
+//! - [`virtual_rig`]: lockstep stepping with the host sampler's virtual clock.
+pub mod config;
+pub mod device;
+pub mod firmware;
 pub mod plant;
 pub mod serve;
+
+pub use config::{Behaviour, ConfigError, Robot, SimConfig};

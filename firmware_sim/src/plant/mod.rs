@@ -1,4 +1,15 @@
-//! The physical model of the rig: regulators, fingers, sensors, markers, load cell.
+//! The physical model of the rig (hardware.md): regulators, fingers, flex and
+//! pressure sensors, markers, load cell, composed in [`rig::Rig`].
+pub mod finger;
+pub mod flex;
+pub mod geometry;
+pub mod load_cell;
+pub mod mocap;
+pub mod pressure_sensor;
+pub mod regulator;
+pub mod rig;
+pub mod rng;
 pub mod snapshot;
 
+pub use rig::{Analog, Rig};
 pub use snapshot::{RigSnapshot, SharedSnapshot};

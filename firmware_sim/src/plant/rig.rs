@@ -1,0 +1,275 @@
+//! The whole rig: N regulators and fingers on the holder, their flex and
+//! pressure sensors, the bulb of Tip Contact, the load cell and the mocap.
+//!
+//! It integrates with a fixed internal step (`plant.step_us`), so its state
+//! at a given plant time never depends on how a caller slices time, and every
+//! random draw comes from a seeded stream of its own.
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use super::finger::{Finger, FingerParams};
+use super::flex::FlexSensor;
+use super::geometry::{add, cross, norm, scale, sub, FingerFrame};
+use super::load_cell::LoadCell;
+use super::mocap::Mocap;
+use super::pressure_sensor::PressureSensor;
+use super::regulator::Regulator;
+use super::rng::{gauss, stream, Stream};
+use super::snapshot::RigSnapshot;
+use crate::config::{Behaviour, ConfigError, Robot, SimConfig};
+
+/// The analog signals the PSoC's ADC can read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Analog {
+    /// The sensor supply rail (before the board's supply divider).
+    Supply,
+    /// MPXH6400A output of channel i.
+    Pressure(usize),
+    /// Flex divider output of channel i.
+    Flex(usize),
+    /// ITV1030 monitor output of channel i.
+    Monitor(usize),
+}
+
+/// Largest bend searched for a bulb contact, rad (a full curl).
+const MAX_BEND_RAD: f64 = std::f64::consts::TAU;
+
+pub struct Rig {
+    cfg: SimConfig,
+    step_us: u64,
+    dt: f64,
+    t_us: u64,
+    frames: Vec<FingerFrame>,
+    regulators: Vec<Regulator>,
+    fingers: Vec<Finger>,
+    flex: Vec<FlexSensor>,
+    pressure: Vec<PressureSensor>,
+    mocap: Mocap,
+    load_cell: LoadCell,
+    /// Regulator command voltage per channel (after the PWM output stage).
+    input_v: Vec<f64>,
+    behaviour: Behaviour,
+    bulb_centre: [f64; 3],
+    rng_load_cell: ChaCha8Rng,
+    rng_mocap: ChaCha8Rng,
+    thetas: Vec<f64>,
+    snapshot: RigSnapshot,
+}
+
+impl Rig {
+    /// A rig at rest (vented, straight fingers) at plant time 0.
+    pub fn new(cfg: &SimConfig, seed: u64) -> Result<Rig, ConfigError> {
+        cfg.validate()?;
+        let n = cfg.n_channels();
+        let mut fab = stream(cfg.fabrication_seed.unwrap_or(seed), Stream::Fabrication);
+        let spread = cfg.finger.spread;
+        // Fabrication spread: Gaussian (clipped to ±3σ) for the fingers and the
+        // regulators' gain error, uniform within tolerance for the sensors.
+        let factor = |rng: &mut ChaCha8Rng, s: f64| 1.0 + gauss(rng, s).clamp(-3.0 * s, 3.0 * s);
+        let mut frames = Vec::new();
+        let mut regulators = Vec::new();
+        let mut fingers = Vec::new();
+        let mut flex = Vec::new();
+        let mut pressure = Vec::new();
+        let dt = f64::from(cfg.plant.step_us) * 1e-6;
+        for i in 0..n {
+            frames.push(FingerFrame::new(i, n, cfg.finger.mount_radius_mm, cfg.finger.length_mm));
+            let gain = 1.0 + cfg.regulator.gain_error_fs * fab.gen_range(-1.0..=1.0);
+            regulators.push(Regulator::new(&cfg.regulator, cfg.plant.supply_kpa, gain, dt));
+            let factors = [factor(&mut fab, spread), factor(&mut fab, spread), factor(&mut fab, spread)];
+            fingers.push(Finger::new(FingerParams::from_config(&cfg.finger, factors)));
+            let r_flat = cfg.flex.r_flat_kohm * (1.0 + cfg.flex.unit_spread * fab.gen_range(-1.0..=1.0));
+            flex.push(FlexSensor::new(&cfg.flex, r_flat));
+            let ps = &cfg.pressure_sensor;
+            pressure.push(PressureSensor::new(ps, ps.offset_spread_fs * ps.full_span_v * fab.gen_range(-1.0..=1.0)));
+        }
+        let markers = cfg.finger.markers;
+        let mut rig = Rig {
+            cfg: cfg.clone(),
+            step_us: u64::from(cfg.plant.step_us),
+            dt,
+            t_us: 0,
+            frames,
+            regulators,
+            fingers,
+            flex,
+            pressure,
+            mocap: Mocap::new(&cfg.mocap, n, markers),
+            load_cell: LoadCell::new(&cfg.load_cell),
+            input_v: vec![0.0; n],
+            behaviour: Behaviour::Free,
+            bulb_centre: [0.0, 0.0, -cfg.contact.bulb_depth_mm],
+            rng_load_cell: stream(seed, Stream::LoadCell),
+            rng_mocap: stream(seed, Stream::Mocap),
+            thetas: vec![0.0; n],
+            snapshot: RigSnapshot { markers_mm: vec![[0.0; 3]; n * markers], marker_visible: vec![true; n * markers], ..RigSnapshot::default() },
+        };
+        rig.set_behaviour(cfg.behaviour);
+        rig.observe();
+        Ok(rig)
+    }
+
+    pub fn n_channels(&self) -> usize {
+        self.fingers.len()
+    }
+
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+
+    /// Plant time, µs since boot.
+    pub fn t_us(&self) -> u64 {
+        self.t_us
+    }
+
+    pub fn step_us(&self) -> u64 {
+        self.step_us
+    }
+
+    /// Place (Tip) or remove (Free) the bulb. A finger already bent past its
+    /// contact angle is pushed back to it, as the bulb would.
+    pub fn set_behaviour(&mut self, behaviour: Behaviour) {
+        self.behaviour = behaviour;
+        let c = &self.cfg.contact;
+        for (finger, frame) in self.fingers.iter_mut().zip(&self.frames) {
+            finger.contact_theta = match behaviour {
+                Behaviour::Free => None,
+                Behaviour::Tip => frame.contact_angle(self.bulb_centre, c.bulb_radius_mm, MAX_BEND_RAD),
+            };
+            if let Some(stop) = finger.contact_theta {
+                finger.theta = finger.theta.min(stop);
+            }
+        }
+    }
+
+    pub fn behaviour(&self) -> Behaviour {
+        self.behaviour
+    }
+
+    /// Command voltage into regulator `ch` (from the PWM and its output stage).
+    pub fn set_command_v(&mut self, ch: usize, volts: f64) {
+        if let Some(v) = self.input_v.get_mut(ch) {
+            *v = volts;
+        }
+    }
+
+    /// Advance by one fixed plant step.
+    pub fn step(&mut self) {
+        let dt = self.dt;
+        let force_gain = self.cfg.contact.force_n_per_rad;
+        for i in 0..self.fingers.len() {
+            self.regulators[i].step(self.input_v[i], dt);
+            let p = self.regulators[i].pressure_kpa();
+            self.fingers[i].step(p, dt, force_gain);
+            self.thetas[i] = self.fingers[i].theta;
+            self.flex[i].step(self.fingers[i].theta, dt);
+        }
+        self.t_us += self.step_us;
+        self.observe();
+    }
+
+    /// Step until plant time reaches `t_us` (whole steps; the remainder waits).
+    pub fn advance_to(&mut self, t_us: u64) {
+        while self.t_us + self.step_us <= t_us {
+            self.step();
+        }
+    }
+
+    /// The true wrench on the bulb: (force N, torque N·m about the load cell).
+    pub fn contact_wrench(&self) -> ([f64; 3], [f64; 3]) {
+        let c = &self.cfg.contact;
+        let origin = [self.bulb_centre[0], self.bulb_centre[1], self.bulb_centre[2] - c.bulb_radius_mm - c.stem_mm];
+        let mut force = [0.0; 3];
+        let mut torque = [0.0; 3];
+        for (finger, frame) in self.fingers.iter().zip(&self.frames) {
+            if finger.contact_force_n <= 0.0 {
+                continue;
+            }
+            let tip = frame.tip(finger.theta);
+            let to_centre = sub(self.bulb_centre, tip);
+            let normal = scale(to_centre, 1.0 / norm(to_centre).max(1e-9));
+            // The tip's direction of travel, projected on the tangent plane: friction acts along it.
+            let travel = sub(frame.tip(finger.theta + 1e-4), tip);
+            let along = sub(travel, scale(normal, travel[0] * normal[0] + travel[1] * normal[1] + travel[2] * normal[2]));
+            let tangent = scale(along, 1.0 / norm(along).max(1e-12));
+            let f = add(scale(normal, finger.contact_force_n), scale(tangent, c.friction * finger.contact_force_n));
+            force = add(force, f);
+            torque = add(torque, cross(scale(sub(tip, origin), 1e-3), f));
+        }
+        (force, torque)
+    }
+
+    /// Sensor supply rail now, volts (with its ripple).
+    pub fn supply_v(&self) -> f64 {
+        let b = &self.cfg.board;
+        let t = self.t_us as f64 * 1e-6;
+        b.supply_v + b.supply_ripple_mv * 1e-3 * (std::f64::consts::TAU * b.supply_ripple_hz * t).sin()
+    }
+
+    /// One analog signal now, volts, with its sensor's read noise from `rng`.
+    pub fn analog_volts(&self, which: Analog, rng: &mut ChaCha8Rng) -> f64 {
+        let vs = self.supply_v();
+        match which {
+            Analog::Supply => vs,
+            Analog::Pressure(i) => {
+                let p_abs = self.cfg.plant.atmosphere_kpa + self.regulators[i].pressure_kpa();
+                self.pressure[i].volts(p_abs, vs, rng)
+            }
+            Analog::Flex(i) => self.flex[i].volts(vs, rng),
+            Analog::Monitor(i) => self.regulators[i].monitor_v() + gauss(rng, self.cfg.regulator.monitor_noise_mv * 1e-3),
+        }
+    }
+
+    /// The voltage a saturated sensor of this kind sits at.
+    pub fn rail_volts(&self, which: Analog) -> f64 {
+        match which {
+            Analog::Pressure(i) => self.pressure[i].clip_high_v(),
+            Analog::Flex(_) => self.supply_v(), // an open sensor pulls the divider to the rail
+            Analog::Monitor(_) => 5.0,          // monitor beyond full scale
+            Analog::Supply => self.supply_v(),
+        }
+    }
+
+    pub fn pressure_kpa(&self, ch: usize) -> f64 {
+        self.regulators[ch].pressure_kpa()
+    }
+
+    pub fn bend_rad(&self, ch: usize) -> f64 {
+        self.fingers[ch].theta
+    }
+
+    pub fn contact_force_n(&self, ch: usize) -> f64 {
+        self.fingers[ch].contact_force_n
+    }
+
+    pub fn flex_resistance_kohm(&self, ch: usize) -> f64 {
+        self.flex[ch].resistance_kohm()
+    }
+
+    /// What the load cell and the mocap measure now.
+    pub fn snapshot(&self) -> &RigSnapshot {
+        &self.snapshot
+    }
+
+    /// Update the instruments' measurements (load cell every step, mocap at its rate).
+    fn observe(&mut self) {
+        let (force, torque) = self.contact_wrench();
+        self.load_cell.measure(force, torque, self.dt, &mut self.rng_load_cell);
+        let planar = self.cfg.robot == Robot::Psf;
+        let s = &mut self.snapshot;
+        s.t_s = self.t_us as f64 * 1e-6;
+        s.force_n = self.load_cell.force_n;
+        s.torque_nm = self.load_cell.torque_nm;
+        if planar {
+            // A single finger bends in the x-z plane: a 2-axis force (Fx, Fz) and moment Ty.
+            s.force_n[1] = 0.0;
+            s.torque_nm[0] = 0.0;
+            s.torque_nm[2] = 0.0;
+        }
+        s.overload = self.load_cell.overload;
+        if self.mocap.update(self.t_us, &self.frames, &self.thetas, planar, &mut self.rng_mocap) {
+            s.markers_mm.copy_from_slice(&self.mocap.measured_mm);
+            s.marker_visible.copy_from_slice(&self.mocap.visible);
+        }
+    }
+}
