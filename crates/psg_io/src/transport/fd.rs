@@ -112,3 +112,39 @@ pub(super) fn write_all_timeout(
     }
     Ok(())
 }
+
+/// A transport over any owned file descriptor: the master side of a pty
+/// (what an emulator serves), a pipe, an accepted socket.
+pub struct FdTransport {
+    fd: std::os::fd::OwnedFd,
+    name: String,
+    kind: WriteKind,
+}
+
+impl FdTransport {
+    /// Wrap a tty or pipe end (`write(2)`).
+    pub fn new(fd: std::os::fd::OwnedFd, name: impl Into<String>) -> Self {
+        FdTransport { fd, name: name.into(), kind: WriteKind::File }
+    }
+
+    /// Wrap a connected socket (`send(2)` without SIGPIPE).
+    pub fn socket(fd: std::os::fd::OwnedFd, name: impl Into<String>) -> Self {
+        FdTransport { fd, name: name.into(), kind: WriteKind::Socket }
+    }
+}
+
+impl super::Transport for FdTransport {
+    fn read(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, TransportError> {
+        use std::os::fd::AsRawFd;
+        read_timeout(self.fd.as_raw_fd(), buf, timeout)
+    }
+
+    fn write_all(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
+        use std::os::fd::AsRawFd;
+        write_all_timeout(self.fd.as_raw_fd(), bytes, super::WRITE_TIMEOUT, self.kind)
+    }
+
+    fn describe(&self) -> String {
+        self.name.clone()
+    }
+}

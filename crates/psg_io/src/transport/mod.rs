@@ -21,6 +21,7 @@ mod memory;
 mod serial;
 mod tcp;
 
+pub use fd::FdTransport;
 pub use memory::{memory_pair, MemoryTransport};
 pub use serial::SerialTransport;
 pub use tcp::TcpTransport;

@@ -1,0 +1,721 @@
+//! The PSoC device session over a [`Transport`]: handshake, streaming
+//! control, safe duty commands, heartbeat, ACK/NACK and FAULT bookkeeping,
+//! and the sample stream as a [`Source`] in physical units.
+//!
+//! ```text
+//! let mut link = PsocLink::open("/dev/ttyACM0", PsocConfig::default(), &*clock)?;  // GET_INFO handshake
+//! link.start_stream(100, &*clock)?;              // VENT, START, capture the atmosphere
+//! link.set_duty(&[0.2, 0.2, 0.0], now_ns)?;      // validated, clamped, sent
+//! link.poll(now_ns)?; link.latest();             // Source: kPa gauge, V, duties
+//! link.shutdown(now_ns);                          // VENT then STOP
+//! ```
+//!
+//! Every wait goes through the [`Clock`], so the same code runs against the
+//! emulator in virtual time (the clock's hook steps the device).
+use std::collections::VecDeque;
+use std::time::Duration;
+
+use crate::clock::Clock;
+use crate::codec::{DecodeEvent, DecoderStats, StreamDecoder};
+use crate::error::CalibrationError;
+use crate::protocol::{sample_flags, Duties, FaultCode, Frame, Info, Message, MsgType, NackCode, RawSample};
+use crate::sensors::{Calibration, SensorModel};
+use crate::source::{flags, Reading, Source, SourceError, SourceStats};
+use crate::transport::{self, Transport, TransportError};
+
+/// How a lost transport is opened again.
+pub type Reopen = Box<dyn FnMut() -> Result<Box<dyn Transport>, TransportError> + Send>;
+
+/// Settings of one device session.
+#[derive(Clone, Debug)]
+pub struct PsocConfig {
+    /// Board calibration; `None` = the nominal gripper calibration for the
+    /// channel count INFO reports.
+    pub calibration: Option<Calibration>,
+    /// Overrides the calibration's pressure limit (kPa gauge) that duties are
+    /// clamped to.
+    pub max_pressure_kpa: Option<f64>,
+    /// How long GET_INFO and the first samples may take.
+    pub handshake_timeout: Duration,
+    /// Vented samples averaged for the atmospheric reference at start.
+    pub atmosphere_samples: usize,
+    /// Least time between two reconnect attempts after the link is lost.
+    pub reconnect_interval: Duration,
+}
+
+impl Default for PsocConfig {
+    fn default() -> Self {
+        PsocConfig {
+            calibration: None,
+            max_pressure_kpa: None,
+            handshake_timeout: Duration::from_secs(2),
+            atmosphere_samples: 5,
+            reconnect_interval: Duration::from_millis(500),
+        }
+    }
+}
+
+/// Why a device operation failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PsocError {
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// The device did not answer in time.
+    #[error("device {port} did not answer {what} within {after:?}")]
+    Timeout { port: String, what: &'static str, after: Duration },
+    /// The device refused a command.
+    #[error("device refused {msg_type}: NACK {code:?}")]
+    Nack { msg_type: &'static str, code: NackCode },
+    /// The device said something protocol v1 does not allow here.
+    #[error("protocol error from {port}: {detail}")]
+    Protocol { port: String, detail: String },
+    /// A duty command was refused before anything was sent.
+    #[error("unsafe duty command refused (nothing sent): {0}")]
+    Safety(String),
+    #[error(transparent)]
+    Calibration(#[from] CalibrationError),
+    /// The link is down (unplugged); it is retried on every poll.
+    #[error("device {port} is disconnected")]
+    Disconnected { port: String },
+}
+
+/// Something the device reported that the user should see.
+#[derive(Clone, Debug, PartialEq)]
+pub enum LinkEvent {
+    /// A FAULT frame.
+    Fault { host_ns: u64, code: FaultCode, channel: u8, detail: u16 },
+    /// A NACK for one of our commands.
+    Nack { host_ns: u64, msg_type: u8, code: NackCode },
+    /// The transport was lost.
+    Disconnected { host_ns: u64 },
+    /// The transport came back; duties were reset to 0.
+    Reconnected { host_ns: u64 },
+}
+
+/// Counters of the session (beyond the decoder's).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct LinkCounters {
+    pub acks: u64,
+    pub nacks: u64,
+    /// FAULT frames by code: watchdog, overpressure, ADC, supply.
+    pub faults_watchdog: u64,
+    pub faults_overpressure: u64,
+    pub faults_adc: u64,
+    pub faults_supply: u64,
+    /// Commands still unacknowledged one second after they were sent.
+    pub unacked: u64,
+    /// Duty values lowered to the safe maximum.
+    pub clamped: u64,
+    pub frames_sent: u64,
+    pub disconnects: u64,
+    pub reconnects: u64,
+}
+
+impl LinkCounters {
+    pub fn faults(&self) -> u64 {
+        self.faults_watchdog + self.faults_overpressure + self.faults_adc + self.faults_supply
+    }
+}
+
+/// Refuse NaN, negative, > 1 and wrong-length duty vectors.
+pub fn validate_duties(duties: &[f64], n_channels: usize) -> Result<(), PsocError> {
+    if duties.len() != n_channels {
+        return Err(PsocError::Safety(format!(
+            "expected {n_channels} duties (one per channel), got {}",
+            duties.len()
+        )));
+    }
+    for (c, &d) in duties.iter().enumerate() {
+        if d.is_nan() {
+            return Err(PsocError::Safety(format!("duty[{c}] is NaN")));
+        }
+        if !(0.0..=1.0).contains(&d) {
+            return Err(PsocError::Safety(format!("duty[{c}] = {d} is outside 0..1")));
+        }
+    }
+    Ok(())
+}
+
+/// Largest events backlog kept for the user (oldest dropped first).
+const MAX_EVENTS: usize = 256;
+/// A command not acknowledged within this is counted as unacked.
+const ACK_TIMEOUT_NS: u64 = 1_000_000_000;
+/// Largest per-poll read budget, so one poll cannot starve the sampler.
+const MAX_POLL_BYTES: usize = 64 * 1024;
+/// Host/device clock drift the arrival-time estimator follows (200 ppm).
+const MAX_DRIFT: f64 = 200e-6;
+
+/// The device session.
+pub struct PsocLink {
+    port: String,
+    transport: Option<Box<dyn Transport>>,
+    reopen: Option<Reopen>,
+    config: PsocConfig,
+    decoder: StreamDecoder,
+    tx_seq: u16,
+    model: SensorModel,
+    n: usize,
+    max_duty: Vec<f64>,
+    commanded: Vec<f64>,
+    stream_rate: Option<u16>,
+    channels: Vec<String>,
+    latest: Option<Reading>,
+    latest_raw: Option<RawSample>,
+    /// SAMPLE frames taken in since the session began.
+    samples_seen: u64,
+    /// Set by a FAULT frame, folded into the next reading's flags.
+    fault_pending: bool,
+    events: VecDeque<LinkEvent>,
+    counters: LinkCounters,
+    awaiting_ack: VecDeque<(u16, MsgType, u64)>,
+    clock_sync: ArrivalEstimator,
+    device_time: Unwrap32,
+    last_sent_ns: u64,
+    last_reconnect_try_ns: Option<u64>,
+    /// INFO re-requested after a reconnect and not answered yet.
+    awaiting_info: bool,
+}
+
+impl PsocLink {
+    /// Open `port` (a tty path or `socket://host:port`) and handshake.
+    pub fn open(port: &str, config: PsocConfig, clock: &dyn Clock) -> Result<PsocLink, PsocError> {
+        let transport = transport::open(port)?;
+        let url = port.to_string();
+        let reopen: Reopen = Box::new(move || transport::open(&url));
+        PsocLink::with_transport(transport, Some(reopen), config, clock)
+    }
+
+    /// Handshake over an already open transport (in-memory pair, emulator).
+    /// `reopen`, when given, is how a lost link is opened again.
+    pub fn with_transport(
+        transport: Box<dyn Transport>,
+        reopen: Option<Reopen>,
+        config: PsocConfig,
+        clock: &dyn Clock,
+    ) -> Result<PsocLink, PsocError> {
+        let port = transport.describe();
+        let mut session = Handshake { port: port.clone(), transport, decoder: StreamDecoder::new(), tx_seq: 0 };
+        let info = session.get_info(clock, config.handshake_timeout)?;
+        let n = usize::from(info.n_channels);
+        let mut calibration = config.calibration.clone().unwrap_or_else(|| Calibration::default_gripper(n));
+        if let Some(limit) = config.max_pressure_kpa {
+            calibration.max_pressure_kpa = limit;
+        }
+        calibration.validate()?;
+        let model = SensorModel::new(calibration, info)?;
+        let max_duty = (0..n).map(|c| model.max_safe_duty(c)).collect();
+        Ok(PsocLink {
+            port,
+            transport: Some(session.transport),
+            reopen,
+            config,
+            decoder: session.decoder,
+            tx_seq: session.tx_seq,
+            model,
+            n,
+            max_duty,
+            commanded: vec![0.0; n],
+            stream_rate: None,
+            channels: channel_names(n),
+            latest: None,
+            latest_raw: None,
+            samples_seen: 0,
+            fault_pending: false,
+            events: VecDeque::new(),
+            counters: LinkCounters::default(),
+            awaiting_ack: VecDeque::new(),
+            clock_sync: ArrivalEstimator::default(),
+            device_time: Unwrap32::default(),
+            last_sent_ns: 0,
+            last_reconnect_try_ns: None,
+            awaiting_info: false,
+        })
+    }
+
+    pub fn port(&self) -> &str {
+        &self.port
+    }
+    pub fn info(&self) -> &Info {
+        self.model.info()
+    }
+    pub fn model(&self) -> &SensorModel {
+        &self.model
+    }
+    pub fn n_channels(&self) -> usize {
+        self.n
+    }
+    /// The per-channel duty limit that commands are clamped to.
+    pub fn max_duty(&self) -> &[f64] {
+        &self.max_duty
+    }
+    /// The duties last sent (after clamping).
+    pub fn commanded(&self) -> &[f64] {
+        &self.commanded
+    }
+    pub fn is_connected(&self) -> bool {
+        self.transport.is_some()
+    }
+    pub fn counters(&self) -> &LinkCounters {
+        &self.counters
+    }
+    pub fn decoder_stats(&self) -> DecoderStats {
+        self.decoder.stats()
+    }
+    /// Take the events reported since the last call.
+    pub fn drain_events(&mut self) -> Vec<LinkEvent> {
+        self.events.drain(..).collect()
+    }
+    /// Host monotonic ns of the last frame we sent (for heartbeat pacing).
+    pub fn last_sent_ns(&self) -> u64 {
+        self.last_sent_ns
+    }
+
+    /// VENT, START(rate) and, unless the calibration configures it, capture
+    /// the atmospheric reference from the first vented samples.
+    pub fn start_stream(&mut self, rate_hz: u16, clock: &dyn Clock) -> Result<(), PsocError> {
+        let max = self.info().max_rate_hz;
+        if rate_hz == 0 || rate_hz > max {
+            return Err(PsocError::Protocol {
+                port: self.port.clone(),
+                detail: format!("stream rate {rate_hz} Hz is outside 1..={max} Hz that the board accepts"),
+            });
+        }
+        let now = clock.now_ns();
+        self.vent(now)?;
+        self.send(Message::Start { rate_hz }, now)?;
+        self.stream_rate = Some(rate_hz);
+        if self.model.calibration().atmospheric_kpa.is_some() {
+            return Ok(());
+        }
+        let wanted = self.config.atmosphere_samples.max(1);
+        let mut vented = Vec::with_capacity(wanted);
+        let deadline = now + self.config.handshake_timeout.as_nanos() as u64;
+        while vented.len() < wanted {
+            let t = clock.now_ns();
+            if t >= deadline {
+                return Err(PsocError::Timeout {
+                    port: self.port.clone(),
+                    what: "vented SAMPLE frames for the atmospheric reference",
+                    after: self.config.handshake_timeout,
+                });
+            }
+            let before = self.samples_seen;
+            self.poll_inner(t, wait_slice(clock))?;
+            if let Some(raw) = self.latest_raw {
+                if self.samples_seen != before && raw.duty[..self.n].iter().all(|&d| d == 0) {
+                    vented.push(raw);
+                }
+            }
+            if clock.is_virtual() {
+                clock.sleep_until(t + 1_000_000);
+            }
+        }
+        self.model.capture_atmospheric(&vented)?;
+        // The newest reading was converted against the old reference.
+        if let (Some(raw), Some(old)) = (self.latest_raw, self.latest.as_ref()) {
+            let (host_ns, device_us, old_flags) = (old.host_ns, old.device_us, old.flags);
+            let mut fresh = self.reading(&raw, host_ns, device_us);
+            fresh.flags |= old_flags & flags::FAULT;
+            self.latest = Some(fresh);
+        }
+        Ok(())
+    }
+
+    /// Validate, clamp to the safe maximum and send SET_DUTY. Nothing is
+    /// sent when validation fails.
+    pub fn set_duty(&mut self, duties: &[f64], now_ns: u64) -> Result<(), PsocError> {
+        validate_duties(duties, self.n)?;
+        let mut counts = [0u16; crate::protocol::MAX_CHANNELS];
+        let mut applied = vec![0.0; self.n];
+        for c in 0..self.n {
+            let limit = self.max_duty[c];
+            let mut d = duties[c];
+            if d > limit {
+                d = limit;
+                self.counters.clamped += 1;
+            }
+            // Round, but never above the limit's own count.
+            let ceiling = (limit * 65535.0).floor();
+            counts[c] = (d * 65535.0).round().min(ceiling).max(0.0) as u16;
+            applied[c] = f64::from(counts[c]) / 65535.0;
+        }
+        let duties = Duties::new(&counts[..self.n]).map_err(|e| PsocError::Safety(e.to_string()))?;
+        self.send(Message::SetDuty(duties), now_ns)?;
+        self.commanded = applied;
+        Ok(())
+    }
+
+    /// Send VENT (all duties 0 on the device).
+    pub fn vent(&mut self, now_ns: u64) -> Result<(), PsocError> {
+        self.send(Message::Vent, now_ns)?;
+        self.commanded.iter_mut().for_each(|d| *d = 0.0);
+        Ok(())
+    }
+
+    /// Send HEARTBEAT (feeds the device watchdog).
+    pub fn heartbeat(&mut self, now_ns: u64) -> Result<(), PsocError> {
+        self.send(Message::Heartbeat, now_ns)
+    }
+
+    /// VENT then STOP, best effort (the link may already be gone).
+    pub fn shutdown(&mut self, now_ns: u64) {
+        let _ = self.vent(now_ns);
+        let _ = self.send(Message::Stop, now_ns);
+        self.stream_rate = None;
+    }
+
+    fn send(&mut self, msg: Message, now_ns: u64) -> Result<(), PsocError> {
+        let Some(transport) = self.transport.as_mut() else {
+            return Err(PsocError::Disconnected { port: self.port.clone() });
+        };
+        let seq = self.tx_seq;
+        let wire = Frame::new(seq, (now_ns / 1000) as u32, msg).to_wire();
+        match transport.write_all(&wire) {
+            Ok(()) => {}
+            Err(TransportError::Disconnected) => {
+                self.lost(now_ns);
+                return Err(PsocError::Disconnected { port: self.port.clone() });
+            }
+            Err(e) => return Err(e.into()),
+        }
+        self.tx_seq = seq.wrapping_add(1);
+        self.counters.frames_sent += 1;
+        self.last_sent_ns = now_ns;
+        if !matches!(msg, Message::Heartbeat | Message::GetInfo) {
+            self.awaiting_ack.push_back((seq, msg.msg_type(), now_ns));
+        }
+        Ok(())
+    }
+
+    fn lost(&mut self, now_ns: u64) {
+        if self.transport.take().is_some() {
+            self.counters.disconnects += 1;
+            self.push_event(LinkEvent::Disconnected { host_ns: now_ns });
+            self.awaiting_ack.clear();
+            self.decoder.clear_pending();
+            self.decoder.reset_seq();
+            self.clock_sync = ArrivalEstimator::default();
+            self.device_time = Unwrap32::default();
+        }
+    }
+
+    /// Try to open the transport again; on success ask for INFO and resume
+    /// the stream. Duties restart at 0: a device that reappears is vented.
+    fn try_reconnect(&mut self, now_ns: u64) {
+        let interval = self.config.reconnect_interval.as_nanos() as u64;
+        if let Some(last) = self.last_reconnect_try_ns {
+            if now_ns.saturating_sub(last) < interval {
+                return;
+            }
+        }
+        self.last_reconnect_try_ns = Some(now_ns);
+        let Some(reopen) = self.reopen.as_mut() else { return };
+        let Ok(transport) = reopen() else { return };
+        self.transport = Some(transport);
+        self.counters.reconnects += 1;
+        self.push_event(LinkEvent::Reconnected { host_ns: now_ns });
+        self.commanded.iter_mut().for_each(|d| *d = 0.0);
+        self.awaiting_info = true;
+        let _ = self.send(Message::GetInfo, now_ns);
+        let _ = self.vent(now_ns);
+        if let Some(rate) = self.stream_rate {
+            let _ = self.send(Message::Start { rate_hz: rate }, now_ns);
+        }
+    }
+
+    fn push_event(&mut self, event: LinkEvent) {
+        if self.events.len() == MAX_EVENTS {
+            self.events.pop_front();
+        }
+        self.events.push_back(event);
+    }
+
+    /// Read and decode whatever has arrived, waiting at most `wait` for the
+    /// first byte.
+    fn poll_inner(&mut self, now_ns: u64, wait: Duration) -> Result<(), PsocError> {
+        if self.transport.is_none() {
+            self.try_reconnect(now_ns);
+        }
+        let Some(transport) = self.transport.as_mut() else {
+            return Err(PsocError::Disconnected { port: self.port.clone() });
+        };
+        let mut buf = [0u8; 4096];
+        let mut frames = Vec::new();
+        let mut taken = 0;
+        let mut timeout = wait;
+        let mut lost = false;
+        while taken < MAX_POLL_BYTES {
+            match transport.read(&mut buf, timeout) {
+                Ok(0) => break,
+                Ok(n) => {
+                    taken += n;
+                    self.decoder.feed_events(&buf[..n], |ev| frames.push(ev));
+                    timeout = Duration::ZERO;
+                }
+                Err(TransportError::Disconnected) => {
+                    lost = true;
+                    break;
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+        for event in frames {
+            if let DecodeEvent::Frame(frame) = event {
+                self.handle(frame, now_ns);
+            }
+        }
+        self.expire_acks(now_ns);
+        if lost {
+            self.lost(now_ns);
+            return Err(PsocError::Disconnected { port: self.port.clone() });
+        }
+        Ok(())
+    }
+
+    fn expire_acks(&mut self, now_ns: u64) {
+        while let Some(&(_, _, sent)) = self.awaiting_ack.front() {
+            if now_ns.saturating_sub(sent) < ACK_TIMEOUT_NS {
+                break;
+            }
+            self.awaiting_ack.pop_front();
+            self.counters.unacked += 1;
+        }
+    }
+
+    fn handle(&mut self, frame: Frame, now_ns: u64) {
+        match frame.msg {
+            Message::Sample(raw) => self.take_sample(frame.t_us, raw, now_ns),
+            Message::Ack { seq, .. } => {
+                self.counters.acks += 1;
+                self.awaiting_ack.retain(|&(s, _, _)| s != seq);
+            }
+            Message::Nack { seq, msg_type, code } => {
+                self.counters.nacks += 1;
+                self.awaiting_ack.retain(|&(s, _, _)| s != seq);
+                self.push_event(LinkEvent::Nack { host_ns: now_ns, msg_type, code });
+            }
+            Message::Fault { code, channel, detail } => {
+                match code {
+                    FaultCode::WatchdogVented => self.counters.faults_watchdog += 1,
+                    FaultCode::Overpressure => self.counters.faults_overpressure += 1,
+                    FaultCode::AdcFault => self.counters.faults_adc += 1,
+                    FaultCode::SupplyOutOfRange => self.counters.faults_supply += 1,
+                }
+                if matches!(code, FaultCode::WatchdogVented | FaultCode::Overpressure) {
+                    // The device vented: our commanded duties no longer hold.
+                    self.commanded.iter_mut().for_each(|d| *d = 0.0);
+                }
+                self.fault_pending = true;
+                self.push_event(LinkEvent::Fault { host_ns: now_ns, code, channel, detail });
+            }
+            Message::Info(info) => {
+                // Only expected after a reconnect; a different board is a fault.
+                if self.awaiting_info && info.n_channels != self.model.info().n_channels {
+                    self.fault_pending = true;
+                }
+                self.awaiting_info = false;
+            }
+            // Host-to-device messages are never sent by a device: ignore.
+            _ => {}
+        }
+    }
+
+    fn take_sample(&mut self, t_us: u32, raw: RawSample, now_ns: u64) {
+        if raw.channels() != self.n {
+            self.fault_pending = true;
+            return;
+        }
+        let device_us = self.device_time.unwrap(t_us);
+        let host_ns = self.clock_sync.arrival_ns(device_us, now_ns);
+        let mut reading = self.reading(&raw, host_ns, Some(device_us));
+        if self.fault_pending {
+            reading.flags |= flags::FAULT;
+        }
+        self.fault_pending = false;
+        self.samples_seen += 1;
+        self.latest_raw = Some(raw);
+        self.latest = Some(reading);
+    }
+
+    /// Convert one SAMPLE into a reading in physical units.
+    fn reading(&self, raw: &RawSample, host_ns: u64, device_us: Option<u64>) -> Reading {
+        let physical = self.model.convert(raw);
+        let n = self.n;
+        let mut values = Vec::with_capacity(self.channels.len());
+        values.extend_from_slice(&physical.pressure_kpa[..n]);
+        values.extend_from_slice(&physical.flex_v[..n]);
+        values.extend_from_slice(&physical.bend_deg[..n]);
+        values.extend_from_slice(&physical.monitor_kpa[..n]);
+        values.extend_from_slice(&physical.duty[..n]);
+        values.extend_from_slice(&self.commanded);
+        values.push(physical.supply_v);
+        let mut bits = 0;
+        if physical.saturated_mask() != 0 || raw.flags & sample_flags::OVERPRESSURE != 0 {
+            bits |= flags::SATURATED;
+        }
+        if raw.flags & sample_flags::VENTED != 0 {
+            bits |= flags::VENTED;
+        }
+        if raw.flags & sample_flags::WATCHDOG != 0 {
+            bits |= flags::WATCHDOG | flags::FAULT;
+        }
+        if raw.flags & (sample_flags::ADC_FAULT | sample_flags::OVERPRESSURE) != 0 {
+            bits |= flags::FAULT;
+        }
+        if values.iter().any(|v| v.is_nan()) {
+            bits |= flags::MISSING;
+        }
+        Reading { host_ns, device_us, values, flags: bits }
+    }
+}
+
+/// Column names of the PSoC source for `n` channels.
+fn channel_names(n: usize) -> Vec<String> {
+    let mut names = Vec::with_capacity(6 * n + 1);
+    for prefix in ["pressure", "flex", "bend", "monitor", "duty", "cmd_duty"] {
+        let unit = match prefix {
+            "pressure" | "monitor" => "_kpa",
+            "flex" => "_v",
+            "bend" => "_deg",
+            _ => "",
+        };
+        names.extend((0..n).map(|c| format!("{prefix}{c}{unit}")));
+    }
+    names.push("supply_v".into());
+    names
+}
+
+/// How long one handshake read may block: zero in virtual time (the clock
+/// is advanced instead), a short slice in real time.
+fn wait_slice(clock: &dyn Clock) -> Duration {
+    if clock.is_virtual() {
+        Duration::ZERO
+    } else {
+        Duration::from_millis(5)
+    }
+}
+
+impl Source for PsocLink {
+    fn name(&self) -> &str {
+        "psoc"
+    }
+    fn channels(&self) -> &[String] {
+        &self.channels
+    }
+    fn poll(&mut self, now_ns: u64) -> Result<(), SourceError> {
+        self.poll_inner(now_ns, Duration::ZERO).map_err(|e| match e {
+            PsocError::Disconnected { .. } => SourceError::Disconnected { name: "psoc".into() },
+            PsocError::Transport(t) => SourceError::Transport(t),
+            other => SourceError::Protocol { name: "psoc".into(), detail: other.to_string() },
+        })
+    }
+    fn latest(&self) -> Option<&Reading> {
+        self.latest.as_ref()
+    }
+    fn stats(&self) -> SourceStats {
+        let d = self.decoder.stats();
+        SourceStats {
+            packets: d.frames,
+            malformed: d.malformed,
+            gaps: d.dropped_frames,
+            crc_errors: d.crc_errors,
+            disconnects: self.counters.disconnects,
+        }
+    }
+}
+
+/// The GET_INFO exchange before a session exists.
+struct Handshake {
+    port: String,
+    transport: Box<dyn Transport>,
+    decoder: StreamDecoder,
+    tx_seq: u16,
+}
+
+impl Handshake {
+    fn get_info(&mut self, clock: &dyn Clock, timeout: Duration) -> Result<Info, PsocError> {
+        let start = clock.now_ns();
+        let wire = Frame::new(self.tx_seq, (start / 1000) as u32, Message::GetInfo).to_wire();
+        self.transport.write_all(&wire)?;
+        self.tx_seq = self.tx_seq.wrapping_add(1);
+        let deadline = start + timeout.as_nanos() as u64;
+        let mut buf = [0u8; 1024];
+        loop {
+            let now = clock.now_ns();
+            if now >= deadline {
+                return Err(PsocError::Timeout { port: self.port.clone(), what: "GET_INFO", after: timeout });
+            }
+            let slice = if clock.is_virtual() {
+                Duration::ZERO
+            } else {
+                Duration::from_nanos(deadline - now).min(Duration::from_millis(50))
+            };
+            let n = self.transport.read(&mut buf, slice)?;
+            let mut info = None;
+            self.decoder.feed(&buf[..n], |frame| {
+                if let Message::Info(i) = frame.msg {
+                    info = Some(i);
+                }
+            });
+            if let Some(info) = info {
+                if info.protocol_version != crate::protocol::VERSION {
+                    return Err(PsocError::Protocol {
+                        port: self.port.clone(),
+                        detail: format!("board speaks protocol v{}, this host v1", info.protocol_version),
+                    });
+                }
+                return Ok(info);
+            }
+            if n == 0 && clock.is_virtual() {
+                clock.sleep_until(now + 1_000_000);
+            }
+        }
+    }
+}
+
+/// Unwraps the device's u32 microsecond clock into a u64.
+#[derive(Default)]
+struct Unwrap32 {
+    last: Option<u32>,
+    high: u64,
+}
+
+impl Unwrap32 {
+    fn unwrap(&mut self, t: u32) -> u64 {
+        if let Some(last) = self.last {
+            // A jump back by more than half the range is a wrap.
+            if t < last && last - t > u32::MAX / 2 {
+                self.high += 1 << 32;
+            }
+        }
+        self.last = Some(t);
+        self.high + u64::from(t)
+    }
+}
+
+/// Estimates when a sample reached the host: device time plus the smallest
+/// delay seen so far (the least-delayed frame bounds the clock offset),
+/// allowed to grow at `MAX_DRIFT` so that a slower device crystal is tracked.
+/// Without it every frame taken in by one poll would look equally fresh.
+#[derive(Default)]
+struct ArrivalEstimator {
+    /// (offset ns = host − device, host ns when it was last updated)
+    offset: Option<(i128, u64)>,
+}
+
+impl ArrivalEstimator {
+    fn arrival_ns(&mut self, device_us: u64, now_ns: u64) -> u64 {
+        let device_ns = i128::from(device_us) * 1000;
+        let observed = i128::from(now_ns) - device_ns;
+        let offset = match self.offset {
+            Some((off, at)) => {
+                let relaxed = off + (now_ns.saturating_sub(at) as f64 * MAX_DRIFT) as i128;
+                relaxed.min(observed)
+            }
+            None => observed,
+        };
+        self.offset = Some((offset, now_ns));
+        (device_ns + offset).clamp(0, i128::from(now_ns)) as u64
+    }
+}

@@ -1,0 +1,196 @@
+//! The device session against the test device, over the in-memory pair.
+mod common;
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use common::{spawn_device, TestDevice};
+use psg_io::clock::{Clock, MonotonicClock, VirtualClock};
+use psg_io::protocol::{FaultCode, Message};
+use psg_io::psoc::{LinkEvent, PsocConfig, PsocError, PsocLink};
+use psg_io::source::{flags, Source, SourceError};
+use psg_io::transport::{memory_pair, Transport};
+
+/// A link to a device stepped by a virtual clock: deterministic, no threads.
+fn virtual_link(config: PsocConfig) -> (PsocLink, Arc<Mutex<TestDevice>>, Arc<VirtualClock>) {
+    let (host, device) = memory_pair();
+    let device = Arc::new(Mutex::new(TestDevice::new(Box::new(device))));
+    let clock = VirtualClock::new(1_000_000_000);
+    let stepped = device.clone();
+    clock.on_advance(Box::new(move |now| stepped.lock().unwrap().step_to(now)));
+    let link = PsocLink::with_transport(Box::new(host), None, config, &*clock).expect("handshake");
+    (link, device, clock)
+}
+
+fn settle(clock: &VirtualClock, link: &mut PsocLink, ms: u64) {
+    let end = clock.now_ns() + ms * 1_000_000;
+    while clock.now_ns() < end {
+        clock.sleep_until(clock.now_ns() + 1_000_000);
+        let _ = link.poll(clock.now_ns());
+    }
+}
+
+#[test]
+fn handshake_reads_info_and_builds_the_safe_limit() {
+    let (link, device, _clock) = virtual_link(PsocConfig::default());
+    assert_eq!(link.info().serial, 4242);
+    assert_eq!(link.n_channels(), 3);
+    // 290 kPa of 500 kPa full scale at 10 V / 10 V gain: duty 0.58.
+    for &m in link.max_duty() {
+        assert!((m - 0.58).abs() < 1e-9, "max duty {m}");
+    }
+    assert_eq!(device.lock().unwrap().received, vec![Message::GetInfo]);
+    assert_eq!(link.channels().len(), 3 * 6 + 1);
+}
+
+#[test]
+fn a_silent_device_is_a_typed_timeout() {
+    let (host, device) = memory_pair();
+    let (stop, thread) = spawn_device(Box::new(device), |d| d.mute = true);
+    let config = PsocConfig { handshake_timeout: Duration::from_millis(150), ..PsocConfig::default() };
+    let err = PsocLink::with_transport(Box::new(host), None, config, &MonotonicClock).err().expect("must time out");
+    assert!(matches!(err, PsocError::Timeout { what: "GET_INFO", .. }), "{err}");
+    assert!(err.to_string().contains("GET_INFO"));
+    stop.send(()).unwrap();
+    thread.join().unwrap();
+}
+
+#[test]
+fn invalid_duties_are_refused_and_nothing_is_sent() {
+    let (mut link, device, clock) = virtual_link(PsocConfig::default());
+    for bad in [vec![f64::NAN, 0.0, 0.0], vec![-0.01, 0.0, 0.0], vec![0.0, 1.0001, 0.0], vec![0.1, 0.1]] {
+        let err = link.set_duty(&bad, clock.now_ns()).err().expect("must refuse");
+        assert!(matches!(err, PsocError::Safety(_)), "{bad:?}: {err}");
+    }
+    settle(&clock, &mut link, 5);
+    assert_eq!(device.lock().unwrap().received, vec![Message::GetInfo], "a refused duty reached the device");
+    assert_eq!(link.counters().frames_sent, 0);
+}
+
+#[test]
+fn duties_are_clamped_to_the_pressure_limit() {
+    let (mut link, device, clock) = virtual_link(PsocConfig::default());
+    link.set_duty(&[1.0, 0.5, 0.0], clock.now_ns()).unwrap();
+    settle(&clock, &mut link, 5);
+    let sent = device.lock().unwrap().duty;
+    assert_eq!(sent, [(0.58f64 * 65535.0).floor() as u16, (0.5f64 * 65535.0).round() as u16, 0]);
+    assert_eq!(link.counters().clamped, 1);
+    assert_eq!(link.counters().acks, 1);
+    // A lower configured limit lowers the clamp.
+    let (mut low, device, clock) = virtual_link(PsocConfig { max_pressure_kpa: Some(100.0), ..PsocConfig::default() });
+    low.set_duty(&[1.0, 1.0, 1.0], clock.now_ns()).unwrap();
+    settle(&clock, &mut low, 5);
+    assert!(device.lock().unwrap().duty.iter().all(|&d| f64::from(d) / 65535.0 <= 0.2));
+}
+
+#[test]
+fn streaming_converts_to_gauge_pressure_against_the_captured_atmosphere() {
+    let (mut link, device, clock) = virtual_link(PsocConfig::default());
+    link.start_stream(100, &*clock).unwrap();
+    assert!(device.lock().unwrap().received.starts_with(&[Message::GetInfo, Message::Vent, Message::Start { rate_hz: 100 }]));
+    let vented = link.latest().expect("samples after start").clone();
+    assert!(vented.values[0].abs() < 1.0, "vented gauge pressure {}", vented.values[0]);
+    assert!(vented.flags & flags::VENTED != 0);
+    link.set_duty(&[0.4, 0.2, 0.0], clock.now_ns()).unwrap();
+    settle(&clock, &mut link, 50);
+    let r = link.latest().unwrap();
+    // 0.4 duty → 4 V·2 = 8 V → 200 kPa; 0.2 → 100 kPa (ADC quantisation ~0.4 kPa).
+    assert!((r.values[0] - 200.0).abs() < 2.0, "p0 {}", r.values[0]);
+    assert!((r.values[1] - 100.0).abs() < 2.0, "p1 {}", r.values[1]);
+    assert!(r.values[2].abs() < 2.0);
+    assert!(r.flags & flags::VENTED == 0);
+    // Applied and commanded duties are columns.
+    let duty0 = link.channels().iter().position(|c| c == "duty0").unwrap();
+    let cmd0 = link.channels().iter().position(|c| c == "cmd_duty0").unwrap();
+    assert!((r.values[duty0] - 0.4).abs() < 1e-4 && (r.values[cmd0] - 0.4).abs() < 1e-4);
+    let device_us = r.device_us.unwrap();
+    assert!(device_us > 0);
+    assert!(r.host_ns <= clock.now_ns());
+    assert_eq!(link.stats().gaps, 0);
+    assert!(link.stats().packets > 5);
+}
+
+#[test]
+fn fault_frames_become_events_counters_and_flags() {
+    let (mut link, device, clock) = virtual_link(PsocConfig::default());
+    link.start_stream(100, &*clock).unwrap();
+    device.lock().unwrap().send(0, Message::Fault { code: FaultCode::WatchdogVented, channel: 0xFF, detail: 512 });
+    settle(&clock, &mut link, 30);
+    assert_eq!(link.counters().faults_watchdog, 1);
+    let events = link.drain_events();
+    assert!(events.iter().any(|e| matches!(e, LinkEvent::Fault { code: FaultCode::WatchdogVented, detail: 512, .. })), "{events:?}");
+    // A wrong-length SET_DUTY cannot be built through the API; NACKs still
+    // surface when the device refuses something.
+    device.lock().unwrap().send(0, Message::Nack { seq: 1, msg_type: 4, code: psg_io::protocol::NackCode::Busy });
+    settle(&clock, &mut link, 2);
+    assert_eq!(link.counters().nacks, 1);
+}
+
+#[test]
+fn unplug_is_a_state_and_the_link_reconnects() {
+    let (host, device) = memory_pair();
+    // The reopen closure hands out the next pair's host end.
+    let (next_host, next_device) = memory_pair();
+    let mut spare = Some(next_host);
+    let reopen: psg_io::psoc::Reopen = Box::new(move || match spare.take() {
+        Some(t) => Ok(Box::new(t) as Box<dyn Transport>),
+        None => Err(psg_io::transport::TransportError::NotFound { path: "memory".into() }),
+    });
+    let device = Arc::new(Mutex::new(TestDevice::new(Box::new(device))));
+    let clock = VirtualClock::new(0);
+    let stepped = device.clone();
+    clock.on_advance(Box::new(move |now| stepped.lock().unwrap().step_to(now)));
+    let config = PsocConfig { reconnect_interval: Duration::from_millis(10), ..PsocConfig::default() };
+    let mut link = PsocLink::with_transport(Box::new(host), Some(reopen), config, &*clock).unwrap();
+    link.start_stream(100, &*clock).unwrap();
+    link.set_duty(&[0.3, 0.3, 0.3], clock.now_ns()).unwrap();
+    settle(&clock, &mut link, 20);
+
+    // Pull the cable: the device's end goes away.
+    let replacement = TestDevice::new(Box::new(next_device));
+    let old = std::mem::replace(&mut *device.lock().unwrap(), replacement);
+    drop(old);
+    clock.sleep_until(clock.now_ns() + 1_000_000);
+    let err = link.poll(clock.now_ns()).err().expect("disconnect must surface");
+    assert!(matches!(err, SourceError::Disconnected { .. }), "{err}");
+    assert!(!link.is_connected());
+    assert_eq!(link.stats().disconnects, 1);
+    assert!(link.set_duty(&[0.1, 0.1, 0.1], clock.now_ns()).is_err());
+
+    // Polling on retries; the new device is handshaken and streams again, vented.
+    settle(&clock, &mut link, 100);
+    assert!(link.is_connected());
+    assert_eq!(link.counters().reconnects, 1);
+    assert_eq!(link.commanded(), &[0.0, 0.0, 0.0]);
+    let received = device.lock().unwrap().received.clone();
+    assert!(received.starts_with(&[Message::GetInfo, Message::Vent, Message::Start { rate_hz: 100 }]), "{received:?}");
+    assert!(link.latest().unwrap().host_ns + 20_000_000 > clock.now_ns(), "samples must resume");
+    let events = link.drain_events();
+    assert!(events.iter().any(|e| matches!(e, LinkEvent::Disconnected { .. })));
+    assert!(events.iter().any(|e| matches!(e, LinkEvent::Reconnected { .. })));
+}
+
+#[test]
+fn real_time_link_streams_from_a_device_thread() {
+    let (host, device) = memory_pair();
+    let (stop, thread) = spawn_device(Box::new(device), |_| {});
+    let clock = MonotonicClock;
+    let mut link = PsocLink::with_transport(Box::new(host), None, PsocConfig::default(), &clock).unwrap();
+    link.start_stream(200, &clock).unwrap();
+    link.set_duty(&[0.2, 0.0, 0.0], clock.now_ns()).unwrap();
+    // Wait (bounded) until the applied duty shows up in the stream.
+    let deadline = clock.now_ns() + 2_000_000_000;
+    loop {
+        let _ = link.poll(clock.now_ns());
+        if link.latest().is_some_and(|r| r.values[0] > 90.0) {
+            break;
+        }
+        assert!(clock.now_ns() < deadline, "duty never applied");
+        clock.sleep_until(clock.now_ns() + 1_000_000);
+    }
+    link.shutdown(clock.now_ns());
+    stop.send(()).unwrap();
+    let device = thread.join().unwrap();
+    let tail: Vec<_> = device.received.iter().rev().take(2).cloned().collect();
+    assert_eq!(tail, vec![Message::Stop, Message::Vent], "shutdown must VENT then STOP");
+}
