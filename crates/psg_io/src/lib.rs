@@ -16,4 +16,6 @@ pub mod sensors;
 pub mod clock;
 pub mod source;
 pub mod transport;
+pub mod psoc;
+pub mod sampler;
 pub mod dtw;
