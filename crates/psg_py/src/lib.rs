@@ -4,8 +4,11 @@
 //! and maps errors onto the Python exception hierarchy (errors.rs).
 use pyo3::prelude::*;
 
+mod dtw_py;
+
 #[pymodule]
 fn _psg_io(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    dtw_py::register(m)?;
     Ok(())
 }
