@@ -225,7 +225,7 @@ pub struct ContactConfig {
 
 impl Default for ContactConfig {
     fn default() -> Self {
-        ContactConfig { bulb_radius_mm: 20.0, bulb_depth_mm: 95.0, force_n_per_rad: 10.0, friction: 0.3, stem_mm: 40.0 }
+        ContactConfig { bulb_radius_mm: 20.0, bulb_depth_mm: 95.0, force_n_per_rad: 15.0, friction: 0.1, stem_mm: 40.0 }
     }
 }
 
