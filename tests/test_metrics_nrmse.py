@@ -1,0 +1,49 @@
+"""NRMSE on arrays whose answer is known by hand."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from psg.metrics.nrmse import nrmse, nrmse_by_group
+
+
+def test_known_values():
+    truth = np.array([0.0, 1.0, 2.0, 3.0, 4.0])  # range 4
+    assert nrmse(truth, truth) == 0.0
+    assert nrmse(truth + 1.0, truth) == pytest.approx(25.0)  # RMSE 1 / range 4
+    pred = truth.copy()
+    pred[0] = 2.0  # one error of 2 among 5: RMSE = sqrt(4/5)
+    assert nrmse(pred, truth) == pytest.approx(100 * np.sqrt(0.8) / 4)
+
+
+def test_range_is_over_the_whole_group_not_per_feature():
+    truth = np.zeros((2, 3, 2))
+    truth[..., 0] = [[0, 1, 2], [0, 1, 2]]  # range 2
+    truth[..., 1] = [[10, 10, 10], [10, 10, 18]]  # range 8; together 0..18
+    pred = truth + 0.9
+    assert nrmse(pred, truth) == pytest.approx(100 * 0.9 / 18)
+
+
+def test_by_group_and_scale_invariance():
+    rng = np.random.default_rng(0)
+    truth = rng.normal(size=(4, 5, 6))
+    pred = truth + rng.normal(scale=0.1, size=truth.shape)
+    groups = {"force": [0, 1, 2], "markers": [3, 4, 5]}
+    got = nrmse_by_group(pred, truth, groups)
+    assert got["force"] == pytest.approx(nrmse(pred[..., :3], truth[..., :3]))
+    assert set(got) == {"force", "markers"}
+    scaled = nrmse_by_group(pred * 7.0 + 3.0, truth * 7.0 + 3.0, groups)  # units do not matter
+    assert scaled["markers"] == pytest.approx(got["markers"])
+
+
+def test_bad_inputs():
+    with pytest.raises(ValueError, match="shape"):
+        nrmse(np.zeros(3), np.zeros(4))
+    with pytest.raises(ValueError, match="constant"):
+        nrmse(np.zeros(3), np.ones(3))
+    with pytest.raises(ValueError, match="finite"):
+        nrmse(np.array([np.nan, 1.0]), np.array([0.0, 1.0]))
+    with pytest.raises(ValueError, match="empty"):
+        nrmse(np.zeros(0), np.zeros(0))
+    with pytest.raises(ValueError, match="outside"):
+        nrmse_by_group(np.zeros((2, 3)), np.arange(6.0).reshape(2, 3), {"force": [3]})
