@@ -536,6 +536,29 @@ impl Frame {
     }
 }
 
+/// Encodes a frame from raw parts without interpreting the payload, appending
+/// COBS + delimiter to `out`. For tests and emulators that must produce frames a
+/// receiver rejects (wrong version, unknown type, bad length); normal code uses
+/// [`Frame::encode`]. Fails only when the payload exceeds [`MAX_PAYLOAD`].
+pub fn encode_raw_parts(version: u8, msg_type: u8, seq: u16, t_us: u32, payload: &[u8], out: &mut Vec<u8>) -> Result<(), FrameError> {
+    if payload.len() > MAX_PAYLOAD {
+        return Err(FrameError::TooLong { len: MIN_RAW + payload.len() });
+    }
+    let mut raw = [0u8; MAX_RAW];
+    raw[0] = version;
+    raw[1] = msg_type;
+    raw[2..4].copy_from_slice(&seq.to_le_bytes());
+    raw[4..8].copy_from_slice(&t_us.to_le_bytes());
+    let n = HEADER_LEN + payload.len();
+    raw[HEADER_LEN..n].copy_from_slice(payload);
+    let crc = crc16(&raw[..n]);
+    raw[n..n + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
+    let mut wire = [0u8; MAX_WIRE];
+    let len = corncobs::encode_buf(&raw[..n + CRC_LEN], &mut wire[..]);
+    out.extend_from_slice(&wire[..len]);
+    Ok(())
+}
+
 /// COBS-decodes `encoded` (no `0x00` inside, no delimiter) into `out`, returning
 /// the decoded length. Rejects input longer than [`MAX_ENCODED`].
 pub(crate) fn cobs_decode(encoded: &[u8], out: &mut [u8; MAX_WIRE]) -> Result<usize, FrameError> {

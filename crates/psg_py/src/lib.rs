@@ -5,10 +5,16 @@
 use pyo3::prelude::*;
 
 mod dtw_py;
+pub mod errors;
+mod protocol_py;
+mod sensors_py;
 
 #[pymodule]
 fn _psg_io(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     dtw_py::register(m)?;
+    errors::register(m)?;
+    protocol_py::register(m)?;
+    sensors_py::register(m)?;
     Ok(())
 }

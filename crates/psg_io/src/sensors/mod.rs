@@ -141,6 +141,13 @@ impl SensorModel {
         Ok(atm)
     }
 
+    /// Sets the gauge reference per channel (kPa absolute), e.g. one captured
+    /// earlier in the session and stored with the dataset.
+    pub fn set_atmospheric_kpa(&mut self, atmospheric_kpa: [f64; MAX_CHANNELS]) {
+        self.atmospheric_kpa = atmospheric_kpa;
+        self.atmospheric_source = AtmosphericSource::Configured;
+    }
+
     /// Converts one raw sample. Channels beyond the calibration are left 0.
     pub fn convert(&self, raw: &RawSample) -> PhysicalSample {
         let info = &self.info;

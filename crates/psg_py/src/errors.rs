@@ -1,0 +1,127 @@
+//! The Python exception hierarchy of `psg._psg_io`, and the helpers every
+//! binding file uses to raise it:
+//!
+//! ```text
+//! PsgError(Exception)
+//! ├── ProtocolError                      bad frames, NACKs, protocol violations
+//! ├── DeviceDisconnected(ConnectionError) EOF, unplugged device
+//! ├── DeviceTimeout(TimeoutError)        no answer in time
+//! ├── ConfigError(ValueError)            calibration / configuration values
+//! └── SafetyError(ValueError)            refused duties (NaN, < 0, > 1, above the limit)
+//! ```
+//!
+//! The classes with a built-in second base are made with Python's `type()`
+//! (pyo3's `create_exception!` takes one base), once per interpreter.
+use psg_io::error::{CalibrationError, FrameError};
+use pyo3::exceptions::{PyConnectionError, PyException, PyTimeoutError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyTuple, PyType};
+
+/// Which exception class to raise.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ErrorKind {
+    /// `PsgError`, the base: for errors no subclass describes.
+    Base,
+    Protocol,
+    Disconnected,
+    Timeout,
+    Config,
+    Safety,
+}
+
+impl ErrorKind {
+    const ALL: [ErrorKind; 6] = [ErrorKind::Base, ErrorKind::Protocol, ErrorKind::Disconnected, ErrorKind::Timeout, ErrorKind::Config, ErrorKind::Safety];
+
+    fn name(self) -> &'static str {
+        match self {
+            ErrorKind::Base => "PsgError",
+            ErrorKind::Protocol => "ProtocolError",
+            ErrorKind::Disconnected => "DeviceDisconnected",
+            ErrorKind::Timeout => "DeviceTimeout",
+            ErrorKind::Config => "ConfigError",
+            ErrorKind::Safety => "SafetyError",
+        }
+    }
+
+    fn doc(self) -> &'static str {
+        match self {
+            ErrorKind::Base => "Base class of every error raised by psg.",
+            ErrorKind::Protocol => "A frame or reply that violates protocol v1 (bad CRC, malformed, NACK).",
+            ErrorKind::Disconnected => "The device went away (EOF, unplugged); reconnecting is possible.",
+            ErrorKind::Timeout => "The device did not answer in time.",
+            ErrorKind::Config => "A configuration or calibration value is invalid.",
+            ErrorKind::Safety => "A command was refused before sending because it is unsafe or invalid.",
+        }
+    }
+
+    fn slot(self) -> &'static PyOnceLock<Py<PyType>> {
+        static SLOTS: [PyOnceLock<Py<PyType>>; 6] = [PyOnceLock::new(), PyOnceLock::new(), PyOnceLock::new(), PyOnceLock::new(), PyOnceLock::new(), PyOnceLock::new()];
+        &SLOTS[self as usize]
+    }
+}
+
+/// The class for `kind`, created on first use.
+pub fn exception_type(py: Python<'_>, kind: ErrorKind) -> PyResult<Bound<'_, PyType>> {
+    let ty = kind.slot().get_or_try_init(py, || -> PyResult<Py<PyType>> {
+        let bases = match kind {
+            ErrorKind::Base => PyTuple::new(py, [py.get_type::<PyException>()])?,
+            ErrorKind::Protocol => PyTuple::new(py, [exception_type(py, ErrorKind::Base)?])?,
+            ErrorKind::Disconnected => PyTuple::new(py, [exception_type(py, ErrorKind::Base)?, py.get_type::<PyConnectionError>()])?,
+            ErrorKind::Timeout => PyTuple::new(py, [exception_type(py, ErrorKind::Base)?, py.get_type::<PyTimeoutError>()])?,
+            ErrorKind::Config | ErrorKind::Safety => PyTuple::new(py, [exception_type(py, ErrorKind::Base)?, py.get_type::<PyValueError>()])?,
+        };
+        let ns = PyDict::new(py);
+        ns.set_item("__module__", "psg._psg_io")?;
+        ns.set_item("__doc__", kind.doc())?;
+        let made = py.get_type::<PyType>().call1((kind.name(), bases, ns))?;
+        Ok(made.cast_into::<PyType>()?.unbind())
+    })?;
+    Ok(ty.bind(py).clone())
+}
+
+/// A new exception of `kind` with message `msg`.
+pub fn new_err(kind: ErrorKind, msg: impl Into<String>) -> PyErr {
+    let msg = msg.into();
+    Python::attach(|py| match exception_type(py, kind) {
+        Ok(ty) => PyErr::from_type(ty, msg),
+        Err(e) => e,
+    })
+}
+
+pub fn protocol_error(msg: impl Into<String>) -> PyErr {
+    new_err(ErrorKind::Protocol, msg)
+}
+
+pub fn config_error(msg: impl Into<String>) -> PyErr {
+    new_err(ErrorKind::Config, msg)
+}
+
+pub fn safety_error(msg: impl Into<String>) -> PyErr {
+    new_err(ErrorKind::Safety, msg)
+}
+
+pub fn timeout_error(msg: impl Into<String>) -> PyErr {
+    new_err(ErrorKind::Timeout, msg)
+}
+
+pub fn disconnected_error(msg: impl Into<String>) -> PyErr {
+    new_err(ErrorKind::Disconnected, msg)
+}
+
+/// A rejected frame → `ProtocolError`.
+pub fn frame_error(e: &FrameError) -> PyErr {
+    protocol_error(e.to_string())
+}
+
+/// A calibration problem → `ConfigError` (the message names the field).
+pub fn calibration_error(e: &CalibrationError) -> PyErr {
+    config_error(e.to_string())
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    for kind in ErrorKind::ALL {
+        m.add(kind.name(), exception_type(m.py(), kind)?)?;
+    }
+    Ok(())
+}
