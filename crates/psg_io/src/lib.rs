@@ -15,6 +15,7 @@ pub mod protocol;
 pub mod sensors;
 pub mod clock;
 pub mod source;
+pub mod sources;
 pub mod transport;
 pub mod psoc;
 pub mod sampler;

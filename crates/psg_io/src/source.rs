@@ -127,14 +127,16 @@ pub enum SourceError {
 }
 
 /// The URL schemes [`open_source`] understands, for error messages.
-pub const SUPPORTED_SCHEMES: &str = "(none yet)";
+pub const SUPPORTED_SCHEMES: &str = "rdt://HOST[:PORT], natnet://HOST[:PORT]";
 
 /// Open a sensor stream by URL (`rdt://127.0.0.1:49152`, `natnet://...`).
 /// The PSoC is not opened here: it is a device session
 /// ([`crate::psoc::PsocLink`]) with commands, opened by port path.
 pub fn open_source(url: &str) -> Result<Box<dyn Source>, SourceError> {
     match url.split_once("://").map(|(scheme, _)| scheme) {
-        // Source kinds add their arm here: Some("rdt") => ..., Some("natnet") => ...
+        // Source kinds add their arm here.
+        Some("rdt") => Ok(Box::new(crate::sources::RdtSource::open(crate::sources::RdtSourceConfig::from_url(url)?)?)),
+        Some("natnet") => Ok(Box::new(crate::sources::NatNetSource::open(crate::sources::NatNetSourceConfig::from_url(url)?)?)),
         _ => Err(SourceError::UnsupportedScheme {
             url: url.to_string(),
             supported: SUPPORTED_SCHEMES,

@@ -1,0 +1,193 @@
+//! The external instruments of the rig as sampler [`Source`](crate::source::Source)s:
+//! the ATI Axia80 load cell over RDT/UDP, the OptiTrack mocap over NatNet/UDP,
+//! and the Net F/T CAN layout (decoded here, read through python-can).
+//!
+//! Each protocol has a pure codec file (`rdt`, `natnet` + `natnet_frame`,
+//! `netft_can`) that only turns bytes into values and rejects what does not
+//! parse with a typed error; the `*_source` files add the sockets.
+pub mod natnet;
+pub mod natnet_frame;
+pub mod natnet_source;
+pub mod netft_can;
+pub mod rdt;
+pub mod rdt_source;
+
+pub use natnet_source::{NatNetSource, NatNetSourceConfig};
+pub use rdt_source::{RdtSource, RdtSourceConfig};
+
+use std::net::{SocketAddr, ToSocketAddrs};
+
+use crate::source::SourceError;
+
+/// Tracks a u32 packet sequence number (RDT `rdt_sequence`, NatNet frame#) to count losses.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SequenceTracker {
+    last: Option<u32>,
+}
+
+impl SequenceTracker {
+    /// Forget the history (after a new request the device restarts its count).
+    pub fn reset(&mut self) {
+        self.last = None;
+    }
+
+    /// Take in the next number; returns how many were skipped before it (0 in
+    /// order). A repeated or older number (reordering, or a restart) counts no
+    /// gap and resynchronises on it.
+    pub fn observe(&mut self, seq: u32) -> u64 {
+        let gap = match self.last {
+            // Up to half the sequence space ahead is "forward"; anything else is a restart.
+            Some(last) => match seq.wrapping_sub(last) {
+                ahead @ 1..=0x7FFF_FFFF => u64::from(ahead - 1),
+                _ => 0,
+            },
+            None => 0,
+        };
+        self.last = Some(seq);
+        gap
+    }
+}
+
+/// Extends a wrapping u32 device counter to 64 bits.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Unwrap32 {
+    last: Option<u32>,
+    high: u64,
+}
+
+impl Unwrap32 {
+    pub(crate) fn extend(&mut self, v: u32) -> u64 {
+        if let Some(last) = self.last {
+            if v < last && last - v > 0x8000_0000 {
+                self.high += 1 << 32;
+            }
+        }
+        self.last = Some(v);
+        self.high | u64::from(v)
+    }
+}
+
+/// A parsed `scheme://HOST[:PORT][?key=value&...]` source URL.
+#[derive(Clone, Debug)]
+pub(crate) struct SourceUrl {
+    pub(crate) addr: SocketAddr,
+    pub(crate) query: Vec<(String, String)>,
+    url: String,
+}
+
+impl SourceUrl {
+    /// Parse `url` whose scheme is `scheme`, defaulting the port to `default_port`.
+    pub(crate) fn parse(url: &str, scheme: &str, default_port: u16) -> Result<Self, SourceError> {
+        let bad = |reason: String| SourceError::BadUrl { url: url.to_string(), reason };
+        let rest = url
+            .strip_prefix(scheme)
+            .and_then(|r| r.strip_prefix("://"))
+            .ok_or_else(|| bad(format!("expected {scheme}://HOST[:PORT]")))?;
+        let (authority, query) = rest.split_once('?').unwrap_or((rest, ""));
+        let authority = authority.trim_end_matches('/');
+        if authority.is_empty() {
+            return Err(bad("missing host".into()));
+        }
+        let with_port = if authority.rsplit_once(':').is_some_and(|(_, p)| p.chars().all(|c| c.is_ascii_digit())) {
+            authority.to_string()
+        } else {
+            format!("{authority}:{default_port}")
+        };
+        let addr = with_port
+            .to_socket_addrs()
+            .map_err(|e| bad(format!("cannot resolve {with_port}: {e}")))?
+            .find(SocketAddr::is_ipv4)
+            .ok_or_else(|| bad(format!("{with_port} has no IPv4 address")))?;
+        let query = query
+            .split('&')
+            .filter(|kv| !kv.is_empty())
+            .map(|kv| {
+                let (k, v) = kv.split_once('=').ok_or_else(|| bad(format!("query item {kv:?} is not key=value")))?;
+                Ok((k.to_string(), v.to_string()))
+            })
+            .collect::<Result<_, SourceError>>()?;
+        Ok(SourceUrl { addr, query, url: url.to_string() })
+    }
+
+    /// A numeric query value, or `default` when absent; every key must be in `known`.
+    pub(crate) fn number(&self, key: &str, default: f64) -> Result<f64, SourceError> {
+        match self.query.iter().find(|(k, _)| k == key) {
+            None => Ok(default),
+            Some((_, v)) => v.parse::<f64>().ok().filter(|x| x.is_finite() && *x > 0.0).ok_or_else(|| {
+                SourceError::BadUrl { url: self.url.clone(), reason: format!("{key}={v} is not a positive number") }
+            }),
+        }
+    }
+
+    /// Reject query keys the source does not know (a typo must not pass silently).
+    pub(crate) fn only_keys(&self, known: &[&str]) -> Result<(), SourceError> {
+        match self.query.iter().find(|(k, _)| !known.contains(&k.as_str())) {
+            None => Ok(()),
+            Some((k, _)) => Err(SourceError::BadUrl {
+                url: self.url.clone(),
+                reason: format!("unknown parameter {k:?} (known: {})", known.join(", ")),
+            }),
+        }
+    }
+}
+
+/// Block until `socket` has a datagram to read or `timeout` passes; `true` = readable.
+/// For callers that wait for data (tests, a stand-alone reader) instead of
+/// polling on a sampler tick.
+pub(crate) fn wait_readable(socket: &std::net::UdpSocket, timeout: std::time::Duration) -> std::io::Result<bool> {
+    use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
+    use std::os::fd::AsFd;
+    let mut fds = [PollFd::new(socket.as_fd(), PollFlags::POLLIN)];
+    let timeout = PollTimeout::try_from(timeout).unwrap_or(PollTimeout::MAX);
+    loop {
+        match poll(&mut fds, timeout) {
+            Ok(n) => return Ok(n > 0),
+            Err(nix::errno::Errno::EINTR) => continue,
+            Err(e) => return Err(e.into()),
+        }
+    }
+}
+
+/// The local address a UDP client binds for `server`: loopback for a
+/// loopback server (the emulator), else any interface.
+pub(crate) fn client_bind_addr(server: &SocketAddr) -> SocketAddr {
+    if server.ip().is_loopback() {
+        SocketAddr::from(([127, 0, 0, 1], 0))
+    } else {
+        SocketAddr::from(([0, 0, 0, 0], 0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sequence_tracker_counts_gaps_across_the_wrap() {
+        let mut t = SequenceTracker::default();
+        assert_eq!(t.observe(u32::MAX - 1), 0);
+        assert_eq!(t.observe(u32::MAX), 0);
+        assert_eq!(t.observe(2), 2); // 0 and 1 lost
+        assert_eq!(t.observe(1), 0); // restart after a new request
+        assert_eq!(t.observe(5), 3);
+    }
+
+    #[test]
+    fn unwrap_extends_past_2_pow_32() {
+        let mut u = Unwrap32::default();
+        assert_eq!(u.extend(u32::MAX), u64::from(u32::MAX));
+        assert_eq!(u.extend(3), (1 << 32) + 3);
+    }
+
+    #[test]
+    fn urls_parse_with_default_port_and_query() {
+        let u = SourceUrl::parse("rdt://127.0.0.1?cpf=1000", "rdt", 49152).unwrap();
+        assert_eq!(u.addr, "127.0.0.1:49152".parse().unwrap());
+        assert_eq!(u.number("cpf", 1.0).unwrap(), 1000.0);
+        assert_eq!(u.number("cpt", 7.0).unwrap(), 7.0);
+        assert!(u.only_keys(&["cpt"]).is_err());
+        assert!(SourceUrl::parse("rdt://127.0.0.1:5?cpf=-1", "rdt", 1).unwrap().number("cpf", 1.0).is_err());
+        assert!(SourceUrl::parse("natnet://", "natnet", 1510).is_err());
+        assert_eq!(SourceUrl::parse("natnet://localhost:1600/", "natnet", 1510).unwrap().addr.port(), 1600);
+    }
+}

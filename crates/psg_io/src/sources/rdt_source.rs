@@ -1,0 +1,220 @@
+//! [`RdtSource`]: the Axia80 load cell as a sampler source, over RDT/UDP.
+//!
+//! On open it sends the real-time request (command 0x0002, count 0 = stream
+//! until stopped); each `poll` drains the socket, decodes every record and
+//! keeps the newest. Lost packets show up as `rdt_sequence` gaps in
+//! `stats().gaps`; a datagram that is not whole records is `malformed`. If
+//! the stream falls silent the request is re-sent (the sensor keeps only the
+//! latest requester, so another client may have taken it over).
+use std::io::ErrorKind;
+use std::net::{SocketAddr, UdpSocket};
+
+use super::rdt::{decode_records, RdtCommand, RdtError, RdtRecord, RdtRequest, RdtScale, DEFAULT_ADC_RATE_HZ, RDT_PORT};
+use super::{client_bind_addr, SequenceTracker, SourceUrl, Unwrap32};
+use crate::source::{flags, Reading, Source, SourceError, SourceStats};
+
+/// Source-specific flag: the status word has bits set other than the overload bit.
+pub const FLAG_STATUS_ERROR: u32 = 1 << 16;
+
+/// Channels of every reading: forces in N, torques in N·m.
+pub const CHANNELS: [&str; 6] = ["fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm"];
+
+/// How to reach and scale one sensor.
+#[derive(Clone, Debug)]
+pub struct RdtSourceConfig {
+    /// The sensor (or emulator) RDT address.
+    pub server: SocketAddr,
+    /// Counts per N and per N·m of this sensor's calibration.
+    pub scale: RdtScale,
+    /// The sensor's ADC rate: `ft_sequence` ticks at it, giving `Reading::device_us`.
+    pub adc_rate_hz: f64,
+    /// Re-send the streaming request after this long without a record (sampler ns).
+    pub rerequest_after_ns: u64,
+    /// Report `Disconnected` after this long without a record (sampler ns).
+    pub silence_timeout_ns: u64,
+}
+
+impl RdtSourceConfig {
+    /// Defaults for `server`: the manual's 1e6 counts per unit, 7912 Hz, 0.5 s / 2 s timeouts.
+    pub fn new(server: SocketAddr) -> Self {
+        RdtSourceConfig {
+            server,
+            scale: RdtScale::default(),
+            adc_rate_hz: DEFAULT_ADC_RATE_HZ,
+            rerequest_after_ns: 500_000_000,
+            silence_timeout_ns: 2_000_000_000,
+        }
+    }
+
+    /// From `rdt://HOST[:PORT][?cpf=N&cpt=N&adc_hz=N]` (port 49152 by default).
+    pub fn from_url(url: &str) -> Result<Self, SourceError> {
+        let u = SourceUrl::parse(url, "rdt", RDT_PORT)?;
+        u.only_keys(&["cpf", "cpt", "adc_hz"])?;
+        let mut cfg = RdtSourceConfig::new(u.addr);
+        cfg.scale.counts_per_force = u.number("cpf", cfg.scale.counts_per_force)?;
+        cfg.scale.counts_per_torque = u.number("cpt", cfg.scale.counts_per_torque)?;
+        cfg.adc_rate_hz = u.number("adc_hz", cfg.adc_rate_hz)?;
+        Ok(cfg)
+    }
+}
+
+/// The load cell over RDT.
+pub struct RdtSource {
+    cfg: RdtSourceConfig,
+    socket: UdpSocket,
+    channels: Vec<String>,
+    sequence: SequenceTracker,
+    ft_clock: Unwrap32,
+    latest: Option<Reading>,
+    stats: SourceStats,
+    last_error: Option<RdtError>,
+    /// Sampler time of the last record, or of the last request when none came since.
+    last_heard_ns: Option<u64>,
+    last_request_ns: Option<u64>,
+    silent: bool,
+}
+
+impl RdtSource {
+    /// Bind a client socket and send the streaming request.
+    pub fn open(cfg: RdtSourceConfig) -> Result<Self, SourceError> {
+        let socket = UdpSocket::bind(client_bind_addr(&cfg.server))?;
+        socket.connect(cfg.server)?;
+        socket.set_nonblocking(true)?;
+        let mut source = RdtSource {
+            cfg,
+            socket,
+            channels: CHANNELS.iter().map(|c| c.to_string()).collect(),
+            sequence: SequenceTracker::default(),
+            ft_clock: Unwrap32::default(),
+            latest: None,
+            stats: SourceStats::default(),
+            last_error: None,
+            last_heard_ns: None,
+            last_request_ns: None,
+            silent: false,
+        };
+        source.send(RdtCommand::RealTime)?;
+        Ok(source)
+    }
+
+    /// The address this client receives on.
+    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        self.socket.local_addr()
+    }
+
+    /// Zero the sensor at its current load (software bias, command 0x0042).
+    pub fn bias(&mut self) -> Result<(), SourceError> {
+        self.send(RdtCommand::Bias)
+    }
+
+    /// Ask the sensor to stop streaming (command 0x0000).
+    pub fn stop(&mut self) -> Result<(), SourceError> {
+        self.send(RdtCommand::Stop)
+    }
+
+    /// Wait until a datagram from the sensor is ready for `poll`, or `timeout`; `true` = ready.
+    pub fn wait(&self, timeout: std::time::Duration) -> std::io::Result<bool> {
+        super::wait_readable(&self.socket, timeout)
+    }
+
+    /// Why the last rejected datagram was rejected.
+    pub fn last_error(&self) -> Option<RdtError> {
+        self.last_error
+    }
+
+    fn send(&mut self, command: RdtCommand) -> Result<(), SourceError> {
+        if command == RdtCommand::RealTime {
+            self.sequence.reset(); // the sensor restarts rdt_sequence at 1
+        }
+        match self.socket.send(&RdtRequest { command, sample_count: 0 }.encode()) {
+            Ok(_) => Ok(()),
+            Err(e) if e.kind() == ErrorKind::ConnectionRefused => Err(self.disconnected()),
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    fn disconnected(&mut self) -> SourceError {
+        if !self.silent {
+            self.silent = true;
+            self.stats.disconnects += 1;
+        }
+        SourceError::Disconnected { name: self.name().to_string() }
+    }
+
+    fn take_record(&mut self, record: &RdtRecord, now_ns: u64) {
+        self.stats.packets += 1;
+        self.stats.gaps += self.sequence.observe(record.rdt_sequence);
+        let ticks = self.ft_clock.extend(record.ft_sequence);
+        let mut reading_flags = 0;
+        if record.overloaded() {
+            reading_flags |= flags::SATURATED;
+        }
+        if record.status & !super::rdt::STATUS_OVERLOAD != 0 {
+            reading_flags |= FLAG_STATUS_ERROR;
+        }
+        self.latest = Some(Reading {
+            host_ns: now_ns,
+            device_us: Some((ticks as f64 * 1e6 / self.cfg.adc_rate_hz).round() as u64),
+            values: self.cfg.scale.to_wrench(&record.counts).to_vec(),
+            flags: reading_flags,
+        });
+    }
+}
+
+impl Source for RdtSource {
+    fn name(&self) -> &str {
+        "loadcell"
+    }
+
+    fn channels(&self) -> &[String] {
+        &self.channels
+    }
+
+    fn poll(&mut self, now_ns: u64) -> Result<(), SourceError> {
+        let mut buf = [0u8; 2048];
+        let mut refused = false;
+        loop {
+            match self.socket.recv(&mut buf) {
+                Ok(n) => match decode_records(&buf[..n]) {
+                    Ok(records) => {
+                        records.iter().for_each(|r| self.take_record(r, now_ns));
+                        self.last_heard_ns = Some(now_ns);
+                        self.silent = false;
+                    }
+                    Err(e) => {
+                        self.stats.malformed += 1;
+                        self.last_error = Some(e);
+                    }
+                },
+                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+                Err(e) if e.kind() == ErrorKind::Interrupted => continue,
+                // ICMP port unreachable: nobody listens at the sensor's address.
+                Err(e) if e.kind() == ErrorKind::ConnectionRefused => {
+                    refused = true;
+                    break;
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+        let heard = *self.last_heard_ns.get_or_insert(now_ns);
+        let silence = now_ns.saturating_sub(heard);
+        let since_request = now_ns.saturating_sub(*self.last_request_ns.get_or_insert(now_ns));
+        if silence >= self.cfg.rerequest_after_ns && since_request >= self.cfg.rerequest_after_ns {
+            self.last_request_ns = Some(now_ns);
+            // A failed re-request is reported below as the silence it causes.
+            let _ = self.send(RdtCommand::RealTime);
+        }
+        if refused || silence >= self.cfg.silence_timeout_ns {
+            return Err(self.disconnected());
+        }
+        Ok(())
+    }
+
+    fn latest(&self) -> Option<&Reading> {
+        self.latest.as_ref()
+    }
+
+    fn stats(&self) -> SourceStats {
+        self.stats.clone()
+    }
+}
