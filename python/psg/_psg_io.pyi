@@ -40,3 +40,142 @@ def dtw_batch(
     path is ``prototype_idx[offsets[k]:offsets[k+1]]`` / ``sample_idx[...]``. Runs without the GIL."""
 
 # --- end dtw ---
+
+# --- errors ---
+# Raised by every part of the native module. DeviceTimeout is also a TimeoutError,
+# DeviceDisconnected a ConnectionError, ConfigError and SafetyError ValueErrors.
+
+class PsgError(Exception):
+    """Base class of every error raised by psg."""
+
+class ProtocolError(PsgError):
+    """A frame or reply that violates protocol v1 (bad CRC, malformed, NACK)."""
+
+class DeviceDisconnected(PsgError, ConnectionError):
+    """The device went away (EOF, unplugged); reconnecting is possible."""
+
+class DeviceTimeout(PsgError, TimeoutError):
+    """The device did not answer in time."""
+
+class ConfigError(PsgError, ValueError):
+    """A configuration or calibration value is invalid (the message names the field)."""
+
+class SafetyError(PsgError, ValueError):
+    """A command was refused before sending because it is unsafe or invalid."""
+
+# --- end errors ---
+
+# --- protocol ---
+# Protocol v1 (docs/protocol.md). A frame crosses into Python as a dict: "type" (the
+# protocol name, e.g. "SET_DUTY"), "seq", "t_us" and the message fields:
+#   START: rate_hz · SET_DUTY: duty (list of 1-6 u16) · INFO: fw_version (3-tuple),
+#   protocol_version, adc_bits, pwm_bits, n_channels, adc_vref_mv, supply_divider_milli,
+#   pwm_high_mv, max_rate_hz, watchdog_ms, overpressure_counts, serial ·
+#   SAMPLE: n_channels, flags, supply, pressure, flex, monitor, duty (lists of n_channels) ·
+#   ACK: acked_seq, acked_type · NACK: nacked_seq, nacked_type, error (+ error_name) ·
+#   FAULT: code (+ code_name), channel (255 = all), detail.
+import os
+from typing import Any
+
+PROTOCOL_VERSION: int  # 1
+MAX_CHANNELS: int  # 6
+MAX_WIRE: int  # 64: the longest frame on the wire, delimiter included
+
+def encode_frame(seq: int, t_us: int, msg_type: int, payload: bytes, *, version: int = 1) -> bytes:
+    """Wire bytes (COBS + 0x00) from raw parts; the payload is not checked against the
+    type, so invalid frames can be built on purpose. ProtocolError if payload > 52 bytes."""
+
+def encode_message(frame: dict[str, Any]) -> bytes:
+    """Wire bytes of a message dict (the form ``StreamDecoder.feed`` returns).
+    ProtocolError names a missing or invalid field."""
+
+def encode_set_duty(seq: int, t_us: int, duty: list[int]) -> bytes:
+    """Wire bytes of SET_DUTY with 1-6 raw 16-bit duties (0 = 0 %, 65535 = 100 %)."""
+
+def decode_frame(wire: bytes) -> dict[str, Any]:
+    """Decodes one wire frame (trailing 0x00 optional). ProtocolError on any defect."""
+
+def crc16(data: bytes) -> int:
+    """CRC-16/IBM-3740 (poly 0x1021, init 0xFFFF, no reflection, xorout 0)."""
+
+class StreamDecoder:
+    """Chunk-fed decoder: bytes may be split anywhere, garbage is skipped up to the next
+    0x00 and counted. Never raises on bad input."""
+
+    def __init__(self) -> None: ...
+    def feed(self, data: bytes) -> list[dict[str, Any]]:
+        """Feeds bytes; returns the frames they complete."""
+    def decode_samples(self, data: bytes) -> dict[str, Any]:
+        """Fast path (GIL released): completed SAMPLE frames as numpy arrays ``seq`` (n,) u16,
+        ``t_us`` (n,) u32, ``flags`` (n,) u8, ``supply`` (n,) u16, ``pressure``/``flex``/
+        ``monitor``/``duty`` (n, channels) u16; ``other_frames``: non-SAMPLE frames skipped."""
+    def count_frames(self, data: bytes) -> int:
+        """Feeds bytes and returns only the number of valid frames completed."""
+    @property
+    def stats(self) -> dict[str, int]:
+        """frames, bytes, crc_errors, malformed, seq_gaps, dropped_frames."""
+    @property
+    def pending_len(self) -> int:
+        """Bytes held of a frame whose delimiter has not arrived."""
+    def reset_seq(self) -> None:
+        """Forget the last seq (after a reconnect) so the next frame is not a gap."""
+
+# --- end protocol ---
+
+# --- sensors ---
+
+class Calibration:
+    """A board calibration: per-channel MPXH6400A, flex sensor and ITV1030 units,
+    the gauge reference and the safety limit. See crates/psg_io/calibration/default.toml."""
+
+    @staticmethod
+    def default_gripper(n_channels: int = 3) -> Calibration:
+        """Datasheet-nominal values for 1-6 channels."""
+    @staticmethod
+    def from_path(path: str | os.PathLike[str]) -> Calibration:
+        """Loads ``.json`` as JSON, anything else as TOML. ConfigError names the field."""
+    @staticmethod
+    def from_toml(text: str) -> Calibration: ...
+    @staticmethod
+    def from_json(text: str) -> Calibration: ...
+    def hash(self) -> str:
+        """SHA-256 hex of the canonical JSON (recorded in the dataset)."""
+    def to_toml(self) -> str: ...
+    def to_json(self) -> str:
+        """Canonical JSON: every field, defaults filled in."""
+    @property
+    def n_channels(self) -> int: ...
+    @property
+    def max_pressure_kpa(self) -> float:
+        """Safety limit, kPa gauge (default 290)."""
+    @property
+    def atmospheric_kpa(self) -> float | None:
+        """Configured gauge reference, kPa absolute; None = capture vented at start."""
+    @property
+    def board(self) -> str: ...
+    def max_safe_duty(self, channel: int, pwm_high_v: float) -> float:
+        """Highest duty (0..1) whose regulator set point is max_pressure_kpa."""
+    def capture_atmospheric(
+        self,
+        info: dict[str, Any],
+        supply: npt.NDArray[np.uint16],  # (n,)
+        pressure: npt.NDArray[np.uint16],  # (n, k)
+        duty: npt.NDArray[np.uint16],  # (n, k), must be all 0 (vented)
+    ) -> npt.NDArray[np.float64]:
+        """Gauge reference per channel (k,), kPa absolute. ConfigError if not vented."""
+    def convert(
+        self,
+        info: dict[str, Any],
+        supply: npt.NDArray[np.uint16],  # (n,)
+        pressure: npt.NDArray[np.uint16],  # (n, k)
+        flex: npt.NDArray[np.uint16],  # (n, k)
+        monitor: npt.NDArray[np.uint16],  # (n, k)
+        duty: npt.NDArray[np.uint16],  # (n, k)
+        *,
+        atmospheric_kpa: list[float] | None = None,  # one value or k; default: the file's or 101.325
+    ) -> dict[str, npt.NDArray[Any]]:
+        """Raw counts → units: supply_v (n,); pressure_kpa (gauge), pressure_abs_kpa, flex_v,
+        flex_ohm, bend_deg, monitor_kpa, duty (0..1), set_kpa (n, k) float64;
+        pressure_saturated (n, k) bool (flagged, never clipped)."""
+
+# --- end sensors ---
