@@ -1,0 +1,76 @@
+"""Inference model and its training loop: shapes from groups, heads, presets, early stopping."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from psg.models.inference import PRESETS, InferenceConfig, InferenceModel
+from psg.train_inference import InferenceTrainConfig, predict, train_inference
+
+GROUPS = {"inputs": ["p", "f"], "targets": {"force": ["F1", "F2"], "markers": ["mx", "my", "mz"]}}
+
+
+@pytest.mark.parametrize("separate", [False, True])
+def test_shapes_follow_the_groups_and_heads_split(separate):
+    cfg = InferenceConfig.from_groups(GROUPS, "quick", separate_models=separate)
+    assert cfg.n_inputs == 2 and cfg.targets == {"force": 2, "markers": 3} and cfg.n_outputs == 5
+    model = InferenceModel(cfg)
+    y = model(torch.zeros(4, 50, 2))
+    assert y.shape == (4, 50, 5)
+    parts = model.split(y)
+    assert parts["force"].shape == (4, 50, 2) and parts["markers"].shape == (4, 50, 3)
+    assert hasattr(model, "bodies") == separate
+
+
+def test_presets_match_the_paper_and_the_authors_checkpoints():
+    paper = InferenceConfig.from_groups(GROUPS, "paper")
+    assert (paper.cell, paper.num_layers) == ("lstm", 3)
+    ckpt = InferenceConfig.from_groups(GROUPS, "authors_checkpoint")
+    assert (ckpt.cell, ckpt.num_layers, ckpt.hidden, ckpt.separate_models) == ("gru", 4, 128, True)
+    assert InferenceModel(ckpt).bodies["force"].rnn.num_layers == 4
+    with pytest.raises(ValueError, match="cell"):
+        InferenceConfig(n_inputs=2, targets={"force": 1}, cell="rnn")
+    with pytest.raises(ValueError, match="unknown preset"):
+        InferenceConfig.from_groups(GROUPS, "huge")
+    assert set(PRESETS) >= {"paper", "authors_checkpoint", "quick"}
+
+
+def _toy(n: int = 160, length: int = 20, seed: int = 0) -> np.ndarray:
+    """Targets are smooth functions of the inputs, so a model can learn them."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 2 * np.pi, length)
+    phase = rng.uniform(0, 2 * np.pi, size=(n, 1))
+    a = 0.5 + 0.4 * np.sin(t + phase)
+    b = 0.5 + 0.4 * np.cos(0.5 * t + phase)
+    return np.stack([a, b, a * b, a**2, b, 1 - a, 0.5 * (a + b)], axis=-1)  # (n, T, 7)
+
+
+def test_training_learns_is_seeded_and_stops_early():
+    w = _toy()
+    cols = {"force": [2, 3], "markers": [4, 5, 6]}
+    cfg = InferenceTrainConfig(preset="quick", model_args={"hidden": 16}, max_epochs=25, batch_size=32, lr=1e-2,
+                               patience=3, seed=1, threads=1)
+    r1 = train_inference(w, [0, 1], cols, cfg)
+    r2 = train_inference(w, [0, 1], cols, cfg)
+    assert [h["val_loss"] for h in r1.history] == [h["val_loss"] for h in r2.history]
+    assert r1.history[-1]["train_loss"] < r1.history[0]["train_loss"] / 3
+    assert 1 <= r1.best_epoch <= len(r1.history)
+    best = min(h["val_loss"] for h in r1.history)
+    assert r1.history[r1.best_epoch - 1]["val_loss"] == best
+    pred = predict(r1.model, w[:, :, [0, 1]])
+    assert pred.shape == (160, 20, 5)
+    # Early stopping: with a learning rate far too high the validation loss stops improving at once.
+    r3 = train_inference(w[:40], [0, 1], cols, InferenceTrainConfig(preset="quick", model_args={"hidden": 8},
+                                                                    max_epochs=100, patience=2, lr=3.0, seed=2,
+                                                                    threads=1))
+    assert len(r3.history) < 100 and r3.best_epoch == len(r3.history) - 2
+
+
+def test_bad_training_data_is_rejected():
+    w = _toy(n=10)
+    with pytest.raises(ValueError, match="at least 2"):
+        train_inference(w[:1], [0, 1], {"force": [2]})
+    w[3, 4, 2] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        train_inference(w, [0, 1], {"force": [2]})
