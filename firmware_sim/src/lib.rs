@@ -11,5 +11,7 @@ pub mod device;
 pub mod firmware;
 pub mod plant;
 pub mod serve;
+pub mod virtual_rig;
 
 pub use config::{Behaviour, ConfigError, Robot, SimConfig};
+pub use virtual_rig::VirtualRig;
