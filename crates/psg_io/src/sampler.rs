@@ -13,10 +13,11 @@
 //! ```
 //!
 //! Tick `k` is due at `start + k * period` (computed from `k`, so rounding
-//! never accumulates into drift). A tick whose deadline has passed by the
-//! time the thread wakes is skipped and counted as an overrun: the row
-//! carries the tick index, so a consumer sees the hole, and rows are never
-//! bunched to catch up.
+//! never accumulates into drift). A tick the thread wakes for more than one
+//! period late (a stall, a slow source) is skipped, with every other passed
+//! tick, and counted as an overrun; the thread then sleeps to the next future
+//! deadline. Rows carry the tick index, so a consumer sees the hole, every
+//! row lies within one period of its deadline, and rows are never bunched.
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
 use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
@@ -195,7 +196,7 @@ impl Jitter {
         for (i, &b) in self.bins.iter().enumerate() {
             seen += b;
             if seen >= rank {
-                return ((i as u64 + 1) * JITTER_BIN_NS).min(self.max_ns.max(1)) as f64 / 1e6;
+                return ((i as u64 + 1) * JITTER_BIN_NS).min(self.max_ns) as f64 / 1e6;
             }
         }
         self.max_ns as f64 / 1e6
@@ -221,8 +222,16 @@ enum Command {
     Stop,
 }
 
+/// A duty schedule run on the sampler thread at every tick, after the row
+/// is fused: `(tick, now_ns, row values) -> Some(duties)` to command. Its
+/// duties go through the same validation and clamp as `set_duty` (refused
+/// ones are reported in `stats().errors`). This is how virtual-time runs
+/// actuate the rig in lockstep with the ticks, where Python could not keep up.
+pub type Controller = Box<dyn FnMut(u64, u64, &[f64]) -> Option<Vec<f64>> + Send>;
+
 /// A sampler assembled but not started.
 pub struct Sampler {
+    controller: Option<Controller>,
     link: Option<PsocLink>,
     sources: Vec<Box<dyn Source>>,
     clock: Arc<dyn Clock>,
@@ -265,7 +274,13 @@ impl Sampler {
         if unique.len() != source_names.len() {
             return Err(SamplerError::Config(format!("source names must be unique: {source_names:?}")));
         }
-        Ok(Sampler { link, sources, clock, config, columns, source_names })
+        Ok(Sampler { controller: None, link, sources, clock, config, columns, source_names })
+    }
+
+    /// Run `controller` on the sampler thread at every tick (see [`Controller`]).
+    pub fn with_controller(mut self, controller: Controller) -> Self {
+        self.controller = Some(controller);
+        self
     }
 
     pub fn columns(&self) -> &[String] {
@@ -302,6 +317,7 @@ impl Sampler {
             .unwrap_or((2.0 * period_ns).max(50e6));
         let n_channels = self.link.as_ref().map(|l| l.n_channels());
         let worker = Worker {
+            controller: self.controller,
             link: self.link,
             sources: self.sources,
             clock: self.clock,
@@ -430,6 +446,7 @@ const MAX_ERRORS: usize = 64;
 
 /// Everything the sampler thread owns.
 struct Worker {
+    controller: Option<Controller>,
     link: Option<PsocLink>,
     sources: Vec<Box<dyn Source>>,
     clock: Arc<dyn Clock>,
@@ -478,14 +495,30 @@ impl Worker {
             }
             let wake = self.clock.now_ns();
             let lateness = wake - due;
-            // Skip (never bunch) the ticks whose deadline has already passed.
-            let latest_due = ((wake - start) as f64 / self.period_ns).floor() as u64;
-            if latest_due > tick && self.deadline(start, latest_due) <= wake {
-                self.overruns += latest_due - tick;
-                tick = latest_due;
+            if wake >= self.deadline(start, tick + 1) {
+                // More than a period late (a stall, a slow source): skip this
+                // tick and every other passed one, and sleep to the next
+                // future deadline. Never bunch rows to catch up.
+                let mut next = ((wake - start) as f64 / self.period_ns).floor() as u64;
+                while self.deadline(start, next) <= wake {
+                    next += 1;
+                }
+                self.overruns += next - tick;
+                self.publish_stats(tick, Some(lateness));
+                tick = next;
                 skipped_before = true;
+                continue;
             }
-            self.tick(tick, wake, skipped_before);
+            let row = self.tick(tick, wake, skipped_before);
+            if let Some(controller) = self.controller.as_mut() {
+                if let Some(duties) = controller(tick, wake, &row) {
+                    let n = self.link.as_ref().map_or(0, |l| l.n_channels());
+                    match validate_duties(&duties, n) {
+                        Ok(()) => self.pending_duty = Some(duties),
+                        Err(e) => self.note_error(format!("controller at tick {tick}: {e}")),
+                    }
+                }
+            }
             self.send_commands(wake);
             self.publish_stats(tick, Some(lateness));
             skipped_before = false;
@@ -497,6 +530,11 @@ impl Worker {
         let now = self.clock.now_ns();
         if let Some(link) = self.link.as_mut() {
             link.shutdown(now);
+            if self.clock.is_virtual() {
+                // Let the emulated device take in VENT and STOP.
+                self.clock.sleep_until(now + 1_000_000);
+                let _ = link.poll(self.clock.now_ns());
+            }
         }
         self.publish_stats(tick.saturating_sub(1), None);
         self.shared.stats.lock().unwrap_or_else(|p| p.into_inner()).0.running = false;
@@ -518,8 +556,8 @@ impl Worker {
         }
     }
 
-    /// Poll every source and fuse one row.
-    fn tick(&mut self, tick: u64, wake: u64, skipped_before: bool) {
+    /// Poll every source and fuse one row; returns the row's values.
+    fn tick(&mut self, tick: u64, wake: u64, skipped_before: bool) -> Vec<f64> {
         let n_sources = self.sources.len() + usize::from(self.link.is_some());
         let mut values = Vec::with_capacity(self.n_values);
         let mut ages = Vec::with_capacity(n_sources);
@@ -553,7 +591,7 @@ impl Worker {
                 }
                 None => {
                     ages.push(f64::NAN);
-                    values.extend(std::iter::repeat(f64::NAN).take(source.channels().len()));
+                    values.extend(std::iter::repeat_n(f64::NAN, source.channels().len()));
                     row |= row_flags::MISSING | stale_bit;
                 }
             }
@@ -579,7 +617,7 @@ impl Worker {
         if buffered.batch.len() >= self.config.buffer_rows {
             drop(buffered);
             self.dropped_rows += 1;
-            return;
+            return values;
         }
         let batch = &mut buffered.batch;
         batch.tick.push(tick);
@@ -590,6 +628,7 @@ impl Worker {
         batch.flags.push(row);
         drop(buffered);
         self.shared.ready.notify_all();
+        values
     }
 
     /// The latest commanded duties, or a heartbeat when nothing else went

@@ -48,7 +48,7 @@ fn a_silent_device_is_a_typed_timeout() {
     let (host, device) = memory_pair();
     let (stop, thread) = spawn_device(Box::new(device), |d| d.mute = true);
     let config = PsocConfig { handshake_timeout: Duration::from_millis(150), ..PsocConfig::default() };
-    let err = PsocLink::with_transport(Box::new(host), None, config, &MonotonicClock).err().expect("must time out");
+    let Err(err) = PsocLink::with_transport(Box::new(host), None, config, &MonotonicClock) else { panic!("must time out") };
     assert!(matches!(err, PsocError::Timeout { what: "GET_INFO", .. }), "{err}");
     assert!(err.to_string().contains("GET_INFO"));
     stop.send(()).unwrap();
@@ -59,7 +59,7 @@ fn a_silent_device_is_a_typed_timeout() {
 fn invalid_duties_are_refused_and_nothing_is_sent() {
     let (mut link, device, clock) = virtual_link(PsocConfig::default());
     for bad in [vec![f64::NAN, 0.0, 0.0], vec![-0.01, 0.0, 0.0], vec![0.0, 1.0001, 0.0], vec![0.1, 0.1]] {
-        let err = link.set_duty(&bad, clock.now_ns()).err().expect("must refuse");
+        let err = link.set_duty(&bad, clock.now_ns()).expect_err("must refuse");
         assert!(matches!(err, PsocError::Safety(_)), "{bad:?}: {err}");
     }
     settle(&clock, &mut link, 5);
@@ -151,7 +151,7 @@ fn unplug_is_a_state_and_the_link_reconnects() {
     let old = std::mem::replace(&mut *device.lock().unwrap(), replacement);
     drop(old);
     clock.sleep_until(clock.now_ns() + 1_000_000);
-    let err = link.poll(clock.now_ns()).err().expect("disconnect must surface");
+    let Err(err) = link.poll(clock.now_ns()) else { panic!("disconnect must surface") };
     assert!(matches!(err, SourceError::Disconnected { .. }), "{err}");
     assert!(!link.is_connected());
     assert_eq!(link.stats().disconnects, 1);

@@ -1,0 +1,292 @@
+//! The sampler on virtual time (exact, no sleeping) and on the real clock.
+mod common;
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use common::TestDevice;
+use psg_io::clock::{Clock, MonotonicClock, VirtualClock};
+use psg_io::protocol::Message;
+use psg_io::psoc::{PsocConfig, PsocLink};
+use psg_io::sampler::{row_flags, Batch, Sampler, SamplerConfig, SamplerHandle};
+use psg_io::source::{Reading, Source, SourceError, SourceStats};
+use psg_io::transport::memory_pair;
+
+/// A source whose value is its poll count; optionally slow: every `slow_every`
+/// polls it takes `slow_ns` of (virtual) time.
+struct TestSource {
+    name: String,
+    channels: Vec<String>,
+    polls: u64,
+    latest: Option<Reading>,
+    slow: Option<(Arc<VirtualClock>, u64, u64)>,
+}
+
+impl TestSource {
+    fn new(name: &str) -> Self {
+        TestSource { name: name.into(), channels: vec!["count".into(), "half".into()], polls: 0, latest: None, slow: None }
+    }
+}
+
+impl Source for TestSource {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn channels(&self) -> &[String] {
+        &self.channels
+    }
+    fn poll(&mut self, now_ns: u64) -> Result<(), SourceError> {
+        self.polls += 1;
+        self.latest = Some(Reading { host_ns: now_ns, device_us: Some(now_ns / 1000), values: vec![self.polls as f64, self.polls as f64 / 2.0], flags: 0 });
+        if let Some((clock, every, ns)) = &self.slow {
+            if self.polls % every == 0 {
+                clock.sleep_until(clock.now_ns() + ns);
+            }
+        }
+        Ok(())
+    }
+    fn latest(&self) -> Option<&Reading> {
+        self.latest.as_ref()
+    }
+    fn stats(&self) -> SourceStats {
+        SourceStats { packets: self.polls, ..SourceStats::default() }
+    }
+}
+
+/// Read until the sampler has stopped by itself and the buffer is empty.
+fn read_all(handle: &SamplerHandle) -> Batch {
+    let mut all = Batch::default();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let b = handle.read(Some(Duration::from_millis(200)));
+        if b.is_empty() && !handle.is_running() {
+            let rest = handle.read(Some(Duration::ZERO));
+            if rest.is_empty() {
+                return all;
+            }
+            append(&mut all, rest);
+            continue;
+        }
+        append(&mut all, b);
+        assert!(Instant::now() < deadline, "sampler never finished");
+    }
+}
+
+fn append(all: &mut Batch, b: Batch) {
+    all.tick.extend(b.tick);
+    all.host_time_s.extend(b.host_time_s);
+    all.device_time_us.extend(b.device_time_us);
+    all.values.extend(b.values);
+    all.ages_ms.extend(b.ages_ms);
+    all.flags.extend(b.flags);
+}
+
+fn config(rate_hz: f64, max_ticks: u64) -> SamplerConfig {
+    SamplerConfig { rate_hz, max_ticks: Some(max_ticks), ..SamplerConfig::default() }
+}
+
+#[test]
+fn virtual_time_gives_exact_ticks_without_overruns() {
+    let clock = VirtualClock::new(5_000_000_000);
+    let sources: Vec<Box<dyn Source>> = vec![Box::new(TestSource::new("a")), Box::new(TestSource::new("b"))];
+    let sampler = Sampler::with_parts(None, sources, clock.clone(), config(10.0, 1000)).unwrap();
+    assert_eq!(sampler.columns(), &["a.count", "a.half", "b.count", "b.half"]);
+    let mut handle = sampler.start().unwrap();
+    let batch = read_all(&handle);
+    handle.stop();
+    assert_eq!(batch.len(), 1000);
+    assert_eq!(batch.tick, (0..1000).collect::<Vec<u64>>());
+    for (i, t) in batch.host_time_s.iter().enumerate() {
+        assert!((t - (5.0 + i as f64 * 0.1)).abs() < 1e-9, "row {i} at {t}");
+    }
+    assert_eq!(batch.values.len(), 4000);
+    assert_eq!(&batch.values[4 * 999..], &[1000.0, 500.0, 1000.0, 500.0]);
+    assert!(batch.ages_ms.iter().all(|&a| a == 0.0));
+    assert!(batch.flags.iter().all(|&f| f == 0), "clean rows carry no flags");
+    let stats = handle.stats();
+    assert_eq!((stats.ticks, stats.overruns, stats.dropped_rows), (1000, 0, 0));
+    assert_eq!((stats.p50_ms, stats.p99_ms, stats.max_ms), (0.0, 0.0, 0.0));
+    assert_eq!(stats.sources.len(), 2);
+    assert_eq!(stats.sources[0].1.packets, 1000);
+    assert!(!stats.running);
+    assert_eq!(clock.now_ns(), 5_000_000_000 + 999 * 100_000_000);
+}
+
+#[test]
+fn a_full_buffer_drops_new_rows_and_counts_them() {
+    let clock = VirtualClock::new(0);
+    let cfg = SamplerConfig { buffer_rows: 10, ..config(100.0, 25) };
+    let mut handle = Sampler::with_parts(None, vec![Box::new(TestSource::new("a"))], clock, cfg).unwrap().start().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while handle.is_running() {
+        assert!(Instant::now() < deadline);
+        std::thread::yield_now();
+    }
+    let stats = handle.stats();
+    assert_eq!(stats.dropped_rows, 15);
+    let batch = handle.read(Some(Duration::ZERO));
+    assert_eq!(batch.tick, (0..10).collect::<Vec<u64>>(), "the buffered rows are kept");
+    handle.stop();
+}
+
+#[test]
+fn missed_ticks_are_skipped_and_counted_never_bunched() {
+    let clock = VirtualClock::new(0);
+    let mut slow = TestSource::new("slow");
+    // Every 7th poll takes 2.5 periods: the next tick is missed.
+    slow.slow = Some((clock.clone(), 7, 250_000_000));
+    let mut handle = Sampler::with_parts(None, vec![Box::new(slow)], clock, config(10.0, 70)).unwrap().start().unwrap();
+    let batch = read_all(&handle);
+    handle.stop();
+    let stats = handle.stats();
+    assert_eq!(batch.len(), 70);
+    // Polls 7, 14, ..., 70 are slow; each but the last (it ends the run)
+    // overruns the next two deadlines: 2.5 periods late.
+    assert_eq!(stats.overruns, 18, "two ticks lost per slow poll");
+    assert_eq!(*batch.tick.last().unwrap(), 70 + 18 - 1);
+    for w in batch.tick.windows(2) {
+        assert!(w[1] > w[0]);
+    }
+    for (i, (&t, &k)) in batch.host_time_s.iter().zip(&batch.tick).enumerate() {
+        assert!((t - k as f64 * 0.1).abs() < 1e-9, "row {i} (tick {k}) at {t}: off its deadline");
+    }
+    for (i, w) in batch.host_time_s.windows(2).enumerate() {
+        assert!(w[1] - w[0] >= 0.1 - 1e-9, "rows {i},{} bunched: {w:?}", i + 1);
+    }
+    let flagged = batch.flags.iter().filter(|&&f| f & row_flags::AFTER_OVERRUN != 0).count();
+    assert_eq!(flagged, 9);
+    assert!(stats.max_ms >= 150.0 - 1e-6, "lateness of the late ticks is recorded: {}", stats.max_ms);
+}
+
+#[test]
+fn stale_and_missing_sources_are_flagged() {
+    struct Silent(Vec<String>);
+    impl Source for Silent {
+        fn name(&self) -> &str {
+            "silent"
+        }
+        fn channels(&self) -> &[String] {
+            &self.0
+        }
+        fn poll(&mut self, _: u64) -> Result<(), SourceError> {
+            Ok(())
+        }
+        fn latest(&self) -> Option<&Reading> {
+            None
+        }
+        fn stats(&self) -> SourceStats {
+            SourceStats::default()
+        }
+    }
+    let clock = VirtualClock::new(0);
+    let sources: Vec<Box<dyn Source>> = vec![Box::new(TestSource::new("ok")), Box::new(Silent(vec!["x".into()]))];
+    let mut handle = Sampler::with_parts(None, sources, clock, config(10.0, 3)).unwrap().start().unwrap();
+    let batch = read_all(&handle);
+    handle.stop();
+    for (i, &f) in batch.flags.iter().enumerate() {
+        assert!(f & row_flags::MISSING != 0 && f & row_flags::PARTIAL != 0);
+        assert!(f & (1 << (row_flags::STALE_SOURCE_BASE + 1)) != 0, "source 1 is the stale one");
+        assert!(f & (1 << row_flags::STALE_SOURCE_BASE) == 0);
+        assert!(batch.values[i * 3 + 2].is_nan());
+        assert!(batch.ages_ms[i * 2 + 1].is_nan());
+    }
+}
+
+/// The whole path in virtual time: sampler → PsocLink → memory pair → device
+/// stepped by the clock hook.
+fn device_sampler(cfg: SamplerConfig) -> (Sampler, Arc<Mutex<TestDevice>>) {
+    let (host, device) = memory_pair();
+    let device = Arc::new(Mutex::new(TestDevice::new(Box::new(device))));
+    let clock = VirtualClock::new(1_000_000_000);
+    let stepped = device.clone();
+    clock.on_advance(Box::new(move |now| stepped.lock().unwrap().step_to(now)));
+    let link = PsocLink::with_transport(Box::new(host), None, PsocConfig::default(), &*clock).unwrap();
+    (Sampler::with_parts(Some(link), vec![], clock, cfg).unwrap(), device)
+}
+
+#[test]
+fn device_rows_heartbeat_controller_and_vent_on_stop() {
+    let (sampler, device) = device_sampler(config(10.0, 50));
+    assert_eq!(sampler.columns()[0], "psoc.pressure0_kpa");
+    let sampler = sampler.with_controller(Box::new(|tick, _, _| match tick {
+        10 => Some(vec![0.2, 0.4, 2.0]), // refused: 2.0 > 1
+        20 => Some(vec![0.2, 0.4, 0.9]), // 0.9 is clamped to 0.58
+        _ => None,
+    }));
+    let mut handle = sampler.start().unwrap();
+    let batch = read_all(&handle);
+    handle.stop();
+    let stats = handle.stats();
+    assert_eq!(batch.len(), 50);
+    assert_eq!(stats.overruns, 0);
+    let link = stats.link.clone().unwrap();
+    assert_eq!(link.clamped, 1);
+    assert!(stats.errors.iter().any(|e| e.contains("tick 10")), "{:?}", stats.errors);
+    let received = device.lock().unwrap().received.clone();
+    let heartbeats = received.iter().filter(|m| matches!(m, Message::Heartbeat)).count();
+    assert!(heartbeats >= 45, "one heartbeat per 10 Hz tick, got {heartbeats}");
+    assert_eq!(&received[received.len() - 2..], &[Message::Vent, Message::Stop]);
+    let duties: Vec<_> = received.iter().filter_map(|m| if let Message::SetDuty(d) = m { Some(d.duty) } else { None }).collect();
+    assert_eq!(duties.len(), 1);
+    assert_eq!(duties[0][2], (0.58f64 * 65535.0).floor() as u16);
+    // Rows: device time present, pressure follows the duty (instant regulator).
+    let k = handle.columns().len();
+    assert!(batch.device_time_us.iter().all(|t| t.is_finite()));
+    let row = 40;
+    assert!((batch.values[row * k] - 100.0).abs() < 2.0, "p0 {}", batch.values[row * k]);
+    assert!((batch.values[row * k + 1] - 200.0).abs() < 2.0);
+    assert!(batch.flags[5] & row_flags::VENTED != 0 && batch.flags[row] & row_flags::VENTED == 0);
+    assert!(batch.ages_ms.iter().all(|&a| (0.0..=15.0).contains(&a)), "device stream at 100 Hz stays fresh");
+}
+
+#[test]
+fn commands_are_refused_synchronously() {
+    let (sampler, device) = device_sampler(config(10.0, 5));
+    let mut handle = sampler.start().unwrap();
+    for bad in [vec![f64::NAN, 0.0, 0.0], vec![-1.0, 0.0, 0.0], vec![1.5, 0.0, 0.0], vec![0.1]] {
+        assert!(handle.set_duty(bad).is_err());
+    }
+    let _ = read_all(&handle);
+    handle.stop();
+    assert!(!device.lock().unwrap().received.iter().any(|m| matches!(m, Message::SetDuty(_))));
+}
+
+#[test]
+fn real_clock_ticks_on_absolute_deadlines() {
+    let mut handle = Sampler::with_parts(None, vec![Box::new(TestSource::new("a"))], MonotonicClock::new(), config(200.0, 60))
+        .unwrap()
+        .start()
+        .unwrap();
+    let batch = read_all(&handle);
+    handle.stop();
+    let stats = handle.stats();
+    assert_eq!(batch.len() as u64 + stats.overruns, batch.tick.last().unwrap() + 1);
+    let span = batch.host_time_s.last().unwrap() - batch.host_time_s[0];
+    let ideal = (batch.tick.last().unwrap() - batch.tick[0]) as f64 * 0.005;
+    assert!((span - ideal).abs() < 0.004, "drifted: {span} vs {ideal}");
+    assert!(stats.p50_ms.is_finite() && stats.max_ms >= stats.p99_ms && stats.p99_ms >= stats.p50_ms);
+}
+
+#[test]
+fn stop_is_prompt_even_at_one_hertz() {
+    let cfg = SamplerConfig { rate_hz: 1.0, ..SamplerConfig::default() };
+    let mut handle = Sampler::with_parts(None, vec![Box::new(TestSource::new("a"))], MonotonicClock::new(), cfg).unwrap().start().unwrap();
+    let first = handle.read(Some(Duration::from_secs(5)));
+    assert_eq!(first.tick, vec![0]);
+    let started = Instant::now();
+    handle.stop();
+    assert!(started.elapsed() < Duration::from_millis(500), "stop took {:?}", started.elapsed());
+    assert!(!handle.is_running());
+    assert!(handle.read(None).is_empty(), "read on a stopped sampler returns at once");
+}
+
+#[test]
+fn bad_settings_are_config_errors() {
+    let clock = VirtualClock::new(0);
+    for rate in [0.0, 0.5, 1001.0, f64::NAN] {
+        let cfg = SamplerConfig { rate_hz: rate, ..SamplerConfig::default() };
+        assert!(Sampler::with_parts(None, vec![], clock.clone(), cfg).is_err(), "rate {rate}");
+    }
+    let twins: Vec<Box<dyn Source>> = vec![Box::new(TestSource::new("a")), Box::new(TestSource::new("a"))];
+    assert!(Sampler::with_parts(None, twins, clock, SamplerConfig::default()).is_err());
+}
