@@ -1,0 +1,183 @@
+//! The emulated Axia80 (RDT server) against the host's `RdtSource`, over real
+//! UDP on 127.0.0.1. Waits are bounded by timeouts on socket readiness, never sleeps.
+use std::net::UdpSocket;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use firmware_sim::plant::{RigSnapshot, SharedSnapshot};
+use firmware_sim::serve::packet_loss::{PacketLoss, PacketLossConfig};
+use firmware_sim::serve::rdt::{RdtServer, RdtServerConfig};
+use psg_io::source::{flags, Source};
+use psg_io::sources::rdt::{RdtRecord, RECORD_LEN};
+use psg_io::sources::{RdtSource, RdtSourceConfig};
+
+const TIMEOUT: Duration = Duration::from_secs(5);
+
+fn snapshot(t_s: f64, force_n: [f64; 3], torque_nm: [f64; 3]) -> RigSnapshot {
+    RigSnapshot { t_s, force_n, torque_nm, ..RigSnapshot::default() }
+}
+
+fn shared(s: RigSnapshot) -> SharedSnapshot {
+    Arc::new(Mutex::new(s))
+}
+
+fn virtual_server(loss: PacketLossConfig, snap: &SharedSnapshot) -> RdtServer {
+    let cfg = RdtServerConfig { port: 0, paced: false, loss, ..RdtServerConfig::default() };
+    RdtServer::start(cfg, snap.clone()).unwrap()
+}
+
+/// Poll until `source` has taken in `packets` packets (or the timeout passes).
+fn poll_until_packets(source: &mut RdtSource, packets: u64, now_ns: u64) {
+    let deadline = Instant::now() + TIMEOUT;
+    while source.stats().packets < packets && Instant::now() < deadline {
+        source.wait(Duration::from_millis(100)).unwrap();
+        source.poll(now_ns).unwrap();
+    }
+    assert_eq!(source.stats().packets, packets, "timed out waiting for packets");
+}
+
+#[test]
+fn virtual_time_records_reach_the_source_in_physical_units() {
+    let snap = shared(snapshot(0.5, [1.5, -2.0, 12.25], [0.01, -0.2, 0.003]));
+    let server = virtual_server(PacketLossConfig::default(), &snap);
+    let mut source = RdtSource::open(RdtSourceConfig::new(server.addr())).unwrap();
+    server.emit_for(&snap.lock().unwrap().clone());
+    poll_until_packets(&mut source, 1, 7);
+    let r = source.latest().unwrap();
+    assert_eq!(r.host_ns, 7);
+    assert_eq!(r.values, vec![1.5, -2.0, 12.25, 0.01, -0.2, 0.003]);
+    assert_eq!(r.device_us, Some(500_000), "ft_sequence at the ADC rate gives the device time");
+    assert_eq!(r.flags, 0);
+    assert_eq!(server.client(), Some(source.local_addr().unwrap()));
+}
+
+#[test]
+fn overload_sets_status_bit_30_and_the_saturated_flag() {
+    let mut s = snapshot(1.0, [600.0, 0.0, 0.0], [0.0; 3]);
+    s.overload = true;
+    let snap = shared(s.clone());
+    let server = virtual_server(PacketLossConfig::default(), &snap);
+    let mut source = RdtSource::open(RdtSourceConfig::new(server.addr())).unwrap();
+    server.emit_for(&s);
+    poll_until_packets(&mut source, 1, 0);
+    assert_eq!(source.latest().unwrap().flags & flags::SATURATED, flags::SATURATED);
+}
+
+#[test]
+fn bias_zeroes_the_force_and_later_loads_read_relative_to_it() {
+    let s = snapshot(0.1, [5.0, -3.0, 10.0], [0.1, 0.2, 0.3]);
+    let snap = shared(s.clone());
+    let server = virtual_server(PacketLossConfig::default(), &snap);
+    let mut source = RdtSource::open(RdtSourceConfig::new(server.addr())).unwrap();
+    server.emit_for(&s);
+    poll_until_packets(&mut source, 1, 0);
+    assert_eq!(source.latest().unwrap().values[2], 10.0);
+
+    source.bias().unwrap();
+    server.emit_for(&s); // answers the bias request first, then streams
+    poll_until_packets(&mut source, 2, 0);
+    assert_eq!(source.latest().unwrap().values, vec![0.0; 6]);
+
+    let heavier = snapshot(0.2, [6.0, -3.0, 10.0], [0.1, 0.2, 0.3]);
+    *snap.lock().unwrap() = heavier.clone();
+    server.emit_for(&heavier);
+    poll_until_packets(&mut source, 3, 0);
+    let v = &source.latest().unwrap().values;
+    assert!((v[0] - 1.0).abs() < 1e-9 && v[1..].iter().all(|x| x.abs() < 1e-9), "{v:?}");
+}
+
+#[test]
+fn udp_loss_shows_up_as_counted_sequence_gaps() {
+    let loss = PacketLossConfig { rate: 0.2, seed: 11 };
+    let snap = shared(snapshot(0.0, [1.0; 3], [0.0; 3]));
+    let server = virtual_server(loss, &snap);
+    let mut source = RdtSource::open(RdtSourceConfig::new(server.addr())).unwrap();
+    let n = 400;
+    for k in 0..n {
+        server.emit_for(&snapshot(k as f64 * 0.01, [1.0; 3], [0.0; 3]));
+        source.poll(k).unwrap();
+    }
+    let sent = server.stats().datagrams_sent;
+    poll_until_packets(&mut source, sent, n);
+    // The same seed replays the same drops: only those between the first and
+    // the last delivered record are visible to the host as gaps.
+    let mut replay = PacketLoss::new(loss).unwrap();
+    let drops: Vec<bool> = (0..n).map(|_| replay.drop_next()).collect();
+    let first = drops.iter().position(|d| !d).unwrap();
+    let last = drops.iter().rposition(|d| !d).unwrap();
+    let interior = drops[first..=last].iter().filter(|d| **d).count() as u64;
+    assert_eq!(server.stats().datagrams_dropped, drops.iter().filter(|d| **d).count() as u64);
+    assert!(interior > 40, "about 20 % of {n} dropped, got {interior}");
+    assert_eq!(source.stats().gaps, interior);
+    assert_eq!(source.stats().malformed, 0);
+}
+
+#[test]
+fn the_latest_requester_wins() {
+    let s = snapshot(0.0, [1.0; 3], [0.0; 3]);
+    let snap = shared(s.clone());
+    let server = virtual_server(PacketLossConfig::default(), &snap);
+    let mut first = RdtSource::open(RdtSourceConfig::new(server.addr())).unwrap();
+    server.emit_for(&s);
+    poll_until_packets(&mut first, 1, 0);
+    let mut second = RdtSource::open(RdtSourceConfig::new(server.addr())).unwrap();
+    server.emit_for(&s);
+    poll_until_packets(&mut second, 1, 0);
+    assert_eq!(server.client(), Some(second.local_addr().unwrap()));
+    assert!(!first.wait(Duration::from_millis(50)).unwrap(), "the first client no longer receives");
+}
+
+#[test]
+fn paced_server_streams_on_its_own_clock_and_stops_cleanly() {
+    let snap = shared(snapshot(0.0, [2.0; 3], [0.0; 3]));
+    let cfg = RdtServerConfig { port: 0, rate_hz: 500.0, ..RdtServerConfig::default() };
+    let server = RdtServer::start(cfg, snap).unwrap();
+    let mut source = RdtSource::open(RdtSourceConfig::new(server.addr())).unwrap();
+    poll_until_packets_at_least(&mut source, 20);
+    assert_eq!(source.latest().unwrap().values[0], 2.0);
+    assert_eq!(source.stats().gaps, 0);
+    let port = server.port();
+    server.stop();
+    // The port is free again once stop() returns.
+    UdpSocket::bind(("127.0.0.1", port)).expect("port released by stop()");
+}
+
+fn poll_until_packets_at_least(source: &mut RdtSource, packets: u64) {
+    let deadline = Instant::now() + TIMEOUT;
+    while source.stats().packets < packets && Instant::now() < deadline {
+        source.wait(Duration::from_millis(100)).unwrap();
+        source.poll(0).unwrap();
+    }
+    assert!(source.stats().packets >= packets, "only {} packets", source.stats().packets);
+}
+
+#[test]
+fn bad_requests_are_counted_and_change_nothing() {
+    let snap = shared(snapshot(0.0, [1.0; 3], [0.0; 3]));
+    let server = virtual_server(PacketLossConfig::default(), &snap);
+    let rogue = UdpSocket::bind("127.0.0.1:0").unwrap();
+    rogue.send_to(&[0x12, 0x34, 0x00, 0x02], server.addr()).unwrap(); // truncated
+    rogue.send_to(&[0xAB, 0xCD, 0x00, 0x02, 0, 0, 0, 0], server.addr()).unwrap(); // bad header
+    rogue.send_to(&[0x12, 0x34, 0x00, 0x09, 0, 0, 0, 0], server.addr()).unwrap(); // unknown command
+    server.emit_for(&snapshot(0.0, [1.0; 3], [0.0; 3]));
+    assert_eq!(server.stats().bad_requests, 3);
+    assert_eq!(server.client(), None);
+}
+
+#[test]
+fn malformed_datagrams_from_the_sensor_are_counted_never_trusted() {
+    // A hand-driven "sensor" socket, so the test controls every datagram.
+    let sensor = UdpSocket::bind("127.0.0.1:0").unwrap();
+    sensor.set_read_timeout(Some(TIMEOUT)).unwrap();
+    let mut source = RdtSource::open(RdtSourceConfig::new(sensor.local_addr().unwrap())).unwrap();
+    let mut req = [0u8; 16];
+    let (n, host) = sensor.recv_from(&mut req).unwrap();
+    assert_eq!(&req[..n], &[0x12, 0x34, 0x00, 0x02, 0, 0, 0, 0], "the real-time request");
+    let good = RdtRecord { rdt_sequence: 1, ft_sequence: 10, status: 0, counts: [1_000_000, 0, 0, 0, 0, 0] }.encode();
+    sensor.send_to(&good[..RECORD_LEN - 1], host).unwrap();
+    sensor.send_to(&[good.as_slice(), &[0]].concat(), host).unwrap();
+    sensor.send_to(&good, host).unwrap();
+    poll_until_packets(&mut source, 1, 3);
+    assert_eq!(source.stats().malformed, 2);
+    assert_eq!(source.latest().unwrap().values[0], 1.0);
+}
