@@ -179,3 +179,11 @@ def test_capture_atmospheric_and_shape_errors() -> None:
         io.Calibration.default_gripper(1).convert(INFO, supply, pressure, pressure, pressure, pressure)
     with pytest.raises(io.ProtocolError, match="missing field \"serial\""):
         cal.convert({k: v for k, v in INFO.items() if k != "serial"}, supply, pressure, pressure, pressure, pressure)
+
+
+def test_decode_samples_pads_a_stream_whose_channel_count_changes() -> None:
+    stream = io.encode_message(sample(1, n=1, base=10)) + io.encode_message(sample(2, n=3, base=20)) \
+        + io.encode_message(sample(3, n=2, base=30))
+    out = io.StreamDecoder().decode_samples(stream)
+    np.testing.assert_array_equal(out["pressure"], [[10, 0, 0], [20, 21, 22], [30, 31, 0]])
+    np.testing.assert_array_equal(out["flex"], [[2500, 0, 0], [2500, 2500, 2500], [2500, 2500, 0]])

@@ -5,7 +5,7 @@
 //! `0x00` and counts what it dropped. Feeding a stream in any split gives the
 //! same frames and the same [`DecoderStats`] as feeding it whole.
 use crate::error::FrameError;
-use crate::protocol::{cobs_decode, Frame, Header, DELIMITER, MAX_ENCODED, MAX_WIRE};
+use crate::protocol::{cobs_decode_terminated, Frame, Header, DELIMITER, MAX_ENCODED, MAX_WIRE};
 
 /// Counters since the decoder was created.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -72,26 +72,27 @@ impl StreamDecoder {
         self.stats.bytes += chunk.len() as u64;
         let mut rest = chunk;
         while let Some(i) = memchr::memchr(DELIMITER, rest) {
-            let (segment, after) = (&rest[..i], &rest[i + 1..]);
+            // `terminated` keeps its delimiter: corncobs decodes up to it, no copy needed.
+            let (terminated, after) = rest.split_at(i + 1);
             rest = after;
             if self.discarding {
                 // The overlong run ends here; it was counted when it overflowed.
                 self.discarding = false;
                 self.pending_len = 0;
             } else if self.pending_len == 0 {
-                // Fast path: the whole frame is inside this chunk, decode in place.
-                self.process(segment, &mut on_event);
+                // Fast path: the whole frame is inside this chunk.
+                self.process(terminated, &mut on_event);
             } else {
-                let n = self.pending_len;
+                let (n, m) = (self.pending_len, terminated.len());
                 self.pending_len = 0;
-                if n + segment.len() > MAX_ENCODED {
+                if n + m > MAX_WIRE {
                     self.stats.malformed += 1;
-                    on_event(DecodeEvent::Rejected { error: FrameError::TooLong { len: n + segment.len() }, header: None });
+                    on_event(DecodeEvent::Rejected { error: FrameError::TooLong { len: n + m - 1 }, header: None });
                 } else {
-                    let mut joined = [0u8; MAX_ENCODED];
+                    let mut joined = [0u8; MAX_WIRE];
                     joined[..n].copy_from_slice(&self.pending[..n]);
-                    joined[n..n + segment.len()].copy_from_slice(segment);
-                    self.process(&joined[..n + segment.len()], &mut on_event);
+                    joined[n..n + m].copy_from_slice(terminated);
+                    self.process(&joined[..n + m], &mut on_event);
                 }
             }
         }
@@ -110,13 +111,18 @@ impl StreamDecoder {
         }
     }
 
-    /// Decodes one delimiter-free segment (an empty one is an idle delimiter, skipped).
-    fn process<F: FnMut(DecodeEvent)>(&mut self, segment: &[u8], on_event: &mut F) {
-        if segment.is_empty() {
+    /// Decodes one segment that ends in its delimiter (a lone delimiter is idle fill, skipped).
+    fn process<F: FnMut(DecodeEvent)>(&mut self, terminated: &[u8], on_event: &mut F) {
+        if terminated.len() <= 1 {
+            return;
+        }
+        if terminated.len() > MAX_WIRE {
+            self.stats.malformed += 1;
+            on_event(DecodeEvent::Rejected { error: FrameError::TooLong { len: terminated.len() - 1 }, header: None });
             return;
         }
         let mut raw = [0u8; MAX_WIRE];
-        let (error, header) = match cobs_decode(segment, &mut raw) {
+        let (error, header) = match cobs_decode_terminated(terminated, &mut raw) {
             Err(e) => (e, None),
             Ok(n) => match Frame::from_raw(&raw[..n]) {
                 Ok(frame) => {

@@ -568,10 +568,17 @@ pub(crate) fn cobs_decode(encoded: &[u8], out: &mut [u8; MAX_WIRE]) -> Result<us
     if encoded.contains(&DELIMITER) {
         return Err(FrameError::Cobs);
     }
-    // corncobs wants the terminator; the decoded length never exceeds the encoded one.
     let mut term = [0u8; MAX_WIRE];
     term[..encoded.len()].copy_from_slice(encoded);
-    corncobs::decode_buf(&term[..=encoded.len()], &mut out[..]).map_err(|_| FrameError::Cobs)
+    cobs_decode_terminated(&term[..=encoded.len()], out)
+}
+
+/// COBS-decodes `terminated`: at most [`MAX_ENCODED`] non-zero bytes followed by
+/// exactly one `0x00` (the stream decoder's zero-copy path). The decoded length
+/// never exceeds the encoded one, so `out` cannot overflow.
+pub(crate) fn cobs_decode_terminated(terminated: &[u8], out: &mut [u8; MAX_WIRE]) -> Result<usize, FrameError> {
+    debug_assert!(terminated.len() <= MAX_WIRE && terminated.last() == Some(&DELIMITER));
+    corncobs::decode_buf(terminated, &mut out[..]).map_err(|_| FrameError::Cobs)
 }
 
 /// Little-endian writer over a fixed buffer (payloads are bounded by MAX_PAYLOAD).

@@ -209,40 +209,63 @@ struct SampleColumns {
     t_us: Vec<u32>,
     flags: Vec<u8>,
     supply: Vec<u16>,
-    /// Row-major, MAX_CHANNELS wide; trimmed to the widest sample at the end.
+    /// pressure, flex, monitor, duty: row-major, `width` values per row.
     counts: [Vec<u16>; 4],
+    /// Channels per row: the widest sample so far (narrower rows are zero-padded).
     width: usize,
     other_frames: u64,
 }
 
 impl SampleColumns {
+    /// Room for about `bytes / 40` rows (a 3-channel SAMPLE is 40 bytes on the wire).
+    fn with_capacity_for(bytes: usize) -> Self {
+        let rows = bytes / 40 + 1;
+        let counts = std::array::from_fn(|_| Vec::with_capacity(rows * 3));
+        SampleColumns { seq: Vec::with_capacity(rows), t_us: Vec::with_capacity(rows), flags: Vec::with_capacity(rows), supply: Vec::with_capacity(rows), counts, ..Default::default() }
+    }
+
     fn push(&mut self, f: Frame) {
         let Message::Sample(s) = f.msg else {
             self.other_frames += 1;
             return;
         };
+        let n = s.channels();
+        if n > self.width {
+            self.widen(n);
+        }
         self.seq.push(f.seq);
         self.t_us.push(f.t_us);
         self.flags.push(s.flags);
         self.supply.push(s.supply);
-        self.width = self.width.max(s.channels());
+        // Entries >= n_channels are 0 in a decoded RawSample, so this pads narrow rows.
         for (col, src) in self.counts.iter_mut().zip([&s.pressure, &s.flex, &s.monitor, &s.duty]) {
-            col.extend_from_slice(src);
+            col.extend_from_slice(&src[..self.width]);
         }
+    }
+
+    /// Re-lays the rows so far at a wider channel count (only when a stream changes N).
+    fn widen(&mut self, width: usize) {
+        let old = self.width;
+        for col in &mut self.counts {
+            let mut wide = Vec::with_capacity(col.capacity().max(self.seq.len() * width));
+            for row in col.chunks_exact(old.max(1)).take(self.seq.len()) {
+                wide.extend_from_slice(&row[..old]);
+                wide.resize(wide.len() + width - old, 0);
+            }
+            *col = wide;
+        }
+        self.width = width;
     }
 
     fn into_dict(self, py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
         let rows = self.seq.len();
-        let width = self.width;
         let d = PyDict::new(py);
         d.set_item("seq", self.seq.into_pyarray(py))?;
         d.set_item("t_us", self.t_us.into_pyarray(py))?;
         d.set_item("flags", self.flags.into_pyarray(py))?;
         d.set_item("supply", self.supply.into_pyarray(py))?;
         for (name, col) in ["pressure", "flex", "monitor", "duty"].into_iter().zip(self.counts) {
-            let trimmed: Vec<u16> = if width == MAX_CHANNELS { col } else { col.chunks_exact(MAX_CHANNELS).flat_map(|r| r[..width].iter().copied()).collect() };
-            let arr = trimmed.into_pyarray(py).reshape([rows, width])?;
-            d.set_item(name, arr)?;
+            d.set_item(name, col.into_pyarray(py).reshape([rows, self.width])?)?;
         }
         d.set_item("other_frames", self.other_frames)?;
         Ok(d)
@@ -276,7 +299,7 @@ impl PyStreamDecoder {
     fn decode_samples<'py>(&mut self, py: Python<'py>, data: &[u8]) -> PyResult<Bound<'py, PyDict>> {
         let inner = &mut self.inner;
         let cols = py.detach(|| {
-            let mut cols = SampleColumns::default();
+            let mut cols = SampleColumns::with_capacity_for(data.len());
             inner.feed(data, |f| cols.push(f));
             cols
         });
