@@ -1,4 +1,4 @@
-"""``python -m psg.dataset recover|check|info|export DIR ...``.
+"""``python -m psg.dataset recover|check|info|export DIR ...`` and ``import FILE... --map MAP --out DIR``.
 
 Exit codes: 0 success; 1 the dataset has problems (check) or the command failed on the
 data; 2 usage error or DIR is not a dataset.
@@ -32,7 +32,14 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--format", choices=["lerobot", "csv"], required=True)
     e.add_argument("--out", required=True, help="a new or empty directory")
     e.add_argument("--drop-incomplete", action="store_true", help="lerobot: leave out episodes marked incomplete")
+    im = sub.add_parser("import", help="turn external recordings (csv, parquet, npy, npz, mat) into a dataset, per a TOML map")
+    im.add_argument("files", nargs="+", metavar="FILE", help="one recording per episode, in this order")
+    im.add_argument("--map", required=True, help="the TOML map: features, units, groups, fps, labels (docs/import.md)")
+    im.add_argument("--out", required=True, help="a new or empty directory")
+    im.add_argument("--dry-run", action="store_true", help="read and map every file, write nothing")
     a = p.parse_args(argv)
+    if a.cmd == "import":
+        return _import(a)
     if not info_path(Path(a.dir)).is_file():
         print(f"error: {a.dir} is not a psg dataset directory (no meta/info.json)", file=sys.stderr)
         return EXIT_USAGE
@@ -81,6 +88,21 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_PROBLEMS
     return EXIT_USAGE
+
+
+def _import(a: argparse.Namespace) -> int:
+    from .import_ import import_recordings
+
+    try:
+        result = import_recordings(a.files, a.map, a.out, dry_run=a.dry_run)
+    except (DatasetError, ValueError, OSError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_PROBLEMS
+    if a.dry_run:
+        print(f"would import {result.summary()} (dry run: nothing written)")
+    else:
+        print(f"imported {result.summary()} into {result.root}")
+    return EXIT_OK
 
 
 if __name__ == "__main__":

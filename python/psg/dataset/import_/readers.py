@@ -1,0 +1,179 @@
+"""Reading a recording into named arrays: CSV, Parquet, NumPy, MATLAB (see :mod:`.matlab`).
+
+Every reader returns a :class:`Recording`: ``variables`` maps a name to an array whose
+axis 0 usually runs over samples (a CSV/Parquet column is one ``(N,)`` variable; a
+fixed-length list column is ``(N, k)``), and ``skipped`` lists what the file holds but
+cannot be imported (cell arrays, structs of several elements, ...), so that an error can
+show the whole file.
+
+Pickles are never loaded: unpickling runs whatever code the file names. ``.npy``/``.npz``
+are read with ``allow_pickle=False``, so an object array is refused, not unpickled.
+"""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+
+from .errors import PickleRefusedError, SourceFileError
+
+PICKLE_SUFFIXES = (".pkl", ".pickle", ".joblib", ".dill")  # all of them unpickle on load
+PICKLE_WHY = "unpickling can execute arbitrary code, so psg never loads pickles; save the arrays as .npz, .parquet, .csv or .mat instead"
+NPY_ARRAY_NAME = "array"  # the variable name of a .npy file's one (unstructured) array
+
+
+@dataclass
+class Recording:
+    path: Path
+    format: str  # "csv", "parquet", "npy", "npz", "mat-v5", "mat-v7.3", "hdf5"
+    variables: dict[str, np.ndarray]  # name -> numeric, bool or str array
+    skipped: dict[str, str] = field(default_factory=dict)  # name -> why it cannot be used
+
+    def describe(self) -> dict[str, str]:
+        """Every variable with its shape (and why it is unusable, if so), for error messages."""
+        out = {n: _describe(a) for n, a in sorted(self.variables.items())}
+        out.update({n: f"({why})" for n, why in sorted(self.skipped.items())})
+        return out
+
+    def sha256(self) -> str:
+        h = hashlib.sha256()
+        with open(self.path, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
+        return h.hexdigest()
+
+
+def _describe(a: np.ndarray) -> str:
+    shape = "(" + ", ".join(str(d) for d in a.shape) + ("," if a.ndim == 1 else "") + ")"
+    return f"{shape} text" if a.dtype.kind in "US" else shape
+
+
+def read_recording(path: str | Path) -> Recording:
+    """Read ``path`` by its suffix; ``SourceFileError`` (or ``PickleRefusedError``) if it cannot be."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix in PICKLE_SUFFIXES:
+        raise PickleRefusedError(path, None, f"refusing to load a pickle: {PICKLE_WHY}")
+    if not path.is_file():
+        raise SourceFileError(path, None, "no such file")
+    readers = {".csv": read_csv, ".parquet": read_parquet, ".pq": read_parquet, ".npy": read_npy, ".npz": read_npz}
+    if suffix in readers:
+        return readers[suffix](path)
+    if suffix in (".mat", ".h5", ".hdf5"):
+        from .matlab import read_mat
+
+        return read_mat(path)
+    with open(path, "rb") as f:
+        head = f.read(2)
+    if head[:1] == b"\x80" and head[1:2] in b"\x02\x03\x04\x05":
+        raise PickleRefusedError(path, None, f"this looks like a pickle (protocol {head[1]}): {PICKLE_WHY}")
+    raise SourceFileError(path, None, f"unsupported format {suffix or '(no suffix)'!r}: use .csv, .parquet, .npy, .npz or .mat")
+
+
+# --- tabular: CSV and Parquet --------------------------------------------------------------
+def read_csv(path: Path) -> Recording:
+    """A CSV with a header row; each column is a variable; an empty cell is a missing value (NaN)."""
+    try:
+        table = pacsv.read_csv(path)
+    except (pa.ArrowException, OSError) as e:
+        raise SourceFileError(path, None, f"unreadable CSV ({e})") from None
+    return _from_table(path, "csv", table)
+
+
+def read_parquet(path: Path) -> Recording:
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowException, OSError) as e:
+        raise SourceFileError(path, None, f"unreadable Parquet ({e})") from None
+    return _from_table(path, "parquet", table)
+
+
+def _from_table(path: Path, fmt: str, table: pa.Table) -> Recording:
+    rec = Recording(path, fmt, {})
+    for name in table.column_names:
+        col = table.column(name).combine_chunks()
+        t = col.type
+        if pa.types.is_integer(t) or pa.types.is_floating(t) or pa.types.is_boolean(t) or pa.types.is_null(t):
+            rec.variables[name] = col.cast(pa.float64()).to_numpy(zero_copy_only=False)  # null -> NaN
+        elif pa.types.is_string(t) or pa.types.is_large_string(t):
+            rec.variables[name] = np.asarray(col.fill_null("").to_pylist(), dtype=str)
+        elif pa.types.is_list(t) or pa.types.is_large_list(t) or pa.types.is_fixed_size_list(t):
+            arr = _list_column(col)
+            if arr is None:
+                rec.skipped[name] = f"list column of type {t}: needs equal-length numeric lists"
+            else:
+                rec.variables[name] = arr
+        else:
+            rec.skipped[name] = f"column of type {t}: not numeric"
+    return rec
+
+
+def _list_column(col: pa.Array) -> np.ndarray | None:
+    """A list column whose rows are numeric lists of one length, as an (N, k) array."""
+    if not (pa.types.is_integer(col.type.value_type) or pa.types.is_floating(col.type.value_type)) or col.null_count:
+        return None
+    lengths = np.asarray(pc.list_value_length(col).to_numpy(zero_copy_only=False))
+    if len(lengths) == 0 or (lengths != lengths[0]).any():
+        return None
+    values = pc.list_flatten(col).cast(pa.float64()).to_numpy(zero_copy_only=False)
+    return values.reshape(len(col), int(lengths[0]))
+
+
+# --- NumPy -----------------------------------------------------------------------------
+def read_npy(path: Path) -> Recording:
+    """One array, variable ``array``; a structured array gives one variable per field."""
+    arr = _np_load(path)
+    if not isinstance(arr, np.ndarray):  # pragma: no cover - np.load of a .npy is an array
+        raise SourceFileError(path, None, "not a .npy array")
+    rec = Recording(path, "npy", {})
+    if arr.dtype.names:
+        for name in arr.dtype.names:
+            _add_numpy(rec, name, arr[name])
+    else:
+        _add_numpy(rec, NPY_ARRAY_NAME, arr)
+    return rec
+
+
+def read_npz(path: Path) -> Recording:
+    rec = Recording(path, "npz", {})
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            for name in z.files:
+                try:
+                    arr = z[name]
+                except ValueError as e:
+                    if "allow_pickle" in str(e):
+                        raise PickleRefusedError(path, name, f"holds an object array, which only unpickling could load: {PICKLE_WHY}") from None
+                    raise
+                _add_numpy(rec, name, arr)
+    except (OSError, ValueError, EOFError) as e:
+        if isinstance(e, PickleRefusedError):
+            raise
+        raise SourceFileError(path, None, f"unreadable .npz ({e})") from None
+    return rec
+
+
+def _np_load(path: Path) -> np.ndarray:
+    try:
+        return np.load(path, allow_pickle=False)
+    except ValueError as e:
+        if "allow_pickle" in str(e) or "pickled" in str(e):
+            raise PickleRefusedError(path, None, f"holds pickled data (an object array): {PICKLE_WHY}") from None
+        raise SourceFileError(path, None, f"unreadable .npy ({e})") from None
+    except (OSError, EOFError) as e:
+        raise SourceFileError(path, None, f"unreadable .npy ({e})") from None
+
+
+def _add_numpy(rec: Recording, name: str, arr: np.ndarray) -> None:
+    if arr.dtype.kind in "biuf":
+        rec.variables[name] = arr
+    elif arr.dtype.kind in "US":
+        rec.variables[name] = arr.astype(str)
+    else:
+        rec.skipped[name] = f"dtype {arr.dtype}: not numeric"
