@@ -1,0 +1,38 @@
+"""``python -m psg.experiment a|b|compensation --data DIR --preset quick|paper --out REPORT_DIR``."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .config import PRESETS, make_config
+from .data import ExperimentError
+from .run import EXPERIMENTS, run_experiment
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m psg.experiment", description=__doc__)
+    p.add_argument("experiment", choices=sorted(EXPERIMENTS))
+    p.add_argument("--data", required=True, help="a psg data-set directory (with inputs/targets groups)")
+    p.add_argument("--preset", default="quick", choices=sorted(PRESETS),
+                   help="paper: the paper's sizes (GPU); quick: CPU-sized; tiny: seconds, for tests")
+    p.add_argument("--out", required=True, help="REPORT_DIR for report.md, results.json and figures/")
+    p.add_argument("--runs", type=int, help="repetitions per condition (mean ± std)")
+    p.add_argument("--seed", type=int, help="base seed")
+    p.add_argument("--train-samples", type=int, help="training samples per scenario")
+    p.add_argument("--test-samples", type=int, help="test samples per scenario")
+    p.add_argument("--device", help="torch device, e.g. cuda")
+    p.add_argument("--keep-generators", action="store_true", help="keep the GAN runs under REPORT_DIR/generators")
+    a = p.parse_args(argv)
+    cfg = make_config(a.preset, runs=a.runs, seed=a.seed, train_samples=a.train_samples,
+                      test_samples=a.test_samples, device=a.device)
+    try:
+        report = run_experiment(a.experiment, a.data, cfg, a.out, keep_generators=a.keep_generators)
+    except ExperimentError as e:
+        print(f"psg.experiment {a.experiment}: {e}", file=sys.stderr)
+        return 2
+    print(report)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,157 @@
+"""Experiments A, compensation and B (issue 6). Each returns a plain dict that
+results.json stores as is and report.py turns into tables and figures."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from psg.metrics.nrmse import nrmse_by_group
+
+from .data import ExperimentError, Prepared, Windows, first_part, restrict
+from .runs import Scored, augmented, fit_and_score, summarise
+from .synth import sample_windows, train_generator
+
+Log = Callable[[str], None]
+
+
+def _slug(name: str) -> str:
+    return "".join(ch if ch.isalnum() else "_" for ch in name).strip("_") or "x"
+
+
+def _table(records: list[dict[str, Any]], groups: list[str]) -> dict[str, dict[str, Any]]:
+    """condition -> target group -> mean/std/values over runs."""
+    out: dict[str, dict[str, Any]] = {}
+    for cond in dict.fromkeys(r["condition"] for r in records):
+        rows = [r for r in records if r["condition"] == cond]
+        out[cond] = {g: summarise([r["nrmse"][g] for r in rows]) for g in groups}
+    return out
+
+
+def _scaled(p: Prepared, x: np.ndarray) -> np.ndarray:
+    return p.scaler.transform(x)
+
+
+def _predictive(p: Prepared, real: Windows, synth: dict[str, np.ndarray], cfg: Any, seed: int) -> dict[str, Any]:
+    """TSTR predictive scores (both protocols) of each synthetic set against the real windows it imitates."""
+    from psg.metrics import predictive_score_timegan, predictive_score_ttgan
+
+    real_s = _scaled(p, real.x)
+    out = {}
+    for name, x in synth.items():
+        xs = _scaled(p, x)
+        out[name] = {
+            "ttgan_protocol": predictive_score_ttgan(real_s, xs, epochs=cfg.predictive_epochs, seed=seed),
+            "timegan_protocol": predictive_score_timegan(real_s, xs, iterations=cfg.predictive_iterations, seed=seed),
+        }
+    return out
+
+
+def run_a(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
+    groups = (list(p.scenarios) if cfg.per_scenario and len(p.scenarios) > 1 else []) + ["Overall"]
+    target_groups = list(p.target_cols)
+    result: dict[str, Any] = {"groups": {}, "predictive": [], "examples": {}}
+    for group in groups:
+        q = restrict(p, None if group == "Overall" else group)
+        records: list[dict[str, Any]] = []
+        for r in range(cfg.runs):
+            seed = cfg.seed + r
+            log(f"A / {group} / run {r + 1}/{cfg.runs}: TTGAN on Half ({len(q.half)} windows)")
+            ttgan = train_generator(q, q.half, cfg, "ttgan", seed, gen_dir / f"a_{_slug(group)}_ttgan_{seed}")
+            synth = sample_windows(ttgan, len(q.half), seed)
+            sets = {"Complete": q.train.x, "Half": q.half.x, "Synthetic": synth,
+                    "Mixed": np.concatenate([q.half.x, synth])}
+            for method in cfg.augmentations:
+                sets[f"Half + {method}"] = augmented(q, q.half, method, seed)
+            for cond, x in sets.items():
+                scored = fit_and_score(q, x, cfg, seed, cond)
+                records.append(scored.record)
+                log(f"  {cond:<20} " + "  ".join(f"{g} {v:.2f} %" for g, v in scored.nrmse.items()))
+                if group == "Overall" and r == 0 and cond in ("Complete", "Half", "Mixed"):
+                    result["examples"][cond] = scored.prediction
+            if group == "Overall":
+                log(f"A / Overall / run {r + 1}: TimeGAN on Half, predictive scores")
+                timegan = train_generator(q, q.half, cfg, "timegan", seed, gen_dir / f"a_overall_timegan_{seed}")
+                tg = sample_windows(timegan, len(q.half), seed)
+                result["predictive"].append({"seed": seed, **_predictive(q, q.half, {"TTGAN": synth, "TimeGAN": tg},
+                                                                          cfg, seed)})
+                if r == 0:
+                    result["tsne_sets"] = {"real": _scaled(q, q.half.x), "TTGAN": _scaled(q, synth),
+                                           "TimeGAN": _scaled(q, tg)}
+        result["groups"][group] = {"runs": records, "table": _table(records, target_groups),
+                                   "train_windows": len(q.train), "half_windows": len(q.half),
+                                   "test_windows": len(q.test)}
+    return result
+
+
+def run_compensation(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
+    target_groups = list(p.target_cols)
+    full = len(p.train)
+    records: list[dict[str, Any]] = []
+    for r in range(cfg.runs):
+        seed = cfg.seed + r
+        complete = fit_and_score(p, p.train.x, cfg, seed, "Complete")
+        records.append({**complete.record, "fraction": 1.0, "curve": "Complete"})
+        for frac in cfg.fractions:
+            original = first_part(p.train, frac)
+            log(f"compensation / run {r + 1}/{cfg.runs} / {frac:g}: {len(original)} original windows")
+            gen = train_generator(p, original, cfg, "ttgan", seed, gen_dir / f"c_{frac:g}_ttgan_{seed}")
+            synth = sample_windows(gen, full, seed)
+            sets = {"Synthetic-only": synth}
+            if frac < 1.0:  # at 100 % both would just be Complete again
+                sets = {"Original-only": original.x, **sets,
+                        "Compensated": np.concatenate([original.x, synth[: full - len(original)]])}
+            for curve, x in sets.items():
+                scored = fit_and_score(p, x, cfg, seed, f"{curve} {frac:g}")
+                records.append({**scored.record, "fraction": frac, "curve": curve})
+                log(f"  {curve:<15} " + "  ".join(f"{g} {v:.2f} %" for g, v in scored.nrmse.items()))
+    curves: dict[str, dict[str, Any]] = {}
+    for curve in ("Original-only", "Synthetic-only", "Compensated", "Complete"):
+        rows = [x for x in records if x["curve"] == curve]
+        fracs = sorted({x["fraction"] for x in rows}, reverse=True)
+        curves[curve] = {str(f): {g: summarise([x["nrmse"][g] for x in rows if x["fraction"] == f])
+                                  for g in target_groups} for f in fracs}
+    return {"runs": records, "curves": curves, "full_windows": full}
+
+
+def run_b(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
+    if not p.has_behaviour:
+        raise ExperimentError("experiment B skews one behaviour, so every episode needs a 'behaviour' label in its "
+                              "metadata; this data set has none (import it with a behaviour per file, see docs/import.md)")
+    present = sorted(set(p.train.behaviour.tolist()))
+    behaviours = list(cfg.skew_behaviours) or present
+    unknown = [b for b in behaviours if b not in present]
+    if unknown or len(present) < 2:
+        raise ExperimentError(f"experiment B needs at least two behaviours and known names; the training data has "
+                              f"{present}, asked for {behaviours}")
+    target_groups = list(p.target_cols)
+    result: dict[str, Any] = {"skews": {}}
+    for b in behaviours:
+        records: list[dict[str, Any]] = []
+        is_b = p.train.behaviour == b
+        kept_b = first_part(p.train.take(is_b), 1.0 - cfg.skew_fraction)
+        skewed = Windows.concat([p.train.take(~is_b), kept_b])
+        removed = len(p.train) - len(skewed)
+        test_b = p.test.behaviour == b
+        for r in range(cfg.runs):
+            seed = cfg.seed + r
+            log(f"B / skew {b} / run {r + 1}/{cfg.runs}: {removed} windows removed; CTTGAN and TTGAN on the rest")
+            cttgan = train_generator(p, skewed, cfg, "cttgan", seed, gen_dir / f"b_{_slug(b)}_cttgan_{seed}",
+                                     label="behaviour")
+            ttgan = train_generator(p, skewed, cfg, "ttgan", seed, gen_dir / f"b_{_slug(b)}_ttgan_{seed}")
+            sets = {"Complete": p.train.x, "Skewed": skewed.x,
+                    "Mixed-CTTGAN": np.concatenate([skewed.x, sample_windows(cttgan, removed, seed, label=b)]),
+                    "Mixed-TTGAN": np.concatenate([skewed.x, sample_windows(ttgan, removed, seed)])}
+            for cond, x in sets.items():
+                scored: Scored = fit_and_score(p, x, cfg, seed, cond)
+                on_b = nrmse_by_group(scored.prediction[test_b], p.test.x[test_b], p.target_cols)
+                records.append({**scored.record, "nrmse_skewed_behaviour": on_b})
+                log(f"  {cond:<13} " + "  ".join(f"{g} {v:.2f} %" for g, v in scored.nrmse.items()))
+        table = _table(records, target_groups)
+        table_b = {cond: {g: summarise([x["nrmse_skewed_behaviour"][g] for x in records if x["condition"] == cond])
+                          for g in target_groups} for cond in table}
+        result["skews"][b] = {"runs": records, "table": table, "table_skewed_behaviour": table_b,
+                              "removed_windows": removed, "train_windows": len(p.train)}
+    return result
+

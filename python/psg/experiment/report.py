@@ -1,0 +1,237 @@
+"""REPORT_DIR/report.md (mean ± std tables, PNG figures, plain verdicts) and results.json."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .data import Prepared
+
+
+def _pm(cell: dict[str, Any]) -> str:
+    return f"{cell['mean']:.2f} ± {cell['std']:.2f}"
+
+
+def _md_table(table: dict[str, dict[str, Any]], groups: list[str]) -> list[str]:
+    lines = ["| condition | " + " | ".join(f"{g} NRMSE % (mean ± std)" for g in groups) + " |",
+             "|---|" + "---|" * len(groups)]
+    for cond, row in table.items():
+        lines.append(f"| {cond} | " + " | ".join(_pm(row[g]) for g in groups) + " |")
+    return lines
+
+
+def _verdict(table: dict[str, dict[str, Any]], a: str, b: str, group: str) -> str:
+    """Plain statement of whether condition ``a`` has a lower NRMSE than ``b``, with the noise in mind."""
+    if a not in table or b not in table:
+        return ""
+    ma, mb = table[a][group]["mean"], table[b][group]["mean"]
+    noise = max(table[a][group]["std"], table[b][group]["std"])
+    if ma < mb:
+        word = f"**{a} beats {b}**" if mb - ma > noise else f"{a} is lower than {b}, but by less than the run-to-run std"
+    else:
+        word = f"**{a} does not beat {b}**" if ma - mb > noise else f"{a} is not lower than {b} (within the run-to-run std)"
+    return f"{word} on {group}: {ma:.2f} % vs {mb:.2f} % (std up to {noise:.2f})."
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _trace(p: Prepared) -> np.ndarray:
+    """Indices of the test windows of one episode in time order (the longest test stretch)."""
+    episodes, counts = np.unique(p.test.episode, return_counts=True)
+    ep = episodes[np.argmax(counts)]
+    idx = np.flatnonzero(p.test.episode == ep)
+    return idx[np.argsort(p.test.start[idx])]
+
+
+def figures_a(p: Prepared, examples: dict[str, np.ndarray], fig_dir: Path) -> dict[str, str]:
+    """Force vs ground truth over time, marker trajectory, error over time with the worst points."""
+    plt = _plt()
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    idx = _trace(p)
+    t = (p.test.start[idx] + p.test.x.shape[1] - 1) / p.fps  # time of each window's last step, s
+    truth = p.test.x[idx, -1]  # (n, F) last step of each window
+    names = list(p.target_cols)
+    out: dict[str, str] = {}
+    first = p.target_cols[names[0]]
+    fig, axes = plt.subplots(len(first), 1, figsize=(9, 2.2 * len(first)), sharex=True, squeeze=False)
+    for k, col in enumerate(first):
+        ax = axes[k, 0]
+        ax.plot(t, truth[:, col], "k-", lw=1.5, label="ground truth")
+        for cond, pred in examples.items():
+            ax.plot(t, pred[idx, -1, col], lw=1, label=cond)
+        ax.set_ylabel(f"{p.feature_names[col]} [{p.units[p.feature_names[col]]}]")
+    axes[0, 0].legend(fontsize=8, ncol=4)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(f"{names[0]}: estimation against ground truth (Overall, run 1)")
+    fig.tight_layout()
+    fig.savefig(fig_dir / "estimation_over_time.png", dpi=110)
+    plt.close(fig)
+    out["estimation"] = "figures/estimation_over_time.png"
+
+    marker_group = names[1] if len(names) > 1 else names[0]
+    cols = p.target_cols[marker_group][:2]
+    if len(cols) == 2:
+        fig, ax = plt.subplots(figsize=(5, 5))
+        ax.plot(truth[:, cols[0]], truth[:, cols[1]], "k-", lw=1.5, label="ground truth")
+        for cond, pred in examples.items():
+            ax.plot(pred[idx, -1, cols[0]], pred[idx, -1, cols[1]], lw=1, label=cond)
+        ax.set_xlabel(p.feature_names[cols[0]])
+        ax.set_ylabel(p.feature_names[cols[1]])
+        ax.set_title(f"{marker_group}: trajectory of the first two coordinates")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(fig_dir / "trajectory.png", dpi=110)
+        plt.close(fig)
+        out["trajectory"] = "figures/trajectory.png"
+
+    cond = "Mixed" if "Mixed" in examples else next(iter(examples))
+    err = np.linalg.norm(examples[cond][idx, -1][:, first] - truth[:, first], axis=1)
+    worst = np.argsort(err)[-5:]
+    fig, ax = plt.subplots(figsize=(9, 3))
+    ax.plot(t, err, lw=1)
+    ax.plot(t[worst], err[worst], "rv", label="5 worst points")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(f"|error| of {names[0]}")
+    ax.set_title(f"{cond}: error over time (Overall, run 1)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(fig_dir / "error_over_time.png", dpi=110)
+    plt.close(fig)
+    out["error"] = "figures/error_over_time.png"
+    return out
+
+
+def figure_compensation(curves: dict[str, Any], groups: list[str], fig_dir: Path) -> str:
+    plt = _plt()
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(1, len(groups), figsize=(5 * len(groups), 3.8), squeeze=False)
+    for k, g in enumerate(groups):
+        ax = axes[0, k]
+        for curve in ("Original-only", "Synthetic-only", "Compensated"):
+            pts = curves.get(curve, {})
+            fr = sorted(float(f) for f in pts)
+            if not fr:
+                continue
+            mean = [pts[str(f)][g]["mean"] for f in fr]
+            std = [pts[str(f)][g]["std"] for f in fr]
+            ax.errorbar([100 * f for f in fr], mean, yerr=std, marker="o", capsize=3, label=curve)
+        complete = curves["Complete"]["1.0"][g]["mean"]
+        ax.axhline(complete, color="k", ls="--", label="Complete")
+        ax.set_xscale("log", base=2)
+        ticks = sorted({100 * float(f) for pts in curves.values() for f in pts})
+        ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+        ax.minorticks_off()
+        ax.set_xlabel("original data kept [%]")
+        ax.set_ylabel(f"{g} NRMSE [%]")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(fig_dir / "nrmse_vs_amount.png", dpi=110)
+    plt.close(fig)
+    return "figures/nrmse_vs_amount.png"
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.floating,)):
+        return float(x)
+    return x
+
+
+def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, result: dict[str, Any],
+          seconds: float) -> Path:
+    """Write report.md, results.json and the figures; returns the report path."""
+    out.mkdir(parents=True, exist_ok=True)
+    fig_dir = out / "figures"
+    groups = list(p.target_cols)
+    lines = [f"# psg experiment {experiment.upper()}", "",
+             f"- data: `{data_dir}` ({len(p.feature_names)} features at {p.fps:g} Hz)",
+             f"- groups evaluated: inputs = {len(p.input_cols)} features ({', '.join(p.groups['inputs'][:6])}"
+             f"{', ...' if len(p.input_cols) > 6 else ''}); targets = "
+             + ", ".join(f"`{g}` ({len(c)})" for g, c in p.target_cols.items()),
+             f"- preset `{cfg.preset}`, {cfg.runs} run(s) per condition, seeds {cfg.seed}..{cfg.seed + cfg.runs - 1}; "
+             f"windows of {cfg.window} steps; {len(p.train)} training / {len(p.test)} test windows "
+             f"(train {cfg.train_samples} / test {cfg.test_samples} samples per scenario)",
+             f"- inference model: preset `{cfg.inference_preset}` {cfg.inference_args or ''}; generative models: "
+             f"`{cfg.gan_preset}` / `{cfg.timegan_preset}`; wall time {seconds:.0f} s",
+             "- NRMSE = RMSE / (max − min of the ground truth) per target group, in physical units, on the unseen "
+             "test set. Every run's seed and config are in results.json.", ""]
+    if experiment == "a":
+        for name, g in result["groups"].items():
+            lines += [f"## {name}", "", f"{g['train_windows']} Complete / {g['half_windows']} Half training windows, "
+                      f"{g['test_windows']} test windows.", ""]
+            lines += _md_table(g["table"], groups) + [""]
+            for tg in groups:
+                for other in ("Half", "Complete"):
+                    v = _verdict(g["table"], "Mixed", other, tg)
+                    if v:
+                        lines.append(f"- {v}")
+            lines.append("")
+        if result["predictive"]:
+            lines += ["## Predictive scores (train on synthetic, test on real Half windows; MAE, lower is better)", "",
+                      "| set | TTGAN protocol | TimeGAN protocol |", "|---|---|---|"]
+            for name in ("TTGAN", "TimeGAN"):
+                a = [r[name]["ttgan_protocol"] for r in result["predictive"]]
+                b = [r[name]["timegan_protocol"] for r in result["predictive"]]
+                lines.append(f"| {name} | {np.mean(a):.4f} ± {np.std(a, ddof=1) if len(a) > 1 else 0:.4f} | "
+                             f"{np.mean(b):.4f} ± {np.std(b, ddof=1) if len(b) > 1 else 0:.4f} |")
+            lines.append("")
+        if result.get("tsne_sets"):
+            from psg.metrics import pca_tsne_plots
+
+            sets = result["tsne_sets"]
+            for name in ("TTGAN", "TimeGAN"):
+                n = min(cfg.tsne_points, len(sets["real"]), len(sets[name]))
+                pca_tsne_plots(sets["real"], sets[name], fig_dir / f"tsne_{name.lower()}", n=n, seed=cfg.seed,
+                               perplexity=float(min(40, max(2, 2 * n // 3 - 1))))
+                lines += [f"![t-SNE, real Half vs {name}](figures/tsne_{name.lower()}/tsne.png)", ""]
+        figs = figures_a(p, result["examples"], fig_dir) if result["examples"] else {}
+        lines += [f"![{k}]({v})" for k, v in figs.items()] + [""]
+    elif experiment == "compensation":
+        lines += ["## NRMSE against the amount of original data", ""]
+        for curve, pts in result["curves"].items():
+            for frac, row in pts.items():
+                lines.append(f"- {curve} at {100 * float(frac):g} %: " + ", ".join(f"{g} {_pm(row[g])} %" for g in groups))
+        lines.append("")
+        curves = result["curves"]
+        for frac in curves["Compensated"]:
+            for g in groups:
+                pair = {"Compensated": curves["Compensated"][frac], "Original-only": curves["Original-only"][frac]}
+                lines.append(f"- at {100 * float(frac):g} % original: " + _verdict(pair, "Compensated", "Original-only", g))
+            complete = {"Compensated": curves["Compensated"][frac], "Complete": curves["Complete"]["1.0"]}
+            for g in groups:
+                lines.append(f"- at {100 * float(frac):g} % original: " + _verdict(complete, "Compensated", "Complete", g))
+        lines += ["", f"![NRMSE against data amount]({figure_compensation(result['curves'], groups, fig_dir)})", ""]
+    elif experiment == "b":
+        for b, s in result["skews"].items():
+            lines += [f"## Skew: {100 * cfg.skew_fraction:g} % of `{b}` removed ({s['removed_windows']} of "
+                      f"{s['train_windows']} windows)", "", "Whole test set:", ""]
+            lines += _md_table(s["table"], groups) + ["", f"Test windows of `{b}` only (NRMSE normalised by the "
+                                                      "range of this subset's ground truth):", ""]
+            lines += _md_table(s["table_skewed_behaviour"], groups) + [""]
+            for tg in groups:
+                for a, other in (("Mixed-CTTGAN", "Skewed"), ("Mixed-CTTGAN", "Mixed-TTGAN")):
+                    lines.append(f"- {_verdict(s['table_skewed_behaviour'], a, other, tg)} (on `{b}`)")
+            lines.append("")
+    report = out / "report.md"
+    report.write_text("\n".join(lines) + "\n")
+    payload = {"experiment": experiment, "data": data_dir, "config": cfg.to_dict(), "seconds": round(seconds, 1),
+               "feature_names": p.feature_names, "groups": p.groups,
+               "result": {k: v for k, v in result.items() if k not in ("examples", "tsne_sets")}}
+    (out / "results.json").write_text(json.dumps(_jsonable(payload), indent=1) + "\n")
+    return report

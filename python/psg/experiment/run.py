@@ -1,0 +1,42 @@
+"""Glue: prepare the data, run one experiment, write the report."""
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Callable
+
+import torch
+
+from .config import ExperimentConfig
+from .data import prepare
+from .experiments import run_a, run_b, run_compensation
+from .report import write
+
+EXPERIMENTS = {"a": run_a, "b": run_b, "compensation": run_compensation}
+
+
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def run_experiment(experiment: str, data: str | Path, cfg: ExperimentConfig, out: str | Path,
+                   log: Callable[[str], None] = _stderr, keep_generators: bool = False) -> Path:
+    """Run ``experiment`` on the data set ``data``; returns the path of report.md."""
+    if experiment not in EXPERIMENTS:
+        raise ValueError(f"unknown experiment {experiment!r}; choose from {sorted(EXPERIMENTS)}")
+    t0 = time.perf_counter()
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    p = prepare(data, cfg)
+    out = Path(out)
+    log(f"{experiment}: {len(p.train)} training / {len(p.test)} test windows; targets {list(p.target_cols)}")
+    if keep_generators:
+        gen_dir = out / "generators"
+        gen_dir.mkdir(parents=True, exist_ok=True)
+        result = EXPERIMENTS[experiment](p, cfg, gen_dir, log)
+    else:
+        with tempfile.TemporaryDirectory(prefix="psg-experiment-") as tmp:
+            result = EXPERIMENTS[experiment](p, cfg, Path(tmp), log)
+    return write(out, experiment, p, cfg, str(data), result, time.perf_counter() - t0)
