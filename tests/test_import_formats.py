@@ -120,3 +120,50 @@ def test_labels_read_from_the_file_and_nan_kept_as_missing(tmp_path):
     assert np.isnan(ep.data[4, 0]) and not np.isnan(np.delete(ep.data, 4, axis=0)).any()
     flags = ep.quality.column("flags").to_numpy()
     assert flags[4] & 1 and not (np.delete(flags, 4) & 1).any()
+
+
+def test_struct_fields_row_vectors_and_plain_hdf5(tmp_path):
+    """A 1x1 struct's fields are `struct.field` (v5 and v7.3); sample_axis reads a 1 x N row vector."""
+    import h5py
+
+    from psg.dataset.import_ import read_recording
+
+    p, f = np.linspace(0, 1, 15), np.linspace(3, 4, 15)
+    write_mat_v5(tmp_path / "s5.mat", {"rig": {"P": p.reshape(1, 15), "F": f.reshape(15, 1)}})
+    with h5py.File(tmp_path / "s73.mat", "w", userblock_size=512) as h:  # a MATLAB struct is a group
+        g = h.create_group("rig")
+        g.attrs["MATLAB_class"] = np.bytes_(b"struct")
+        for name, arr in {"P": p.reshape(1, 15), "F": f.reshape(15, 1)}.items():
+            ds = g.create_dataset(name, data=arr.T)
+            ds.attrs["MATLAB_class"] = np.bytes_(b"double")
+    with h5py.File(tmp_path / "plain.h5", "w") as h:  # no MATLAB_class: taken as stored
+        h.create_dataset("rig/P", data=p.reshape(1, 15))
+        h.create_dataset("rig/F", data=f.reshape(15, 1))
+    (tmp_path / "m.toml").write_text(
+        "[dataset]\nfps = 10\n"
+        '[[feature]]\nname = "p"\nsource = "rig.P"\nsample_axis = 1\nunit = "kPa"\ngroup = "inputs"\n'
+        '[[feature]]\nname = "f"\nsource = "rig.F"\nunit = "N"\ngroup = "targets.force"\n'
+    )
+    for name in ("s5.mat", "s73.mat", "plain.h5"):
+        assert read_recording(tmp_path / name).describe() == {"rig.F": "(15, 1)", "rig.P": "(1, 15)"}, name
+        r = import_recordings([tmp_path / name], tmp_path / "m.toml", tmp_path / f"ds-{name}")
+        ep = D.load(r.root).episodes[0]
+        np.testing.assert_allclose(ep.data, np.column_stack([p, f]))
+
+
+def test_parquet_nulls_and_csv_empty_cells_are_nan(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    pq.write_table(pa.table({"P": pa.array([1.0, None, 3.0]), "F": pa.array([1, 2, 3])}), tmp_path / "r.parquet")
+    (tmp_path / "r.csv").write_text("P,F\n1.0,1\n,2\n3.0,3\n")
+    (tmp_path / "m.toml").write_text(
+        '[dataset]\nfps = 10\non_nan = "missing"\n'
+        '[[feature]]\nname = "p"\nsource = "P"\nunit = "kPa"\ngroup = "inputs"\n'
+        '[[feature]]\nname = "f"\nsource = "F"\nunit = "N"\ngroup = "targets.force"\n'
+    )
+    for name in ("r.parquet", "r.csv"):
+        r = import_recordings([tmp_path / name], tmp_path / "m.toml", tmp_path / f"ds-{name}")
+        assert D.check(r.root) == []
+        data = D.load(r.root).episodes[0].data
+        np.testing.assert_array_equal(data, [[1.0, 1.0], [np.nan, 2.0], [3.0, 3.0]])

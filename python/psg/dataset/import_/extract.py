@@ -37,6 +37,8 @@ def extract(m: ImportMap, rec: Recording) -> Extracted:
         if spec.is_label:
             out.labels[spec.name] = _label_value(m, spec, rec, values)
             continue
+        if values.dtype.kind not in "biuf":
+            raise spec.error(m.path, "source", f"{spec.source!r} in {rec.path.name} holds text, not numbers (a text variable can only be a label)", rec.describe())
         n = values.shape[0]
         if n == 0:
             raise spec.error(m.path, "source", f"{spec.source!r} in {rec.path.name} has no samples", rec.describe())
@@ -102,8 +104,6 @@ def _select(m: ImportMap, spec: FeatureSpec, rec: Recording) -> np.ndarray:
 
 def _expand(m: ImportMap, spec: FeatureSpec, rec: Recording, values: np.ndarray) -> tuple[list[str], np.ndarray]:
     """Feature names and their (N, k) columns: one, or one per position of the remaining axes."""
-    if values.dtype.kind not in "biuf":
-        raise spec.error(m.path, "source", f"{spec.source!r} in {rec.path.name} holds text, not numbers (a text variable can only be a label)", rec.describe())
     rest = values.shape[1:]
     n = values.shape[0]
     where = spec.source + (str(list(spec.index)) if spec.index else "")

@@ -36,8 +36,9 @@ def read_mat_v5(path: Path) -> Recording:
 
     try:
         mat = scipy.io.loadmat(path, squeeze_me=False, chars_as_strings=True, struct_as_record=True)
-    except (ValueError, TypeError, OSError, NotImplementedError) as e:
-        raise SourceFileError(path, None, f"unreadable MATLAB file ({e})") from None
+    # scipy reports a corrupt or truncated file with any of these (IndexError on a short header)
+    except (ValueError, TypeError, OSError, NotImplementedError, IndexError, KeyError, EOFError, scipy.io.matlab.MatReadError) as e:
+        raise SourceFileError(path, None, f"unreadable MATLAB file ({type(e).__name__}: {e})") from None
     rec = Recording(path, "mat-v5", {})
     for name, value in mat.items():
         if not name.startswith("__"):  # __header__, __version__, __globals__

@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pyarrow as pa
@@ -57,6 +58,11 @@ def _describe(a: np.ndarray) -> str:
 def read_recording(path: str | Path) -> Recording:
     """Read ``path`` by its suffix; ``SourceFileError`` (or ``PickleRefusedError``) if it cannot be."""
     path = Path(path)
+    return reader_for(path)(path)
+
+
+def reader_for(path: Path) -> Callable[[Path], Recording]:
+    """The reader of ``path`` (cheap: looks at the suffix and, for an unknown one, two bytes)."""
     suffix = path.suffix.lower()
     if suffix in PICKLE_SUFFIXES:
         raise PickleRefusedError(path, None, f"refusing to load a pickle: {PICKLE_WHY}")
@@ -64,11 +70,11 @@ def read_recording(path: str | Path) -> Recording:
         raise SourceFileError(path, None, "no such file")
     readers = {".csv": read_csv, ".parquet": read_parquet, ".pq": read_parquet, ".npy": read_npy, ".npz": read_npz}
     if suffix in readers:
-        return readers[suffix](path)
+        return readers[suffix]
     if suffix in (".mat", ".h5", ".hdf5"):
         from .matlab import read_mat
 
-        return read_mat(path)
+        return read_mat
     with open(path, "rb") as f:
         head = f.read(2)
     if head[:1] == b"\x80" and head[1:2] in b"\x02\x03\x04\x05":
@@ -79,19 +85,19 @@ def read_recording(path: str | Path) -> Recording:
 # --- tabular: CSV and Parquet --------------------------------------------------------------
 def read_csv(path: Path) -> Recording:
     """A CSV with a header row; each column is a variable; an empty cell is a missing value (NaN)."""
-    try:
-        table = pacsv.read_csv(path)
-    except (pa.ArrowException, OSError) as e:
-        raise SourceFileError(path, None, f"unreadable CSV ({e})") from None
-    return _from_table(path, "csv", table)
+    return _read_table(path, "csv", pacsv.read_csv)
 
 
 def read_parquet(path: Path) -> Recording:
+    return _read_table(path, "parquet", pq.read_table)
+
+
+def _read_table(path: Path, fmt: str, read: Callable[[Path], pa.Table]) -> Recording:
     try:
-        table = pq.read_table(path)
+        table = read(path)
     except (pa.ArrowException, OSError) as e:
-        raise SourceFileError(path, None, f"unreadable Parquet ({e})") from None
-    return _from_table(path, "parquet", table)
+        raise SourceFileError(path, None, f"unreadable {fmt} file ({e})") from None
+    return _from_table(path, fmt, table)
 
 
 def _from_table(path: Path, fmt: str, table: pa.Table) -> Recording:

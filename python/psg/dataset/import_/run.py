@@ -22,7 +22,7 @@ from ..recorder import write_dataset
 from .extract import Extracted, extract
 from .mapfile import ImportMap, load_map
 from .errors import MapError
-from .readers import read_recording
+from .readers import reader_for
 
 FIRST_LABELS = ("scenario", "behaviour")  # listed first in groups.labels when present
 
@@ -59,11 +59,12 @@ def import_recordings(paths: Sequence[str | Path], map_: ImportMap | str | Path,
         raise ValueError("no recordings to import")
     if not dry_run:
         _check_out(out)
+    paths = [Path(p) for p in paths]
+    # Cheap checks of every file first (exists, readable format, a [[file]] rule), then the reading.
+    rules = [(reader_for(p), m.rule_for(p)) for p in paths]
     mapped: list[tuple[Extracted, ImportedFile, dict[str, Any]]] = []
-    for p in paths:
-        p = Path(p)
-        rule = m.rule_for(p)
-        rec = read_recording(p)
+    for p, (read, rule) in zip(paths, rules):
+        rec = read(p)
         ex = extract(m, rec)
         labels = dict(rule.labels) if rule else {}
         for k in ex.labels:
