@@ -179,3 +179,72 @@ class Calibration:
         pressure_saturated (n, k) bool (flagged, never clipped)."""
 
 # --- end sensors ---
+
+# --- sampler ---
+# A Rust thread ticks at a fixed rate on absolute CLOCK_MONOTONIC deadlines, polls
+# every source, fuses their latest values into one row and sends the device its
+# heartbeat and the latest duties. A missed tick is skipped and counted (never
+# bunched); the row's ``tick`` shows the hole. Row ``flags`` bits: 0 stale,
+# 1 missing, 2 saturated, 3 vented, 4 fault, 5 watchdog, 6 partial (some NaN),
+# 7 disconnected, 8 after overrun; bit 16+i: source i stale or missing.
+
+from collections.abc import Sequence
+from typing import Any, TypedDict
+
+class SamplerBatch(TypedDict):
+    tick: npt.NDArray[np.uint64]  # (n,) tick index
+    host_time_s: npt.NDArray[np.float64]  # (n,) host monotonic time at the tick's wake-up
+    device_time_us: npt.NDArray[np.float64]  # (n,) PSoC timestamp of its latest sample, NaN if none
+    values: npt.NDArray[np.float64]  # (n, len(columns)); NaN = missing
+    ages_ms: npt.NDArray[np.float64]  # (n, len(sources)) age of each source's value, NaN if none
+    flags: npt.NDArray[np.uint32]  # (n,) quality bits, see above
+
+class Sampler:
+    """Fixed-rate sampler over the PSoC (a tty path such as ``/dev/ttyACM0`` or
+    ``socket://host:port``) and optional load-cell / mocap URLs (``rdt://``, ``natnet://``).
+    Construction opens the port and reads INFO (DeviceDisconnected naming the path if
+    there is no device, DeviceTimeout if it does not answer); ``start()`` vents, starts
+    the stream, captures the atmosphere and starts the thread. As a context manager it
+    starts on entry and stops (venting) on exit."""
+
+    def __init__(
+        self,
+        port: str,
+        *,
+        rate_hz: float = 10.0,  # 1..1000
+        calibration: str | None = None,  # TOML/JSON calibration file; None = nominal parts
+        max_pressure_kpa: float = 290.0,  # duties are clamped to this set point (kPa gauge)
+        loadcell: str | None = None,
+        mocap: str | None = None,
+        buffer_rows: int = 100_000,  # rows kept for read(); beyond, new rows are dropped and counted
+        heartbeat: bool = True,
+    ) -> None: ...
+    @staticmethod
+    def synthetic(*, rate_hz: float = 10.0, channels: int = 8, buffer_rows: int = 100_000) -> Sampler:
+        """A sampler on an in-memory sine source, no device (benchmarks, self-checks)."""
+    def start(self) -> None: ...
+    def set_duty(self, duties: Sequence[float]) -> None:
+        """Queue one duty (0..1) per channel for the next tick. NaN, negative, > 1 or a
+        wrong count raise SafetyError and nothing is sent; above the limit is clamped."""
+    def vent(self) -> None: ...
+    def read(self, timeout: float | None = None) -> SamplerBatch:
+        """All rows since the last read (arrays handed over without a copy), waiting up to
+        ``timeout`` s for one (None: until one arrives or the sampler stops); the GIL is
+        released while waiting. Empty arrays on timeout."""
+    def stats(self) -> dict[str, Any]:
+        """p50_ms/p99_ms/max_ms lateness, drift_ms, ticks, overruns, dropped_rows,
+        crc_errors, malformed, seq_gaps, per-source ``sources``, ``faults``, ``events``, ``errors``."""
+    def stop(self) -> None:
+        """Stop and join the thread; the device is vented and stopped. Rows stay readable."""
+    @property
+    def running(self) -> bool: ...
+    @property
+    def columns(self) -> list[str]: ...
+    @property
+    def sources(self) -> list[str]: ...
+    @property
+    def info(self) -> dict[str, Any] | None: ...
+    def __enter__(self) -> Sampler: ...
+    def __exit__(self, *args: object) -> bool: ...
+
+# --- end sampler ---

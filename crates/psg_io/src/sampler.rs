@@ -316,6 +316,7 @@ impl Sampler {
             .map(|d| d.as_nanos() as f64)
             .unwrap_or((2.0 * period_ns).max(50e6));
         let n_channels = self.link.as_ref().map(|l| l.n_channels());
+        let atmospheric_kpa = self.link.as_ref().map(|l| l.model().atmospheric_kpa()[..l.n_channels()].to_vec());
         let worker = Worker {
             controller: self.controller,
             link: self.link,
@@ -341,7 +342,8 @@ impl Sampler {
         Ok(SamplerHandle {
             shared,
             commands,
-            thread: Some(thread),
+            thread: Mutex::new(Some(thread)),
+            atmospheric_kpa,
             columns: self.columns,
             source_names: self.source_names,
             n_channels,
@@ -353,7 +355,8 @@ impl Sampler {
 pub struct SamplerHandle {
     shared: Arc<Shared>,
     commands: Sender<Command>,
-    thread: Option<JoinHandle<()>>,
+    thread: Mutex<Option<JoinHandle<()>>>,
+    atmospheric_kpa: Option<Vec<f64>>,
     columns: Vec<String>,
     source_names: Vec<String>,
     n_channels: Option<usize>,
@@ -368,6 +371,10 @@ impl SamplerHandle {
     }
     pub fn is_running(&self) -> bool {
         self.lock_buffer().running
+    }
+    /// The gauge reference in use, kPa absolute per channel (device only).
+    pub fn atmospheric_kpa(&self) -> Option<&[f64]> {
+        self.atmospheric_kpa.as_deref()
     }
 
     /// Queue duties for the next tick. Refused (nothing queued) when any is
@@ -419,9 +426,10 @@ impl SamplerHandle {
 
     /// Stop the thread (it vents and stops the device) and join it.
     /// Rows still buffered stay readable.
-    pub fn stop(&mut self) {
+    pub fn stop(&self) {
         let _ = self.commands.send(Command::Stop);
-        if let Some(thread) = self.thread.take() {
+        let thread = self.thread.lock().unwrap_or_else(|p| p.into_inner()).take();
+        if let Some(thread) = thread {
             let _ = thread.join();
         }
         self.lock_buffer().running = false;

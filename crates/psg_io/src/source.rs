@@ -144,6 +144,51 @@ pub fn open_source(url: &str) -> Result<Box<dyn Source>, SourceError> {
     }
 }
 
+/// A source that needs no device: channel `c` is a sine of `c + 1` Hz,
+/// computed from the poll time. For benchmarks and self-checks of the
+/// sampler, which then measure the sampler alone.
+pub struct SyntheticSource {
+    name: String,
+    channels: Vec<String>,
+    latest: Option<Reading>,
+    polls: u64,
+}
+
+impl SyntheticSource {
+    pub fn new(name: &str, n_channels: usize) -> Self {
+        SyntheticSource {
+            name: name.to_string(),
+            channels: (0..n_channels).map(|c| format!("sine{c}")).collect(),
+            latest: None,
+            polls: 0,
+        }
+    }
+}
+
+impl Source for SyntheticSource {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn channels(&self) -> &[String] {
+        &self.channels
+    }
+    fn poll(&mut self, now_ns: u64) -> Result<(), SourceError> {
+        let t = now_ns as f64 / 1e9;
+        let values = (0..self.channels.len())
+            .map(|c| (std::f64::consts::TAU * (c + 1) as f64 * t).sin())
+            .collect();
+        self.polls += 1;
+        self.latest = Some(Reading { host_ns: now_ns, device_us: Some(now_ns / 1000), values, flags: 0 });
+        Ok(())
+    }
+    fn latest(&self) -> Option<&Reading> {
+        self.latest.as_ref()
+    }
+    fn stats(&self) -> SourceStats {
+        SourceStats { packets: self.polls, ..SourceStats::default() }
+    }
+}
+
 impl fmt::Display for Reading {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "@{} ns {:?} flags {:#x}", self.host_ns, self.values, self.flags)

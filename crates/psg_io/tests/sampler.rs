@@ -91,7 +91,7 @@ fn virtual_time_gives_exact_ticks_without_overruns() {
     let sources: Vec<Box<dyn Source>> = vec![Box::new(TestSource::new("a")), Box::new(TestSource::new("b"))];
     let sampler = Sampler::with_parts(None, sources, clock.clone(), config(10.0, 1000)).unwrap();
     assert_eq!(sampler.columns(), &["a.count", "a.half", "b.count", "b.half"]);
-    let mut handle = sampler.start().unwrap();
+    let handle = sampler.start().unwrap();
     let batch = read_all(&handle);
     handle.stop();
     assert_eq!(batch.len(), 1000);
@@ -116,7 +116,7 @@ fn virtual_time_gives_exact_ticks_without_overruns() {
 fn a_full_buffer_drops_new_rows_and_counts_them() {
     let clock = VirtualClock::new(0);
     let cfg = SamplerConfig { buffer_rows: 10, ..config(100.0, 25) };
-    let mut handle = Sampler::with_parts(None, vec![Box::new(TestSource::new("a"))], clock, cfg).unwrap().start().unwrap();
+    let handle = Sampler::with_parts(None, vec![Box::new(TestSource::new("a"))], clock, cfg).unwrap().start().unwrap();
     let deadline = Instant::now() + Duration::from_secs(10);
     while handle.is_running() {
         assert!(Instant::now() < deadline);
@@ -135,7 +135,7 @@ fn missed_ticks_are_skipped_and_counted_never_bunched() {
     let mut slow = TestSource::new("slow");
     // Every 7th poll takes 2.5 periods: the next tick is missed.
     slow.slow = Some((clock.clone(), 7, 250_000_000));
-    let mut handle = Sampler::with_parts(None, vec![Box::new(slow)], clock, config(10.0, 70)).unwrap().start().unwrap();
+    let handle = Sampler::with_parts(None, vec![Box::new(slow)], clock, config(10.0, 70)).unwrap().start().unwrap();
     let batch = read_all(&handle);
     handle.stop();
     let stats = handle.stats();
@@ -180,7 +180,7 @@ fn stale_and_missing_sources_are_flagged() {
     }
     let clock = VirtualClock::new(0);
     let sources: Vec<Box<dyn Source>> = vec![Box::new(TestSource::new("ok")), Box::new(Silent(vec!["x".into()]))];
-    let mut handle = Sampler::with_parts(None, sources, clock, config(10.0, 3)).unwrap().start().unwrap();
+    let handle = Sampler::with_parts(None, sources, clock, config(10.0, 3)).unwrap().start().unwrap();
     let batch = read_all(&handle);
     handle.stop();
     for (i, &f) in batch.flags.iter().enumerate() {
@@ -213,7 +213,7 @@ fn device_rows_heartbeat_controller_and_vent_on_stop() {
         20 => Some(vec![0.2, 0.4, 0.9]), // 0.9 is clamped to 0.58
         _ => None,
     }));
-    let mut handle = sampler.start().unwrap();
+    let handle = sampler.start().unwrap();
     let batch = read_all(&handle);
     handle.stop();
     let stats = handle.stats();
@@ -242,7 +242,7 @@ fn device_rows_heartbeat_controller_and_vent_on_stop() {
 #[test]
 fn commands_are_refused_synchronously() {
     let (sampler, device) = device_sampler(config(10.0, 5));
-    let mut handle = sampler.start().unwrap();
+    let handle = sampler.start().unwrap();
     for bad in [vec![f64::NAN, 0.0, 0.0], vec![-1.0, 0.0, 0.0], vec![1.5, 0.0, 0.0], vec![0.1]] {
         assert!(handle.set_duty(bad).is_err());
     }
@@ -253,7 +253,7 @@ fn commands_are_refused_synchronously() {
 
 #[test]
 fn real_clock_ticks_on_absolute_deadlines() {
-    let mut handle = Sampler::with_parts(None, vec![Box::new(TestSource::new("a"))], MonotonicClock::new(), config(200.0, 60))
+    let handle = Sampler::with_parts(None, vec![Box::new(TestSource::new("a"))], MonotonicClock::new(), config(200.0, 60))
         .unwrap()
         .start()
         .unwrap();
@@ -270,7 +270,7 @@ fn real_clock_ticks_on_absolute_deadlines() {
 #[test]
 fn stop_is_prompt_even_at_one_hertz() {
     let cfg = SamplerConfig { rate_hz: 1.0, ..SamplerConfig::default() };
-    let mut handle = Sampler::with_parts(None, vec![Box::new(TestSource::new("a"))], MonotonicClock::new(), cfg).unwrap().start().unwrap();
+    let handle = Sampler::with_parts(None, vec![Box::new(TestSource::new("a"))], MonotonicClock::new(), cfg).unwrap().start().unwrap();
     let first = handle.read(Some(Duration::from_secs(5)));
     assert_eq!(first.tick, vec![0]);
     let started = Instant::now();

@@ -7,6 +7,7 @@ use pyo3::prelude::*;
 mod dtw_py;
 pub mod errors;
 mod protocol_py;
+mod sampler_py;
 mod sensors_py;
 
 #[pymodule]
@@ -15,6 +16,7 @@ fn _psg_io(m: &Bound<'_, PyModule>) -> PyResult<()> {
     dtw_py::register(m)?;
     errors::register(m)?;
     protocol_py::register(m)?;
+    sampler_py::register(m)?;
     sensors_py::register(m)?;
     Ok(())
 }
