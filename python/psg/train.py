@@ -98,8 +98,7 @@ class Trainer:
                                  **cfg.model_args).to(self.device)
         self.net: torch.nn.Module = self.model
         if self.world > 1:  # every step is one forward of the whole model; unused nets are skipped
-            self.net = torch.nn.parallel.DistributedDataParallel(
-                self.model, find_unused_parameters=True, broadcast_buffers=False)
+            self.net = torch.nn.parallel.DistributedDataParallel(self.model, find_unused_parameters=True)
         self.opts = {name: torch.optim.Adam(params, lr=cfg.lr, betas=tuple(cfg.betas), eps=cfg.eps)
                      for name, params in self.model.param_groups().items()}
         self.batches = torch.Generator().manual_seed(cfg.seed + 7919 * self.rank)  # batches and noise

@@ -42,6 +42,7 @@ class TimeGANConfig:
     n_labels: int = 0  # K: condition classes; 0 = unconditional, > 0 = one-hot C joined to g's and d's inputs
     latent_activation: str = "sigmoid"  # output of g and s: "sigmoid" (TimeGAN, CTTGAN) or "linear" (ttgan.py)
     gamma: float = 1.0  # weight of the adversarial terms on E^ (the path that bypasses the supervisor)
+    class_moments: bool = True  # conditional only: match V per label inside the batch (see docs/models.md)
 
 
 def moment_loss(x_hat: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
@@ -107,6 +108,13 @@ class TimeGAN(nn.Module):
         """GS: s must predict the *next* latent, so s(H) at step t is compared with H at t + 1."""
         return F.mse_loss(self.supervisor(h)[:, :-1], h[:, 1:])
 
+    def moments(self, x_hat: torch.Tensor, x: torch.Tensor, c: torch.Tensor | None) -> torch.Tensor:
+        """V over the batch; with labels and class_moments, the label-frequency-weighted V of each label."""
+        if c is None or not self.cfg.class_moments:
+            return moment_loss(x_hat, x)
+        parts = [(c == k).float().mean() * moment_loss(x_hat[c == k], x[c == k]) for k in torch.unique(c)]
+        return torch.stack(parts).sum()
+
     # --- the five losses ----------------------------------------------------------------------
     def forward(self, mode: str, x: torch.Tensor, z: torch.Tensor | None = None,
                 c: torch.Tensor | None = None) -> tuple[torch.Tensor, dict[str, float]]:
@@ -134,7 +142,7 @@ class TimeGAN(nn.Module):
             g_u = bce(self.discriminate(h_hat, c), 1.0)
             g_u_e = bce(self.discriminate(e_hat, c), 1.0)
             gs = self.supervised_mse(self.embedder(x))
-            v = moment_loss(self.recovery(h_hat), x)
+            v = self.moments(self.recovery(h_hat), x, c)
             loss = g_u + g * g_u_e + 100 * torch.sqrt(gs) + 100 * v
             return loss, {"g": loss.item(), "g_u": g_u.item(), "g_u_e": g_u_e.item(), "gs": gs.item(), "v": v.item()}
         if mode == "discriminator":
