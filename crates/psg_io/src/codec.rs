@@ -32,7 +32,10 @@ pub enum DecodeEvent {
     Frame(Frame),
     /// A rejected frame. `header` is `Some` when the CRC was valid, so the
     /// sender's `seq` and type byte can be trusted (a device NACKs these).
-    Rejected { error: FrameError, header: Option<Header> },
+    Rejected {
+        error: FrameError,
+        header: Option<Header>,
+    },
 }
 
 /// The chunk-fed decoder. One per byte stream (per direction).
@@ -55,7 +58,13 @@ impl Default for StreamDecoder {
 
 impl StreamDecoder {
     pub fn new() -> Self {
-        StreamDecoder { pending: [0; MAX_ENCODED], pending_len: 0, discarding: false, last_seq: None, stats: DecoderStats::default() }
+        StreamDecoder {
+            pending: [0; MAX_ENCODED],
+            pending_len: 0,
+            discarding: false,
+            last_seq: None,
+            stats: DecoderStats::default(),
+        }
     }
 
     /// Feeds one chunk; calls `on_frame` for every valid frame completed by it.
@@ -87,7 +96,10 @@ impl StreamDecoder {
                 self.pending_len = 0;
                 if n + m > MAX_WIRE {
                     self.stats.malformed += 1;
-                    on_event(DecodeEvent::Rejected { error: FrameError::TooLong { len: n + m - 1 }, header: None });
+                    on_event(DecodeEvent::Rejected {
+                        error: FrameError::TooLong { len: n + m - 1 },
+                        header: None,
+                    });
                 } else {
                     let mut joined = [0u8; MAX_WIRE];
                     joined[..n].copy_from_slice(&self.pending[..n]);
@@ -103,7 +115,12 @@ impl StreamDecoder {
                 self.discarding = true;
                 self.pending_len = 0;
                 self.stats.malformed += 1;
-                on_event(DecodeEvent::Rejected { error: FrameError::TooLong { len: n + rest.len() }, header: None });
+                on_event(DecodeEvent::Rejected {
+                    error: FrameError::TooLong {
+                        len: n + rest.len(),
+                    },
+                    header: None,
+                });
             } else {
                 self.pending[n..n + rest.len()].copy_from_slice(rest);
                 self.pending_len = n + rest.len();
@@ -118,7 +135,12 @@ impl StreamDecoder {
         }
         if terminated.len() > MAX_WIRE {
             self.stats.malformed += 1;
-            on_event(DecodeEvent::Rejected { error: FrameError::TooLong { len: terminated.len() - 1 }, header: None });
+            on_event(DecodeEvent::Rejected {
+                error: FrameError::TooLong {
+                    len: terminated.len() - 1,
+                },
+                header: None,
+            });
             return;
         }
         let mut raw = [0u8; MAX_WIRE];

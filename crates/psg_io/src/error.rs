@@ -31,7 +31,11 @@ pub enum FrameError {
     /// A payload field holds a value the protocol does not define
     /// (e.g. a channel count of 0 or above 6, an unknown NACK or FAULT code).
     #[error("{msg_type:?}.{field} = {value} is invalid")]
-    InvalidField { msg_type: MsgType, field: &'static str, value: u32 },
+    InvalidField {
+        msg_type: MsgType,
+        field: &'static str,
+        value: u32,
+    },
 }
 
 impl FrameError {
@@ -44,7 +48,10 @@ impl FrameError {
             FrameError::UnknownType(_) => Some(NackCode::UnknownType),
             FrameError::PayloadLength { .. } => Some(NackCode::BadLength),
             FrameError::InvalidField { .. } => Some(NackCode::BadArgument),
-            FrameError::Cobs | FrameError::TooShort { .. } | FrameError::TooLong { .. } | FrameError::Crc { .. } => None,
+            FrameError::Cobs
+            | FrameError::TooShort { .. }
+            | FrameError::TooLong { .. }
+            | FrameError::Crc { .. } => None,
         }
     }
 
@@ -62,7 +69,10 @@ pub enum CalibrationError {
     /// The file is not valid TOML/JSON or a field has the wrong type or name.
     /// The message comes from the parser and names the key and position.
     #[error("cannot parse calibration {source_name}: {message}")]
-    Parse { source_name: String, message: String },
+    Parse {
+        source_name: String,
+        message: String,
+    },
     /// A field parsed but its value is unusable.
     #[error("calibration field `{field}` {reason}")]
     Invalid { field: String, reason: String },

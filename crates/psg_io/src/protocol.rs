@@ -99,7 +99,10 @@ impl MsgType {
 impl TryFrom<u8> for MsgType {
     type Error = FrameError;
     fn try_from(b: u8) -> Result<Self, FrameError> {
-        MsgType::ALL.into_iter().find(|t| *t as u8 == b).ok_or(FrameError::UnknownType(b))
+        MsgType::ALL
+            .into_iter()
+            .find(|t| *t as u8 == b)
+            .ok_or(FrameError::UnknownType(b))
     }
 }
 
@@ -205,11 +208,18 @@ impl Duties {
     /// Duties for `duty.len()` channels (1..=6).
     pub fn new(duty: &[u16]) -> Result<Duties, FrameError> {
         if duty.is_empty() || duty.len() > MAX_CHANNELS {
-            return Err(FrameError::InvalidField { msg_type: MsgType::SetDuty, field: "n_channels", value: duty.len() as u32 });
+            return Err(FrameError::InvalidField {
+                msg_type: MsgType::SetDuty,
+                field: "n_channels",
+                value: duty.len() as u32,
+            });
         }
         let mut d = [0u16; MAX_CHANNELS];
         d[..duty.len()].copy_from_slice(duty);
-        Ok(Duties { n_channels: duty.len() as u8, duty: d })
+        Ok(Duties {
+            n_channels: duty.len() as u8,
+            duty: d,
+        })
     }
 
     /// The duties actually carried (the first `n_channels`).
@@ -238,7 +248,13 @@ impl TryFrom<u8> for NackCode {
             3 => NackCode::BadArgument,
             4 => NackCode::BadVersion,
             5 => NackCode::Busy,
-            _ => return Err(FrameError::InvalidField { msg_type: MsgType::Nack, field: "error", value: b.into() }),
+            _ => {
+                return Err(FrameError::InvalidField {
+                    msg_type: MsgType::Nack,
+                    field: "error",
+                    value: b.into(),
+                })
+            }
         })
     }
 }
@@ -261,7 +277,13 @@ impl TryFrom<u8> for FaultCode {
             2 => FaultCode::Overpressure,
             3 => FaultCode::AdcFault,
             4 => FaultCode::SupplyOutOfRange,
-            _ => return Err(FrameError::InvalidField { msg_type: MsgType::Fault, field: "code", value: b.into() }),
+            _ => {
+                return Err(FrameError::InvalidField {
+                    msg_type: MsgType::Fault,
+                    field: "code",
+                    value: b.into(),
+                })
+            }
         })
     }
 }
@@ -273,7 +295,9 @@ pub const FAULT_ALL_CHANNELS: u8 = 0xFF;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Message {
     GetInfo,
-    Start { rate_hz: u16 },
+    Start {
+        rate_hz: u16,
+    },
     Stop,
     SetDuty(Duties),
     Heartbeat,
@@ -281,12 +305,23 @@ pub enum Message {
     Info(Info),
     Sample(RawSample),
     /// `seq`/`msg_type` of the acknowledged host frame.
-    Ack { seq: u16, msg_type: u8 },
+    Ack {
+        seq: u16,
+        msg_type: u8,
+    },
     /// `seq`/`msg_type` of the refused host frame (the type byte as received, so
     /// an unknown type can be echoed).
-    Nack { seq: u16, msg_type: u8, code: NackCode },
+    Nack {
+        seq: u16,
+        msg_type: u8,
+        code: NackCode,
+    },
     /// `channel` is [`FAULT_ALL_CHANNELS`] when not channel specific.
-    Fault { code: FaultCode, channel: u8, detail: u16 },
+    Fault {
+        code: FaultCode,
+        channel: u8,
+        detail: u16,
+    },
 }
 
 impl Message {
@@ -321,7 +356,14 @@ impl Message {
                 w.u8(i.pwm_bits);
                 w.u8(i.n_channels);
                 w.u8(0); // reserved
-                for v in [i.adc_vref_mv, i.supply_divider_milli, i.pwm_high_mv, i.max_rate_hz, i.watchdog_ms, i.overpressure_counts] {
+                for v in [
+                    i.adc_vref_mv,
+                    i.supply_divider_milli,
+                    i.pwm_high_mv,
+                    i.max_rate_hz,
+                    i.watchdog_ms,
+                    i.overpressure_counts,
+                ] {
                     w.u16(v);
                 }
                 w.u32(i.serial);
@@ -339,12 +381,20 @@ impl Message {
                 w.u16(*seq);
                 w.u8(*msg_type);
             }
-            Message::Nack { seq, msg_type, code } => {
+            Message::Nack {
+                seq,
+                msg_type,
+                code,
+            } => {
                 w.u16(*seq);
                 w.u8(*msg_type);
                 w.u8(*code as u8);
             }
-            Message::Fault { code, channel, detail } => {
+            Message::Fault {
+                code,
+                channel,
+                detail,
+            } => {
                 w.u8(*code as u8);
                 w.u8(*channel);
                 w.u16(*detail);
@@ -355,7 +405,10 @@ impl Message {
 
     /// Interprets `p` as the payload of `msg_type`.
     fn parse_payload(msg_type: MsgType, p: &[u8]) -> Result<Message, FrameError> {
-        let bad_len = || FrameError::PayloadLength { msg_type, len: p.len() };
+        let bad_len = || FrameError::PayloadLength {
+            msg_type,
+            len: p.len(),
+        };
         let want = |n: usize| if p.len() == n { Ok(()) } else { Err(bad_len()) };
         let u16_at = |i: usize| u16::from_le_bytes([p[i], p[i + 1]]);
         Ok(match msg_type {
@@ -373,7 +426,10 @@ impl Message {
                 for (c, d) in duty.iter_mut().enumerate().take(n) {
                     *d = u16_at(2 * c);
                 }
-                Message::SetDuty(Duties { n_channels: n as u8, duty })
+                Message::SetDuty(Duties {
+                    n_channels: n as u8,
+                    duty,
+                })
             }
             MsgType::Info => {
                 want(INFO_LEN)?;
@@ -399,10 +455,22 @@ impl Message {
                 }
                 let n = (p.len() - 4) / 8;
                 if n == 0 || usize::from(p[0]) != n {
-                    return Err(FrameError::InvalidField { msg_type, field: "n_channels", value: p[0].into() });
+                    return Err(FrameError::InvalidField {
+                        msg_type,
+                        field: "n_channels",
+                        value: p[0].into(),
+                    });
                 }
-                let mut s = RawSample { n_channels: p[0], flags: p[1], supply: u16_at(2), ..RawSample::default() };
-                for (k, arr) in [&mut s.pressure, &mut s.flex, &mut s.monitor, &mut s.duty].into_iter().enumerate() {
+                let mut s = RawSample {
+                    n_channels: p[0],
+                    flags: p[1],
+                    supply: u16_at(2),
+                    ..RawSample::default()
+                };
+                for (k, arr) in [&mut s.pressure, &mut s.flex, &mut s.monitor, &mut s.duty]
+                    .into_iter()
+                    .enumerate()
+                {
                     let base = 4 + 2 * n * k;
                     for (c, v) in arr.iter_mut().enumerate().take(n) {
                         *v = u16_at(base + 2 * c);
@@ -410,14 +478,25 @@ impl Message {
                 }
                 Message::Sample(s)
             }
-            MsgType::Ack => want(3).map(|_| Message::Ack { seq: u16_at(0), msg_type: p[2] })?,
+            MsgType::Ack => want(3).map(|_| Message::Ack {
+                seq: u16_at(0),
+                msg_type: p[2],
+            })?,
             MsgType::Nack => {
                 want(4)?;
-                Message::Nack { seq: u16_at(0), msg_type: p[2], code: NackCode::try_from(p[3])? }
+                Message::Nack {
+                    seq: u16_at(0),
+                    msg_type: p[2],
+                    code: NackCode::try_from(p[3])?,
+                }
             }
             MsgType::Fault => {
                 want(4)?;
-                Message::Fault { code: FaultCode::try_from(p[0])?, channel: p[1], detail: u16_at(2) }
+                Message::Fault {
+                    code: FaultCode::try_from(p[0])?,
+                    channel: p[1],
+                    detail: u16_at(2),
+                }
             }
         })
     }
@@ -486,7 +565,10 @@ impl Frame {
         buf[1] = self.msg.msg_type() as u8;
         buf[2..4].copy_from_slice(&self.seq.to_le_bytes());
         buf[4..8].copy_from_slice(&self.t_us.to_le_bytes());
-        let n = HEADER_LEN + self.msg.write_payload(&mut buf[HEADER_LEN..HEADER_LEN + MAX_PAYLOAD]);
+        let n = HEADER_LEN
+            + self
+                .msg
+                .write_payload(&mut buf[HEADER_LEN..HEADER_LEN + MAX_PAYLOAD]);
         let crc = crc16(&buf[..n]);
         buf[n..n + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
         n + CRC_LEN
@@ -523,7 +605,11 @@ impl Frame {
         }
         let msg_type = MsgType::try_from(h.msg_type)?;
         let msg = Message::parse_payload(msg_type, &raw[HEADER_LEN..raw.len() - CRC_LEN])?;
-        Ok(Frame { seq: h.seq, t_us: h.t_us, msg })
+        Ok(Frame {
+            seq: h.seq,
+            t_us: h.t_us,
+            msg,
+        })
     }
 
     /// Parses one COBS-encoded frame, with or without its trailing `0x00`.
@@ -540,9 +626,18 @@ impl Frame {
 /// COBS + delimiter to `out`. For tests and emulators that must produce frames a
 /// receiver rejects (wrong version, unknown type, bad length); normal code uses
 /// [`Frame::encode`]. Fails only when the payload exceeds [`MAX_PAYLOAD`].
-pub fn encode_raw_parts(version: u8, msg_type: u8, seq: u16, t_us: u32, payload: &[u8], out: &mut Vec<u8>) -> Result<(), FrameError> {
+pub fn encode_raw_parts(
+    version: u8,
+    msg_type: u8,
+    seq: u16,
+    t_us: u32,
+    payload: &[u8],
+    out: &mut Vec<u8>,
+) -> Result<(), FrameError> {
     if payload.len() > MAX_PAYLOAD {
-        return Err(FrameError::TooLong { len: MIN_RAW + payload.len() });
+        return Err(FrameError::TooLong {
+            len: MIN_RAW + payload.len(),
+        });
     }
     let mut raw = [0u8; MAX_RAW];
     raw[0] = version;
@@ -576,7 +671,10 @@ pub(crate) fn cobs_decode(encoded: &[u8], out: &mut [u8; MAX_WIRE]) -> Result<us
 /// COBS-decodes `terminated`: at most [`MAX_ENCODED`] non-zero bytes followed by
 /// exactly one `0x00` (the stream decoder's zero-copy path). The decoded length
 /// never exceeds the encoded one, so `out` cannot overflow.
-pub(crate) fn cobs_decode_terminated(terminated: &[u8], out: &mut [u8; MAX_WIRE]) -> Result<usize, FrameError> {
+pub(crate) fn cobs_decode_terminated(
+    terminated: &[u8],
+    out: &mut [u8; MAX_WIRE],
+) -> Result<usize, FrameError> {
     debug_assert!(terminated.len() <= MAX_WIRE && terminated.last() == Some(&DELIMITER));
     corncobs::decode_buf(terminated, &mut out[..]).map_err(|_| FrameError::Cobs)
 }
@@ -615,7 +713,15 @@ mod tests {
 
     #[test]
     fn longest_frame_fits_one_usb_packet() {
-        let s = RawSample { n_channels: 6, flags: 0xFF, supply: 0xFFFF, pressure: [0xFFFF; 6], flex: [0xFFFF; 6], monitor: [0xFFFF; 6], duty: [0xFFFF; 6] };
+        let s = RawSample {
+            n_channels: 6,
+            flags: 0xFF,
+            supply: 0xFFFF,
+            pressure: [0xFFFF; 6],
+            flex: [0xFFFF; 6],
+            monitor: [0xFFFF; 6],
+            duty: [0xFFFF; 6],
+        };
         let wire = Frame::new(0xFFFF, u32::MAX, Message::Sample(s)).to_wire();
         assert_eq!(wire.len(), MAX_WIRE);
         assert!(wire.len() <= 64);

@@ -14,55 +14,95 @@ fn counts(n: usize) -> impl Strategy<Value = [u16; MAX_CHANNELS]> {
 
 fn arb_sample() -> impl Strategy<Value = RawSample> {
     (1usize..=MAX_CHANNELS).prop_flat_map(|n| {
-        (any::<u8>(), any::<u16>(), counts(n), counts(n), counts(n), counts(n)).prop_map(move |(flags, supply, pressure, flex, monitor, duty)| RawSample {
-            n_channels: n as u8,
-            flags,
-            supply,
-            pressure,
-            flex,
-            monitor,
-            duty,
-        })
+        (
+            any::<u8>(),
+            any::<u16>(),
+            counts(n),
+            counts(n),
+            counts(n),
+            counts(n),
+        )
+            .prop_map(
+                move |(flags, supply, pressure, flex, monitor, duty)| RawSample {
+                    n_channels: n as u8,
+                    flags,
+                    supply,
+                    pressure,
+                    flex,
+                    monitor,
+                    duty,
+                },
+            )
     })
 }
 
 fn arb_info() -> impl Strategy<Value = Info> {
-    (any::<[u8; 3]>(), any::<[u8; 4]>(), any::<[u16; 6]>(), any::<u32>()).prop_map(|(fw, b, w, serial)| Info {
-        fw_version: fw,
-        protocol_version: b[0],
-        adc_bits: b[1],
-        pwm_bits: b[2],
-        n_channels: b[3],
-        adc_vref_mv: w[0],
-        supply_divider_milli: w[1],
-        pwm_high_mv: w[2],
-        max_rate_hz: w[3],
-        watchdog_ms: w[4],
-        overpressure_counts: w[5],
-        serial,
-    })
+    (
+        any::<[u8; 3]>(),
+        any::<[u8; 4]>(),
+        any::<[u16; 6]>(),
+        any::<u32>(),
+    )
+        .prop_map(|(fw, b, w, serial)| Info {
+            fw_version: fw,
+            protocol_version: b[0],
+            adc_bits: b[1],
+            pwm_bits: b[2],
+            n_channels: b[3],
+            adc_vref_mv: w[0],
+            supply_divider_milli: w[1],
+            pwm_high_mv: w[2],
+            max_rate_hz: w[3],
+            watchdog_ms: w[4],
+            overpressure_counts: w[5],
+            serial,
+        })
 }
 
 fn arb_message() -> impl Strategy<Value = Message> {
-    let nack = prop_oneof![Just(NackCode::UnknownType), Just(NackCode::BadLength), Just(NackCode::BadArgument), Just(NackCode::BadVersion), Just(NackCode::Busy)];
-    let fault = prop_oneof![Just(FaultCode::WatchdogVented), Just(FaultCode::Overpressure), Just(FaultCode::AdcFault), Just(FaultCode::SupplyOutOfRange)];
+    let nack = prop_oneof![
+        Just(NackCode::UnknownType),
+        Just(NackCode::BadLength),
+        Just(NackCode::BadArgument),
+        Just(NackCode::BadVersion),
+        Just(NackCode::Busy)
+    ];
+    let fault = prop_oneof![
+        Just(FaultCode::WatchdogVented),
+        Just(FaultCode::Overpressure),
+        Just(FaultCode::AdcFault),
+        Just(FaultCode::SupplyOutOfRange)
+    ];
     prop_oneof![
         Just(Message::GetInfo),
         any::<u16>().prop_map(|rate_hz| Message::Start { rate_hz }),
         Just(Message::Stop),
-        proptest::collection::vec(any::<u16>(), 1..=MAX_CHANNELS).prop_map(|d| Message::SetDuty(Duties::new(&d).unwrap())),
+        proptest::collection::vec(any::<u16>(), 1..=MAX_CHANNELS)
+            .prop_map(|d| Message::SetDuty(Duties::new(&d).unwrap())),
         Just(Message::Heartbeat),
         Just(Message::Vent),
         arb_info().prop_map(Message::Info),
         arb_sample().prop_map(Message::Sample),
         (any::<u16>(), any::<u8>()).prop_map(|(seq, msg_type)| Message::Ack { seq, msg_type }),
-        (any::<u16>(), any::<u8>(), nack).prop_map(|(seq, msg_type, code)| Message::Nack { seq, msg_type, code }),
-        (fault, any::<u8>(), any::<u16>()).prop_map(|(code, channel, detail)| Message::Fault { code, channel, detail }),
+        (any::<u16>(), any::<u8>(), nack).prop_map(|(seq, msg_type, code)| Message::Nack {
+            seq,
+            msg_type,
+            code
+        }),
+        (fault, any::<u8>(), any::<u16>()).prop_map(|(code, channel, detail)| Message::Fault {
+            code,
+            channel,
+            detail
+        }),
     ]
 }
 
 fn arb_frame() -> impl Strategy<Value = Frame> {
-    (any::<u16>(), any::<u32>(), arb_message()).prop_map(|(seq, t_us, msg)| Frame { seq, t_us, msg })
+    (any::<u16>(), any::<u32>(), arb_message()).prop_map(|(seq, t_us, msg)| Frame {
+        seq,
+        t_us,
+        msg,
+    })
 }
 
 fn decode_whole(stream: &[u8]) -> (Vec<Frame>, DecoderStats) {
@@ -173,12 +213,22 @@ proptest! {
 
 #[test]
 fn seq_wrap_is_not_a_gap() {
-    let stream: Vec<u8> = [65534u16, 65535, 0, 1].iter().flat_map(|&s| Frame::new(s, 0, Message::Heartbeat).to_wire()).collect();
+    let stream: Vec<u8> = [65534u16, 65535, 0, 1]
+        .iter()
+        .flat_map(|&s| Frame::new(s, 0, Message::Heartbeat).to_wire())
+        .collect();
     let (_, s) = decode_whole(&stream);
     assert_eq!((s.frames, s.seq_gaps, s.dropped_frames), (4, 0, 0));
-    let stream: Vec<u8> = [65535u16, 2].iter().flat_map(|&s| Frame::new(s, 0, Message::Heartbeat).to_wire()).collect();
+    let stream: Vec<u8> = [65535u16, 2]
+        .iter()
+        .flat_map(|&s| Frame::new(s, 0, Message::Heartbeat).to_wire())
+        .collect();
     let (_, s) = decode_whole(&stream);
-    assert_eq!((s.seq_gaps, s.dropped_frames), (1, 2), "65535 -> 2 misses 0 and 1");
+    assert_eq!(
+        (s.seq_gaps, s.dropped_frames),
+        (1, 2),
+        "65535 -> 2 misses 0 and 1"
+    );
 }
 
 #[test]

@@ -48,18 +48,39 @@ fn bad_version_is_malformed_but_keeps_the_header_for_a_nack() {
 
 #[test]
 fn unknown_type_and_bad_payload_length_are_typed() {
-    assert_eq!(only_error(&wire_of(&header(1, 0x07, 1), true)).0, FrameError::UnknownType(0x07));
+    assert_eq!(
+        only_error(&wire_of(&header(1, 0x07, 1), true)).0,
+        FrameError::UnknownType(0x07)
+    );
     let mut start_short = header(1, 0x02, 1);
     start_short.push(10); // START needs 2 payload bytes
     let (err, h) = only_error(&wire_of(&start_short, true));
-    assert_eq!(err, FrameError::PayloadLength { msg_type: MsgType::Start, len: 1 });
+    assert_eq!(
+        err,
+        FrameError::PayloadLength {
+            msg_type: MsgType::Start,
+            len: 1
+        }
+    );
     assert_eq!(err.nack_code(), Some(NackCode::BadLength));
     assert!(h.is_some());
     let mut odd_duty = header(1, 0x04, 1);
     odd_duty.extend_from_slice(&[1, 2, 3]);
-    assert_eq!(only_error(&wire_of(&odd_duty, true)).0, FrameError::PayloadLength { msg_type: MsgType::SetDuty, len: 3 });
+    assert_eq!(
+        only_error(&wire_of(&odd_duty, true)).0,
+        FrameError::PayloadLength {
+            msg_type: MsgType::SetDuty,
+            len: 3
+        }
+    );
     let no_duty = header(1, 0x04, 1);
-    assert_eq!(only_error(&wire_of(&no_duty, true)).0, FrameError::PayloadLength { msg_type: MsgType::SetDuty, len: 0 });
+    assert_eq!(
+        only_error(&wire_of(&no_duty, true)).0,
+        FrameError::PayloadLength {
+            msg_type: MsgType::SetDuty,
+            len: 0
+        }
+    );
 }
 
 #[test]
@@ -67,17 +88,38 @@ fn sample_channel_count_must_match_its_length() {
     let mut s = header(1, 0x82, 1);
     s.extend_from_slice(&[2, 0, 0, 0]); // says 2 channels
     s.extend_from_slice(&[0u8; 24]); // but carries 3
-    assert_eq!(only_error(&wire_of(&s, true)).0, FrameError::InvalidField { msg_type: MsgType::Sample, field: "n_channels", value: 2 });
+    assert_eq!(
+        only_error(&wire_of(&s, true)).0,
+        FrameError::InvalidField {
+            msg_type: MsgType::Sample,
+            field: "n_channels",
+            value: 2
+        }
+    );
 }
 
 #[test]
 fn unknown_nack_and_fault_codes_are_invalid_fields() {
     let mut n = header(1, 0x84, 1);
     n.extend_from_slice(&[1, 0, 4, 9]);
-    assert_eq!(only_error(&wire_of(&n, true)).0, FrameError::InvalidField { msg_type: MsgType::Nack, field: "error", value: 9 });
+    assert_eq!(
+        only_error(&wire_of(&n, true)).0,
+        FrameError::InvalidField {
+            msg_type: MsgType::Nack,
+            field: "error",
+            value: 9
+        }
+    );
     let mut f = header(1, 0x85, 1);
     f.extend_from_slice(&[0, 0xFF, 0, 0]);
-    assert_eq!(only_error(&wire_of(&f, true)).0, FrameError::InvalidField { msg_type: MsgType::Fault, field: "code", value: 0 });
+    assert_eq!(
+        only_error(&wire_of(&f, true)).0,
+        FrameError::InvalidField {
+            msg_type: MsgType::Fault,
+            field: "code",
+            value: 0
+        }
+    );
 }
 
 #[test]
@@ -86,7 +128,13 @@ fn crc_mismatch_reports_both_values_and_no_header() {
     let good = crc16(&raw);
     raw.extend_from_slice(&(good ^ 0x0100).to_le_bytes());
     let (err, h) = only_error(&wire_of(&raw, false));
-    assert_eq!(err, FrameError::Crc { expected: good, found: good ^ 0x0100 });
+    assert_eq!(
+        err,
+        FrameError::Crc {
+            expected: good,
+            found: good ^ 0x0100
+        }
+    );
     assert_eq!(h, None);
     let (_, s) = events(&wire_of(&raw, false));
     assert_eq!((s.crc_errors, s.malformed), (1, 0));
@@ -94,7 +142,10 @@ fn crc_mismatch_reports_both_values_and_no_header() {
 
 #[test]
 fn too_short_and_bad_cobs_are_malformed() {
-    assert_eq!(only_error(&wire_of(&[1, 5, 0, 0, 0, 0, 0], true)).0, FrameError::TooShort { len: 9 });
+    assert_eq!(
+        only_error(&wire_of(&[1, 5, 0, 0, 0, 0, 0], true)).0,
+        FrameError::TooShort { len: 9 }
+    );
     // A code byte that points past the end of the frame.
     assert_eq!(only_error(&[0x09, 1, 2, 0]).0, FrameError::Cobs);
 }
@@ -106,9 +157,18 @@ fn overlong_run_is_discarded_then_the_decoder_resyncs() {
     let good = Frame::new(5, 6, Message::Vent);
     good.encode(&mut stream);
     let (ev, s) = events(&stream);
-    assert!(matches!(ev[0], DecodeEvent::Rejected { error: FrameError::TooLong { .. }, header: None }));
+    assert!(matches!(
+        ev[0],
+        DecodeEvent::Rejected {
+            error: FrameError::TooLong { .. },
+            header: None
+        }
+    ));
     assert_eq!(ev[1], DecodeEvent::Frame(good));
-    assert_eq!((s.malformed, s.frames, s.bytes), (1, 1, stream.len() as u64));
+    assert_eq!(
+        (s.malformed, s.frames, s.bytes),
+        (1, 1, stream.len() as u64)
+    );
 }
 
 #[test]
@@ -130,7 +190,10 @@ fn a_frame_split_across_chunks_waits_for_its_delimiter() {
     assert!(got.is_empty());
     assert_eq!(dec.pending_len(), 5);
     dec.feed(&wire[5..], |f| got.push(f));
-    assert_eq!(got, vec![Frame::new(9, 10, Message::Start { rate_hz: 100 })]);
+    assert_eq!(
+        got,
+        vec![Frame::new(9, 10, Message::Start { rate_hz: 100 })]
+    );
     assert_eq!(dec.pending_len(), 0);
 }
 

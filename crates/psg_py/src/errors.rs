@@ -31,7 +31,14 @@ pub enum ErrorKind {
 }
 
 impl ErrorKind {
-    const ALL: [ErrorKind; 6] = [ErrorKind::Base, ErrorKind::Protocol, ErrorKind::Disconnected, ErrorKind::Timeout, ErrorKind::Config, ErrorKind::Safety];
+    const ALL: [ErrorKind; 6] = [
+        ErrorKind::Base,
+        ErrorKind::Protocol,
+        ErrorKind::Disconnected,
+        ErrorKind::Timeout,
+        ErrorKind::Config,
+        ErrorKind::Safety,
+    ];
 
     fn name(self) -> &'static str {
         match self {
@@ -47,36 +54,69 @@ impl ErrorKind {
     fn doc(self) -> &'static str {
         match self {
             ErrorKind::Base => "Base class of every error raised by psg.",
-            ErrorKind::Protocol => "A frame or reply that violates protocol v1 (bad CRC, malformed, NACK).",
-            ErrorKind::Disconnected => "The device went away (EOF, unplugged); reconnecting is possible.",
+            ErrorKind::Protocol => {
+                "A frame or reply that violates protocol v1 (bad CRC, malformed, NACK)."
+            }
+            ErrorKind::Disconnected => {
+                "The device went away (EOF, unplugged); reconnecting is possible."
+            }
             ErrorKind::Timeout => "The device did not answer in time.",
             ErrorKind::Config => "A configuration or calibration value is invalid.",
-            ErrorKind::Safety => "A command was refused before sending because it is unsafe or invalid.",
+            ErrorKind::Safety => {
+                "A command was refused before sending because it is unsafe or invalid."
+            }
         }
     }
 
     fn slot(self) -> &'static PyOnceLock<Py<PyType>> {
-        static SLOTS: [PyOnceLock<Py<PyType>>; 6] = [PyOnceLock::new(), PyOnceLock::new(), PyOnceLock::new(), PyOnceLock::new(), PyOnceLock::new(), PyOnceLock::new()];
+        static SLOTS: [PyOnceLock<Py<PyType>>; 6] = [
+            PyOnceLock::new(),
+            PyOnceLock::new(),
+            PyOnceLock::new(),
+            PyOnceLock::new(),
+            PyOnceLock::new(),
+            PyOnceLock::new(),
+        ];
         &SLOTS[self as usize]
     }
 }
 
 /// The class for `kind`, created on first use.
 pub fn exception_type(py: Python<'_>, kind: ErrorKind) -> PyResult<Bound<'_, PyType>> {
-    let ty = kind.slot().get_or_try_init(py, || -> PyResult<Py<PyType>> {
-        let bases = match kind {
-            ErrorKind::Base => PyTuple::new(py, [py.get_type::<PyException>()])?,
-            ErrorKind::Protocol => PyTuple::new(py, [exception_type(py, ErrorKind::Base)?])?,
-            ErrorKind::Disconnected => PyTuple::new(py, [exception_type(py, ErrorKind::Base)?, py.get_type::<PyConnectionError>()])?,
-            ErrorKind::Timeout => PyTuple::new(py, [exception_type(py, ErrorKind::Base)?, py.get_type::<PyTimeoutError>()])?,
-            ErrorKind::Config | ErrorKind::Safety => PyTuple::new(py, [exception_type(py, ErrorKind::Base)?, py.get_type::<PyValueError>()])?,
-        };
-        let ns = PyDict::new(py);
-        ns.set_item("__module__", "psg._psg_io")?;
-        ns.set_item("__doc__", kind.doc())?;
-        let made = py.get_type::<PyType>().call1((kind.name(), bases, ns))?;
-        Ok(made.cast_into::<PyType>()?.unbind())
-    })?;
+    let ty = kind
+        .slot()
+        .get_or_try_init(py, || -> PyResult<Py<PyType>> {
+            let bases = match kind {
+                ErrorKind::Base => PyTuple::new(py, [py.get_type::<PyException>()])?,
+                ErrorKind::Protocol => PyTuple::new(py, [exception_type(py, ErrorKind::Base)?])?,
+                ErrorKind::Disconnected => PyTuple::new(
+                    py,
+                    [
+                        exception_type(py, ErrorKind::Base)?,
+                        py.get_type::<PyConnectionError>(),
+                    ],
+                )?,
+                ErrorKind::Timeout => PyTuple::new(
+                    py,
+                    [
+                        exception_type(py, ErrorKind::Base)?,
+                        py.get_type::<PyTimeoutError>(),
+                    ],
+                )?,
+                ErrorKind::Config | ErrorKind::Safety => PyTuple::new(
+                    py,
+                    [
+                        exception_type(py, ErrorKind::Base)?,
+                        py.get_type::<PyValueError>(),
+                    ],
+                )?,
+            };
+            let ns = PyDict::new(py);
+            ns.set_item("__module__", "psg._psg_io")?;
+            ns.set_item("__doc__", kind.doc())?;
+            let made = py.get_type::<PyType>().call1((kind.name(), bases, ns))?;
+            Ok(made.cast_into::<PyType>()?.unbind())
+        })?;
     Ok(ty.bind(py).clone())
 }
 

@@ -3,25 +3,38 @@
 //! protocol name, e.g. `"SET_DUTY"`); the logic lives in `psg_io::protocol/codec`.
 use numpy::{IntoPyArray, PyArrayMethods};
 use psg_io::codec::{DecoderStats, StreamDecoder};
-use psg_io::protocol::{encode_raw_parts, Duties, FaultCode, Frame, Info, Message, MsgType, NackCode, RawSample, MAX_CHANNELS, VERSION};
+use psg_io::protocol::{
+    encode_raw_parts, Duties, FaultCode, Frame, Info, Message, MsgType, NackCode, RawSample,
+    MAX_CHANNELS, VERSION,
+};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
 use crate::errors::{frame_error, protocol_error};
 
 fn msg_type_from_name(name: &str) -> PyResult<MsgType> {
-    MsgType::ALL.into_iter().find(|t| t.name() == name).ok_or_else(|| protocol_error(format!("unknown message type {name:?}")))
+    MsgType::ALL
+        .into_iter()
+        .find(|t| t.name() == name)
+        .ok_or_else(|| protocol_error(format!("unknown message type {name:?}")))
 }
 
 /// A required dict item, converted; a missing/ill-typed one names the key.
 fn item<'py, T: for<'a> FromPyObject<'a, 'py>>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<T> {
-    let v = d.get_item(key)?.ok_or_else(|| protocol_error(format!("missing field {key:?}")))?;
-    v.extract::<T>().map_err(|e| protocol_error(format!("field {key:?}: {}", Into::<PyErr>::into(e))))
+    let v = d
+        .get_item(key)?
+        .ok_or_else(|| protocol_error(format!("missing field {key:?}")))?;
+    v.extract::<T>()
+        .map_err(|e| protocol_error(format!("field {key:?}: {}", Into::<PyErr>::into(e))))
 }
 
 fn counts(v: &[u16], what: &str, msg_type: MsgType) -> PyResult<[u16; MAX_CHANNELS]> {
     if v.is_empty() || v.len() > MAX_CHANNELS {
-        return Err(protocol_error(format!("{}.{what} needs 1 to {MAX_CHANNELS} values, got {}", msg_type.name(), v.len())));
+        return Err(protocol_error(format!(
+            "{}.{what} needs 1 to {MAX_CHANNELS} values, got {}",
+            msg_type.name(),
+            v.len()
+        )));
     }
     let mut a = [0u16; MAX_CHANNELS];
     a[..v.len()].copy_from_slice(v);
@@ -31,7 +44,10 @@ fn counts(v: &[u16], what: &str, msg_type: MsgType) -> PyResult<[u16; MAX_CHANNE
 /// INFO as a dict (also used by the sensor and device bindings).
 pub fn info_to_dict<'py>(py: Python<'py>, i: &Info) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("fw_version", (i.fw_version[0], i.fw_version[1], i.fw_version[2]))?;
+    d.set_item(
+        "fw_version",
+        (i.fw_version[0], i.fw_version[1], i.fw_version[2]),
+    )?;
     d.set_item("protocol_version", i.protocol_version)?;
     d.set_item("adc_bits", i.adc_bits)?;
     d.set_item("pwm_bits", i.pwm_bits)?;
@@ -75,7 +91,11 @@ pub fn frame_to_dict<'py>(py: Python<'py>, f: &Frame) -> PyResult<Bound<'py, PyD
     d.set_item("seq", f.seq)?;
     d.set_item("t_us", f.t_us)?;
     match &f.msg {
-        Message::GetInfo | Message::Stop | Message::Heartbeat | Message::Vent | Message::Info(_) => {}
+        Message::GetInfo
+        | Message::Stop
+        | Message::Heartbeat
+        | Message::Vent
+        | Message::Info(_) => {}
         Message::Start { rate_hz } => d.set_item("rate_hz", rate_hz)?,
         Message::SetDuty(duties) => d.set_item("duty", duties.as_slice().to_vec())?,
         Message::Sample(s) => {
@@ -92,13 +112,21 @@ pub fn frame_to_dict<'py>(py: Python<'py>, f: &Frame) -> PyResult<Bound<'py, PyD
             d.set_item("acked_seq", seq)?;
             d.set_item("acked_type", msg_type)?;
         }
-        Message::Nack { seq, msg_type, code } => {
+        Message::Nack {
+            seq,
+            msg_type,
+            code,
+        } => {
             d.set_item("nacked_seq", seq)?;
             d.set_item("nacked_type", msg_type)?;
             d.set_item("error", *code as u8)?;
             d.set_item("error_name", format!("{code:?}"))?;
         }
-        Message::Fault { code, channel, detail } => {
+        Message::Fault {
+            code,
+            channel,
+            detail,
+        } => {
             d.set_item("code", *code as u8)?;
             d.set_item("code_name", format!("{code:?}"))?;
             d.set_item("channel", channel)?;
@@ -117,8 +145,12 @@ pub fn frame_from_dict(d: &Bound<'_, PyDict>) -> PyResult<Frame> {
         MsgType::Stop => Message::Stop,
         MsgType::Heartbeat => Message::Heartbeat,
         MsgType::Vent => Message::Vent,
-        MsgType::Start => Message::Start { rate_hz: item(d, "rate_hz")? },
-        MsgType::SetDuty => Message::SetDuty(Duties::new(&item::<Vec<u16>>(d, "duty")?).map_err(|e| frame_error(&e))?),
+        MsgType::Start => Message::Start {
+            rate_hz: item(d, "rate_hz")?,
+        },
+        MsgType::SetDuty => Message::SetDuty(
+            Duties::new(&item::<Vec<u16>>(d, "duty")?).map_err(|e| frame_error(&e))?,
+        ),
         MsgType::Info => Message::Info(info_from_dict(d)?),
         MsgType::Sample => {
             let pressure: Vec<u16> = item(d, "pressure")?;
@@ -126,7 +158,10 @@ pub fn frame_from_dict(d: &Bound<'_, PyDict>) -> PyResult<Frame> {
             let arr = |key: &str| -> PyResult<[u16; MAX_CHANNELS]> {
                 let v: Vec<u16> = item(d, key)?;
                 if v.len() != n {
-                    return Err(protocol_error(format!("SAMPLE.{key} has {} values, pressure has {n}", v.len())));
+                    return Err(protocol_error(format!(
+                        "SAMPLE.{key} has {} values, pressure has {n}",
+                        v.len()
+                    )));
                 }
                 counts(&v, key, msg_type)
             };
@@ -140,7 +175,10 @@ pub fn frame_from_dict(d: &Bound<'_, PyDict>) -> PyResult<Frame> {
                 duty: arr("duty")?,
             })
         }
-        MsgType::Ack => Message::Ack { seq: item(d, "acked_seq")?, msg_type: item(d, "acked_type")? },
+        MsgType::Ack => Message::Ack {
+            seq: item(d, "acked_seq")?,
+            msg_type: item(d, "acked_type")?,
+        },
         MsgType::Nack => Message::Nack {
             seq: item(d, "nacked_seq")?,
             msg_type: item(d, "nacked_type")?,
@@ -152,7 +190,11 @@ pub fn frame_from_dict(d: &Bound<'_, PyDict>) -> PyResult<Frame> {
             detail: item(d, "detail")?,
         },
     };
-    Ok(Frame { seq: item(d, "seq")?, t_us: item(d, "t_us")?, msg })
+    Ok(Frame {
+        seq: item(d, "seq")?,
+        t_us: item(d, "t_us")?,
+        msg,
+    })
 }
 
 pub fn stats_to_dict<'py>(py: Python<'py>, s: &DecoderStats) -> PyResult<Bound<'py, PyDict>> {
@@ -170,23 +212,42 @@ pub fn stats_to_dict<'py>(py: Python<'py>, s: &DecoderStats) -> PyResult<Bound<'
 /// checked against the type, so invalid frames can be made on purpose.
 #[pyfunction]
 #[pyo3(signature = (seq, t_us, msg_type, payload, *, version = VERSION))]
-fn encode_frame<'py>(py: Python<'py>, seq: u16, t_us: u32, msg_type: u8, payload: &[u8], version: u8) -> PyResult<Bound<'py, PyBytes>> {
+fn encode_frame<'py>(
+    py: Python<'py>,
+    seq: u16,
+    t_us: u32,
+    msg_type: u8,
+    payload: &[u8],
+    version: u8,
+) -> PyResult<Bound<'py, PyBytes>> {
     let mut out = Vec::new();
-    encode_raw_parts(version, msg_type, seq, t_us, payload, &mut out).map_err(|e| frame_error(&e))?;
+    encode_raw_parts(version, msg_type, seq, t_us, payload, &mut out)
+        .map_err(|e| frame_error(&e))?;
     Ok(PyBytes::new(py, &out))
 }
 
 /// Wire bytes of a message given as a dict (the form `StreamDecoder.feed` returns).
 #[pyfunction]
-fn encode_message<'py>(py: Python<'py>, frame: &Bound<'py, PyDict>) -> PyResult<Bound<'py, PyBytes>> {
+fn encode_message<'py>(
+    py: Python<'py>,
+    frame: &Bound<'py, PyDict>,
+) -> PyResult<Bound<'py, PyBytes>> {
     Ok(PyBytes::new(py, &frame_from_dict(frame)?.to_wire()))
 }
 
 /// Wire bytes of SET_DUTY with 16-bit duties (0 = 0 %, 65535 = 100 %).
 #[pyfunction]
-fn encode_set_duty<'py>(py: Python<'py>, seq: u16, t_us: u32, duty: Vec<u16>) -> PyResult<Bound<'py, PyBytes>> {
+fn encode_set_duty<'py>(
+    py: Python<'py>,
+    seq: u16,
+    t_us: u32,
+    duty: Vec<u16>,
+) -> PyResult<Bound<'py, PyBytes>> {
     let duties = Duties::new(&duty).map_err(|e| frame_error(&e))?;
-    Ok(PyBytes::new(py, &Frame::new(seq, t_us, Message::SetDuty(duties)).to_wire()))
+    Ok(PyBytes::new(
+        py,
+        &Frame::new(seq, t_us, Message::SetDuty(duties)).to_wire(),
+    ))
 }
 
 /// Decodes one wire frame (with or without its trailing 0x00); raises ProtocolError.
@@ -221,7 +282,14 @@ impl SampleColumns {
     fn with_capacity_for(bytes: usize) -> Self {
         let rows = bytes / 40 + 1;
         let counts = std::array::from_fn(|_| Vec::with_capacity(rows * 3));
-        SampleColumns { seq: Vec::with_capacity(rows), t_us: Vec::with_capacity(rows), flags: Vec::with_capacity(rows), supply: Vec::with_capacity(rows), counts, ..Default::default() }
+        SampleColumns {
+            seq: Vec::with_capacity(rows),
+            t_us: Vec::with_capacity(rows),
+            flags: Vec::with_capacity(rows),
+            supply: Vec::with_capacity(rows),
+            counts,
+            ..Default::default()
+        }
     }
 
     fn push(&mut self, f: Frame) {
@@ -238,7 +306,11 @@ impl SampleColumns {
         self.flags.push(s.flags);
         self.supply.push(s.supply);
         // Entries >= n_channels are 0 in a decoded RawSample, so this pads narrow rows.
-        for (col, src) in self.counts.iter_mut().zip([&s.pressure, &s.flex, &s.monitor, &s.duty]) {
+        for (col, src) in self
+            .counts
+            .iter_mut()
+            .zip([&s.pressure, &s.flex, &s.monitor, &s.duty])
+        {
             col.extend_from_slice(&src[..self.width]);
         }
     }
@@ -264,7 +336,10 @@ impl SampleColumns {
         d.set_item("t_us", self.t_us.into_pyarray(py))?;
         d.set_item("flags", self.flags.into_pyarray(py))?;
         d.set_item("supply", self.supply.into_pyarray(py))?;
-        for (name, col) in ["pressure", "flex", "monitor", "duty"].into_iter().zip(self.counts) {
+        for (name, col) in ["pressure", "flex", "monitor", "duty"]
+            .into_iter()
+            .zip(self.counts)
+        {
             d.set_item(name, col.into_pyarray(py).reshape([rows, self.width])?)?;
         }
         d.set_item("other_frames", self.other_frames)?;
@@ -282,7 +357,9 @@ struct PyStreamDecoder {
 impl PyStreamDecoder {
     #[new]
     fn new() -> Self {
-        PyStreamDecoder { inner: StreamDecoder::new() }
+        PyStreamDecoder {
+            inner: StreamDecoder::new(),
+        }
     }
 
     /// Feeds bytes; returns the frames they complete, as dicts.
@@ -296,7 +373,11 @@ impl PyStreamDecoder {
     /// arrays (`seq`, `t_us`, `flags`, `supply` of shape (n,); `pressure`, `flex`,
     /// `monitor`, `duty` of shape (n, channels)) plus `other_frames`, the count of
     /// non-SAMPLE frames skipped. Runs without the GIL.
-    fn decode_samples<'py>(&mut self, py: Python<'py>, data: &[u8]) -> PyResult<Bound<'py, PyDict>> {
+    fn decode_samples<'py>(
+        &mut self,
+        py: Python<'py>,
+        data: &[u8],
+    ) -> PyResult<Bound<'py, PyDict>> {
         let inner = &mut self.inner;
         let cols = py.detach(|| {
             let mut cols = SampleColumns::with_capacity_for(data.len());

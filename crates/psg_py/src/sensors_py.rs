@@ -1,6 +1,8 @@
 //! Calibration bindings: load/hash a board calibration and convert numpy arrays
 //! of raw counts to physical units. The models live in `psg_io::sensors`.
-use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{
+    IntoPyArray, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use psg_io::protocol::{RawSample, MAX_CHANNELS};
 use psg_io::sensors::{Calibration, SensorModel};
 use pyo3::prelude::*;
@@ -28,13 +30,23 @@ impl RawColumns<'_> {
     fn shape(&self) -> PyResult<(usize, usize)> {
         let n = self.supply.len();
         let k = self.pressure.shape()[1];
-        for (name, a) in [("pressure", &self.pressure), ("flex", &self.flex), ("monitor", &self.monitor), ("duty", &self.duty)] {
+        for (name, a) in [
+            ("pressure", &self.pressure),
+            ("flex", &self.flex),
+            ("monitor", &self.monitor),
+            ("duty", &self.duty),
+        ] {
             if a.shape() != [n, k] {
-                return Err(config_error(format!("{name} has shape {:?}, expected ({n}, {k}) like pressure with supply's length", a.shape())));
+                return Err(config_error(format!(
+                    "{name} has shape {:?}, expected ({n}, {k}) like pressure with supply's length",
+                    a.shape()
+                )));
             }
         }
         if k == 0 || k > MAX_CHANNELS {
-            return Err(config_error(format!("channel count {k} is outside 1..={MAX_CHANNELS}")));
+            return Err(config_error(format!(
+                "channel count {k} is outside 1..={MAX_CHANNELS}"
+            )));
         }
         Ok((n, k))
     }
@@ -71,25 +83,35 @@ impl PyCalibration {
     #[pyo3(signature = (n_channels = 3))]
     fn default_gripper(n_channels: usize) -> PyResult<Self> {
         if n_channels == 0 || n_channels > MAX_CHANNELS {
-            return Err(config_error(format!("n_channels must be 1..={MAX_CHANNELS}, got {n_channels}")));
+            return Err(config_error(format!(
+                "n_channels must be 1..={MAX_CHANNELS}, got {n_channels}"
+            )));
         }
-        Ok(PyCalibration { inner: Calibration::default_gripper(n_channels) })
+        Ok(PyCalibration {
+            inner: Calibration::default_gripper(n_channels),
+        })
     }
 
     /// Loads a `.json` file as JSON, anything else as TOML. Raises ConfigError naming the field.
     #[staticmethod]
     fn from_path(path: std::path::PathBuf) -> PyResult<Self> {
-        Calibration::from_path(&path).map(|inner| PyCalibration { inner }).map_err(|e| calibration_error(&e))
+        Calibration::from_path(&path)
+            .map(|inner| PyCalibration { inner })
+            .map_err(|e| calibration_error(&e))
     }
 
     #[staticmethod]
     fn from_toml(text: &str) -> PyResult<Self> {
-        Calibration::from_toml_str(text).map(|inner| PyCalibration { inner }).map_err(|e| calibration_error(&e))
+        Calibration::from_toml_str(text)
+            .map(|inner| PyCalibration { inner })
+            .map_err(|e| calibration_error(&e))
     }
 
     #[staticmethod]
     fn from_json(text: &str) -> PyResult<Self> {
-        Calibration::from_json_str(text).map(|inner| PyCalibration { inner }).map_err(|e| calibration_error(&e))
+        Calibration::from_json_str(text)
+            .map(|inner| PyCalibration { inner })
+            .map_err(|e| calibration_error(&e))
     }
 
     /// SHA-256 hex of the canonical JSON (what the dataset records).
@@ -143,10 +165,18 @@ impl PyCalibration {
         let mut m = model(&self.inner, info)?;
         let flex = pressure.clone();
         let monitor = pressure.clone();
-        let cols = RawColumns { supply, pressure, flex, monitor, duty };
+        let cols = RawColumns {
+            supply,
+            pressure,
+            flex,
+            monitor,
+            duty,
+        };
         let (n, k) = cols.shape()?;
         let rows: Vec<RawSample> = (0..n).map(|i| cols.row(i, k)).collect();
-        let atm = m.capture_atmospheric(&rows).map_err(|e| calibration_error(&e))?;
+        let atm = m
+            .capture_atmospheric(&rows)
+            .map_err(|e| calibration_error(&e))?;
         Ok(atm[..k].to_vec().into_pyarray(py))
     }
 
@@ -169,14 +199,24 @@ impl PyCalibration {
         atmospheric_kpa: Option<Vec<f64>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let mut m = model(&self.inner, info)?;
-        let cols = RawColumns { supply, pressure, flex, monitor, duty };
+        let cols = RawColumns {
+            supply,
+            pressure,
+            flex,
+            monitor,
+            duty,
+        };
         let (n, k) = cols.shape()?;
         if let Some(atm) = atmospheric_kpa {
             let mut a = m.atmospheric_kpa();
             match atm.len() {
                 1 => a = [atm[0]; MAX_CHANNELS],
                 l if l == k => a[..k].copy_from_slice(&atm),
-                l => return Err(config_error(format!("atmospheric_kpa has {l} values for {k} channels"))),
+                l => {
+                    return Err(config_error(format!(
+                        "atmospheric_kpa has {l} values for {k} channels"
+                    )))
+                }
             }
             m.set_atmospheric_kpa(a);
         }
@@ -186,23 +226,50 @@ impl PyCalibration {
         for i in 0..n {
             let p = m.convert(&cols.row(i, k));
             supply_v.push(p.supply_v);
-            for (col, src) in cols_f.iter_mut().zip([&p.pressure_kpa, &p.pressure_abs_kpa, &p.flex_v, &p.flex_ohm, &p.bend_deg, &p.monitor_kpa, &p.duty, &p.set_kpa]) {
+            for (col, src) in cols_f.iter_mut().zip([
+                &p.pressure_kpa,
+                &p.pressure_abs_kpa,
+                &p.flex_v,
+                &p.flex_ohm,
+                &p.bend_deg,
+                &p.monitor_kpa,
+                &p.duty,
+                &p.set_kpa,
+            ]) {
                 col.extend_from_slice(&src[..k]);
             }
             saturated.extend_from_slice(&p.pressure_saturated[..k]);
         }
         let d = PyDict::new(py);
         d.set_item("supply_v", supply_v.into_pyarray(py))?;
-        let names = ["pressure_kpa", "pressure_abs_kpa", "flex_v", "flex_ohm", "bend_deg", "monitor_kpa", "duty", "set_kpa"];
+        let names = [
+            "pressure_kpa",
+            "pressure_abs_kpa",
+            "flex_v",
+            "flex_ohm",
+            "bend_deg",
+            "monitor_kpa",
+            "duty",
+            "set_kpa",
+        ];
         for (name, col) in names.into_iter().zip(cols_f) {
             d.set_item(name, col.into_pyarray(py).reshape([n, k])?)?;
         }
-        d.set_item("pressure_saturated", saturated.into_pyarray(py).reshape([n, k])?)?;
+        d.set_item(
+            "pressure_saturated",
+            saturated.into_pyarray(py).reshape([n, k])?,
+        )?;
         Ok(d)
     }
 
     fn __repr__(&self) -> String {
-        format!("Calibration(board={:?}, n_channels={}, max_pressure_kpa={}, hash={})", self.inner.board, self.inner.channels.len(), self.inner.max_pressure_kpa, &self.inner.hash()[..12])
+        format!(
+            "Calibration(board={:?}, n_channels={}, max_pressure_kpa={}, hash={})",
+            self.inner.board,
+            self.inner.channels.len(),
+            self.inner.max_pressure_kpa,
+            &self.inner.hash()[..12]
+        )
     }
 
     fn __eq__(&self, other: &Self) -> bool {

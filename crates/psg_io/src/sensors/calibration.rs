@@ -52,7 +52,10 @@ impl Calibration {
     }
 
     pub fn from_toml_str(text: &str) -> Result<Calibration, CalibrationError> {
-        let cal: Calibration = toml::from_str(text).map_err(|e| CalibrationError::Parse { source_name: "TOML".into(), message: e.to_string() })?;
+        let cal: Calibration = toml::from_str(text).map_err(|e| CalibrationError::Parse {
+            source_name: "TOML".into(),
+            message: e.to_string(),
+        })?;
         cal.validate()?;
         Ok(cal)
     }
@@ -60,8 +63,15 @@ impl Calibration {
     pub fn from_json_str(text: &str) -> Result<Calibration, CalibrationError> {
         // serde_json's own errors give only line/column: add the field path.
         let mut de = serde_json::Deserializer::from_str(text);
-        let cal: Calibration = serde_path_to_error::deserialize(&mut de).map_err(|e| CalibrationError::Parse { source_name: "JSON".into(), message: format!("field `{}`: {}", e.path(), e.inner()) })?;
-        de.end().map_err(|e| CalibrationError::Parse { source_name: "JSON".into(), message: e.to_string() })?;
+        let cal: Calibration =
+            serde_path_to_error::deserialize(&mut de).map_err(|e| CalibrationError::Parse {
+                source_name: "JSON".into(),
+                message: format!("field `{}`: {}", e.path(), e.inner()),
+            })?;
+        de.end().map_err(|e| CalibrationError::Parse {
+            source_name: "JSON".into(),
+            message: e.to_string(),
+        })?;
         cal.validate()?;
         Ok(cal)
     }
@@ -69,11 +79,23 @@ impl Calibration {
     /// Loads a `.json` file as JSON, anything else as TOML.
     pub fn from_path(path: impl AsRef<Path>) -> Result<Calibration, CalibrationError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| CalibrationError::Io { path: path.display().to_string(), source })?;
-        let is_json = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
-        let parsed = if is_json { Self::from_json_str(&text) } else { Self::from_toml_str(&text) };
+        let text = std::fs::read_to_string(path).map_err(|source| CalibrationError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let is_json = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("json"));
+        let parsed = if is_json {
+            Self::from_json_str(&text)
+        } else {
+            Self::from_toml_str(&text)
+        };
         parsed.map_err(|e| match e {
-            CalibrationError::Parse { message, .. } => CalibrationError::Parse { source_name: path.display().to_string(), message },
+            CalibrationError::Parse { message, .. } => CalibrationError::Parse {
+                source_name: path.display().to_string(),
+                message,
+            },
             other => other,
         })
     }
@@ -90,68 +112,119 @@ impl Calibration {
     /// SHA-256 (lower-case hex) of [`canonical_json`](Self::canonical_json): the
     /// dataset records it, so two files meaning the same calibration hash the same.
     pub fn hash(&self) -> String {
-        Sha256::digest(self.canonical_json().as_bytes()).iter().map(|b| format!("{b:02x}")).collect()
+        Sha256::digest(self.canonical_json().as_bytes())
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
     }
 
     /// Highest duty for channel `c`: the duty whose set point is `max_pressure_kpa`, capped at 1.
     pub fn max_safe_duty(&self, c: usize, pwm_high_v: f64) -> f64 {
-        let reg = self.channels.get(c).map(|ch| &ch.regulator).cloned().unwrap_or_default();
-        reg.duty_for_kpa(self.max_pressure_kpa, pwm_high_v).clamp(0.0, 1.0)
+        let reg = self
+            .channels
+            .get(c)
+            .map(|ch| &ch.regulator)
+            .cloned()
+            .unwrap_or_default();
+        reg.duty_for_kpa(self.max_pressure_kpa, pwm_high_v)
+            .clamp(0.0, 1.0)
     }
 
     /// Checks every value is usable; the error names the field.
     pub fn validate(&self) -> Result<(), CalibrationError> {
-        let bad = |field: String, reason: &str| Err(CalibrationError::Invalid { field, reason: reason.into() });
+        let bad = |field: String, reason: &str| {
+            Err(CalibrationError::Invalid {
+                field,
+                reason: reason.into(),
+            })
+        };
         if self.channels.is_empty() || self.channels.len() > MAX_CHANNELS {
             return bad("channels".into(), "must list 1 to 6 channels");
         }
         if let Some(p) = self.atmospheric_kpa {
             if !(50.0..=110.0).contains(&p) {
-                return bad("atmospheric_kpa".into(), "must be 50-110 kPa absolute (omit it to capture at start)");
+                return bad(
+                    "atmospheric_kpa".into(),
+                    "must be 50-110 kPa absolute (omit it to capture at start)",
+                );
             }
         }
         if !(self.max_pressure_kpa.is_finite() && self.max_pressure_kpa > 0.0) {
-            return bad("max_pressure_kpa".into(), "must be a positive number of kPa");
+            return bad(
+                "max_pressure_kpa".into(),
+                "must be a positive number of kPa",
+            );
         }
         for (i, ch) in self.channels.iter().enumerate() {
             let f = |name: &str| format!("channels[{i}].{name}");
             let p = &ch.pressure;
-            for (name, v) in [("pressure.sensitivity_per_kpa", p.sensitivity_per_kpa), ("pressure.gain_trim", p.gain_trim)] {
+            for (name, v) in [
+                ("pressure.sensitivity_per_kpa", p.sensitivity_per_kpa),
+                ("pressure.gain_trim", p.gain_trim),
+            ] {
                 if !(v.is_finite() && v > 0.0) {
                     return bad(f(name), "must be positive");
                 }
             }
-            for (name, v) in [("pressure.offset_ratio", p.offset_ratio), ("pressure.offset_trim_v", p.offset_trim_v), ("pressure.saturation_gauge_kpa", p.saturation_gauge_kpa)] {
+            for (name, v) in [
+                ("pressure.offset_ratio", p.offset_ratio),
+                ("pressure.offset_trim_v", p.offset_trim_v),
+                ("pressure.saturation_gauge_kpa", p.saturation_gauge_kpa),
+            ] {
                 if !v.is_finite() {
                     return bad(f(name), "must be a finite number");
                 }
             }
-            if !(p.min_abs_kpa < p.max_abs_kpa) {
+            if p.min_abs_kpa.partial_cmp(&p.max_abs_kpa) != Some(std::cmp::Ordering::Less) {
                 return bad(f("pressure.max_abs_kpa"), "must exceed min_abs_kpa");
             }
-            if !(p.rail_low_v < p.rail_high_v) {
+            if p.rail_low_v.partial_cmp(&p.rail_high_v) != Some(std::cmp::Ordering::Less) {
                 return bad(f("pressure.rail_high_v"), "must exceed rail_low_v");
             }
             if self.max_pressure_kpa >= p.saturation_gauge_kpa {
-                return bad("max_pressure_kpa".into(), &format!("must stay below channel {i}'s pressure sensor saturation ({} kPa)", p.saturation_gauge_kpa));
+                return bad(
+                    "max_pressure_kpa".into(),
+                    &format!(
+                        "must stay below channel {i}'s pressure sensor saturation ({} kPa)",
+                        p.saturation_gauge_kpa
+                    ),
+                );
             }
             let x = &ch.flex;
             if !(x.r_div_ohm.is_finite() && x.r_div_ohm > 0.0) {
                 return bad(f("flex.r_div_ohm"), "must be positive");
             }
             if x.vcc_v.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
-                return bad(f("flex.vcc_v"), "must be positive (omit it to use the measured supply)");
+                return bad(
+                    f("flex.vcc_v"),
+                    "must be positive (omit it to use the measured supply)",
+                );
             }
             for (name, pt) in [("flex.flat", x.flat), ("flex.bent", x.bent)] {
-                if !(pt.resistance_ohm.is_finite() && pt.resistance_ohm > 0.0 && pt.angle_deg.is_finite()) {
-                    return bad(f(name), "needs a positive resistance_ohm and a finite angle_deg");
+                if !(pt.resistance_ohm.is_finite()
+                    && pt.resistance_ohm > 0.0
+                    && pt.angle_deg.is_finite())
+                {
+                    return bad(
+                        f(name),
+                        "needs a positive resistance_ohm and a finite angle_deg",
+                    );
                 }
             }
-            if x.flat.resistance_ohm == x.bent.resistance_ohm || x.flat.angle_deg == x.bent.angle_deg {
-                return bad(f("flex.bent"), "must differ from flex.flat in both resistance and angle");
+            if x.flat.resistance_ohm == x.bent.resistance_ohm
+                || x.flat.angle_deg == x.bent.angle_deg
+            {
+                return bad(
+                    f("flex.bent"),
+                    "must differ from flex.flat in both resistance and angle",
+                );
             }
             let r = &ch.regulator;
-            for (name, v) in [("regulator.input_full_scale_v", r.input_full_scale_v), ("regulator.full_scale_kpa", r.full_scale_kpa), ("regulator.gain_trim", r.gain_trim)] {
+            for (name, v) in [
+                ("regulator.input_full_scale_v", r.input_full_scale_v),
+                ("regulator.full_scale_kpa", r.full_scale_kpa),
+                ("regulator.gain_trim", r.gain_trim),
+            ] {
                 if !(v.is_finite() && v > 0.0) {
                     return bad(f(name), "must be positive");
                 }
@@ -159,7 +232,10 @@ impl Calibration {
             if !(r.min_set_kpa >= 0.0 && r.min_set_kpa < r.full_scale_kpa) {
                 return bad(f("regulator.min_set_kpa"), "must be in 0..full_scale_kpa");
             }
-            if !(r.monitor_zero_v.is_finite() && r.monitor_full_v.is_finite() && r.monitor_full_v > r.monitor_zero_v) {
+            if !(r.monitor_zero_v.is_finite()
+                && r.monitor_full_v.is_finite()
+                && r.monitor_full_v > r.monitor_zero_v)
+            {
                 return bad(f("regulator.monitor_full_v"), "must exceed monitor_zero_v");
             }
         }

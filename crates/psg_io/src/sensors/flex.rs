@@ -34,8 +34,14 @@ impl Default for FlexSensor {
         FlexSensor {
             r_div_ohm: 47_000.0,
             vcc_v: None,
-            flat: FlexPoint { resistance_ohm: 37_300.0, angle_deg: 0.0 },
-            bent: FlexPoint { resistance_ohm: 90_000.0, angle_deg: 90.0 },
+            flat: FlexPoint {
+                resistance_ohm: 37_300.0,
+                angle_deg: 0.0,
+            },
+            bent: FlexPoint {
+                resistance_ohm: 90_000.0,
+                angle_deg: 90.0,
+            },
         }
     }
 }
@@ -70,13 +76,17 @@ impl FlexSensor {
     /// Bend angle for a resistance: linear through the flat and bent points.
     pub fn angle_deg(&self, resistance_ohm: f64) -> f64 {
         let (a, b) = (self.flat, self.bent);
-        a.angle_deg + (resistance_ohm - a.resistance_ohm) * (b.angle_deg - a.angle_deg) / (b.resistance_ohm - a.resistance_ohm)
+        a.angle_deg
+            + (resistance_ohm - a.resistance_ohm) * (b.angle_deg - a.angle_deg)
+                / (b.resistance_ohm - a.resistance_ohm)
     }
 
     /// Resistance at a bend angle (inverse of [`angle_deg`](Self::angle_deg)).
     pub fn resistance_at(&self, angle_deg: f64) -> f64 {
         let (a, b) = (self.flat, self.bent);
-        a.resistance_ohm + (angle_deg - a.angle_deg) * (b.resistance_ohm - a.resistance_ohm) / (b.angle_deg - a.angle_deg)
+        a.resistance_ohm
+            + (angle_deg - a.angle_deg) * (b.resistance_ohm - a.resistance_ohm)
+                / (b.angle_deg - a.angle_deg)
     }
 
     /// Full reading; `board_supply_v` is used unless `vcc_v` is configured.
@@ -84,7 +94,16 @@ impl FlexSensor {
         let vcc = self.vcc_v.unwrap_or(board_supply_v);
         let valid = v > 0.0 && v < vcc;
         let resistance_ohm = self.resistance_ohm(v, vcc);
-        let angle_deg = if valid { self.angle_deg(resistance_ohm) } else { f64::NAN };
-        FlexReading { volts: v, resistance_ohm, angle_deg, valid }
+        let angle_deg = if valid {
+            self.angle_deg(resistance_ohm)
+        } else {
+            f64::NAN
+        };
+        FlexReading {
+            volts: v,
+            resistance_ohm,
+            angle_deg,
+            valid,
+        }
     }
 }

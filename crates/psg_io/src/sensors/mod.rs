@@ -64,7 +64,10 @@ pub struct PhysicalSample {
 impl PhysicalSample {
     /// Bit `c` set when channel `c`'s pressure reading is saturated.
     pub fn saturated_mask(&self) -> u8 {
-        self.pressure_saturated.iter().enumerate().fold(0, |m, (c, &s)| m | (u8::from(s) << c))
+        self.pressure_saturated
+            .iter()
+            .enumerate()
+            .fold(0, |m, (c, &s)| m | (u8::from(s) << c))
     }
 }
 
@@ -82,13 +85,21 @@ impl SensorModel {
     pub fn new(calibration: Calibration, info: Info) -> Result<SensorModel, CalibrationError> {
         let board = usize::from(info.n_channels);
         if board == 0 || board > MAX_CHANNELS || calibration.channels.len() < board {
-            return Err(CalibrationError::ChannelCount { calibrated: calibration.channels.len(), board });
+            return Err(CalibrationError::ChannelCount {
+                calibrated: calibration.channels.len(),
+                board,
+            });
         }
         let (atm, source) = match calibration.atmospheric_kpa {
             Some(p) => (p, AtmosphericSource::Configured),
             None => (STANDARD_ATMOSPHERE_KPA, AtmosphericSource::Standard),
         };
-        Ok(SensorModel { calibration, info, atmospheric_kpa: [atm; MAX_CHANNELS], atmospheric_source: source })
+        Ok(SensorModel {
+            calibration,
+            info,
+            atmospheric_kpa: [atm; MAX_CHANNELS],
+            atmospheric_source: source,
+        })
     }
 
     pub fn calibration(&self) -> &Calibration {
@@ -112,8 +123,14 @@ impl SensorModel {
     /// (all applied duties 0): the mean absolute pressure per channel. Per-channel
     /// averaging also cancels each unit's residual offset at 0 kPa gauge.
     /// A configured `atmospheric_kpa` is replaced.
-    pub fn capture_atmospheric(&mut self, vented: &[RawSample]) -> Result<[f64; MAX_CHANNELS], CalibrationError> {
-        let invalid = |reason: String| CalibrationError::Invalid { field: "atmospheric_kpa (capture)".into(), reason };
+    pub fn capture_atmospheric(
+        &mut self,
+        vented: &[RawSample],
+    ) -> Result<[f64; MAX_CHANNELS], CalibrationError> {
+        let invalid = |reason: String| CalibrationError::Invalid {
+            field: "atmospheric_kpa (capture)".into(),
+            reason,
+        };
         if vented.is_empty() {
             return Err(invalid("needs at least one vented sample".into()));
         }
@@ -121,11 +138,15 @@ impl SensorModel {
         let mut sum = [0.0; MAX_CHANNELS];
         for (i, s) in vented.iter().enumerate() {
             if s.duty[..n].iter().any(|&d| d != 0) {
-                return Err(invalid(format!("sample {i} has a non-zero duty: the fingers are not vented")));
+                return Err(invalid(format!(
+                    "sample {i} has a non-zero duty: the fingers are not vented"
+                )));
             }
             let vs = self.info.supply_volts(s.supply);
             for (c, acc) in sum.iter_mut().enumerate().take(n) {
-                *acc += self.calibration.channels[c].pressure.abs_kpa(self.info.counts_to_volts(s.pressure[c]), vs);
+                *acc += self.calibration.channels[c]
+                    .pressure
+                    .abs_kpa(self.info.counts_to_volts(s.pressure[c]), vs);
             }
         }
         let mut atm = self.atmospheric_kpa;
@@ -137,7 +158,9 @@ impl SensorModel {
             atm[c] = p;
         }
         self.atmospheric_kpa = atm;
-        self.atmospheric_source = AtmosphericSource::Captured { samples: vented.len() };
+        self.atmospheric_source = AtmosphericSource::Captured {
+            samples: vented.len(),
+        };
         Ok(atm)
     }
 
@@ -155,11 +178,21 @@ impl SensorModel {
         let supply_v = info.supply_volts(raw.supply);
         let adc_max = info.adc_max_counts();
         let pwm_high_v = info.pwm_high_volts();
-        let mut out = PhysicalSample { n_channels: n as u8, flags: raw.flags, supply_v, ..PhysicalSample::default() };
+        let mut out = PhysicalSample {
+            n_channels: n as u8,
+            flags: raw.flags,
+            supply_v,
+            ..PhysicalSample::default()
+        };
         for c in 0..n {
             let ch = &self.calibration.channels[c];
             let counts = raw.pressure[c];
-            let p = ch.pressure.read(info.counts_to_volts(counts), supply_v, self.atmospheric_kpa[c], counts == 0 || counts >= adc_max);
+            let p = ch.pressure.read(
+                info.counts_to_volts(counts),
+                supply_v,
+                self.atmospheric_kpa[c],
+                counts == 0 || counts >= adc_max,
+            );
             out.pressure_kpa[c] = p.gauge_kpa;
             out.pressure_abs_kpa[c] = p.abs_kpa;
             out.pressure_saturated[c] = p.saturated;
@@ -167,7 +200,9 @@ impl SensorModel {
             out.flex_v[c] = f.volts;
             out.flex_ohm[c] = f.resistance_ohm;
             out.bend_deg[c] = f.angle_deg;
-            out.monitor_kpa[c] = ch.regulator.monitor_kpa(info.counts_to_volts(raw.monitor[c]));
+            out.monitor_kpa[c] = ch
+                .regulator
+                .monitor_kpa(info.counts_to_volts(raw.monitor[c]));
             out.duty[c] = f64::from(raw.duty[c]) / f64::from(u16::MAX);
             out.set_kpa[c] = ch.regulator.set_kpa(out.duty[c], pwm_high_v);
         }
@@ -177,6 +212,7 @@ impl SensorModel {
     /// Highest duty (0..1) channel `c` may be commanded: the duty whose set point is
     /// `max_pressure_kpa`, capped at 1.
     pub fn max_safe_duty(&self, c: usize) -> f64 {
-        self.calibration.max_safe_duty(c, self.info.pwm_high_volts())
+        self.calibration
+            .max_safe_duty(c, self.info.pwm_high_volts())
     }
 }

@@ -66,11 +66,18 @@ impl PressureSensor {
 
     /// Output voltage of this unit at `abs_kpa` and supply `vs` (the inverse; used by tests and the emulator).
     pub fn vout(&self, abs_kpa: f64, vs: f64) -> f64 {
-        vs * (self.sensitivity_per_kpa * abs_kpa + self.offset_ratio) * self.gain_trim + self.offset_trim_v
+        vs * (self.sensitivity_per_kpa * abs_kpa + self.offset_ratio) * self.gain_trim
+            + self.offset_trim_v
     }
 
     /// Full reading. `at_adc_rail` is true when the raw counts are 0 or full scale.
-    pub fn read(&self, vout: f64, vs: f64, atmospheric_kpa: f64, at_adc_rail: bool) -> PressureReading {
+    pub fn read(
+        &self,
+        vout: f64,
+        vs: f64,
+        atmospheric_kpa: f64,
+        at_adc_rail: bool,
+    ) -> PressureReading {
         let abs_kpa = self.abs_kpa(vout, vs);
         let gauge_kpa = abs_kpa - atmospheric_kpa;
         let saturated = at_adc_rail
@@ -80,6 +87,10 @@ impl PressureSensor {
             || abs_kpa > self.max_abs_kpa
             || vout <= self.rail_low_v
             || vout >= self.rail_high_v;
-        PressureReading { abs_kpa, gauge_kpa, saturated }
+        PressureReading {
+            abs_kpa,
+            gauge_kpa,
+            saturated,
+        }
     }
 }

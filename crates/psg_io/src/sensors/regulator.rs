@@ -25,7 +25,14 @@ pub struct Regulator {
 
 impl Default for Regulator {
     fn default() -> Self {
-        Regulator { input_full_scale_v: 10.0, full_scale_kpa: 500.0, min_set_kpa: 5.0, monitor_zero_v: 1.0, monitor_full_v: 5.0, gain_trim: 1.0 }
+        Regulator {
+            input_full_scale_v: 10.0,
+            full_scale_kpa: 500.0,
+            min_set_kpa: 5.0,
+            monitor_zero_v: 1.0,
+            monitor_full_v: 5.0,
+            gain_trim: 1.0,
+        }
     }
 }
 
@@ -54,11 +61,13 @@ impl Regulator {
 
     /// Pressure (kPa gauge) from the monitor output voltage. Not clipped.
     pub fn monitor_kpa(&self, volts: f64) -> f64 {
-        (volts - self.monitor_zero_v) / (self.monitor_full_v - self.monitor_zero_v) * self.full_scale_kpa
+        (volts - self.monitor_zero_v) / (self.monitor_full_v - self.monitor_zero_v)
+            * self.full_scale_kpa
     }
 
     /// Monitor voltage for a pressure (inverse; tests and emulator).
     pub fn monitor_volts(&self, kpa: f64) -> f64 {
-        self.monitor_zero_v + kpa / self.full_scale_kpa * (self.monitor_full_v - self.monitor_zero_v)
+        self.monitor_zero_v
+            + kpa / self.full_scale_kpa * (self.monitor_full_v - self.monitor_zero_v)
     }
 }
