@@ -203,3 +203,16 @@ def test_cli_reports_the_error_and_exits_1(tmp_path):
     assert not (tmp_path / "out").exists()
     r = cli("import", rec, "--map", tmp_path / "nope.toml", "--out", tmp_path / "out")
     assert r.returncode == 1 and "cannot read the map" in r.stderr
+
+
+def test_label_given_twice_and_label_keys_that_differ(tmp_path):
+    a = {**psf_arrays(), "Scenario": "osc-free"}
+    edit = lambda s: s.replace("[[file]]", '[[feature]]\nname = "scenario"\nsource = "Scenario"\ngroup = "labels"\n\n[[file]]', 1)
+    err = _import_fails(tmp_path, a, _psf_map(tmp_path, edit))
+    assert err.key == "file#1.scenario" and "given by both [[file]] and a label feature" in str(err)
+
+    edit = lambda s: s.replace('scenario = "osc-tip"\n', 'scenario = "osc-tip"\nlabels = { day = 2 }\n')
+    paths = [write_mat_v5(tmp_path / f"psf_{sc}.mat", psf_arrays()) for sc in ("osc_free", "osc_tip")]
+    with pytest.raises(MapError) as info:
+        import_recordings(paths, _psf_map(tmp_path, edit), tmp_path / "out")
+    assert info.value.key == "file" and "psf_osc_tip.mat has labels ['behaviour', 'day', 'scenario']" in str(info.value)

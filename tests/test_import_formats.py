@@ -167,3 +167,13 @@ def test_parquet_nulls_and_csv_empty_cells_are_nan(tmp_path):
         assert D.check(r.root) == []
         data = D.load(r.root).episodes[0].data
         np.testing.assert_array_equal(data, [[1.0, 1.0], [np.nan, 2.0], [3.0, 3.0]])
+
+
+def test_dry_run_maps_everything_and_writes_nothing(tmp_path, capsys):
+    from psg.dataset.__main__ import main
+
+    paths = [write_npz(tmp_path / f"psf_{sc}.npz", psf_arrays(n=20, seed=k)) for k, sc in enumerate(PSF_SCENARIOS)]
+    assert main(["import", *map(str, paths), "--map", str(PSF_MAP), "--out", str(tmp_path / "ds"), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("would import 4 files, 80 samples at 10 Hz, 19 features") and "nothing written" in out
+    assert not (tmp_path / "ds").exists()

@@ -59,11 +59,11 @@ def import_recordings(paths: Sequence[str | Path], map_: ImportMap | str | Path,
         raise ValueError("no recordings to import")
     if not dry_run:
         _check_out(out)
-    paths = [Path(p) for p in paths]
+    recordings = [Path(p) for p in paths]
     # Cheap checks of every file first (exists, readable format, a [[file]] rule), then the reading.
-    rules = [(reader_for(p), m.rule_for(p)) for p in paths]
-    mapped: list[tuple[Extracted, ImportedFile, dict[str, Any]]] = []
-    for p, (read, rule) in zip(paths, rules):
+    plan = [(p, reader_for(p), m.rule_for(p)) for p in recordings]
+    mapped: list[tuple[Extracted, ImportedFile, dict[str, Any]]] = []  # (features, summary, provenance)
+    for p, read, rule in plan:
         rec = read(p)
         ex = extract(m, rec)
         labels = dict(rule.labels) if rule else {}
