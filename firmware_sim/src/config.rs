@@ -83,6 +83,12 @@ pub struct SimConfig {
     pub mocap: MocapConfig,
     pub load_cell: LoadCellConfig,
     pub faults: FaultConfig,
+    /// The load cell's RDT/UDP server (serve::rdt).
+    pub rdt: crate::serve::rdt::RdtServerConfig,
+    /// The load cell's Net F/T CAN layout behind socketcand (serve::netft_can).
+    pub netft_can: crate::serve::netft_can::NetFtCanConfig,
+    /// The mocap's NatNet server (serve::natnet).
+    pub natnet: crate::serve::natnet::NatNetServerConfig,
 }
 
 /// The PSoC board as INFO reports it, and its electrical supply.
@@ -382,6 +388,27 @@ impl SimConfig {
         SimConfig::from_toml_str(&text, &path.display().to_string())
     }
 
+    /// A config file (or the defaults), with `overrides` deep-merged on top:
+    /// a JSON object of tables, e.g. `{"robot": "psf", "faults": {"drop_rate": 0.01}}`.
+    /// A null value removes the key (back to its default).
+    pub fn load(path: Option<&Path>, overrides: &serde_json::Value) -> Result<SimConfig, ConfigError> {
+        let (text, origin) = match path {
+            Some(p) => (
+                std::fs::read_to_string(p).map_err(|source| ConfigError::Io { path: p.display().to_string(), source })?,
+                p.display().to_string(),
+            ),
+            None => (String::new(), "defaults".to_string()),
+        };
+        if overrides.as_object().is_none_or(|o| o.is_empty()) {
+            return SimConfig::from_toml_str(&text, &origin);
+        }
+        let parse_err = |message: String| ConfigError::Parse { origin: origin.clone(), message };
+        let mut table: toml::Table = toml::from_str(&text).map_err(|e| parse_err(e.to_string()))?;
+        merge(&mut table, overrides);
+        let merged = toml::to_string(&table).map_err(|e| parse_err(e.to_string()))?;
+        SimConfig::from_toml_str(&merged, &format!("{origin} + overrides"))
+    }
+
     /// The defaults for one robot (`psg` or `psf`).
     pub fn for_robot(robot: Robot) -> SimConfig {
         SimConfig { robot, ..SimConfig::default() }
@@ -485,6 +512,45 @@ impl SimConfig {
         non_negative("faults.saturate_s", q.saturate_s)?;
         check("faults.saturate_channel", q.saturate_channel.into(), usize::from(q.saturate_channel) < n, "must be below the channel count")?;
         Ok(())
+    }
+}
+
+/// Deep-merge a JSON object into a TOML table (objects merge, other values replace, null removes).
+fn merge(table: &mut toml::Table, overrides: &serde_json::Value) {
+    let Some(obj) = overrides.as_object() else { return };
+    for (key, value) in obj {
+        match value {
+            serde_json::Value::Null => {
+                table.remove(key);
+            }
+            serde_json::Value::Object(_) => {
+                let entry = table.entry(key.clone()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+                if let toml::Value::Table(inner) = entry {
+                    merge(inner, value);
+                } else {
+                    *entry = json_to_toml(value);
+                }
+            }
+            other => {
+                table.insert(key.clone(), json_to_toml(other));
+            }
+        }
+    }
+}
+
+fn json_to_toml(v: &serde_json::Value) -> toml::Value {
+    use serde_json::Value as J;
+    match v {
+        J::Bool(b) => toml::Value::Boolean(*b),
+        J::Number(n) => n.as_i64().map(toml::Value::Integer).unwrap_or_else(|| toml::Value::Float(n.as_f64().unwrap_or(f64::NAN))),
+        J::String(s) => toml::Value::String(s.clone()),
+        J::Array(a) => toml::Value::Array(a.iter().map(json_to_toml).collect()),
+        J::Object(_) => {
+            let mut t = toml::Table::new();
+            merge(&mut t, v);
+            toml::Value::Table(t)
+        }
+        J::Null => toml::Value::String(String::new()),
     }
 }
 

@@ -8,6 +8,7 @@
 //! - [`virtual_rig`]: lockstep stepping with the host sampler's virtual clock.
 pub mod config;
 pub mod device;
+pub mod emulator;
 pub mod firmware;
 pub mod plant;
 pub mod serve;

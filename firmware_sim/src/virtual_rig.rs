@@ -154,7 +154,7 @@ impl VirtualRig {
             sampler = sampler.with_controller(c);
         }
         let columns = sampler.columns().to_vec();
-        let mut handle = sampler.start()?;
+        let handle = sampler.start()?;
         let mut batch = Batch::default();
         loop {
             let part = handle.read(None);

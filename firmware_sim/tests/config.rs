@@ -58,3 +58,19 @@ fn missing_file_is_an_io_error_with_the_path() {
     let e = SimConfig::from_file(std::path::Path::new("/nonexistent/psg.toml")).unwrap_err();
     assert!(matches!(e, ConfigError::Io { .. }) && e.to_string().contains("/nonexistent/psg.toml"));
 }
+
+#[test]
+fn overrides_merge_over_the_file_and_are_validated() {
+    let o = serde_json::json!({"robot": "psf", "faults": {"drop_rate": 0.25, "stall_at_s": 1.5}, "regulator": {"tau_s": 0.3}});
+    let cfg = SimConfig::load(None, &o).unwrap();
+    assert_eq!(cfg.robot, Robot::Psf);
+    assert_eq!(cfg.n_channels(), 1);
+    assert_eq!(cfg.faults.drop_rate, 0.25);
+    assert_eq!(cfg.faults.stall_at_s, Some(1.5));
+    assert_eq!(cfg.regulator.tau_s, 0.3);
+    assert_eq!(cfg.regulator.dead_time_s, 0.03);
+    let e = SimConfig::load(None, &serde_json::json!({"faults": {"drop": 0.1}})).unwrap_err().to_string();
+    assert!(e.contains("unknown field `drop`"), "{e}");
+    let e = SimConfig::load(None, &serde_json::json!({"faults": {"corrupt_rate": 2}})).unwrap_err().to_string();
+    assert!(e.contains("faults.corrupt_rate"), "{e}");
+}

@@ -248,3 +248,63 @@ class Sampler:
     def __exit__(self, *args: object) -> bool: ...
 
 # --- end sampler ---
+
+# --- sim ---
+# The emulated rig (firmware_sim): the PSoC firmware over an emulated HAL on a
+# physical model of the gripper, serving its real protocols on 127.0.0.1.
+
+class Emulator:
+    """The rig in real time. ``config`` is a TOML file (``default_config_toml()``
+    documents every key); ``robot`` "psg" (3 fingers) or "psf" (1 finger);
+    ``behaviour`` "free" or "tip"; ``faults`` overrides keys of the ``[faults]``
+    table (corrupt_rate, drop_rate, stall_at_s, stall_s, disconnect_at_s,
+    reconnect_after_s, saturate_at_s, saturate_s, saturate_channel,
+    saturate_sensor; times count from the first START). Bad keys or values raise
+    ConfigError naming the key. Ports are free ones unless ``standard_ports``."""
+
+    def __init__(
+        self,
+        config: str | os.PathLike[str] | None = None,
+        *,
+        seed: int = 0,
+        robot: str = "psg",
+        behaviour: str = "free",
+        faults: dict[str, Any] | None = None,
+        tcp_port: int | None = None,  # also serve the PSoC link on 127.0.0.1:PORT (0 = free)
+        symlink: str | os.PathLike[str] | None = None,  # stable path to the current pty
+        standard_ports: bool = False,
+    ) -> None: ...
+    def start(self) -> None: ...
+    def endpoints(self) -> dict[str, Any]:
+        """psoc (pty path), psoc_link, psoc_tcp, rdt, socketcand, can_bus, can_base_id,
+        natnet (``127.0.0.1:PORT`` strings), robot, n_channels."""
+    def link_stats(self) -> dict[str, int]:
+        """disconnects, overflowed_bytes, bytes_sent, corrupted, dropped, stalled."""
+    def set_behaviour(self, behaviour: str) -> None:
+        """Place ("tip") or remove ("free") the contact bulb."""
+    def stop(self) -> None: ...
+    def __enter__(self) -> Emulator: ...
+    def __exit__(self, *args: object) -> bool: ...
+
+def run_virtual(
+    duties: npt.NDArray[np.float64],  # (m, n_channels), each row held for hold_ticks ticks
+    *,
+    config: str | os.PathLike[str] | None = None,
+    seed: int = 0,
+    robot: str = "psg",
+    behaviour: str = "free",
+    faults: dict[str, Any] | None = None,
+    rate_hz: float = 10.0,
+    hold_ticks: int = 1,
+) -> dict[str, Any]:
+    """Rig and host sampler in lockstep in virtual time through the full byte path.
+    Returns columns, values (n, k), tick, host_time_s, device_time_us, flags, overruns."""
+
+def plant_run(steps: int, *, config: str | os.PathLike[str] | None = None, seed: int = 0,
+              robot: str = "psg", behaviour: str = "free", duty: float = 0.6) -> float:
+    """Step the plant alone (benchmark); returns the plant seconds simulated."""
+
+def default_config_toml() -> str:
+    """The shipped configuration file, every key with its default and a comment."""
+
+# --- end sim ---

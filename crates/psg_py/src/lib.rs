@@ -9,6 +9,7 @@ pub mod errors;
 mod protocol_py;
 mod sampler_py;
 mod sensors_py;
+mod sim_py;
 
 #[pymodule]
 fn _psg_io(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -18,5 +19,6 @@ fn _psg_io(m: &Bound<'_, PyModule>) -> PyResult<()> {
     protocol_py::register(m)?;
     sampler_py::register(m)?;
     sensors_py::register(m)?;
+    sim_py::register(m)?;
     Ok(())
 }

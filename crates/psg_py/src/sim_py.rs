@@ -1,0 +1,214 @@
+//! Emulator bindings: the real-time emulated rig (`Emulator`), the
+//! virtual-time run through the full byte path (`run_virtual`) and the plant
+//! alone for benchmarks (`plant_run`). Logic lives in `firmware_sim`.
+use std::path::PathBuf;
+use std::str::FromStr;
+
+use firmware_sim::emulator::{Emulator, EmulatorOptions};
+use firmware_sim::plant::Rig;
+use firmware_sim::{Behaviour, ConfigError, SimConfig, VirtualRig};
+use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use crate::errors::{config_error, new_err, ErrorKind};
+
+fn cfg_err(e: ConfigError) -> PyErr {
+    config_error(e.to_string())
+}
+
+/// Load the config file (or defaults) with robot, behaviour and faults merged on top.
+fn load_config(py: Python<'_>, config: Option<PathBuf>, robot: &str, behaviour: &str, faults: Option<&Bound<'_, PyDict>>) -> PyResult<SimConfig> {
+    let mut overrides = serde_json::json!({ "robot": robot, "behaviour": behaviour });
+    if let Some(f) = faults {
+        let text: String = py.import("json")?.call_method1("dumps", (f,))?.extract()?;
+        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| config_error(format!("faults: {e}")))?;
+        overrides["faults"] = value;
+    }
+    // Validate the names here so the error says which argument is wrong.
+    firmware_sim::Robot::from_str(robot).map_err(cfg_err)?;
+    Behaviour::from_str(behaviour).map_err(cfg_err)?;
+    SimConfig::load(config.as_deref(), &overrides).map_err(cfg_err)
+}
+
+/// The emulated rig in real time: PSoC on a pty (and TCP), load cell on RDT/UDP
+/// and socketcand, mocap on NatNet, all on 127.0.0.1.
+#[pyclass(name = "Emulator", module = "psg._psg_io")]
+pub struct PyEmulator {
+    options: EmulatorOptions,
+    running: Option<Emulator>,
+}
+
+#[pymethods]
+impl PyEmulator {
+    #[new]
+    #[pyo3(signature = (config=None, *, seed=0, robot="psg", behaviour="free", faults=None, tcp_port=None, symlink=None, standard_ports=false))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        config: Option<PathBuf>,
+        seed: u64,
+        robot: &str,
+        behaviour: &str,
+        faults: Option<&Bound<'_, PyDict>>,
+        tcp_port: Option<u16>,
+        symlink: Option<PathBuf>,
+        standard_ports: bool,
+    ) -> PyResult<Self> {
+        let config = load_config(py, config, robot, behaviour, faults)?;
+        Ok(PyEmulator { options: EmulatorOptions { config, seed, tcp_port, symlink, standard_ports }, running: None })
+    }
+
+    /// Open the links and start the board and servers (idempotent).
+    fn start(&mut self) -> PyResult<()> {
+        if self.running.is_none() {
+            let emulator = Emulator::start(self.options.clone()).map_err(|e| new_err(ErrorKind::Base, e.to_string()))?;
+            self.running = Some(emulator);
+        }
+        Ok(())
+    }
+
+    /// Where each device is reached: psoc (pty path), psoc_link, psoc_tcp, rdt,
+    /// socketcand, can_bus, can_base_id, natnet, robot, n_channels.
+    fn endpoints<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let emu = self.running.as_ref().ok_or_else(|| new_err(ErrorKind::Base, "the emulator is not started"))?;
+        let e = emu.endpoints();
+        let d = PyDict::new(py);
+        d.set_item("psoc", e.psoc.pty)?;
+        d.set_item("psoc_link", e.psoc.symlink)?;
+        d.set_item("psoc_tcp", e.psoc.tcp)?;
+        d.set_item("rdt", e.rdt)?;
+        d.set_item("socketcand", e.socketcand)?;
+        d.set_item("can_bus", e.can_bus)?;
+        d.set_item("can_base_id", e.can_base_id)?;
+        d.set_item("natnet", e.natnet)?;
+        d.set_item("robot", format!("{:?}", self.options.config.robot).to_lowercase())?;
+        d.set_item("n_channels", self.options.config.n_channels())?;
+        Ok(d)
+    }
+
+    /// Counters of the PSoC link: disconnects, overflowed_bytes and the injected faults.
+    fn link_stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let emu = self.running.as_ref().ok_or_else(|| new_err(ErrorKind::Base, "the emulator is not started"))?;
+        let s = emu.psoc().status();
+        let d = PyDict::new(py);
+        d.set_item("disconnects", s.disconnects)?;
+        d.set_item("overflowed_bytes", s.overflowed_bytes)?;
+        d.set_item("bytes_sent", s.faults.bytes_in)?;
+        d.set_item("corrupted", s.faults.corrupted)?;
+        d.set_item("dropped", s.faults.dropped)?;
+        d.set_item("stalled", s.faults.stalled)?;
+        Ok(d)
+    }
+
+    /// Place ("tip") or remove ("free") the contact bulb.
+    fn set_behaviour(&mut self, behaviour: &str) -> PyResult<()> {
+        let b = Behaviour::from_str(behaviour).map_err(cfg_err)?;
+        self.options.config.behaviour = b;
+        if let Some(e) = self.running.as_ref() {
+            e.set_behaviour(b);
+        }
+        Ok(())
+    }
+
+    /// Stop every server and close the links (idempotent).
+    fn stop(&mut self, py: Python<'_>) {
+        if let Some(mut e) = self.running.take() {
+            py.detach(move || e.stop());
+        }
+    }
+
+    fn __enter__(mut slf: PyRefMut<'_, Self>) -> PyResult<PyRefMut<'_, Self>> {
+        slf.start()?;
+        Ok(slf)
+    }
+
+    #[pyo3(signature = (*_args))]
+    fn __exit__(&mut self, py: Python<'_>, _args: &Bound<'_, pyo3::types::PyTuple>) -> bool {
+        self.stop(py);
+        false
+    }
+}
+
+/// Run the rig and the host sampler in lockstep in virtual time through the
+/// full byte path. `duties` (m, N) are commanded in turn, each held for
+/// `hold_ticks` ticks; returns the rows as numpy arrays.
+#[pyfunction]
+#[pyo3(signature = (duties, *, config=None, seed=0, robot="psg", behaviour="free", faults=None, rate_hz=10.0, hold_ticks=1))]
+#[allow(clippy::too_many_arguments)]
+fn run_virtual<'py>(
+    py: Python<'py>,
+    duties: PyReadonlyArray2<'py, f64>,
+    config: Option<PathBuf>,
+    seed: u64,
+    robot: &str,
+    behaviour: &str,
+    faults: Option<&Bound<'py, PyDict>>,
+    rate_hz: f64,
+    hold_ticks: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let cfg = load_config(py, config, robot, behaviour, faults)?;
+    let n = cfg.n_channels();
+    let shape = duties.shape();
+    if shape[1] != n || shape[0] == 0 {
+        return Err(config_error(format!("duties has shape {shape:?}, expected (m >= 1, {n}) for {n} channels")));
+    }
+    if hold_ticks == 0 {
+        return Err(config_error("hold_ticks must be >= 1"));
+    }
+    let schedule: Vec<Vec<f64>> = duties.as_array().rows().into_iter().map(|r| r.to_vec()).collect();
+    for (i, row) in schedule.iter().enumerate() {
+        psg_io::psoc::validate_duties(row, n).map_err(|e| new_err(ErrorKind::Safety, format!("duties[{i}]: {e}")))?;
+    }
+    let ticks = schedule.len() as u64 * hold_ticks;
+    let rig = VirtualRig::new(&cfg, seed).map_err(cfg_err)?;
+    let controller: psg_io::sampler::Controller = Box::new(move |tick, _now, _row| {
+        (tick % hold_ticks == 0).then(|| schedule.get((tick / hold_ticks) as usize).cloned()).flatten()
+    });
+    let run = py.detach(move || rig.run(rate_hz, ticks, Some(controller), vec![])).map_err(|e| new_err(ErrorKind::Base, e.to_string()))?;
+    let k = run.columns.len();
+    let rows = run.batch.len();
+    let d = PyDict::new(py);
+    d.set_item("columns", PyList::new(py, &run.columns)?)?;
+    let values: Bound<'py, PyArray2<f64>> = run.batch.values.into_pyarray(py).reshape([rows, k])?;
+    d.set_item("values", values)?;
+    d.set_item("tick", run.batch.tick.into_pyarray(py))?;
+    d.set_item("host_time_s", run.batch.host_time_s.into_pyarray(py))?;
+    d.set_item("device_time_us", run.batch.device_time_us.into_pyarray(py))?;
+    d.set_item("flags", run.batch.flags.into_pyarray(py))?;
+    d.set_item("overruns", run.stats.overruns)?;
+    Ok(d)
+}
+
+/// Step the plant alone `steps` times with every regulator commanded at
+/// `duty` (0..1 of 5 V); returns the plant time simulated, seconds (benchmark).
+#[pyfunction]
+#[pyo3(signature = (steps, *, config=None, seed=0, robot="psg", behaviour="free", duty=0.6))]
+fn plant_run(py: Python<'_>, steps: u64, config: Option<PathBuf>, seed: u64, robot: &str, behaviour: &str, duty: f64) -> PyResult<f64> {
+    let cfg = load_config(py, config, robot, behaviour, None)?;
+    let mut rig = Rig::new(&cfg, seed).map_err(cfg_err)?;
+    let volts = duty.clamp(0.0, 1.0) * f64::from(cfg.board.pwm_high_mv) / 1000.0;
+    Ok(py.detach(move || {
+        for ch in 0..rig.n_channels() {
+            rig.set_command_v(ch, volts);
+        }
+        for _ in 0..steps {
+            rig.step();
+        }
+        rig.t_us() as f64 * 1e-6
+    }))
+}
+
+/// The shipped default configuration file's text (every key, commented).
+#[pyfunction]
+fn default_config_toml() -> &'static str {
+    include_str!("../../../firmware_sim/config/psg.toml")
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyEmulator>()?;
+    m.add_function(wrap_pyfunction!(run_virtual, m)?)?;
+    m.add_function(wrap_pyfunction!(plant_run, m)?)?;
+    m.add_function(wrap_pyfunction!(default_config_toml, m)?)?;
+    Ok(())
+}
