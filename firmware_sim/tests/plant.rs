@@ -57,8 +57,7 @@ fn nominal_unit_spans_the_flex_range_of_the_brief() {
 
 #[test]
 fn tip_contact_stops_the_tips_and_builds_tens_of_newtons() {
-    let mut cfg = SimConfig::default();
-    cfg.behaviour = Behaviour::Tip;
+    let cfg = SimConfig { behaviour: Behaviour::Tip, ..SimConfig::default() };
     let mut rig = Rig::new(&cfg, 3).unwrap();
     settle(&mut rig, 0.3, 3.0);
     let low = rig.snapshot().force_n;

@@ -26,7 +26,7 @@ impl Regulator {
             cfg: cfg.clone(),
             max_kpa: cfg.full_scale_kpa.min(supply_kpa - cfg.supply_margin_kpa).max(0.0),
             gain,
-            delay: std::iter::repeat(0.0).take(delay_steps.max(1)).collect(),
+            delay: std::iter::repeat_n(0.0, delay_steps.max(1)).collect(),
             played: 0.0,
             p_kpa: 0.0,
         }
