@@ -289,7 +289,7 @@ def replicas_in_sync(model: torch.nn.Module) -> bool:
 def _setup(cfg: TrainConfig) -> bool:
     """Threads, and the process group when launched by torchrun. True if we created the group."""
     if cfg.threads:
-        torch.set_num_threads(cfg.threads)
+        torch.set_num_threads(cfg.threads)  # train()/resume() put the caller's setting back afterwards
     if int(os.environ.get("WORLD_SIZE", "1")) <= 1 or dist.is_initialized():
         return False
     if cfg.device.startswith("cuda"):
@@ -305,7 +305,7 @@ def train(cfg: TrainConfig, *, data: WindowSet | None = None, stop_at: int | Non
     run_dir = Path(cfg.out)
     if (run_dir / "checkpoints" / checkpoint.LAST).exists():
         raise FileExistsError(f"{run_dir} already holds a run: use --resume {run_dir} or another --out")
-    own_group = _setup(cfg)
+    threads, own_group = torch.get_num_threads(), _setup(cfg)
     try:
         data = data or load_windows(cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed)
         trainer = Trainer(cfg, data)
@@ -314,6 +314,7 @@ def train(cfg: TrainConfig, *, data: WindowSet | None = None, stop_at: int | Non
             (run_dir / "config.json").write_text(json.dumps(trainer.resolved_config(), indent=2) + "\n")
         return run(trainer, run_dir, stop_at, progress)
     finally:
+        torch.set_num_threads(threads)
         if own_group:
             dist.destroy_process_group()
 
@@ -334,7 +335,7 @@ def resume(run_dir: Path | str, *, data: WindowSet | None = None, stop_at: int |
     cfg.out = str(run_dir)
     if device:
         cfg.device = device
-    own_group = _setup(cfg)
+    threads, own_group = torch.get_num_threads(), _setup(cfg)
     try:
         data = data or load_windows(cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed)
         rec = payload["data"]
@@ -345,6 +346,7 @@ def resume(run_dir: Path | str, *, data: WindowSet | None = None, stop_at: int |
         trainer.restore(payload)
         return run(trainer, run_dir, stop_at, progress)
     finally:
+        torch.set_num_threads(threads)
         if own_group:
             dist.destroy_process_group()
 

@@ -1,8 +1,28 @@
 """Helpers shared by the post-hoc metric networks."""
 from __future__ import annotations
 
+import contextlib
+from typing import Iterator
+
 import numpy as np
 import torch
+
+
+@contextlib.contextmanager
+def one_thread(seed: int) -> Iterator[None]:
+    """Run a post-hoc metric net on one CPU thread with its own seed, leaving the caller's state alone.
+
+    These nets are tiny (a GRU of floor(F/2) units); extra threads only add contention, and on a shared
+    machine they slowed the discriminative score down twenty-fold.
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            yield
+    finally:
+        torch.set_num_threads(threads)
 
 
 def as_windows(x: np.ndarray, name: str) -> torch.Tensor:

@@ -10,19 +10,23 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from psg.metrics._common import GRUHead, as_windows, random_batch
+from psg.metrics._common import GRUHead, as_windows, one_thread, random_batch
 
 
 def discriminative_score(real: np.ndarray, synthetic: np.ndarray, *, iterations: int = 2000,
                          batch_size: int = 128, train_rate: float = 0.8, seed: int = 0) -> float:
     """One run of the TimeGAN discriminative score on (n, T, F) windows scaled to [0, 1]."""
+    with one_thread(seed):
+        return _discriminative(real, synthetic, iterations, batch_size, train_rate, seed)
+
+
+def _discriminative(real: np.ndarray, synthetic: np.ndarray, iterations: int, batch_size: int, train_rate: float,
+                    seed: int) -> float:
     xr, xs = as_windows(real, "real"), as_windows(synthetic, "synthetic")
     if xr.shape[1:] != xs.shape[1:]:
         raise ValueError(f"real windows are {tuple(xr.shape[1:])}, synthetic {tuple(xs.shape[1:])}")
     gen = torch.Generator().manual_seed(seed)
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
-        model = GRUHead(xr.shape[2], max(1, xr.shape[2] // 2), 1, sequence=False)
+    model = GRUHead(xr.shape[2], max(1, xr.shape[2] // 2), 1, sequence=False)
     opt = torch.optim.Adam(model.parameters())  # TF defaults: lr 1e-3, betas (0.9, 0.999)
 
     def split(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:  # separate 80/20 split of each set

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from psg.metrics._common import GRUHead, as_windows, random_batch
+from psg.metrics._common import GRUHead, as_windows, one_thread, random_batch
 
 
 def _check(real: np.ndarray, synthetic: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
@@ -28,14 +28,17 @@ def _check(real: np.ndarray, synthetic: np.ndarray) -> tuple[torch.Tensor, torch
 def predictive_score_timegan(real: np.ndarray, synthetic: np.ndarray, *, iterations: int = 5000,
                              batch_size: int = 128, seed: int = 0) -> float:
     """One run of TimeGAN's predictive score on (n, T, F) windows scaled to [0, 1]; needs F >= 2."""
+    with one_thread(seed):
+        return _predictive_timegan(real, synthetic, iterations, batch_size, seed)
+
+
+def _predictive_timegan(real: np.ndarray, synthetic: np.ndarray, iterations: int, batch_size: int, seed: int) -> float:
     xr, xs = _check(real, synthetic)
     n_feat = xr.shape[2]
     if n_feat < 2:
         raise ValueError("TimeGAN's predictive score predicts the last feature from the others: needs F >= 2")
     gen = torch.Generator().manual_seed(seed)
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
-        model = GRUHead(n_feat - 1, max(1, n_feat // 2), 1, sequence=True)
+    model = GRUHead(n_feat - 1, max(1, n_feat // 2), 1, sequence=True)
     opt = torch.optim.Adam(model.parameters())
     for _ in range(iterations):
         b = random_batch(xs, batch_size, gen)  # (B, T, F)
@@ -52,11 +55,15 @@ def predictive_score_timegan(real: np.ndarray, synthetic: np.ndarray, *, iterati
 def predictive_score_ttgan(real: np.ndarray, synthetic: np.ndarray, *, epochs: int = 100, batch_size: int = 128,
                            hidden: int = 12, seed: int = 0) -> float:
     """One run of the TTGAN authors' predictive score (all features at the last step)."""
+    with one_thread(seed):
+        return _predictive_ttgan(real, synthetic, epochs, batch_size, hidden, seed)
+
+
+def _predictive_ttgan(real: np.ndarray, synthetic: np.ndarray, epochs: int, batch_size: int, hidden: int,
+                      seed: int) -> float:
     xr, xs = _check(real, synthetic)
     gen = torch.Generator().manual_seed(seed)
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
-        model = GRUHead(xr.shape[2], hidden, xr.shape[2], sequence=False)
+    model = GRUHead(xr.shape[2], hidden, xr.shape[2], sequence=False)
     opt = torch.optim.Adam(model.parameters())  # Keras defaults (lr 1e-3)
     for _ in range(epochs):
         order = torch.randperm(len(xs), generator=gen)  # Keras fit shuffles every epoch
