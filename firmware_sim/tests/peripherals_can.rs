@@ -20,7 +20,10 @@ impl Client {
     fn connect(server: &NetFtCanServer, bus: &str) -> Result<Self, String> {
         let conn = TcpStream::connect(server.addr()).unwrap();
         conn.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
-        let mut c = Client { conn, pending: String::new() };
+        let mut c = Client {
+            conn,
+            pending: String::new(),
+        };
         c.expect_alone("< hi >")?;
         c.send(&format!("< open {bus} >"));
         c.expect_alone("< ok >")?;
@@ -48,7 +51,11 @@ impl Client {
     /// python-can's frame sender: id as 3 hex digits, length and bytes unpadded hex.
     fn send_frame(&mut self, id: u32, data: &[u8]) {
         let bytes: Vec<String> = data.iter().map(|b| format!("{b:x}")).collect();
-        self.send(&format!("< send {id:03X} {:X} {} >", data.len(), bytes.join(" ")));
+        self.send(&format!(
+            "< send {id:03X} {:X} {} >",
+            data.len(),
+            bytes.join(" ")
+        ));
     }
 
     /// The next `< frame ID SEC DATA >` as (id, data).
@@ -60,7 +67,10 @@ impl Client {
                 let parts: Vec<&str> = msg.split(' ').collect();
                 assert_eq!(parts[0], "frame", "{msg}");
                 let hex = parts[3];
-                let data = (0..hex.len()).step_by(2).map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap()).collect();
+                let data = (0..hex.len())
+                    .step_by(2)
+                    .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+                    .collect();
                 return (u32::from_str_radix(parts[1], 16).unwrap(), data);
             }
             let mut buf = [0u8; 1024];
@@ -83,7 +93,14 @@ impl Client {
 }
 
 fn start(snap: &SharedSnapshot) -> NetFtCanServer {
-    NetFtCanServer::start(NetFtCanConfig { port: 0, ..NetFtCanConfig::default() }, snap.clone()).unwrap()
+    NetFtCanServer::start(
+        NetFtCanConfig {
+            port: 0,
+            ..NetFtCanConfig::default()
+        },
+        snap.clone(),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -99,7 +116,10 @@ fn a_socketcand_client_reads_forces_and_can_bias() {
     let mut asm = NetFtAssembler::new(server.base_id());
     let scale = NetFtScale::default();
     let s1 = client.sample(&mut asm);
-    assert_eq!(scale.to_wrench(&s1.counts), [3.0, -6.5, 25.0, 0.1, -0.25, 0.002]);
+    assert_eq!(
+        scale.to_wrench(&s1.counts),
+        [3.0, -6.5, 25.0, 0.1, -0.25, 0.002]
+    );
     assert_eq!(s1.status, 0);
     let s2 = client.sample(&mut asm);
     assert_eq!(s2.sample, s1.sample.wrapping_add(1));
@@ -126,7 +146,10 @@ fn a_socketcand_client_reads_forces_and_can_bias() {
 fn a_wrong_bus_name_is_refused_and_garbage_is_counted() {
     let snap: SharedSnapshot = Arc::new(Mutex::new(RigSnapshot::default()));
     let server = start(&snap);
-    assert_eq!(Client::connect(&server, "vcan7").err().as_deref(), Some("< error could not open bus >"));
+    assert_eq!(
+        Client::connect(&server, "vcan7").err().as_deref(),
+        Some("< error could not open bus >")
+    );
     let mut client = Client::connect(&server, "can0").unwrap();
     client.send("< send 1zz 1 2 >");
     let mut buf = [0u8; 256];

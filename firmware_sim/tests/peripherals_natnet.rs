@@ -8,7 +8,10 @@ use firmware_sim::plant::{RigSnapshot, SharedSnapshot};
 use firmware_sim::serve::natnet::{NatNetServer, NatNetServerConfig};
 use firmware_sim::serve::packet_loss::{PacketLoss, PacketLossConfig};
 use psg_io::source::{flags, Source};
-use psg_io::sources::natnet::{encode_connect, encode_message, encode_request, msg, split_message, DataDescription, ServerInfo, Version};
+use psg_io::sources::natnet::{
+    encode_connect, encode_message, encode_request, msg, split_message, DataDescription,
+    ServerInfo, Version,
+};
 use psg_io::sources::natnet_frame::{FrameOfData, LabeledMarker};
 use psg_io::sources::{NatNetSource, NatNetSourceConfig};
 
@@ -16,15 +19,27 @@ const TIMEOUT: Duration = Duration::from_secs(5);
 
 /// 30 markers, finger-major, with marker 7 (finger 1, index 6) occluded.
 fn rig(t_s: f64) -> RigSnapshot {
-    let markers_mm: Vec<[f64; 3]> = (0..30).map(|k| [k as f64 + 0.5, -(k as f64), 100.0 + t_s]).collect();
+    let markers_mm: Vec<[f64; 3]> = (0..30)
+        .map(|k| [k as f64 + 0.5, -(k as f64), 100.0 + t_s])
+        .collect();
     let mut marker_visible = vec![true; 30];
     marker_visible[6] = false;
-    RigSnapshot { t_s, markers_mm, marker_visible, ..RigSnapshot::default() }
+    RigSnapshot {
+        t_s,
+        markers_mm,
+        marker_visible,
+        ..RigSnapshot::default()
+    }
 }
 
 fn start(loss: PacketLossConfig, paced: bool) -> (NatNetServer, SharedSnapshot) {
     let snap: SharedSnapshot = Arc::new(Mutex::new(rig(0.0)));
-    let cfg = NatNetServerConfig { port: 0, paced, loss, ..NatNetServerConfig::default() };
+    let cfg = NatNetServerConfig {
+        port: 0,
+        paced,
+        loss,
+        ..NatNetServerConfig::default()
+    };
     (NatNetServer::start(cfg, snap.clone()).unwrap(), snap)
 }
 
@@ -44,14 +59,18 @@ fn handshake_then_frames_carry_the_30_markers_in_mm_with_nan_when_occluded() {
     server.emit_for(&rig(0.25)); // answers CONNECT (SERVERINFO), then streams a frame
     poll_until(&mut source, 1, |s| s.stats().packets == 1);
     server.emit_for(&rig(0.26)); // answers REQUEST_MODELDEF, then the next frame
-    poll_until(&mut source, 2, |s| s.stats().packets == 2 && s.model_def().is_some());
+    poll_until(&mut source, 2, |s| {
+        s.stats().packets == 2 && s.model_def().is_some()
+    });
 
     let info = source.server_info().unwrap();
     assert_eq!(info.natnet_version, Version::V4_1);
     assert_eq!(info.multicast, Some(false));
     let def = source.model_def().unwrap();
     assert_eq!(def.descriptions.len(), 3);
-    assert!(matches!(&def.descriptions[2], DataDescription::MarkerSet { name, marker_names } if name == "finger3" && marker_names.len() == 10));
+    assert!(
+        matches!(&def.descriptions[2], DataDescription::MarkerSet { name, marker_names } if name == "finger3" && marker_names.len() == 10)
+    );
 
     let r = source.latest().unwrap();
     assert_eq!(source.channels().len(), 90);
@@ -64,7 +83,10 @@ fn handshake_then_frames_carry_the_30_markers_in_mm_with_nan_when_occluded() {
         } else {
             let want = [k as f64 + 0.5, -(k as f64), 100.26];
             for (g, w) in got.iter().zip(want) {
-                assert!((g - w).abs() < 1e-3, "marker {k}: {g} vs {w} (f32 metres on the wire)");
+                assert!(
+                    (g - w).abs() < 1e-3,
+                    "marker {k}: {g} vs {w} (f32 metres on the wire)"
+                );
             }
         }
     }
@@ -76,7 +98,13 @@ fn handshake_then_frames_carry_the_30_markers_in_mm_with_nan_when_occluded() {
 
 #[test]
 fn udp_frame_loss_shows_up_as_frame_number_gaps() {
-    let (server, _snap) = start(PacketLossConfig { rate: 0.25, seed: 3 }, false);
+    let (server, _snap) = start(
+        PacketLossConfig {
+            rate: 0.25,
+            seed: 3,
+        },
+        false,
+    );
     let mut source = NatNetSource::open(NatNetSourceConfig::new(server.addr())).unwrap();
     for k in 0..300u64 {
         server.emit_for(&rig(k as f64 / 120.0));
@@ -87,10 +115,20 @@ fn udp_frame_loss_shows_up_as_frame_number_gaps() {
     assert_eq!(server.stats().frames, 300);
     // The same seed replays the same drops; those before the first or after the
     // last delivered frame are invisible to any client.
-    let mut replay = PacketLoss::new(PacketLossConfig { rate: 0.25, seed: 3 }).unwrap();
+    let mut replay = PacketLoss::new(PacketLossConfig {
+        rate: 0.25,
+        seed: 3,
+    })
+    .unwrap();
     let drops: Vec<bool> = (0..300).map(|_| replay.drop_next()).collect();
-    assert_eq!(server.stats().frames_dropped, drops.iter().filter(|d| **d).count() as u64);
-    let (first, last) = (drops.iter().position(|d| !d).unwrap(), drops.iter().rposition(|d| !d).unwrap());
+    assert_eq!(
+        server.stats().frames_dropped,
+        drops.iter().filter(|d| **d).count() as u64
+    );
+    let (first, last) = (
+        drops.iter().position(|d| !d).unwrap(),
+        drops.iter().rposition(|d| !d).unwrap(),
+    );
     let interior = drops[first..=last].iter().filter(|d| **d).count() as u64;
     assert!(interior > 40, "{interior}");
     assert_eq!(source.stats().gaps, interior);
@@ -115,7 +153,10 @@ fn the_server_stops_streaming_when_keepalives_stop() {
     assert!(server.client().is_none());
     let streamed = server.stats().frames - before;
     // The last keep-alive went out up to 0.5 s before the host went quiet: 4.5-5 s more at 120 Hz.
-    assert!((535..=605).contains(&streamed), "got {streamed} more frames");
+    assert!(
+        (535..=605).contains(&streamed),
+        "got {streamed} more frames"
+    );
 }
 
 #[test]
@@ -137,13 +178,20 @@ fn a_plain_sdk_style_client_gets_serverinfo_modeldef_and_a_requested_frame() {
     let client = UdpSocket::bind("127.0.0.1:0").unwrap();
     client.set_read_timeout(Some(TIMEOUT)).unwrap();
     let mut buf = vec![0u8; 65536];
-    client.send_to(&encode_connect(Version::V4_1), server.addr()).unwrap();
+    client
+        .send_to(&encode_connect(Version::V4_1), server.addr())
+        .unwrap();
     let n = client.recv(&mut buf).unwrap();
     let (id, payload) = split_message(&buf[..n]).unwrap();
     assert_eq!(id, msg::SERVERINFO);
-    assert_eq!(ServerInfo::decode_payload(payload).unwrap().natnet_version, Version::V4_1);
+    assert_eq!(
+        ServerInfo::decode_payload(payload).unwrap().natnet_version,
+        Version::V4_1
+    );
     // Frames and the MODELDEF answer now share the socket: read until both came.
-    client.send_to(&encode_request(msg::REQUEST_MODELDEF), server.addr()).unwrap();
+    client
+        .send_to(&encode_request(msg::REQUEST_MODELDEF), server.addr())
+        .unwrap();
     *snap.lock().unwrap() = rig(3.0);
     let (mut got_def, mut got_frame) = (false, false);
     let deadline = Instant::now() + TIMEOUT;
@@ -161,7 +209,9 @@ fn a_plain_sdk_style_client_gets_serverinfo_modeldef_and_a_requested_frame() {
         }
     }
     assert!(got_def && got_frame);
-    client.send_to(&encode_request(msg::DISCONNECT), server.addr()).unwrap();
+    client
+        .send_to(&encode_request(msg::DISCONNECT), server.addr())
+        .unwrap();
 }
 
 #[test]
@@ -170,7 +220,9 @@ fn malformed_client_datagrams_are_counted() {
     let rogue = UdpSocket::bind("127.0.0.1:0").unwrap();
     rogue.send_to(&[7], server.addr()).unwrap(); // truncated header
     rogue.send_to(&[4, 0, 200, 0, 1], server.addr()).unwrap(); // payload size lies
-    rogue.send_to(&encode_message(55, &[]).unwrap(), server.addr()).unwrap(); // unknown id
+    rogue
+        .send_to(&encode_message(55, &[]).unwrap(), server.addr())
+        .unwrap(); // unknown id
     server.emit_for(&rig(0.0));
     assert_eq!(server.stats().bad_requests, 3);
     assert_eq!(server.client(), None);
@@ -180,7 +232,8 @@ fn malformed_client_datagrams_are_counted() {
 fn malformed_datagrams_from_the_server_are_counted_never_trusted() {
     let fake = UdpSocket::bind("127.0.0.1:0").unwrap();
     fake.set_read_timeout(Some(TIMEOUT)).unwrap();
-    let mut source = NatNetSource::open(NatNetSourceConfig::new(fake.local_addr().unwrap())).unwrap();
+    let mut source =
+        NatNetSource::open(NatNetSourceConfig::new(fake.local_addr().unwrap())).unwrap();
     let mut buf = [0u8; 1024];
     let (_, host) = fake.recv_from(&mut buf).unwrap(); // CONNECT
     let frame = firmware_sim_frame();
@@ -200,7 +253,11 @@ fn malformed_datagrams_from_the_server_are_counted_never_trusted() {
 fn firmware_sim_frame() -> FrameOfData {
     FrameOfData {
         frame_number: 5,
-        labeled_markers: vec![LabeledMarker { id: (1 << 16) | 1, position: [0.001, 0.002, 0.003], ..Default::default() }],
+        labeled_markers: vec![LabeledMarker {
+            id: (1 << 16) | 1,
+            position: [0.001, 0.002, 0.003],
+            ..Default::default()
+        }],
         ..FrameOfData::default()
     }
 }

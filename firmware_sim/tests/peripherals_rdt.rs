@@ -14,7 +14,12 @@ use psg_io::sources::{RdtSource, RdtSourceConfig};
 const TIMEOUT: Duration = Duration::from_secs(5);
 
 fn snapshot(t_s: f64, force_n: [f64; 3], torque_nm: [f64; 3]) -> RigSnapshot {
-    RigSnapshot { t_s, force_n, torque_nm, ..RigSnapshot::default() }
+    RigSnapshot {
+        t_s,
+        force_n,
+        torque_nm,
+        ..RigSnapshot::default()
+    }
 }
 
 fn shared(s: RigSnapshot) -> SharedSnapshot {
@@ -22,7 +27,12 @@ fn shared(s: RigSnapshot) -> SharedSnapshot {
 }
 
 fn virtual_server(loss: PacketLossConfig, snap: &SharedSnapshot) -> RdtServer {
-    let cfg = RdtServerConfig { port: 0, paced: false, loss, ..RdtServerConfig::default() };
+    let cfg = RdtServerConfig {
+        port: 0,
+        paced: false,
+        loss,
+        ..RdtServerConfig::default()
+    };
     RdtServer::start(cfg, snap.clone()).unwrap()
 }
 
@@ -33,7 +43,11 @@ fn poll_until_packets(source: &mut RdtSource, packets: u64, now_ns: u64) {
         source.wait(Duration::from_millis(100)).unwrap();
         source.poll(now_ns).unwrap();
     }
-    assert_eq!(source.stats().packets, packets, "timed out waiting for packets");
+    assert_eq!(
+        source.stats().packets,
+        packets,
+        "timed out waiting for packets"
+    );
 }
 
 #[test]
@@ -46,7 +60,11 @@ fn virtual_time_records_reach_the_source_in_physical_units() {
     let r = source.latest().unwrap();
     assert_eq!(r.host_ns, 7);
     assert_eq!(r.values, vec![1.5, -2.0, 12.25, 0.01, -0.2, 0.003]);
-    assert_eq!(r.device_us, Some(500_000), "ft_sequence at the ADC rate gives the device time");
+    assert_eq!(
+        r.device_us,
+        Some(500_000),
+        "ft_sequence at the ADC rate gives the device time"
+    );
     assert_eq!(r.flags, 0);
     assert_eq!(server.client(), Some(source.local_addr().unwrap()));
 }
@@ -60,7 +78,10 @@ fn overload_sets_status_bit_30_and_the_saturated_flag() {
     let mut source = RdtSource::open(RdtSourceConfig::new(server.addr())).unwrap();
     server.emit_for(&s);
     poll_until_packets(&mut source, 1, 0);
-    assert_eq!(source.latest().unwrap().flags & flags::SATURATED, flags::SATURATED);
+    assert_eq!(
+        source.latest().unwrap().flags & flags::SATURATED,
+        flags::SATURATED
+    );
 }
 
 #[test]
@@ -83,12 +104,18 @@ fn bias_zeroes_the_force_and_later_loads_read_relative_to_it() {
     server.emit_for(&heavier);
     poll_until_packets(&mut source, 3, 0);
     let v = &source.latest().unwrap().values;
-    assert!((v[0] - 1.0).abs() < 1e-9 && v[1..].iter().all(|x| x.abs() < 1e-9), "{v:?}");
+    assert!(
+        (v[0] - 1.0).abs() < 1e-9 && v[1..].iter().all(|x| x.abs() < 1e-9),
+        "{v:?}"
+    );
 }
 
 #[test]
 fn udp_loss_shows_up_as_counted_sequence_gaps() {
-    let loss = PacketLossConfig { rate: 0.2, seed: 11 };
+    let loss = PacketLossConfig {
+        rate: 0.2,
+        seed: 11,
+    };
     let snap = shared(snapshot(0.0, [1.0; 3], [0.0; 3]));
     let server = virtual_server(loss, &snap);
     let mut source = RdtSource::open(RdtSourceConfig::new(server.addr())).unwrap();
@@ -106,7 +133,10 @@ fn udp_loss_shows_up_as_counted_sequence_gaps() {
     let first = drops.iter().position(|d| !d).unwrap();
     let last = drops.iter().rposition(|d| !d).unwrap();
     let interior = drops[first..=last].iter().filter(|d| **d).count() as u64;
-    assert_eq!(server.stats().datagrams_dropped, drops.iter().filter(|d| **d).count() as u64);
+    assert_eq!(
+        server.stats().datagrams_dropped,
+        drops.iter().filter(|d| **d).count() as u64
+    );
     assert!(interior > 40, "about 20 % of {n} dropped, got {interior}");
     assert_eq!(source.stats().gaps, interior);
     assert_eq!(source.stats().malformed, 0);
@@ -124,13 +154,20 @@ fn the_latest_requester_wins() {
     server.emit_for(&s);
     poll_until_packets(&mut second, 1, 0);
     assert_eq!(server.client(), Some(second.local_addr().unwrap()));
-    assert!(!first.wait(Duration::from_millis(50)).unwrap(), "the first client no longer receives");
+    assert!(
+        !first.wait(Duration::from_millis(50)).unwrap(),
+        "the first client no longer receives"
+    );
 }
 
 #[test]
 fn paced_server_streams_on_its_own_clock_and_stops_cleanly() {
     let snap = shared(snapshot(0.0, [2.0; 3], [0.0; 3]));
-    let cfg = RdtServerConfig { port: 0, rate_hz: 500.0, ..RdtServerConfig::default() };
+    let cfg = RdtServerConfig {
+        port: 0,
+        rate_hz: 500.0,
+        ..RdtServerConfig::default()
+    };
     let server = RdtServer::start(cfg, snap).unwrap();
     let mut source = RdtSource::open(RdtSourceConfig::new(server.addr())).unwrap();
     poll_until_packets_at_least(&mut source, 20);
@@ -148,7 +185,11 @@ fn poll_until_packets_at_least(source: &mut RdtSource, packets: u64) {
         source.wait(Duration::from_millis(100)).unwrap();
         source.poll(0).unwrap();
     }
-    assert!(source.stats().packets >= packets, "only {} packets", source.stats().packets);
+    assert!(
+        source.stats().packets >= packets,
+        "only {} packets",
+        source.stats().packets
+    );
 }
 
 #[test]
@@ -156,9 +197,15 @@ fn bad_requests_are_counted_and_change_nothing() {
     let snap = shared(snapshot(0.0, [1.0; 3], [0.0; 3]));
     let server = virtual_server(PacketLossConfig::default(), &snap);
     let rogue = UdpSocket::bind("127.0.0.1:0").unwrap();
-    rogue.send_to(&[0x12, 0x34, 0x00, 0x02], server.addr()).unwrap(); // truncated
-    rogue.send_to(&[0xAB, 0xCD, 0x00, 0x02, 0, 0, 0, 0], server.addr()).unwrap(); // bad header
-    rogue.send_to(&[0x12, 0x34, 0x00, 0x09, 0, 0, 0, 0], server.addr()).unwrap(); // unknown command
+    rogue
+        .send_to(&[0x12, 0x34, 0x00, 0x02], server.addr())
+        .unwrap(); // truncated
+    rogue
+        .send_to(&[0xAB, 0xCD, 0x00, 0x02, 0, 0, 0, 0], server.addr())
+        .unwrap(); // bad header
+    rogue
+        .send_to(&[0x12, 0x34, 0x00, 0x09, 0, 0, 0, 0], server.addr())
+        .unwrap(); // unknown command
     server.emit_for(&snapshot(0.0, [1.0; 3], [0.0; 3]));
     assert_eq!(server.stats().bad_requests, 3);
     assert_eq!(server.client(), None);
@@ -172,10 +219,22 @@ fn malformed_datagrams_from_the_sensor_are_counted_never_trusted() {
     let mut source = RdtSource::open(RdtSourceConfig::new(sensor.local_addr().unwrap())).unwrap();
     let mut req = [0u8; 16];
     let (n, host) = sensor.recv_from(&mut req).unwrap();
-    assert_eq!(&req[..n], &[0x12, 0x34, 0x00, 0x02, 0, 0, 0, 0], "the real-time request");
-    let good = RdtRecord { rdt_sequence: 1, ft_sequence: 10, status: 0, counts: [1_000_000, 0, 0, 0, 0, 0] }.encode();
+    assert_eq!(
+        &req[..n],
+        &[0x12, 0x34, 0x00, 0x02, 0, 0, 0, 0],
+        "the real-time request"
+    );
+    let good = RdtRecord {
+        rdt_sequence: 1,
+        ft_sequence: 10,
+        status: 0,
+        counts: [1_000_000, 0, 0, 0, 0, 0],
+    }
+    .encode();
     sensor.send_to(&good[..RECORD_LEN - 1], host).unwrap();
-    sensor.send_to(&[good.as_slice(), &[0]].concat(), host).unwrap();
+    sensor
+        .send_to(&[good.as_slice(), &[0]].concat(), host)
+        .unwrap();
     sensor.send_to(&good, host).unwrap();
     poll_until_packets(&mut source, 1, 3);
     assert_eq!(source.stats().malformed, 2);

@@ -308,3 +308,93 @@ def default_config_toml() -> str:
     """The shipped configuration file, every key with its default and a comment."""
 
 # --- end sim ---
+
+# --- peripherals ---
+# The load cell (ATI RDT over UDP, Net F/T CAN) and the mocap (NatNet 4.1
+# unicast) codecs, and their emulated servers. Malformed or truncated packets
+# raise ProtocolError; bad settings raise ConfigError.
+
+def rdt_request(command: str, sample_count: int = 0) -> bytes:
+    """The 8-byte big-endian RDT request; ``command`` is "stop", "realtime",
+    "buffered", "bias" or "reset_latch"; ``sample_count`` 0 streams until stopped."""
+
+def rdt_decode(
+    packet: bytes, *, counts_per_force: float = 1e6, counts_per_torque: float = 1e6
+) -> list[dict[str, object]]:
+    """Records of one RDT datagram (a multiple of 36 bytes): ``rdt_sequence``,
+    ``ft_sequence``, ``status``, ``overload`` (bit 30), ``counts`` (6 ints) and
+    ``wrench`` (Fx, Fy, Fz in N; Tx, Ty, Tz in N·m)."""
+
+class NetFtCanDecoder:
+    """Pairs the Net F/T CAN short answer frames (base+5: Fx Tx Fy Ty; base+6:
+    Fz Tz status sample#, int16 LE) into samples, counting bad frames and gaps."""
+
+    def __init__(self, base_id: int, *, counts_per_force: float = 32.0, counts_per_torque: float = 1000.0) -> None: ...
+    @property
+    def base_id(self) -> int: ...
+    def request(self) -> tuple[int, bytes]:
+        """``(base_id, b"\\x02")``: ask for one short sample."""
+    def bias_request(self) -> tuple[int, bytes]:
+        """``(base_id, b"\\x04")``: zero at the current load."""
+    def feed(self, arbitration_id: int, data: bytes) -> dict[str, object] | None:
+        """A sample dict (``counts``, ``wrench``, ``status``, ``overload``,
+        ``sample``) when this frame completes one, else None; a bad answer frame
+        is counted in ``malformed`` and raises ProtocolError."""
+    @property
+    def malformed(self) -> int: ...
+    @property
+    def gaps(self) -> int: ...
+
+def natnet_connect(major: int = 4, minor: int = 1) -> bytes:
+    """The SDK's CONNECT datagram ("Ping", requested version)."""
+
+def natnet_request(message_id: int) -> bytes:
+    """A header-only request: KEEPALIVE 10, REQUEST_MODELDEF 4, REQUEST_FRAMEOFDATA 6, DISCONNECT 9."""
+
+def natnet_decode(packet: bytes, *, version: tuple[int, int] = (4, 1)) -> dict[str, object]:
+    """One server datagram: ``message_id`` plus, for SERVERINFO (``app_name``,
+    ``server_version``, ``natnet_version``, ``high_res_clock_hz``, ``multicast``),
+    MODELDEF (``marker_sets``: name -> marker names, ``rigid_bodies``) or
+    FRAMEOFDATA (``frame_number``, ``timestamp``, ``stamp_camera_mid_exposure``,
+    ``marker_sets_mm``, ``labeled_markers_mm`` as ``(model_id, marker_id,
+    (x, y, z), occluded)``, ``rigid_bodies``); other ids carry ``payload``."""
+
+class PeripheralSim:
+    """The emulated load cell (RDT/UDP, Net F/T CAN over socketcand/TCP) and
+    mocap (NatNet/UDP, 30 markers) on 127.0.0.1, streaming from Rust threads
+    whatever ``set_state`` last set. Ports 0 pick free ones (see ``endpoints``)."""
+
+    def __init__(
+        self,
+        *,
+        rdt_port: int = 0,
+        socketcand_port: int = 0,
+        natnet_port: int = 0,
+        can_base_id: int = 0x100,
+        rdt_rate_hz: float = 200.0,
+        natnet_rate_hz: float = 120.0,
+        counts_per_force: float = 1e6,
+        counts_per_torque: float = 1e6,
+        loss_rate: float = 0.0,
+        seed: int = 0,
+    ) -> None: ...
+    def set_state(
+        self,
+        *,
+        t_s: float,
+        force_n: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        torque_nm: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        overload: bool = False,
+        markers_mm: list[tuple[float, float, float]] | None = None,  # 30 markers, finger-major
+        marker_visible: list[bool] | None = None,  # 30 flags; False = occluded
+    ) -> None: ...
+    @property
+    def endpoints(self) -> dict[str, object]:
+        """``{"rdt": "127.0.0.1:P", "socketcand": ..., "can_base_id": ID, "natnet": ...}``."""
+    def stats(self) -> dict[str, int]: ...
+    def stop(self) -> None:
+        """Stop the servers and join their threads (idempotent)."""
+    def __enter__(self) -> PeripheralSim: ...
+    def __exit__(self, *args: object) -> bool: ...
+
+# --- end peripherals ---

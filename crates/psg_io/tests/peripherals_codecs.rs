@@ -4,7 +4,9 @@
 use proptest::prelude::*;
 use psg_io::sources::natnet::{msg, split_message, DataDescription, ModelDef, ServerInfo, Version};
 use psg_io::sources::natnet_frame::{FrameOfData, LabeledMarker};
-use psg_io::sources::netft_can::{encode_short, NetFtAssembler, NetFtCanError, NetFtScale, STATUS_RANGE_EXCEEDED};
+use psg_io::sources::netft_can::{
+    encode_short, NetFtAssembler, NetFtCanError, NetFtScale, STATUS_RANGE_EXCEEDED,
+};
 use psg_io::sources::rdt::{decode_records, RdtCommand, RdtError, RdtRecord, RdtRequest, RdtScale};
 
 fn data(name: &str) -> Vec<u8> {
@@ -17,9 +19,16 @@ fn rdt_requests_match_the_golden_bytes() {
     for (file, command, count) in [
         ("issue3_rdt_request_realtime.bin", RdtCommand::RealTime, 0),
         ("issue3_rdt_request_bias.bin", RdtCommand::Bias, 0),
-        ("issue3_rdt_request_buffered_100.bin", RdtCommand::Buffered, 100),
+        (
+            "issue3_rdt_request_buffered_100.bin",
+            RdtCommand::Buffered,
+            100,
+        ),
     ] {
-        let req = RdtRequest { command, sample_count: count };
+        let req = RdtRequest {
+            command,
+            sample_count: count,
+        };
         assert_eq!(req.encode().to_vec(), data(file), "{file}");
         assert_eq!(RdtRequest::decode(&data(file)), Ok(req));
     }
@@ -33,22 +42,34 @@ fn rdt_record_golden_decodes_to_physical_units_and_back() {
     let r = records[0];
     assert_eq!((r.rdt_sequence, r.ft_sequence), (7, 123_456));
     assert!(r.overloaded());
-    assert_eq!(RdtScale::default().to_wrench(&r.counts), [1.5, -2.25, 900.0, 0.001, -20.0, 0.0]);
+    assert_eq!(
+        RdtScale::default().to_wrench(&r.counts),
+        [1.5, -2.25, 900.0, 0.001, -20.0, 0.0]
+    );
     assert_eq!(r.encode().to_vec(), bytes);
 
     let buffered = decode_records(&data("issue3_rdt_buffered_3.bin")).unwrap();
-    assert_eq!(buffered.iter().map(|r| r.rdt_sequence).collect::<Vec<_>>(), [1, 2, 3]);
+    assert_eq!(
+        buffered.iter().map(|r| r.rdt_sequence).collect::<Vec<_>>(),
+        [1, 2, 3]
+    );
     assert_eq!(buffered[2].counts, [2, -2, 4, 6, -8, 10]);
 }
 
 #[test]
 fn rdt_truncated_and_padded_packets_are_rejected() {
     let bytes = data("issue3_rdt_record.bin");
-    assert_eq!(decode_records(&bytes[..35]), Err(RdtError::RecordLength { len: 35 }));
+    assert_eq!(
+        decode_records(&bytes[..35]),
+        Err(RdtError::RecordLength { len: 35 })
+    );
     assert_eq!(decode_records(&[]), Err(RdtError::RecordLength { len: 0 }));
     let mut long = bytes.clone();
     long.push(0);
-    assert_eq!(decode_records(&long), Err(RdtError::RecordLength { len: 37 }));
+    assert_eq!(
+        decode_records(&long),
+        Err(RdtError::RecordLength { len: 37 })
+    );
 }
 
 #[test]
@@ -58,8 +79,14 @@ fn natnet_serverinfo_golden() {
     assert_eq!(id, msg::SERVERINFO);
     let info = ServerInfo::decode_payload(payload).unwrap();
     assert_eq!(info.app_name, "psg firmware_sim (Motive emulator)");
-    assert_eq!((info.server_version, info.natnet_version), (Version([3, 1, 0, 0]), Version::V4_1));
-    assert_eq!((info.high_res_clock_hz, info.data_port, info.multicast), (Some(1_000_000), Some(0), Some(false)));
+    assert_eq!(
+        (info.server_version, info.natnet_version),
+        (Version([3, 1, 0, 0]), Version::V4_1)
+    );
+    assert_eq!(
+        (info.high_res_clock_hz, info.data_port, info.multicast),
+        (Some(1_000_000), Some(0), Some(false))
+    );
     assert_eq!(info.encode_payload(), payload);
 }
 
@@ -71,7 +98,10 @@ fn natnet_modeldef_golden() {
     let def = ModelDef::decode_payload(payload, Version::V4_1).unwrap();
     assert_eq!(
         def.descriptions,
-        [DataDescription::MarkerSet { name: "finger1".into(), marker_names: vec!["finger1_1".into(), "finger1_2".into()] }]
+        [DataDescription::MarkerSet {
+            name: "finger1".into(),
+            marker_names: vec!["finger1_1".into(), "finger1_2".into()]
+        }]
     );
     assert_eq!(def.encode_payload(), payload);
 }
@@ -104,30 +134,45 @@ fn netft_can_golden_frames() {
     for line in text.lines().filter(|l| !l.starts_with('#')) {
         let (id, hex) = line.split_once(' ').unwrap();
         let id = u32::from_str_radix(id, 16).unwrap();
-        let bytes: Vec<u8> = (0..hex.len()).step_by(2).map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap()).collect();
+        let bytes: Vec<u8> = (0..hex.len())
+            .step_by(2)
+            .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+            .collect();
         got = asm.feed(id, &bytes).unwrap().or(got);
     }
     let s = got.expect("two frames make one sample");
     assert_eq!(s.counts, [100, -200, 3200, -4, 5, -6000]);
     assert_eq!((s.status, s.sample), (STATUS_RANGE_EXCEEDED, 65535));
-    assert_eq!(NetFtScale::default().to_wrench(&s.counts), [3.125, -6.25, 100.0, -0.004, 0.005, -6.0]);
+    assert_eq!(
+        NetFtScale::default().to_wrench(&s.counts),
+        [3.125, -6.25, 100.0, -0.004, 0.005, -6.0]
+    );
     // And the encoder writes the very same frames.
     let [(a, fa), (b, fb)] = encode_short(&s);
     let hex = |d: &[u8]| d.iter().map(|x| format!("{x:02X}")).collect::<String>();
-    assert_eq!(format!("{:X} {}\n{:X} {}", 0x100 + a, hex(&fa), 0x100 + b, hex(&fb)), text.lines().skip(1).collect::<Vec<_>>().join("\n"));
+    assert_eq!(
+        format!("{:X} {}\n{:X} {}", 0x100 + a, hex(&fa), 0x100 + b, hex(&fb)),
+        text.lines().skip(1).collect::<Vec<_>>().join("\n")
+    );
 }
 
 #[test]
 fn netft_can_gaps_come_from_the_sample_counter() {
     let mut asm = NetFtAssembler::new(0x100);
     for sample in [65534u16, 65535, 2] {
-        let s = psg_io::sources::netft_can::NetFtSample { sample, ..Default::default() };
+        let s = psg_io::sources::netft_can::NetFtSample {
+            sample,
+            ..Default::default()
+        };
         for (offset, bytes) in encode_short(&s) {
             asm.feed(0x100 + offset, &bytes).unwrap();
         }
     }
     assert_eq!(asm.gaps, 2, "0 and 1 lost across the wrap");
-    assert_eq!(asm.feed(0x106, &[0; 8]), Err(NetFtCanError::Unpaired { id: 0x106 }));
+    assert_eq!(
+        asm.feed(0x106, &[0; 8]),
+        Err(NetFtCanError::Unpaired { id: 0x106 })
+    );
 }
 
 fn valid_frame() -> Vec<u8> {

@@ -11,10 +11,12 @@ use std::io;
 use std::net::{SocketAddr, UdpSocket};
 
 use psg_io::sources::natnet::{
-    encode_message, msg, split_message, DataDescription, ModelDef, NatNetError, ServerInfo, Version,
-    COMMAND_PORT,
+    encode_message, msg, split_message, DataDescription, ModelDef, NatNetError, ServerInfo,
+    Version, COMMAND_PORT,
 };
-use psg_io::sources::natnet_frame::{marker_params, FrameOfData, FrameSuffix, LabeledMarker, MarkerSetData};
+use psg_io::sources::natnet_frame::{
+    marker_params, FrameOfData, FrameSuffix, LabeledMarker, MarkerSetData,
+};
 use serde::{Deserialize, Serialize};
 
 use super::packet_loss::{PacketLoss, PacketLossConfig};
@@ -91,11 +93,28 @@ pub struct NatNetDevice {
 impl NatNetDevice {
     fn new(cfg: NatNetServerConfig, snapshot: SharedSnapshot, fingers: usize) -> io::Result<Self> {
         let invalid = |m: String| io::Error::new(io::ErrorKind::InvalidInput, m);
-        if cfg.markers_per_finger == 0 || cfg.markers_per_finger > 0xFFFF || !(cfg.keepalive_timeout_s > 0.0) {
-            return Err(invalid("natnet.markers_per_finger must be 1..=65535 and keepalive_timeout_s positive".into()));
+        if cfg.markers_per_finger == 0
+            || cfg.markers_per_finger > 0xFFFF
+            || cfg.keepalive_timeout_s.is_nan()
+            || cfg.keepalive_timeout_s <= 0.0
+        {
+            return Err(invalid(
+                "natnet.markers_per_finger must be 1..=65535 and keepalive_timeout_s positive"
+                    .into(),
+            ));
         }
         let loss = PacketLoss::new(cfg.loss).map_err(invalid)?;
-        Ok(NatNetDevice { cfg, snapshot, client: None, last_heard_s: 0.0, frame_number: 0, fingers: fingers.max(1), loss, stats: NatNetServerStats::default(), last_error: None })
+        Ok(NatNetDevice {
+            cfg,
+            snapshot,
+            client: None,
+            last_heard_s: 0.0,
+            frame_number: 0,
+            fingers: fingers.max(1),
+            loss,
+            stats: NatNetServerStats::default(),
+            last_error: None,
+        })
     }
 
     /// Counters so far.
@@ -125,7 +144,9 @@ impl NatNetDevice {
         let descriptions = (1..=self.fingers)
             .map(|i| DataDescription::MarkerSet {
                 name: format!("finger{i}"),
-                marker_names: (1..=self.cfg.markers_per_finger).map(|j| format!("finger{i}_{j}")).collect(),
+                marker_names: (1..=self.cfg.markers_per_finger)
+                    .map(|j| format!("finger{i}_{j}"))
+                    .collect(),
             })
             .collect();
         ModelDef { descriptions }
@@ -136,19 +157,32 @@ impl NatNetDevice {
         self.frame_number = self.frame_number.wrapping_add(1);
         self.stats.frames += 1;
         let per = self.cfg.markers_per_finger;
-        let mut marker_sets: Vec<MarkerSetData> =
-            (1..=self.fingers).map(|i| MarkerSetData { name: format!("finger{i}"), positions: Vec::with_capacity(per) }).collect();
+        let mut marker_sets: Vec<MarkerSetData> = (1..=self.fingers)
+            .map(|i| MarkerSetData {
+                name: format!("finger{i}"),
+                positions: Vec::with_capacity(per),
+            })
+            .collect();
         let mut labeled_markers = Vec::with_capacity(snap.markers_mm.len());
         for (k, p) in snap.markers_mm.iter().enumerate().take(self.fingers * per) {
             let (finger, j) = (k / per, k % per);
             let visible = snap.marker_visible.get(k).copied().unwrap_or(true);
-            let metres = if visible { p.map(|v| (v / 1000.0) as f32) } else { [0.0; 3] };
+            let metres = if visible {
+                p.map(|v| (v / 1000.0) as f32)
+            } else {
+                [0.0; 3]
+            };
             marker_sets[finger].positions.push(metres);
             labeled_markers.push(LabeledMarker {
                 id: ((finger as u32 + 1) << 16) | (j as u32 + 1),
                 position: metres,
                 size: self.cfg.marker_size_m,
-                params: marker_params::HAS_MODEL | if visible { marker_params::POINT_CLOUD_SOLVED } else { marker_params::OCCLUDED },
+                params: marker_params::HAS_MODEL
+                    | if visible {
+                        marker_params::POINT_CLOUD_SOLVED
+                    } else {
+                        marker_params::OCCLUDED
+                    },
                 residual: if visible { 0.0002 } else { 0.0 },
             });
         }
@@ -176,18 +210,38 @@ impl NatNetDevice {
         }
     }
 
-    fn handle(&mut self, socket: &UdpSocket, from: SocketAddr, bytes: &[u8], now_s: f64) -> Result<(), NatNetError> {
+    fn handle(
+        &mut self,
+        socket: &UdpSocket,
+        from: SocketAddr,
+        bytes: &[u8],
+        now_s: f64,
+    ) -> Result<(), NatNetError> {
         let (id, _payload) = split_message(bytes)?;
         match id {
             msg::CONNECT => {
                 // Whatever version CONNECT asks for, this server speaks 4.1 (the client follows SERVERINFO).
                 self.client = Some(from);
                 self.stats.connects += 1;
-                self.reply(socket, from, msg::SERVERINFO, &self.server_info().encode_payload());
+                self.reply(
+                    socket,
+                    from,
+                    msg::SERVERINFO,
+                    &self.server_info().encode_payload(),
+                );
             }
-            msg::REQUEST_MODELDEF => self.reply(socket, from, msg::MODELDEF, &self.model_def().encode_payload()),
+            msg::REQUEST_MODELDEF => self.reply(
+                socket,
+                from,
+                msg::MODELDEF,
+                &self.model_def().encode_payload(),
+            ),
             msg::REQUEST_FRAMEOFDATA => {
-                let snap = self.snapshot.lock().unwrap_or_else(|p| p.into_inner()).clone();
+                let snap = self
+                    .snapshot
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .clone();
                 let frame = self.frame_for(&snap);
                 self.reply(socket, from, msg::FRAMEOFDATA, &frame.encode_payload());
             }
@@ -241,11 +295,21 @@ impl NatNetServer {
     /// Bind 127.0.0.1:`cfg.port` and serve the markers of `snapshot` (its
     /// marker count at start, divided by `markers_per_finger`, is the finger count).
     pub fn start(cfg: NatNetServerConfig, snapshot: SharedSnapshot) -> io::Result<Self> {
-        let markers = snapshot.lock().unwrap_or_else(|p| p.into_inner()).markers_mm.len();
-        let fingers = if markers == 0 { 3 } else { markers.div_ceil(cfg.markers_per_finger.max(1)) };
+        let markers = snapshot
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .markers_mm
+            .len();
+        let fingers = if markers == 0 {
+            3
+        } else {
+            markers.div_ceil(cfg.markers_per_finger.max(1))
+        };
         let rate = cfg.paced.then_some(cfg.rate_hz);
         let device = NatNetDevice::new(cfg.clone(), snapshot.clone(), fingers)?;
-        Ok(NatNetServer { inner: UdpServer::start(cfg.port, rate, device, snapshot, "natnet-server")? })
+        Ok(NatNetServer {
+            inner: UdpServer::start(cfg.port, rate, device, snapshot, "natnet-server")?,
+        })
     }
 
     /// The bound address (127.0.0.1:port).

@@ -16,7 +16,9 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use psg_io::sources::netft_can::{encode_short, NetFtSample, NetFtScale, REQUEST_BIAS, REQUEST_SHORT, STATUS_RANGE_EXCEEDED};
+use psg_io::sources::netft_can::{
+    encode_short, NetFtSample, NetFtScale, REQUEST_BIAS, REQUEST_SHORT, STATUS_RANGE_EXCEEDED,
+};
 use serde::{Deserialize, Serialize};
 
 use super::socketcand::{format_frame, parse_client_message, ClientMessage, MessageSplitter};
@@ -85,7 +87,11 @@ impl NetFtDevice {
         self.stats.samples += 1;
         NetFtSample {
             counts: self.scale.to_counts(&f, &t),
-            status: if snap.overload { STATUS_RANGE_EXCEEDED } else { 0 },
+            status: if snap.overload {
+                STATUS_RANGE_EXCEEDED
+            } else {
+                0
+            },
             sample: self.sample,
         }
     }
@@ -108,41 +114,65 @@ impl NetFtCanServer {
     pub fn start(cfg: NetFtCanConfig, snapshot: SharedSnapshot) -> io::Result<Self> {
         let invalid = |m: String| io::Error::new(ErrorKind::InvalidInput, m);
         if cfg.base_id + 6 > 0x7FF {
-            return Err(invalid(format!("netft_can.base_id {:#x}: base+6 must be a standard 11-bit id", cfg.base_id)));
+            return Err(invalid(format!(
+                "netft_can.base_id {:#x}: base+6 must be a standard 11-bit id",
+                cfg.base_id
+            )));
         }
         if !(cfg.counts_per_force > 0.0 && cfg.counts_per_torque > 0.0) {
             return Err(invalid("netft_can counts per unit must be positive".into()));
         }
         let listener = TcpListener::bind((Ipv4Addr::LOCALHOST, cfg.port))?;
         let addr = listener.local_addr()?;
-        let scale = NetFtScale { counts_per_force: cfg.counts_per_force, counts_per_torque: cfg.counts_per_torque };
-        let device = Arc::new(Mutex::new(NetFtDevice { cfg, scale, bias_force: [0.0; 3], bias_torque: [0.0; 3], sample: 0, stats: NetFtCanStats::default() }));
+        let scale = NetFtScale {
+            counts_per_force: cfg.counts_per_force,
+            counts_per_torque: cfg.counts_per_torque,
+        };
+        let device = Arc::new(Mutex::new(NetFtDevice {
+            cfg,
+            scale,
+            bias_force: [0.0; 3],
+            bias_torque: [0.0; 3],
+            sample: 0,
+            stats: NetFtCanStats::default(),
+        }));
         let stop = Arc::new(AtomicBool::new(false));
         let accept_thread = {
             let (device, stop) = (device.clone(), stop.clone());
-            std::thread::Builder::new().name("socketcand-accept".into()).spawn(move || {
-                let mut clients = Vec::new();
-                for conn in listener.incoming() {
-                    if stop.load(Ordering::SeqCst) {
-                        break;
+            std::thread::Builder::new()
+                .name("socketcand-accept".into())
+                .spawn(move || {
+                    let mut clients = Vec::new();
+                    for conn in listener.incoming() {
+                        if stop.load(Ordering::SeqCst) {
+                            break;
+                        }
+                        let Ok(conn) = conn else { continue };
+                        lock(&device).stats.connections += 1;
+                        let (device, stop, snapshot) =
+                            (device.clone(), stop.clone(), snapshot.clone());
+                        if let Ok(t) = std::thread::Builder::new()
+                            .name("socketcand-client".into())
+                            .spawn(move || {
+                                // A client that breaks the connection only ends its own thread.
+                                let _ = serve_client(conn, &device, &snapshot, &stop);
+                            })
+                        {
+                            clients.push(t);
+                        }
+                        clients.retain(|t| !t.is_finished());
                     }
-                    let Ok(conn) = conn else { continue };
-                    lock(&device).stats.connections += 1;
-                    let (device, stop, snapshot) = (device.clone(), stop.clone(), snapshot.clone());
-                    if let Ok(t) = std::thread::Builder::new().name("socketcand-client".into()).spawn(move || {
-                        // A client that breaks the connection only ends its own thread.
-                        let _ = serve_client(conn, &device, &snapshot, &stop);
-                    }) {
-                        clients.push(t);
-                    }
-                    clients.retain(|t| !t.is_finished());
-                }
-                clients.into_iter().for_each(|t| {
-                    let _ = t.join();
-                });
-            })?
+                    clients.into_iter().for_each(|t| {
+                        let _ = t.join();
+                    });
+                })?
         };
-        Ok(NetFtCanServer { addr, device, stop, accept_thread: Some(accept_thread) })
+        Ok(NetFtCanServer {
+            addr,
+            device,
+            stop,
+            accept_thread: Some(accept_thread),
+        })
     }
 
     /// The bound address (127.0.0.1:port).
@@ -192,7 +222,12 @@ enum Phase {
     Raw,
 }
 
-fn serve_client(mut conn: TcpStream, device: &Mutex<NetFtDevice>, snapshot: &SharedSnapshot, stop: &AtomicBool) -> io::Result<()> {
+fn serve_client(
+    mut conn: TcpStream,
+    device: &Mutex<NetFtDevice>,
+    snapshot: &SharedSnapshot,
+    stop: &AtomicBool,
+) -> io::Result<()> {
     conn.set_nodelay(true)?;
     // Short timeout only so that `stop` is noticed; no data means nothing to do.
     conn.set_read_timeout(Some(Duration::from_millis(50)))?;
@@ -204,7 +239,14 @@ fn serve_client(mut conn: TcpStream, device: &Mutex<NetFtDevice>, snapshot: &Sha
         let n = match conn.read(&mut buf) {
             Ok(0) => return Ok(()), // client closed
             Ok(n) => n,
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => continue,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) =>
+            {
+                continue
+            }
             Err(e) => return Err(e),
         };
         splitter.push(&buf[..n]);
@@ -219,7 +261,12 @@ fn serve_client(mut conn: TcpStream, device: &Mutex<NetFtDevice>, snapshot: &Sha
 }
 
 /// What the server writes back for one client message (may be empty).
-fn answer(body: &str, phase: &mut Phase, device: &Mutex<NetFtDevice>, snapshot: &SharedSnapshot) -> String {
+fn answer(
+    body: &str,
+    phase: &mut Phase,
+    device: &Mutex<NetFtDevice>,
+    snapshot: &SharedSnapshot,
+) -> String {
     let mut dev = lock(device);
     let msg = match parse_client_message(body) {
         Ok(m) => m,
@@ -241,12 +288,22 @@ fn answer(body: &str, phase: &mut Phase, device: &Mutex<NetFtDevice>, snapshot: 
             *phase = Phase::Raw;
             "< ok >".into()
         }
-        (ClientMessage::Send { id, extended: false, data }, Phase::Raw) if id == dev.cfg.base_id => match data.as_slice() {
+        (
+            ClientMessage::Send {
+                id,
+                extended: false,
+                data,
+            },
+            Phase::Raw,
+        ) if id == dev.cfg.base_id => match data.as_slice() {
             [REQUEST_SHORT] => {
                 let snap = lock(snapshot).clone();
                 let sample = dev.sample_for(&snap);
                 let base = dev.cfg.base_id;
-                encode_short(&sample).iter().map(|(offset, bytes)| format_frame(base + offset, false, snap.t_s, bytes)).collect()
+                encode_short(&sample)
+                    .iter()
+                    .map(|(offset, bytes)| format_frame(base + offset, false, snap.t_s, bytes))
+                    .collect()
             }
             [REQUEST_BIAS] => {
                 let snap = lock(snapshot).clone();

@@ -37,7 +37,12 @@ impl PacketLoss {
         if !(0.0..=1.0).contains(&cfg.rate) {
             return Err(format!("packet loss rate {} is outside [0, 1]", cfg.rate));
         }
-        Ok(PacketLoss { rate: cfg.rate, rng: ChaCha8Rng::seed_from_u64(cfg.seed), dropped: 0, passed: 0 })
+        Ok(PacketLoss {
+            rate: cfg.rate,
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            dropped: 0,
+            passed: 0,
+        })
     }
 
     /// Decide the fate of the next datagram: `true` = drop it.
@@ -59,13 +64,24 @@ mod tests {
 
     #[test]
     fn same_seed_same_drops_and_rate_is_respected() {
-        let cfg = PacketLossConfig { rate: 0.25, seed: 7 };
-        let a: Vec<bool> = (0..1000).scan(PacketLoss::new(cfg).unwrap(), |l, _| Some(l.drop_next())).collect();
-        let b: Vec<bool> = (0..1000).scan(PacketLoss::new(cfg).unwrap(), |l, _| Some(l.drop_next())).collect();
+        let cfg = PacketLossConfig {
+            rate: 0.25,
+            seed: 7,
+        };
+        let a: Vec<bool> = (0..1000)
+            .scan(PacketLoss::new(cfg).unwrap(), |l, _| Some(l.drop_next()))
+            .collect();
+        let b: Vec<bool> = (0..1000)
+            .scan(PacketLoss::new(cfg).unwrap(), |l, _| Some(l.drop_next()))
+            .collect();
         assert_eq!(a, b);
         let dropped = a.iter().filter(|d| **d).count();
         assert!((200..300).contains(&dropped), "{dropped} of 1000 at 25 %");
         assert!(PacketLoss::new(PacketLossConfig { rate: 1.5, seed: 0 }).is_err());
-        assert!(PacketLoss::new(PacketLossConfig { rate: f64::NAN, seed: 0 }).is_err());
+        assert!(PacketLoss::new(PacketLossConfig {
+            rate: f64::NAN,
+            seed: 0
+        })
+        .is_err());
     }
 }

@@ -8,7 +8,10 @@
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
 
-use psg_io::sources::rdt::{RdtCommand, RdtError, RdtRecord, RdtRequest, RdtScale, DEFAULT_ADC_RATE_HZ, RDT_PORT, STATUS_OVERLOAD};
+use psg_io::sources::rdt::{
+    RdtCommand, RdtError, RdtRecord, RdtRequest, RdtScale, DEFAULT_ADC_RATE_HZ, RDT_PORT,
+    STATUS_OVERLOAD,
+};
 use serde::{Deserialize, Serialize};
 
 use super::packet_loss::{PacketLoss, PacketLossConfig};
@@ -93,17 +96,40 @@ pub struct RdtDevice {
 impl RdtDevice {
     fn new(cfg: RdtServerConfig, snapshot: SharedSnapshot) -> io::Result<Self> {
         let invalid = |m: String| io::Error::new(io::ErrorKind::InvalidInput, m);
-        for (name, v) in [("counts_per_force", cfg.counts_per_force), ("counts_per_torque", cfg.counts_per_torque), ("adc_rate_hz", cfg.adc_rate_hz)] {
+        for (name, v) in [
+            ("counts_per_force", cfg.counts_per_force),
+            ("counts_per_torque", cfg.counts_per_torque),
+            ("adc_rate_hz", cfg.adc_rate_hz),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(invalid(format!("rdt.{name} = {v} must be positive")));
             }
         }
-        if cfg.buffered_records == 0 || cfg.buffered_records * psg_io::sources::rdt::RECORD_LEN > 1400 {
-            return Err(invalid(format!("rdt.buffered_records = {} must be 1..=38 (one datagram)", cfg.buffered_records)));
+        if cfg.buffered_records == 0
+            || cfg.buffered_records * psg_io::sources::rdt::RECORD_LEN > 1400
+        {
+            return Err(invalid(format!(
+                "rdt.buffered_records = {} must be 1..=38 (one datagram)",
+                cfg.buffered_records
+            )));
         }
         let loss = PacketLoss::new(cfg.loss).map_err(invalid)?;
-        let scale = RdtScale { counts_per_force: cfg.counts_per_force, counts_per_torque: cfg.counts_per_torque };
-        Ok(RdtDevice { cfg, scale, snapshot, stream: None, rdt_sequence: 0, bias: [0; 6], pending: Vec::new(), loss, stats: RdtServerStats::default(), last_error: None })
+        let scale = RdtScale {
+            counts_per_force: cfg.counts_per_force,
+            counts_per_torque: cfg.counts_per_torque,
+        };
+        Ok(RdtDevice {
+            cfg,
+            scale,
+            snapshot,
+            stream: None,
+            rdt_sequence: 0,
+            bias: [0; 6],
+            pending: Vec::new(),
+            loss,
+            stats: RdtServerStats::default(),
+            last_error: None,
+        })
     }
 
     /// Counters so far.
@@ -150,13 +176,21 @@ impl RdtDevice {
             RdtCommand::RealTime | RdtCommand::Buffered => {
                 // The latest requester wins; its sequence restarts at 1.
                 let remaining = (req.sample_count != 0).then_some(req.sample_count);
-                self.stream = Some(Stream { client: from, buffered: req.command == RdtCommand::Buffered, remaining });
+                self.stream = Some(Stream {
+                    client: from,
+                    buffered: req.command == RdtCommand::Buffered,
+                    remaining,
+                });
                 self.rdt_sequence = 0;
                 self.pending.clear();
             }
             RdtCommand::Stop => self.stream = None,
             RdtCommand::Bias => {
-                let snap = self.snapshot.lock().unwrap_or_else(|p| p.into_inner()).clone();
+                let snap = self
+                    .snapshot
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .clone();
                 self.bias = self.raw_counts(&snap);
             }
             RdtCommand::ResetThresholdLatch => {}
@@ -183,10 +217,16 @@ impl UdpDevice for RdtDevice {
     }
 
     fn on_tick(&mut self, socket: &UdpSocket, snapshot: &RigSnapshot, _now_s: f64) {
-        let Some(mut stream) = self.stream else { return };
+        let Some(mut stream) = self.stream else {
+            return;
+        };
         let record = self.record_for(snapshot);
         self.pending.extend_from_slice(&record.encode());
-        let per_packet = if stream.buffered { self.cfg.buffered_records } else { 1 };
+        let per_packet = if stream.buffered {
+            self.cfg.buffered_records
+        } else {
+            1
+        };
         let done = match stream.remaining.as_mut() {
             Some(n) => {
                 *n -= 1;
@@ -211,7 +251,9 @@ impl RdtServer {
     pub fn start(cfg: RdtServerConfig, snapshot: SharedSnapshot) -> io::Result<Self> {
         let rate = cfg.paced.then_some(cfg.rate_hz);
         let device = RdtDevice::new(cfg.clone(), snapshot.clone())?;
-        Ok(RdtServer { inner: UdpServer::start(cfg.port, rate, device, snapshot, "rdt-server")? })
+        Ok(RdtServer {
+            inner: UdpServer::start(cfg.port, rate, device, snapshot, "rdt-server")?,
+        })
     }
 
     /// The bound address (127.0.0.1:port).

@@ -29,7 +29,11 @@ pub enum ClientMessage {
     /// `< rawmode >`.
     RawMode,
     /// `< send ID LEN B0 .. >`: a frame to put on the bus.
-    Send { id: u32, extended: bool, data: Vec<u8> },
+    Send {
+        id: u32,
+        extended: bool,
+        data: Vec<u8>,
+    },
     /// Any other command (bcmmode, echo, ...), by its words.
     Other(Vec<String>),
 }
@@ -53,29 +57,28 @@ impl MessageSplitter {
 
     /// The next complete message, without its angle brackets, trimmed.
     pub fn next_message(&mut self) -> Option<String> {
-        loop {
-            let start = match self.buf.iter().position(|&b| b == b'<') {
-                Some(s) => s,
-                None => {
-                    self.discarded += self.buf.len() as u64;
-                    self.buf.clear();
-                    return None;
-                }
-            };
-            self.discarded += start as u64;
-            self.buf.drain(..start);
-            match self.buf.iter().position(|&b| b == b'>') {
-                Some(end) => {
-                    let body: Vec<u8> = self.buf.drain(..=end).collect();
-                    return Some(String::from_utf8_lossy(&body[1..body.len() - 1]).trim().to_string());
-                }
-                None if self.buf.len() > MAX_MESSAGE => {
-                    self.discarded += self.buf.len() as u64;
-                    self.buf.clear();
-                    return None;
-                }
-                None => return None,
+        let Some(start) = self.buf.iter().position(|&b| b == b'<') else {
+            self.discarded += self.buf.len() as u64;
+            self.buf.clear();
+            return None;
+        };
+        self.discarded += start as u64;
+        self.buf.drain(..start);
+        match self.buf.iter().position(|&b| b == b'>') {
+            Some(end) => {
+                let body: Vec<u8> = self.buf.drain(..=end).collect();
+                Some(
+                    String::from_utf8_lossy(&body[1..body.len() - 1])
+                        .trim()
+                        .to_string(),
+                )
             }
+            None if self.buf.len() > MAX_MESSAGE => {
+                self.discarded += self.buf.len() as u64;
+                self.buf.clear();
+                None
+            }
+            None => None,
         }
     }
 }
@@ -91,22 +94,34 @@ pub fn parse_client_message(body: &str) -> Result<ClientMessage, SocketcandError
             let extended = id.len() > 3;
             let id = u32::from_str_radix(id, 16).map_err(|_| bad())?;
             let len = usize::from_str_radix(len, 16).map_err(|_| bad())?;
-            let data = bytes.iter().map(|b| u8::from_str_radix(b, 16).map_err(|_| bad())).collect::<Result<Vec<_>, _>>()?;
+            let data = bytes
+                .iter()
+                .map(|b| u8::from_str_radix(b, 16).map_err(|_| bad()))
+                .collect::<Result<Vec<_>, _>>()?;
             if data.len() != len || len > 8 || id > if extended { 0x1FFF_FFFF } else { 0x7FF } {
                 return Err(bad());
             }
             Ok(ClientMessage::Send { id, extended, data })
         }
         [] => Err(SocketcandError::BadMessage(body.to_string())),
-        other => Ok(ClientMessage::Other(other.iter().map(|w| w.to_string()).collect())),
+        other => Ok(ClientMessage::Other(
+            other.iter().map(|w| w.to_string()).collect(),
+        )),
     }
 }
 
 /// A received-frame message: `< frame ID SEC.USEC DATA >`.
 pub fn format_frame(id: u32, extended: bool, t_s: f64, data: &[u8]) -> String {
-    let id = if extended { format!("{:08X}", id & 0x1FFF_FFFF) } else { format!("{:03X}", id & 0x7FF) };
+    let id = if extended {
+        format!("{:08X}", id & 0x1FFF_FFFF)
+    } else {
+        format!("{:03X}", id & 0x7FF)
+    };
     let t = t_s.max(0.0);
-    let (sec, usec) = (t.trunc() as u64, ((t.fract() * 1e6).round() as u64).min(999_999));
+    let (sec, usec) = (
+        t.trunc() as u64,
+        ((t.fract() * 1e6).round() as u64).min(999_999),
+    );
     let hex: String = data.iter().map(|b| format!("{b:02X}")).collect();
     format!("< frame {id} {sec}.{usec:06} {hex} >")
 }
@@ -132,20 +147,40 @@ mod tests {
         // python-can: f"< send {id:03X} {len:X} {' '.join(f'{x:x}' for x in data)} >"
         assert_eq!(
             parse_client_message("send 100 1 2"),
-            Ok(ClientMessage::Send { id: 0x100, extended: false, data: vec![2] })
+            Ok(ClientMessage::Send {
+                id: 0x100,
+                extended: false,
+                data: vec![2]
+            })
         );
         assert_eq!(
             parse_client_message("send 00000100 2 a ff"),
-            Ok(ClientMessage::Send { id: 0x100, extended: true, data: vec![0xa, 0xff] })
+            Ok(ClientMessage::Send {
+                id: 0x100,
+                extended: true,
+                data: vec![0xa, 0xff]
+            })
         );
-        assert!(parse_client_message("send 100 2 2").is_err(), "length disagrees");
-        assert!(parse_client_message("send 800 0").is_err(), "standard id above 0x7FF");
+        assert!(
+            parse_client_message("send 100 2 2").is_err(),
+            "length disagrees"
+        );
+        assert!(
+            parse_client_message("send 800 0").is_err(),
+            "standard id above 0x7FF"
+        );
         assert!(parse_client_message("send 1zz 1 2").is_err());
     }
 
     #[test]
     fn frame_format_matches_socketcand() {
-        assert_eq!(format_frame(0x105, false, 12.5, &[0x0A, 0xFF]), "< frame 105 12.500000 0AFF >");
-        assert_eq!(format_frame(0x105, true, 0.0, &[1]), "< frame 00000105 0.000000 01 >");
+        assert_eq!(
+            format_frame(0x105, false, 12.5, &[0x0A, 0xFF]),
+            "< frame 105 12.500000 0AFF >"
+        );
+        assert_eq!(
+            format_frame(0x105, true, 0.0, &[1]),
+            "< frame 00000105 0.000000 01 >"
+        );
     }
 }

@@ -33,7 +33,13 @@ impl<D: UdpDevice> UdpServer<D> {
     /// Bind 127.0.0.1:`port` (0 = a free port). With `rate_hz = Some(r)` a
     /// thread emits at `r` on absolute deadlines and answers requests; with
     /// `None` nothing runs until [`emit_for`](Self::emit_for) is called.
-    pub fn start(port: u16, rate_hz: Option<f64>, device: D, snapshot: SharedSnapshot, thread_name: &str) -> io::Result<Self> {
+    pub fn start(
+        port: u16,
+        rate_hz: Option<f64>,
+        device: D,
+        snapshot: SharedSnapshot,
+        thread_name: &str,
+    ) -> io::Result<Self> {
         let socket = Arc::new(UdpSocket::bind((Ipv4Addr::LOCALHOST, port))?);
         let addr = socket.local_addr()?;
         let device = Arc::new(Mutex::new(device));
@@ -42,17 +48,32 @@ impl<D: UdpDevice> UdpServer<D> {
             Some(rate) if rate.is_finite() && rate > 0.0 => {
                 let (socket, device, stop) = (socket.clone(), device.clone(), stop.clone());
                 let period = Duration::from_secs_f64(1.0 / rate);
-                Some(std::thread::Builder::new().name(thread_name.to_string()).spawn(move || {
-                    run_paced(&socket, &device, &snapshot, &stop, period);
-                })?)
+                Some(
+                    std::thread::Builder::new()
+                        .name(thread_name.to_string())
+                        .spawn(move || {
+                            run_paced(&socket, &device, &snapshot, &stop, period);
+                        })?,
+                )
             }
-            Some(rate) => return Err(io::Error::new(ErrorKind::InvalidInput, format!("rate {rate} Hz is not positive"))),
+            Some(rate) => {
+                return Err(io::Error::new(
+                    ErrorKind::InvalidInput,
+                    format!("rate {rate} Hz is not positive"),
+                ))
+            }
             None => {
                 socket.set_nonblocking(true)?;
                 None
             }
         };
-        Ok(UdpServer { socket, device, addr, stop, thread })
+        Ok(UdpServer {
+            socket,
+            device,
+            addr,
+            stop,
+            thread,
+        })
     }
 
     /// The bound address (always 127.0.0.1).
@@ -74,7 +95,9 @@ impl<D: UdpDevice> UdpServer<D> {
             let mut buf = [0u8; 2048];
             loop {
                 match self.socket.recv_from(&mut buf) {
-                    Ok((n, from)) => device.on_datagram(&self.socket, from, &buf[..n], snapshot.t_s),
+                    Ok((n, from)) => {
+                        device.on_datagram(&self.socket, from, &buf[..n], snapshot.t_s)
+                    }
                     Err(e) if e.kind() == ErrorKind::Interrupted => continue,
                     // WouldBlock: drained. Other errors (an ICMP report) end this round too.
                     Err(_) => break,
@@ -93,7 +116,8 @@ impl<D: UdpDevice> UdpServer<D> {
         self.stop.store(true, Ordering::SeqCst);
         if let Some(thread) = self.thread.take() {
             // Wake the blocking receive with an empty datagram to ourselves.
-            let _ = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).and_then(|s| s.send_to(&[], self.addr));
+            let _ =
+                UdpSocket::bind((Ipv4Addr::LOCALHOST, 0)).and_then(|s| s.send_to(&[], self.addr));
             let _ = thread.join();
         }
     }
@@ -105,7 +129,13 @@ impl<D: UdpDevice> Drop for UdpServer<D> {
     }
 }
 
-fn run_paced<D: UdpDevice>(socket: &UdpSocket, device: &Mutex<D>, snapshot: &SharedSnapshot, stop: &AtomicBool, period: Duration) {
+fn run_paced<D: UdpDevice>(
+    socket: &UdpSocket,
+    device: &Mutex<D>,
+    snapshot: &SharedSnapshot,
+    stop: &AtomicBool,
+    period: Duration,
+) {
     let start = Instant::now();
     let mut next = start + period;
     let mut buf = [0u8; 2048];
@@ -114,7 +144,10 @@ fn run_paced<D: UdpDevice>(socket: &UdpSocket, device: &Mutex<D>, snapshot: &Sha
         if now >= next {
             let snap = snapshot.lock().unwrap_or_else(|p| p.into_inner()).clone();
             let t = now.duration_since(start).as_secs_f64();
-            device.lock().unwrap_or_else(|p| p.into_inner()).on_tick(socket, &snap, t);
+            device
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .on_tick(socket, &snap, t);
             next += period;
             if next < now {
                 next = now + period; // fell behind (a stalled machine): skip the missed ticks
@@ -126,7 +159,10 @@ fn run_paced<D: UdpDevice>(socket: &UdpSocket, device: &Mutex<D>, snapshot: &Sha
         match socket.recv_from(&mut buf) {
             Ok((n, from)) if !stop.load(Ordering::SeqCst) => {
                 let t = start.elapsed().as_secs_f64();
-                device.lock().unwrap_or_else(|p| p.into_inner()).on_datagram(socket, from, &buf[..n], t);
+                device
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .on_datagram(socket, from, &buf[..n], t);
             }
             _ => {}
         }

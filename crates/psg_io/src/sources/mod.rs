@@ -78,7 +78,10 @@ pub(crate) struct SourceUrl {
 impl SourceUrl {
     /// Parse `url` whose scheme is `scheme`, defaulting the port to `default_port`.
     pub(crate) fn parse(url: &str, scheme: &str, default_port: u16) -> Result<Self, SourceError> {
-        let bad = |reason: String| SourceError::BadUrl { url: url.to_string(), reason };
+        let bad = |reason: String| SourceError::BadUrl {
+            url: url.to_string(),
+            reason,
+        };
         let rest = url
             .strip_prefix(scheme)
             .and_then(|r| r.strip_prefix("://"))
@@ -88,7 +91,10 @@ impl SourceUrl {
         if authority.is_empty() {
             return Err(bad("missing host".into()));
         }
-        let with_port = if authority.rsplit_once(':').is_some_and(|(_, p)| p.chars().all(|c| c.is_ascii_digit())) {
+        let with_port = if authority
+            .rsplit_once(':')
+            .is_some_and(|(_, p)| p.chars().all(|c| c.is_ascii_digit()))
+        {
             authority.to_string()
         } else {
             format!("{authority}:{default_port}")
@@ -102,26 +108,41 @@ impl SourceUrl {
             .split('&')
             .filter(|kv| !kv.is_empty())
             .map(|kv| {
-                let (k, v) = kv.split_once('=').ok_or_else(|| bad(format!("query item {kv:?} is not key=value")))?;
+                let (k, v) = kv
+                    .split_once('=')
+                    .ok_or_else(|| bad(format!("query item {kv:?} is not key=value")))?;
                 Ok((k.to_string(), v.to_string()))
             })
             .collect::<Result<_, SourceError>>()?;
-        Ok(SourceUrl { addr, query, url: url.to_string() })
+        Ok(SourceUrl {
+            addr,
+            query,
+            url: url.to_string(),
+        })
     }
 
     /// A numeric query value, or `default` when absent; every key must be in `known`.
     pub(crate) fn number(&self, key: &str, default: f64) -> Result<f64, SourceError> {
         match self.query.iter().find(|(k, _)| k == key) {
             None => Ok(default),
-            Some((_, v)) => v.parse::<f64>().ok().filter(|x| x.is_finite() && *x > 0.0).ok_or_else(|| {
-                SourceError::BadUrl { url: self.url.clone(), reason: format!("{key}={v} is not a positive number") }
-            }),
+            Some((_, v)) => v
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .ok_or_else(|| SourceError::BadUrl {
+                    url: self.url.clone(),
+                    reason: format!("{key}={v} is not a positive number"),
+                }),
         }
     }
 
     /// Reject query keys the source does not know (a typo must not pass silently).
     pub(crate) fn only_keys(&self, known: &[&str]) -> Result<(), SourceError> {
-        match self.query.iter().find(|(k, _)| !known.contains(&k.as_str())) {
+        match self
+            .query
+            .iter()
+            .find(|(k, _)| !known.contains(&k.as_str()))
+        {
             None => Ok(()),
             Some((k, _)) => Err(SourceError::BadUrl {
                 url: self.url.clone(),
@@ -134,7 +155,10 @@ impl SourceUrl {
 /// Block until `socket` has a datagram to read or `timeout` passes; `true` = readable.
 /// For callers that wait for data (tests, a stand-alone reader) instead of
 /// polling on a sampler tick.
-pub(crate) fn wait_readable(socket: &std::net::UdpSocket, timeout: std::time::Duration) -> std::io::Result<bool> {
+pub(crate) fn wait_readable(
+    socket: &std::net::UdpSocket,
+    timeout: std::time::Duration,
+) -> std::io::Result<bool> {
     use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
     use std::os::fd::AsFd;
     let mut fds = [PollFd::new(socket.as_fd(), PollFlags::POLLIN)];
@@ -186,8 +210,17 @@ mod tests {
         assert_eq!(u.number("cpf", 1.0).unwrap(), 1000.0);
         assert_eq!(u.number("cpt", 7.0).unwrap(), 7.0);
         assert!(u.only_keys(&["cpt"]).is_err());
-        assert!(SourceUrl::parse("rdt://127.0.0.1:5?cpf=-1", "rdt", 1).unwrap().number("cpf", 1.0).is_err());
+        assert!(SourceUrl::parse("rdt://127.0.0.1:5?cpf=-1", "rdt", 1)
+            .unwrap()
+            .number("cpf", 1.0)
+            .is_err());
         assert!(SourceUrl::parse("natnet://", "natnet", 1510).is_err());
-        assert_eq!(SourceUrl::parse("natnet://localhost:1600/", "natnet", 1510).unwrap().addr.port(), 1600);
+        assert_eq!(
+            SourceUrl::parse("natnet://localhost:1600/", "natnet", 1510)
+                .unwrap()
+                .addr
+                .port(),
+            1600
+        );
     }
 }

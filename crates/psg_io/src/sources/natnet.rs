@@ -61,7 +61,12 @@ impl Version {
 pub enum NatNetError {
     /// The packet ends before a field it must hold.
     #[error("NatNet packet truncated: {field} needs {need} bytes at offset {at}, {have} left")]
-    Truncated { field: &'static str, at: usize, need: usize, have: usize },
+    Truncated {
+        field: &'static str,
+        at: usize,
+        need: usize,
+        have: usize,
+    },
     /// The header's payload size disagrees with the datagram.
     #[error("NatNet header says {declared} payload bytes, datagram holds {actual}")]
     PayloadSize { declared: usize, actual: usize },
@@ -70,7 +75,11 @@ pub enum NatNetError {
     UnexpectedMessage(u16),
     /// A 4.1 list whose declared byte size is not what its elements occupy.
     #[error("NatNet {list} list declares {declared} bytes but its elements occupy {actual}")]
-    ListSize { list: &'static str, declared: usize, actual: usize },
+    ListSize {
+        list: &'static str,
+        declared: usize,
+        actual: usize,
+    },
     /// Bytes left over after the last field.
     #[error("NatNet {what} has {extra} trailing bytes")]
     Trailing { what: &'static str, extra: usize },
@@ -79,7 +88,10 @@ pub enum NatNetError {
     BadString { field: &'static str },
     /// A list this decoder cannot skip before protocol 4.1 (no byte sizes).
     #[error("NatNet {version:?}: cannot skip a non-empty {list} list")]
-    Unsupported { list: &'static str, version: Version },
+    Unsupported {
+        list: &'static str,
+        version: Version,
+    },
     /// A payload too large for the u16 size field (encoding).
     #[error("NatNet payload of {len} bytes exceeds 65535")]
     TooLarge { len: usize },
@@ -105,9 +117,18 @@ impl<'a> Cursor<'a> {
         self.bytes.len() - self.pos
     }
 
-    pub(crate) fn take(&mut self, need: usize, field: &'static str) -> Result<&'a [u8], NatNetError> {
+    pub(crate) fn take(
+        &mut self,
+        need: usize,
+        field: &'static str,
+    ) -> Result<&'a [u8], NatNetError> {
         if need > self.remaining() {
-            return Err(NatNetError::Truncated { field, at: self.pos, need, have: self.remaining() });
+            return Err(NatNetError::Truncated {
+                field,
+                at: self.pos,
+                need,
+                have: self.remaining(),
+            });
         }
         let out = &self.bytes[self.pos..self.pos + need];
         self.pos += need;
@@ -145,7 +166,10 @@ impl<'a> Cursor<'a> {
     /// A NUL-terminated UTF-8 string.
     pub(crate) fn cstr(&mut self, field: &'static str) -> Result<String, NatNetError> {
         let rest = &self.bytes[self.pos..];
-        let end = rest.iter().position(|&b| b == 0).ok_or(NatNetError::BadString { field })?;
+        let end = rest
+            .iter()
+            .position(|&b| b == 0)
+            .ok_or(NatNetError::BadString { field })?;
         let s = std::str::from_utf8(&rest[..end]).map_err(|_| NatNetError::BadString { field })?;
         self.pos += end + 1;
         Ok(s.to_string())
@@ -153,12 +177,21 @@ impl<'a> Cursor<'a> {
 
     /// A list count that cannot be larger than what the rest of the packet could hold
     /// (`min_item` bytes each), so a corrupt count never drives a huge allocation.
-    pub(crate) fn count(&mut self, field: &'static str, min_item: usize) -> Result<usize, NatNetError> {
+    pub(crate) fn count(
+        &mut self,
+        field: &'static str,
+        min_item: usize,
+    ) -> Result<usize, NatNetError> {
         let at = self.pos;
         let n = self.u32(field)? as usize;
         let need = n.saturating_mul(min_item.max(1));
         if need > self.remaining() {
-            return Err(NatNetError::Truncated { field, at, need, have: self.remaining() });
+            return Err(NatNetError::Truncated {
+                field,
+                at,
+                need,
+                have: self.remaining(),
+            });
         }
         Ok(n)
     }
@@ -202,7 +235,8 @@ impl PutLe for Vec<u8> {
 
 /// One datagram: header plus payload.
 pub fn encode_message(message_id: u16, payload: &[u8]) -> Result<Vec<u8>, NatNetError> {
-    let size = u16::try_from(payload.len()).map_err(|_| NatNetError::TooLarge { len: payload.len() })?;
+    let size =
+        u16::try_from(payload.len()).map_err(|_| NatNetError::TooLarge { len: payload.len() })?;
     let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
     out.put_u16(message_id);
     out.put_u16(size);
@@ -217,7 +251,10 @@ pub fn split_message(packet: &[u8]) -> Result<(u16, &[u8]), NatNetError> {
     let id = c.u16("message_id")?;
     let size = c.u16("payload_size")? as usize;
     if size > c.remaining() {
-        return Err(NatNetError::PayloadSize { declared: size, actual: c.remaining() });
+        return Err(NatNetError::PayloadSize {
+            declared: size,
+            actual: c.remaining(),
+        });
     }
     Ok((id, &packet[HEADER_LEN..HEADER_LEN + size]))
 }
@@ -282,8 +319,13 @@ impl ServerInfo {
     pub fn decode_payload(payload: &[u8]) -> Result<Self, NatNetError> {
         let mut c = Cursor::new(payload);
         let name = c.take(APP_NAME_LEN, "app_name")?;
-        let end = name.iter().position(|&b| b == 0).ok_or(NatNetError::BadString { field: "app_name" })?;
-        let app_name = std::str::from_utf8(&name[..end]).map_err(|_| NatNetError::BadString { field: "app_name" })?.to_string();
+        let end = name
+            .iter()
+            .position(|&b| b == 0)
+            .ok_or(NatNetError::BadString { field: "app_name" })?;
+        let app_name = std::str::from_utf8(&name[..end])
+            .map_err(|_| NatNetError::BadString { field: "app_name" })?
+            .to_string();
         let server_version = Version(c.array("server_version")?);
         let natnet_version = Version(c.array("natnet_version")?);
         let (mut high_res_clock_hz, mut data_port, mut multicast) = (None, None, None);
@@ -294,7 +336,14 @@ impl ServerInfo {
             c.take(4, "multicast_group")?;
         }
         c.finish("SERVERINFO")?;
-        Ok(ServerInfo { app_name, server_version, natnet_version, high_res_clock_hz, data_port, multicast })
+        Ok(ServerInfo {
+            app_name,
+            server_version,
+            natnet_version,
+            high_res_clock_hz,
+            data_port,
+            multicast,
+        })
     }
 }
 
@@ -324,9 +373,18 @@ pub struct RigidBodyMarker {
 #[derive(Clone, Debug, PartialEq)]
 pub enum DataDescription {
     /// A named set of markers; frames carry their positions in this order.
-    MarkerSet { name: String, marker_names: Vec<String> },
+    MarkerSet {
+        name: String,
+        marker_names: Vec<String>,
+    },
     /// A rigid body (id = the model id in labelled marker ids).
-    RigidBody { name: String, id: i32, parent_id: i32, offset: [f32; 3], markers: Vec<RigidBodyMarker> },
+    RigidBody {
+        name: String,
+        id: i32,
+        parent_id: i32,
+        offset: [f32; 3],
+        markers: Vec<RigidBodyMarker>,
+    },
     /// Any other kind (skeleton, force plate, camera, asset...), kept as raw bytes.
     Other { kind: u32, body: Vec<u8> },
 }
@@ -348,14 +406,22 @@ impl DataDescription {
                 out.put_u32(marker_names.len() as u32);
                 marker_names.iter().for_each(|m| out.put_cstr(m));
             }
-            DataDescription::RigidBody { name, id, parent_id, offset, markers } => {
+            DataDescription::RigidBody {
+                name,
+                id,
+                parent_id,
+                offset,
+                markers,
+            } => {
                 out.put_cstr(name);
                 out.put_u32(*id as u32);
                 out.put_u32(*parent_id as u32);
                 out.put_vec3(offset);
                 out.put_u32(markers.len() as u32);
                 markers.iter().for_each(|m| out.put_vec3(&m.offset));
-                markers.iter().for_each(|m| out.put_u32(m.active_label as u32));
+                markers
+                    .iter()
+                    .for_each(|m| out.put_u32(m.active_label as u32));
                 markers.iter().for_each(|m| out.put_cstr(&m.name));
             }
             DataDescription::Other { body, .. } => out.extend_from_slice(body),
@@ -369,7 +435,9 @@ impl DataDescription {
             description_kind::MARKER_SET => {
                 let name = c.cstr("marker_set.name")?;
                 let n = c.count("marker_set.count", 1)?;
-                let marker_names = (0..n).map(|_| c.cstr("marker_set.marker_name")).collect::<Result<_, _>>()?;
+                let marker_names = (0..n)
+                    .map(|_| c.cstr("marker_set.marker_name"))
+                    .collect::<Result<_, _>>()?;
                 DataDescription::MarkerSet { name, marker_names }
             }
             description_kind::RIGID_BODY => {
@@ -378,18 +446,39 @@ impl DataDescription {
                 let parent_id = c.i32("rigid_body.parent_id")?;
                 let offset = c.vec3("rigid_body.offset")?;
                 let n = c.count("rigid_body.marker_count", 17)?;
-                let offsets = (0..n).map(|_| c.vec3("rigid_body.marker_offset")).collect::<Result<Vec<_>, _>>()?;
-                let labels = (0..n).map(|_| c.i32("rigid_body.active_label")).collect::<Result<Vec<_>, _>>()?;
-                let names = (0..n).map(|_| c.cstr("rigid_body.marker_name")).collect::<Result<Vec<_>, _>>()?;
+                let offsets = (0..n)
+                    .map(|_| c.vec3("rigid_body.marker_offset"))
+                    .collect::<Result<Vec<_>, _>>()?;
+                let labels = (0..n)
+                    .map(|_| c.i32("rigid_body.active_label"))
+                    .collect::<Result<Vec<_>, _>>()?;
+                let names = (0..n)
+                    .map(|_| c.cstr("rigid_body.marker_name"))
+                    .collect::<Result<Vec<_>, _>>()?;
                 let markers = offsets
                     .into_iter()
                     .zip(labels)
                     .zip(names)
-                    .map(|((offset, active_label), name)| RigidBodyMarker { offset, active_label, name })
+                    .map(|((offset, active_label), name)| RigidBodyMarker {
+                        offset,
+                        active_label,
+                        name,
+                    })
                     .collect();
-                DataDescription::RigidBody { name, id, parent_id, offset, markers }
+                DataDescription::RigidBody {
+                    name,
+                    id,
+                    parent_id,
+                    offset,
+                    markers,
+                }
             }
-            kind => return Ok(DataDescription::Other { kind, body: body.to_vec() }),
+            kind => {
+                return Ok(DataDescription::Other {
+                    kind,
+                    body: body.to_vec(),
+                })
+            }
         };
         c.finish("data description")?;
         Ok(d)
@@ -421,7 +510,10 @@ impl ModelDef {
     /// body exactly; unknown kinds are kept as [`DataDescription::Other`].
     pub fn decode_payload(payload: &[u8], version: Version) -> Result<Self, NatNetError> {
         if !version.has_list_sizes() {
-            return Err(NatNetError::Unsupported { list: "MODELDEF (needs 4.1 sizes)", version });
+            return Err(NatNetError::Unsupported {
+                list: "MODELDEF (needs 4.1 sizes)",
+                version,
+            });
         }
         let mut c = Cursor::new(payload);
         let n = c.count("modeldef.count", 8)?;
@@ -445,16 +537,32 @@ mod tests {
     fn header_round_trip_and_size_check() {
         let packet = encode_message(msg::KEEPALIVE, &[]).unwrap();
         assert_eq!(packet, [10, 0, 0, 0]);
-        assert_eq!(split_message(&[10, 0, 0, 0, 0]).unwrap(), (msg::KEEPALIVE, &[][..]), "SDK trailing NUL tolerated");
-        assert_eq!(split_message(&[7, 0, 9, 0, 1, 2]), Err(NatNetError::PayloadSize { declared: 9, actual: 2 }));
-        assert!(matches!(split_message(&[7]), Err(NatNetError::Truncated { .. })));
+        assert_eq!(
+            split_message(&[10, 0, 0, 0, 0]).unwrap(),
+            (msg::KEEPALIVE, &[][..]),
+            "SDK trailing NUL tolerated"
+        );
+        assert_eq!(
+            split_message(&[7, 0, 9, 0, 1, 2]),
+            Err(NatNetError::PayloadSize {
+                declared: 9,
+                actual: 2
+            })
+        );
+        assert!(matches!(
+            split_message(&[7]),
+            Err(NatNetError::Truncated { .. })
+        ));
     }
 
     #[test]
     fn connect_carries_the_requested_version() {
         let packet = encode_connect(Version::V4_1);
         let (id, payload) = split_message(&packet).unwrap();
-        assert_eq!((id, payload.len(), &payload[..4]), (msg::CONNECT, 270, &b"Ping"[..]));
+        assert_eq!(
+            (id, payload.len(), &payload[..4]),
+            (msg::CONNECT, 270, &b"Ping"[..])
+        );
         assert_eq!(connect_requested_version(payload), Some(Version::V4_1));
         assert_eq!(connect_requested_version(b"Ping\0"), None);
     }
@@ -469,7 +577,10 @@ mod tests {
             data_port: Some(1511),
             multicast: Some(false),
         };
-        assert_eq!(ServerInfo::decode_payload(&info.encode_payload()), Ok(info.clone()));
+        assert_eq!(
+            ServerInfo::decode_payload(&info.encode_payload()),
+            Ok(info.clone())
+        );
         info.high_res_clock_hz = None;
         info.data_port = None;
         info.multicast = None;
@@ -481,15 +592,25 @@ mod tests {
     fn modeldef_round_trips_and_rejects_a_lying_size() {
         let def = ModelDef {
             descriptions: vec![
-                DataDescription::MarkerSet { name: "finger1".into(), marker_names: vec!["a".into(), "b".into()] },
+                DataDescription::MarkerSet {
+                    name: "finger1".into(),
+                    marker_names: vec!["a".into(), "b".into()],
+                },
                 DataDescription::RigidBody {
                     name: "holder".into(),
                     id: 7,
                     parent_id: -1,
                     offset: [0.0, 0.1, 0.2],
-                    markers: vec![RigidBodyMarker { offset: [1.0, 2.0, 3.0], active_label: 0, name: "h1".into() }],
+                    markers: vec![RigidBodyMarker {
+                        offset: [1.0, 2.0, 3.0],
+                        active_label: 0,
+                        name: "h1".into(),
+                    }],
                 },
-                DataDescription::Other { kind: description_kind::CAMERA, body: vec![1, 2, 3] },
+                DataDescription::Other {
+                    kind: description_kind::CAMERA,
+                    body: vec![1, 2, 3],
+                },
             ],
         };
         let bytes = def.encode_payload();

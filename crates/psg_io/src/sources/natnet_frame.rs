@@ -182,22 +182,37 @@ impl FrameOfData {
     /// against what its elements occupy, and nothing may trail the suffix.
     pub fn decode_payload(payload: &[u8], version: Version) -> Result<Self, NatNetError> {
         if version < Version::new(3, 0) {
-            return Err(NatNetError::Unsupported { list: "frame (protocol < 3.0)", version });
+            return Err(NatNetError::Unsupported {
+                list: "frame (protocol < 3.0)",
+                version,
+            });
         }
         let mut c = Cursor::new(payload);
-        let mut frame = FrameOfData { frame_number: c.u32("frame_number")?, ..Default::default() };
+        let mut frame = FrameOfData {
+            frame_number: c.u32("frame_number")?,
+            ..Default::default()
+        };
         frame.marker_sets = list(&mut c, version, "marker_sets", 5, |c| {
             let name = c.cstr("marker_set.name")?;
             let n = c.count("marker_set.count", 12)?;
-            let positions = (0..n).map(|_| c.vec3("marker_set.position")).collect::<Result<_, _>>()?;
+            let positions = (0..n)
+                .map(|_| c.vec3("marker_set.position"))
+                .collect::<Result<_, _>>()?;
             Ok(MarkerSetData { name, positions })
         })?;
-        frame.unlabeled_markers = list(&mut c, version, "unlabeled_markers", 12, |c| c.vec3("unlabeled.position"))?;
+        frame.unlabeled_markers = list(&mut c, version, "unlabeled_markers", 12, |c| {
+            c.vec3("unlabeled.position")
+        })?;
         frame.rigid_bodies = list(&mut c, version, "rigid_bodies", RIGID_BODY_LEN, |c| {
             Ok(RigidBodyData {
                 id: c.i32("rigid_body.id")?,
                 position: c.vec3("rigid_body.position")?,
-                orientation: [c.f32("rigid_body.qx")?, c.f32("rigid_body.qy")?, c.f32("rigid_body.qz")?, c.f32("rigid_body.qw")?],
+                orientation: [
+                    c.f32("rigid_body.qx")?,
+                    c.f32("rigid_body.qy")?,
+                    c.f32("rigid_body.qz")?,
+                    c.f32("rigid_body.qw")?,
+                ],
                 mean_error: c.f32("rigid_body.mean_error")?,
                 params: c.u16("rigid_body.params")?,
             })
@@ -206,15 +221,21 @@ impl FrameOfData {
         if version.has_list_sizes() {
             skip_list(&mut c, version, "assets")?;
         }
-        frame.labeled_markers = list(&mut c, version, "labeled_markers", LABELED_MARKER_LEN, |c| {
-            Ok(LabeledMarker {
-                id: c.u32("labeled_marker.id")?,
-                position: c.vec3("labeled_marker.position")?,
-                size: c.f32("labeled_marker.size")?,
-                params: c.u16("labeled_marker.params")?,
-                residual: c.f32("labeled_marker.residual")?,
-            })
-        })?;
+        frame.labeled_markers = list(
+            &mut c,
+            version,
+            "labeled_markers",
+            LABELED_MARKER_LEN,
+            |c| {
+                Ok(LabeledMarker {
+                    id: c.u32("labeled_marker.id")?,
+                    position: c.vec3("labeled_marker.position")?,
+                    size: c.f32("labeled_marker.size")?,
+                    params: c.u16("labeled_marker.params")?,
+                    residual: c.f32("labeled_marker.residual")?,
+                })
+            },
+        )?;
         skip_list(&mut c, version, "force_plates")?;
         skip_list(&mut c, version, "devices")?;
         let s = &mut frame.suffix;
@@ -243,13 +264,21 @@ fn list<T>(
     mut item: impl FnMut(&mut Cursor<'_>) -> Result<T, NatNetError>,
 ) -> Result<Vec<T>, NatNetError> {
     let n = c.count(name, min_item)?;
-    let declared = if version.has_list_sizes() { Some(c.u32(name)? as usize) } else { None };
+    let declared = if version.has_list_sizes() {
+        Some(c.u32(name)? as usize)
+    } else {
+        None
+    };
     let start = c.pos();
     let items = (0..n).map(|_| item(c)).collect::<Result<Vec<_>, _>>()?;
     if let Some(declared) = declared {
         let actual = c.pos() - start;
         if actual != declared {
-            return Err(NatNetError::ListSize { list: name, declared, actual });
+            return Err(NatNetError::ListSize {
+                list: name,
+                declared,
+                actual,
+            });
         }
     }
     Ok(items)
@@ -262,7 +291,10 @@ fn skip_list(c: &mut Cursor<'_>, version: Version, name: &'static str) -> Result
         let size = c.u32(name)? as usize;
         c.take(size, name)?;
     } else if n != 0 {
-        return Err(NatNetError::Unsupported { list: name, version });
+        return Err(NatNetError::Unsupported {
+            list: name,
+            version,
+        });
     }
     Ok(())
 }
@@ -274,14 +306,45 @@ mod tests {
     fn sample_frame() -> FrameOfData {
         FrameOfData {
             frame_number: 42,
-            marker_sets: vec![MarkerSetData { name: "finger1".into(), positions: vec![[0.01, 0.02, 0.03], [0.04, 0.05, 0.06]] }],
+            marker_sets: vec![MarkerSetData {
+                name: "finger1".into(),
+                positions: vec![[0.01, 0.02, 0.03], [0.04, 0.05, 0.06]],
+            }],
             unlabeled_markers: vec![[1.0, 2.0, 3.0]],
-            rigid_bodies: vec![RigidBodyData { id: 1, position: [0.1, 0.2, 0.3], orientation: [0.0, 0.0, 0.0, 1.0], mean_error: 0.0001, params: 1 }],
+            rigid_bodies: vec![RigidBodyData {
+                id: 1,
+                position: [0.1, 0.2, 0.3],
+                orientation: [0.0, 0.0, 0.0, 1.0],
+                mean_error: 0.0001,
+                params: 1,
+            }],
             labeled_markers: vec![
-                LabeledMarker { id: (1 << 16) | 1, position: [0.01, 0.02, 0.03], size: 0.004, params: marker_params::HAS_MODEL, residual: 0.0002 },
-                LabeledMarker { id: (1 << 16) | 2, position: [0.0; 3], size: 0.004, params: marker_params::OCCLUDED | marker_params::HAS_MODEL, residual: 0.0 },
+                LabeledMarker {
+                    id: (1 << 16) | 1,
+                    position: [0.01, 0.02, 0.03],
+                    size: 0.004,
+                    params: marker_params::HAS_MODEL,
+                    residual: 0.0002,
+                },
+                LabeledMarker {
+                    id: (1 << 16) | 2,
+                    position: [0.0; 3],
+                    size: 0.004,
+                    params: marker_params::OCCLUDED | marker_params::HAS_MODEL,
+                    residual: 0.0,
+                },
             ],
-            suffix: FrameSuffix { timecode: 0, timecode_sub: 0, timestamp: 0.35, stamp_camera_mid_exposure: 350_000, stamp_data_received: 351_000, stamp_transmit: 352_000, precision_timestamp_s: 0, precision_timestamp_frac: 0, params: 0 },
+            suffix: FrameSuffix {
+                timecode: 0,
+                timecode_sub: 0,
+                timestamp: 0.35,
+                stamp_camera_mid_exposure: 350_000,
+                stamp_data_received: 351_000,
+                stamp_transmit: 352_000,
+                precision_timestamp_s: 0,
+                precision_timestamp_frac: 0,
+                params: 0,
+            },
         }
     }
 
@@ -300,11 +363,17 @@ mod tests {
     fn every_truncation_is_a_typed_error() {
         let bytes = sample_frame().encode_payload();
         for cut in 0..bytes.len() {
-            assert!(FrameOfData::decode_payload(&bytes[..cut], Version::V4_1).is_err(), "cut at {cut}");
+            assert!(
+                FrameOfData::decode_payload(&bytes[..cut], Version::V4_1).is_err(),
+                "cut at {cut}"
+            );
         }
         let mut long = bytes.clone();
         long.push(0);
-        assert!(matches!(FrameOfData::decode_payload(&long, Version::V4_1), Err(NatNetError::Trailing { .. })));
+        assert!(matches!(
+            FrameOfData::decode_payload(&long, Version::V4_1),
+            Err(NatNetError::Trailing { .. })
+        ));
     }
 
     #[test]
@@ -315,7 +384,10 @@ mod tests {
         bytes[8..12].copy_from_slice(&(size + 1).to_le_bytes());
         assert!(matches!(
             FrameOfData::decode_payload(&bytes, Version::V4_1),
-            Err(NatNetError::ListSize { list: "marker_sets", .. })
+            Err(NatNetError::ListSize {
+                list: "marker_sets",
+                ..
+            })
         ));
     }
 
@@ -323,6 +395,9 @@ mod tests {
     fn a_huge_count_is_rejected_without_allocating() {
         let mut bytes = sample_frame().encode_payload();
         bytes[4..8].copy_from_slice(&u32::MAX.to_le_bytes());
-        assert!(matches!(FrameOfData::decode_payload(&bytes, Version::V4_1), Err(NatNetError::Truncated { .. })));
+        assert!(matches!(
+            FrameOfData::decode_payload(&bytes, Version::V4_1),
+            Err(NatNetError::Truncated { .. })
+        ));
     }
 }

@@ -9,7 +9,10 @@
 use std::io::ErrorKind;
 use std::net::{SocketAddr, UdpSocket};
 
-use super::natnet::{encode_connect, encode_request, msg, split_message, ModelDef, NatNetError, ServerInfo, Version, COMMAND_PORT};
+use super::natnet::{
+    encode_connect, encode_request, msg, split_message, ModelDef, NatNetError, ServerInfo, Version,
+    COMMAND_PORT,
+};
 use super::natnet_frame::FrameOfData;
 use super::{client_bind_addr, SequenceTracker, SourceUrl};
 use crate::source::{flags, Reading, Source, SourceError, SourceStats};
@@ -52,7 +55,10 @@ impl NatNetSourceConfig {
         let count = |key: &str, default: u16| -> Result<u16, SourceError> {
             let v = u.number(key, f64::from(default))?;
             if v.fract() != 0.0 || v > 1000.0 {
-                return Err(SourceError::BadUrl { url: url.to_string(), reason: format!("{key}={v} is not a count ≤ 1000") });
+                return Err(SourceError::BadUrl {
+                    url: url.to_string(),
+                    reason: format!("{key}={v} is not a count ≤ 1000"),
+                });
             }
             Ok(v as u16)
         };
@@ -146,7 +152,9 @@ impl NatNetSource {
     }
 
     fn version(&self) -> Version {
-        self.server_info.as_ref().map_or(Version::V4_1, |s| s.natnet_version)
+        self.server_info
+            .as_ref()
+            .map_or(Version::V4_1, |s| s.natnet_version)
     }
 
     fn send(&mut self, packet: &[u8]) -> Result<(), SourceError> {
@@ -162,7 +170,9 @@ impl NatNetSource {
             self.silent = true;
             self.stats.disconnects += 1;
         }
-        SourceError::Disconnected { name: "mocap".to_string() }
+        SourceError::Disconnected {
+            name: "mocap".to_string(),
+        }
     }
 
     /// Decode one datagram; the error is counted by the caller.
@@ -174,7 +184,9 @@ impl NatNetSource {
                 // A failed send shows up as silence, and CONNECT is retried.
                 let _ = self.send(&encode_request(msg::REQUEST_MODELDEF));
             }
-            msg::MODELDEF => self.model_def = Some(ModelDef::decode_payload(payload, self.version())?),
+            msg::MODELDEF => {
+                self.model_def = Some(ModelDef::decode_payload(payload, self.version())?)
+            }
             msg::FRAMEOFDATA => {
                 let frame = FrameOfData::decode_payload(payload, self.version())?;
                 self.take_frame(&frame, now_ns);
@@ -195,7 +207,8 @@ impl NatNetSource {
         let mut values = vec![f64::NAN; 3 * self.cfg.marker_count()];
         for m in &frame.labeled_markers {
             let (model, marker) = (usize::from(m.model_id()), usize::from(m.marker_id()));
-            let in_layout = (1..=usize::from(self.cfg.models)).contains(&model) && (1..=per_model).contains(&marker);
+            let in_layout = (1..=usize::from(self.cfg.models)).contains(&model)
+                && (1..=per_model).contains(&marker);
             if !in_layout || m.occluded() {
                 continue;
             }
@@ -205,13 +218,25 @@ impl NatNetSource {
             }
         }
         let missing = values.iter().any(|v| v.is_nan());
-        let clock_hz = self.server_info.as_ref().and_then(|s| s.high_res_clock_hz).filter(|hz| *hz > 0);
+        let clock_hz = self
+            .server_info
+            .as_ref()
+            .and_then(|s| s.high_res_clock_hz)
+            .filter(|hz| *hz > 0);
         let device_us = match clock_hz {
             // The mid-exposure stamp is the camera's own 64-bit clock: the best sample time.
-            Some(hz) => Some((u128::from(frame.suffix.stamp_camera_mid_exposure) * 1_000_000 / u128::from(hz)) as u64),
+            Some(hz) => Some(
+                (u128::from(frame.suffix.stamp_camera_mid_exposure) * 1_000_000 / u128::from(hz))
+                    as u64,
+            ),
             None => Some((frame.suffix.timestamp.max(0.0) * 1e6).round() as u64),
         };
-        self.latest = Some(Reading { host_ns: now_ns, device_us, values, flags: if missing { flags::MISSING } else { 0 } });
+        self.latest = Some(Reading {
+            host_ns: now_ns,
+            device_us,
+            values,
+            flags: if missing { flags::MISSING } else { 0 },
+        });
     }
 }
 
@@ -251,13 +276,17 @@ impl Source for NatNetSource {
         let heard = *self.last_heard_ns.get_or_insert(now_ns);
         let last_connect = *self.last_connect_ns.get_or_insert(now_ns);
         let silence = now_ns.saturating_sub(heard);
-        if silence >= self.cfg.reconnect_after_ns && now_ns.saturating_sub(last_connect) >= self.cfg.reconnect_after_ns {
+        if silence >= self.cfg.reconnect_after_ns
+            && now_ns.saturating_sub(last_connect) >= self.cfg.reconnect_after_ns
+        {
             // The server forgot us (restart, or we missed SERVERINFO): start over.
             self.last_connect_ns = Some(now_ns);
             self.server_info = None;
             let _ = self.send(&encode_connect(Version::V4_1));
         }
-        if now_ns.saturating_sub(*self.last_keepalive_ns.get_or_insert(now_ns)) >= self.cfg.keepalive_every_ns {
+        if now_ns.saturating_sub(*self.last_keepalive_ns.get_or_insert(now_ns))
+            >= self.cfg.keepalive_every_ns
+        {
             self.last_keepalive_ns = Some(now_ns);
             let _ = self.send(&encode_request(msg::KEEPALIVE));
         }

@@ -62,7 +62,10 @@ impl Default for NetFtScale {
     /// 32 counts/N and 1000 counts/N·m: the Axia80-M20 ranges (900 N, 20 N·m)
     /// fit in an i16 with headroom.
     fn default() -> Self {
-        NetFtScale { counts_per_force: 32.0, counts_per_torque: 1000.0 }
+        NetFtScale {
+            counts_per_force: 32.0,
+            counts_per_torque: 1000.0,
+        }
     }
 }
 
@@ -71,7 +74,11 @@ impl NetFtScale {
     pub fn to_wrench(&self, counts: &[i16; 6]) -> [f64; 6] {
         let mut out = [0.0; 6];
         for (i, c) in counts.iter().enumerate() {
-            let per = if i < 3 { self.counts_per_force } else { self.counts_per_torque };
+            let per = if i < 3 {
+                self.counts_per_force
+            } else {
+                self.counts_per_torque
+            };
             out[i] = f64::from(*c) / per;
         }
         out
@@ -81,7 +88,11 @@ impl NetFtScale {
     pub fn to_counts(&self, force_n: &[f64; 3], torque_nm: &[f64; 3]) -> [i16; 6] {
         let mut out = [0i16; 6];
         for i in 0..6 {
-            let (v, per) = if i < 3 { (force_n[i], self.counts_per_force) } else { (torque_nm[i - 3], self.counts_per_torque) };
+            let (v, per) = if i < 3 {
+                (force_n[i], self.counts_per_force)
+            } else {
+                (torque_nm[i - 3], self.counts_per_torque)
+            };
             out[i] = (v * per).round() as i16; // `as` saturates
         }
         out
@@ -104,7 +115,10 @@ pub fn encode_short(sample: &NetFtSample) -> [(u32, [u8; 8]); 2] {
     };
     [
         (FRAME_A_OFFSET, pack([fx, tx, fy, ty])),
-        (FRAME_B_OFFSET, pack([fz, tz, sample.status as i16, sample.sample as i16])),
+        (
+            FRAME_B_OFFSET,
+            pack([fz, tz, sample.status as i16, sample.sample as i16]),
+        ),
     ]
 }
 
@@ -123,7 +137,13 @@ pub struct NetFtAssembler {
 impl NetFtAssembler {
     /// An assembler for the box at `base_id` (its DIP switches).
     pub fn new(base_id: u32) -> Self {
-        NetFtAssembler { base_id, first_half: None, last_sample: None, malformed: 0, gaps: 0 }
+        NetFtAssembler {
+            base_id,
+            first_half: None,
+            last_sample: None,
+            malformed: 0,
+            gaps: 0,
+        }
     }
 
     /// The box's base ID.
@@ -152,9 +172,17 @@ impl NetFtAssembler {
         if data.len() != 8 {
             self.malformed += 1;
             self.first_half = None;
-            return Err(NetFtCanError::Length { id, len: data.len() });
+            return Err(NetFtCanError::Length {
+                id,
+                len: data.len(),
+            });
         }
-        let words = [i16_at(data, 0), i16_at(data, 1), i16_at(data, 2), i16_at(data, 3)];
+        let words = [
+            i16_at(data, 0),
+            i16_at(data, 1),
+            i16_at(data, 2),
+            i16_at(data, 3),
+        ];
         if offset == FRAME_A_OFFSET {
             self.first_half = Some(words);
             return Ok(None);
@@ -172,7 +200,11 @@ impl NetFtAssembler {
             }
         }
         self.last_sample = Some(sample);
-        Ok(Some(NetFtSample { counts: [fx, fy, fz, tx, ty, tz], status: status as u16, sample }))
+        Ok(Some(NetFtSample {
+            counts: [fx, fy, fz, tx, ty, tz],
+            status: status as u16,
+            sample,
+        }))
     }
 }
 
@@ -182,20 +214,37 @@ mod tests {
 
     #[test]
     fn frames_pair_into_a_sample_in_axis_order() {
-        let s = NetFtSample { counts: [1, -2, 3, -4, 5, -6], status: 0, sample: 7 };
+        let s = NetFtSample {
+            counts: [1, -2, 3, -4, 5, -6],
+            status: 0,
+            sample: 7,
+        };
         let [(ida, a), (idb, b)] = encode_short(&s);
         let mut asm = NetFtAssembler::new(0x100);
         assert_eq!(asm.feed(0x100 + ida, &a), Ok(None));
         assert_eq!(asm.feed(0x100 + idb, &b), Ok(Some(s)));
-        assert_eq!(asm.feed(0x123, &[1, 2]), Ok(None), "foreign IDs are ignored");
+        assert_eq!(
+            asm.feed(0x123, &[1, 2]),
+            Ok(None),
+            "foreign IDs are ignored"
+        );
     }
 
     #[test]
     fn bad_frames_are_counted_and_never_yield() {
         let mut asm = NetFtAssembler::new(0x100);
-        assert!(matches!(asm.feed(0x106, &[0; 8]), Err(NetFtCanError::Unpaired { .. })));
-        assert!(matches!(asm.feed(0x105, &[0; 7]), Err(NetFtCanError::Length { len: 7, .. })));
-        assert!(matches!(asm.feed(0x106, &[0; 8]), Err(NetFtCanError::Unpaired { .. })));
+        assert!(matches!(
+            asm.feed(0x106, &[0; 8]),
+            Err(NetFtCanError::Unpaired { .. })
+        ));
+        assert!(matches!(
+            asm.feed(0x105, &[0; 7]),
+            Err(NetFtCanError::Length { len: 7, .. })
+        ));
+        assert!(matches!(
+            asm.feed(0x106, &[0; 8]),
+            Err(NetFtCanError::Unpaired { .. })
+        ));
         assert_eq!(asm.malformed, 3);
     }
 }

@@ -112,7 +112,10 @@ impl RdtRequest {
         let code = u16::from_be_bytes([bytes[2], bytes[3]]);
         let command = RdtCommand::from_code(code).ok_or(RdtError::UnknownCommand(code))?;
         let sample_count = u32::from_be_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]);
-        Ok(RdtRequest { command, sample_count })
+        Ok(RdtRequest {
+            command,
+            sample_count,
+        })
     }
 }
 
@@ -147,7 +150,14 @@ impl RdtRecord {
         if bytes.len() != RECORD_LEN {
             return Err(RdtError::RecordLength { len: bytes.len() });
         }
-        let word = |i: usize| [bytes[4 * i], bytes[4 * i + 1], bytes[4 * i + 2], bytes[4 * i + 3]];
+        let word = |i: usize| {
+            [
+                bytes[4 * i],
+                bytes[4 * i + 1],
+                bytes[4 * i + 2],
+                bytes[4 * i + 3],
+            ]
+        };
         let mut counts = [0i32; 6];
         for (k, c) in counts.iter_mut().enumerate() {
             *c = i32::from_be_bytes(word(3 + k));
@@ -172,7 +182,10 @@ pub fn decode_records(packet: &[u8]) -> Result<Vec<RdtRecord>, RdtError> {
     if packet.is_empty() || packet.len() % RECORD_LEN != 0 {
         return Err(RdtError::RecordLength { len: packet.len() });
     }
-    packet.chunks_exact(RECORD_LEN).map(RdtRecord::decode).collect()
+    packet
+        .chunks_exact(RECORD_LEN)
+        .map(RdtRecord::decode)
+        .collect()
 }
 
 /// Counts-per-unit of one sensor calibration: F = counts / cpf, T = counts / cpt.
@@ -188,7 +201,10 @@ pub struct RdtScale {
 impl Default for RdtScale {
     /// The manual's example calibration: 1,000,000 counts per N and per N·m.
     fn default() -> Self {
-        RdtScale { counts_per_force: 1_000_000.0, counts_per_torque: 1_000_000.0 }
+        RdtScale {
+            counts_per_force: 1_000_000.0,
+            counts_per_torque: 1_000_000.0,
+        }
     }
 }
 
@@ -197,7 +213,11 @@ impl RdtScale {
     pub fn to_wrench(&self, counts: &[i32; 6]) -> [f64; 6] {
         let mut out = [0.0; 6];
         for (i, c) in counts.iter().enumerate() {
-            let per = if i < 3 { self.counts_per_force } else { self.counts_per_torque };
+            let per = if i < 3 {
+                self.counts_per_force
+            } else {
+                self.counts_per_torque
+            };
             out[i] = f64::from(*c) / per;
         }
         out
@@ -225,20 +245,41 @@ mod tests {
 
     #[test]
     fn request_round_trips_and_checks_header_and_command() {
-        let req = RdtRequest { command: RdtCommand::RealTime, sample_count: 0 };
+        let req = RdtRequest {
+            command: RdtCommand::RealTime,
+            sample_count: 0,
+        };
         assert_eq!(req.encode(), [0x12, 0x34, 0x00, 0x02, 0, 0, 0, 0]);
         assert_eq!(RdtRequest::decode(&req.encode()), Ok(req));
-        assert_eq!(RdtRequest::decode(&[0x12, 0x35, 0, 2, 0, 0, 0, 0]), Err(RdtError::Header(0x1235)));
-        assert_eq!(RdtRequest::decode(&[0x12, 0x34, 0, 7, 0, 0, 0, 0]), Err(RdtError::UnknownCommand(7)));
-        assert_eq!(RdtRequest::decode(&[0x12, 0x34, 0, 2]), Err(RdtError::RequestLength { len: 4 }));
+        assert_eq!(
+            RdtRequest::decode(&[0x12, 0x35, 0, 2, 0, 0, 0, 0]),
+            Err(RdtError::Header(0x1235))
+        );
+        assert_eq!(
+            RdtRequest::decode(&[0x12, 0x34, 0, 7, 0, 0, 0, 0]),
+            Err(RdtError::UnknownCommand(7))
+        );
+        assert_eq!(
+            RdtRequest::decode(&[0x12, 0x34, 0, 2]),
+            Err(RdtError::RequestLength { len: 4 })
+        );
     }
 
     #[test]
     fn scale_round_trips_and_saturates() {
         let scale = RdtScale::default();
         let counts = scale.to_counts(&[1.5, -2.25, 900.0], &[0.001, -20.0, 0.0]);
-        assert_eq!(counts, [1_500_000, -2_250_000, 900_000_000, 1_000, -20_000_000, 0]);
-        assert_eq!(scale.to_wrench(&counts), [1.5, -2.25, 900.0, 0.001, -20.0, 0.0]);
-        assert_eq!(scale.to_counts(&[1e9, f64::NAN, -1e9], &[0.0; 3])[..3], [i32::MAX, 0, i32::MIN]);
+        assert_eq!(
+            counts,
+            [1_500_000, -2_250_000, 900_000_000, 1_000, -20_000_000, 0]
+        );
+        assert_eq!(
+            scale.to_wrench(&counts),
+            [1.5, -2.25, 900.0, 0.001, -20.0, 0.0]
+        );
+        assert_eq!(
+            scale.to_counts(&[1e9, f64::NAN, -1e9], &[0.0; 3])[..3],
+            [i32::MAX, 0, i32::MIN]
+        );
     }
 }

@@ -9,7 +9,10 @@
 use std::io::ErrorKind;
 use std::net::{SocketAddr, UdpSocket};
 
-use super::rdt::{decode_records, RdtCommand, RdtError, RdtRecord, RdtRequest, RdtScale, DEFAULT_ADC_RATE_HZ, RDT_PORT};
+use super::rdt::{
+    decode_records, RdtCommand, RdtError, RdtRecord, RdtRequest, RdtScale, DEFAULT_ADC_RATE_HZ,
+    RDT_PORT,
+};
 use super::{client_bind_addr, SequenceTracker, SourceUrl, Unwrap32};
 use crate::source::{flags, Reading, Source, SourceError, SourceStats};
 
@@ -126,7 +129,13 @@ impl RdtSource {
         if command == RdtCommand::RealTime {
             self.sequence.reset(); // the sensor restarts rdt_sequence at 1
         }
-        match self.socket.send(&RdtRequest { command, sample_count: 0 }.encode()) {
+        match self.socket.send(
+            &RdtRequest {
+                command,
+                sample_count: 0,
+            }
+            .encode(),
+        ) {
             Ok(_) => Ok(()),
             Err(e) if e.kind() == ErrorKind::ConnectionRefused => Err(self.disconnected()),
             Err(e) => Err(e.into()),
@@ -138,7 +147,9 @@ impl RdtSource {
             self.silent = true;
             self.stats.disconnects += 1;
         }
-        SourceError::Disconnected { name: self.name().to_string() }
+        SourceError::Disconnected {
+            name: self.name().to_string(),
+        }
     }
 
     fn take_record(&mut self, record: &RdtRecord, now_ns: u64) {
