@@ -218,9 +218,12 @@ class Sampler:
         mocap: str | None = None,
         buffer_rows: int = 100_000,  # rows kept for read(); beyond, new rows are dropped and counted
         heartbeat: bool = True,
+        realtime_priority: int | None = None,  # opt-in SCHED_FIFO 1-99 for the sampler thread; refused quietly without privilege
     ) -> None: ...
     @staticmethod
-    def synthetic(*, rate_hz: float = 10.0, channels: int = 8, buffer_rows: int = 100_000) -> Sampler:
+    def synthetic(
+        *, rate_hz: float = 10.0, channels: int = 8, buffer_rows: int = 100_000, realtime_priority: int | None = None
+    ) -> Sampler:
         """A sampler on an in-memory sine source, no device (benchmarks, self-checks)."""
     def start(self) -> None: ...
     def set_duty(self, duties: Sequence[float]) -> None:

@@ -137,6 +137,15 @@ pub fn reduce_timer_slack() -> bool {
     unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) == 0 }
 }
 
+/// Put this thread under SCHED_FIFO at `priority` (1-99), so that other
+/// busy processes cannot delay its wake-ups. Needs CAP_SYS_NICE or an
+/// rtprio limit; returns false (and changes nothing) where refused.
+pub fn request_realtime(priority: i32) -> bool {
+    let param = libc::sched_param { sched_priority: priority.clamp(1, 99) };
+    // SAFETY: pid 0 = the calling thread; param is a valid sched_param.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

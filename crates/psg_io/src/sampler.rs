@@ -23,7 +23,7 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use crate::clock::{reduce_timer_slack, Clock};
+use crate::clock::{reduce_timer_slack, request_realtime, Clock};
 use crate::psoc::{validate_duties, LinkCounters, LinkEvent, PsocError, PsocLink};
 use crate::source::{flags, Source, SourceError, SourceStats};
 
@@ -72,6 +72,9 @@ pub struct SamplerConfig {
     pub reduce_timer_slack: bool,
     /// Stop by itself after this many ticks (virtual-time data generation).
     pub max_ticks: Option<u64>,
+    /// Opt-in SCHED_FIFO priority (1-99) for the sampler thread on a real
+    /// clock; refused quietly without the privilege (see `stats().realtime`).
+    pub realtime_priority: Option<i32>,
 }
 
 impl Default for SamplerConfig {
@@ -85,6 +88,7 @@ impl Default for SamplerConfig {
             stale_after: None,
             reduce_timer_slack: true,
             max_ticks: None,
+            realtime_priority: None,
         }
     }
 }
@@ -150,6 +154,8 @@ pub struct SamplerStats {
     pub last_tick: u64,
     /// Whether `prctl(PR_SET_TIMERSLACK, 1)` was accepted.
     pub timer_slack_reduced: bool,
+    /// Whether the thread runs under SCHED_FIFO.
+    pub realtime: bool,
     /// `(name, stats)` of every source, device first.
     pub sources: Vec<(String, SourceStats)>,
     /// Device session counters (faults, NACKs, clamps), if a device is attached.
@@ -333,6 +339,7 @@ impl Sampler {
             overruns: 0,
             dropped_rows: 0,
             timer_slack_reduced: false,
+            realtime: false,
             errors: Vec::new(),
         };
         let thread = std::thread::Builder::new()
@@ -470,6 +477,7 @@ struct Worker {
     overruns: u64,
     dropped_rows: u64,
     timer_slack_reduced: bool,
+    realtime: bool,
     /// Errors since the last publish.
     errors: Vec<String>,
 }
@@ -482,6 +490,9 @@ impl Worker {
     fn run(mut self) {
         if self.config.reduce_timer_slack {
             self.timer_slack_reduced = reduce_timer_slack();
+        }
+        if let (Some(priority), false) = (self.config.realtime_priority, self.clock.is_virtual()) {
+            self.realtime = request_realtime(priority);
         }
         let start = self.clock.now_ns();
         let mut tick: u64 = 0;
@@ -678,6 +689,7 @@ impl Worker {
         shared.dropped_rows = self.dropped_rows;
         shared.last_tick = tick;
         shared.timer_slack_reduced = self.timer_slack_reduced;
+        shared.realtime = self.realtime;
         let mut i = 0;
         if let Some(link) = self.link.as_mut() {
             set_source_stats(&mut shared.sources, i, link.name(), link.stats());

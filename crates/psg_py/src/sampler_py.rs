@@ -64,7 +64,7 @@ pub fn sampler_err(e: &SamplerError) -> PyErr {
 
 enum State {
     /// Built, not started.
-    Ready(Sampler),
+    Ready(Box<Sampler>),
     /// Started (possibly stopped since: the handle still holds the last rows).
     Started(Arc<SamplerHandle>),
     /// `start()` failed half-way; nothing left to run.
@@ -96,7 +96,7 @@ impl PySampler {
             sources: sampler.source_names().to_vec(),
             info,
             rate_hz,
-            state: Mutex::new(State::Ready(sampler)),
+            state: Mutex::new(State::Ready(Box::new(sampler))),
         })
     }
 
@@ -126,7 +126,7 @@ fn link_info<'py>(py: Python<'py>, link: &PsocLink) -> PyResult<Bound<'py, PyDic
 #[pymethods]
 impl PySampler {
     #[new]
-    #[pyo3(signature = (port, *, rate_hz = 10.0, calibration = None, max_pressure_kpa = 290.0, loadcell = None, mocap = None, buffer_rows = 100_000, heartbeat = true))]
+    #[pyo3(signature = (port, *, rate_hz = 10.0, calibration = None, max_pressure_kpa = 290.0, loadcell = None, mocap = None, buffer_rows = 100_000, heartbeat = true, realtime_priority = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -138,6 +138,7 @@ impl PySampler {
         mocap: Option<String>,
         buffer_rows: usize,
         heartbeat: bool,
+        realtime_priority: Option<i32>,
     ) -> PyResult<PySampler> {
         if !(max_pressure_kpa.is_finite() && max_pressure_kpa > 0.0) {
             return Err(config_error(format!("max_pressure_kpa = {max_pressure_kpa} must be a positive number of kPa")));
@@ -146,7 +147,7 @@ impl PySampler {
             Some(path) => Some(Calibration::from_path(&path).map_err(|e| calibration_error(&e))?),
             None => None,
         };
-        let config = SamplerConfig { rate_hz, buffer_rows, heartbeat, ..SamplerConfig::default() };
+        let config = SamplerConfig { rate_hz, buffer_rows, heartbeat, realtime_priority, ..SamplerConfig::default() };
         let psoc = PsocConfig { calibration, max_pressure_kpa: Some(max_pressure_kpa), ..PsocConfig::default() };
         let sampler = py.detach(|| -> Result<Sampler, PyErr> {
             let link = PsocLink::open(&port, psoc, &MonotonicClock).map_err(|e| psoc_err(&e))?;
@@ -162,9 +163,9 @@ impl PySampler {
     /// A sampler on a synthetic in-memory source (no device) and the real
     /// monotonic clock: for benchmarks and self-checks.
     #[staticmethod]
-    #[pyo3(signature = (*, rate_hz = 10.0, channels = 8, buffer_rows = 100_000))]
-    fn synthetic(py: Python<'_>, rate_hz: f64, channels: usize, buffer_rows: usize) -> PyResult<PySampler> {
-        let config = SamplerConfig { rate_hz, buffer_rows, ..SamplerConfig::default() };
+    #[pyo3(signature = (*, rate_hz = 10.0, channels = 8, buffer_rows = 100_000, realtime_priority = None))]
+    fn synthetic(py: Python<'_>, rate_hz: f64, channels: usize, buffer_rows: usize, realtime_priority: Option<i32>) -> PyResult<PySampler> {
+        let config = SamplerConfig { rate_hz, buffer_rows, realtime_priority, ..SamplerConfig::default() };
         let source: Box<dyn Source> = Box::new(SyntheticSource::new("synthetic", channels));
         let sampler = Sampler::with_parts(None, vec![source], MonotonicClock::new(), config).map_err(|e| sampler_err(&e))?;
         PySampler::from_sampler(py, sampler, rate_hz)
@@ -207,7 +208,7 @@ impl PySampler {
     #[pyo3(signature = (timeout = None))]
     fn read<'py>(&self, py: Python<'py>, timeout: Option<f64>) -> PyResult<Bound<'py, PyDict>> {
         if let Some(t) = timeout {
-            if !(t >= 0.0) {
+            if t.is_nan() || t < 0.0 {
                 return Err(config_error(format!("timeout = {t} must be >= 0 seconds or None")));
             }
         }
@@ -316,6 +317,7 @@ fn stats_to_dict<'py>(py: Python<'py>, s: &SamplerStats, period_ms: f64) -> PyRe
     d.set_item("last_tick", s.last_tick)?;
     d.set_item("period_ms", period_ms)?;
     d.set_item("timer_slack_reduced", s.timer_slack_reduced)?;
+    d.set_item("realtime", s.realtime)?;
     d.set_item("running", s.running)?;
     let (mut crc, mut malformed, mut gaps) = (0, 0, 0);
     let per_source = PyDict::new(py);
