@@ -29,11 +29,21 @@ pub enum DtwError {
     #[error("channel mismatch: prototype has {prototype} channels, sample has {sample}")]
     ChannelMismatch { prototype: usize, sample: usize },
     /// The band is narrower than the length difference, so no path reaches the end.
-    #[error("no warping path: lengths {prototype} and {sample} differ by more than the band {window}")]
-    NoPath { prototype: usize, sample: usize, window: usize },
+    #[error(
+        "no warping path: lengths {prototype} and {sample} differ by more than the band {window}"
+    )]
+    NoPath {
+        prototype: usize,
+        sample: usize,
+        window: usize,
+    },
     /// A NaN or infinity in the input would make every comparison meaningless.
     #[error("non-finite value in the {which} at step {step}, channel {channel}")]
-    NonFinite { which: &'static str, step: usize, channel: usize },
+    NonFinite {
+        which: &'static str,
+        step: usize,
+        channel: usize,
+    },
 }
 
 /// Width of the Sakoe-Chiba band.
@@ -67,7 +77,10 @@ impl<'a> Series<'a> {
     /// Wrap `data` as rows of `channels` values. Checks the shape, not the values.
     pub fn new(data: &'a [f64], channels: usize) -> Result<Self, DtwError> {
         if channels == 0 || data.len() % channels != 0 {
-            return Err(DtwError::BadShape { len: data.len(), channels });
+            return Err(DtwError::BadShape {
+                len: data.len(),
+                channels,
+            });
         }
         Ok(Series { data, channels })
     }
@@ -94,7 +107,11 @@ impl<'a> Series<'a> {
     fn check_finite(&self, which: &'static str) -> Result<(), DtwError> {
         match self.data.iter().position(|v| !v.is_finite()) {
             None => Ok(()),
-            Some(k) => Err(DtwError::NonFinite { which, step: k / self.channels, channel: k % self.channels }),
+            Some(k) => Err(DtwError::NonFinite {
+                which,
+                step: k / self.channels,
+                channel: k % self.channels,
+            }),
         }
     }
 }
@@ -140,7 +157,12 @@ impl Dtw {
     }
 
     /// DTW distance of `prototype` and `sample`.
-    pub fn distance(&mut self, prototype: Series<'_>, sample: Series<'_>, band: Band) -> Result<f64, DtwError> {
+    pub fn distance(
+        &mut self,
+        prototype: Series<'_>,
+        sample: Series<'_>,
+        band: Band,
+    ) -> Result<f64, DtwError> {
         self.fill(prototype, sample, band)
     }
 
@@ -175,17 +197,32 @@ impl Dtw {
         }
     }
 
-    fn fill(&mut self, prototype: Series<'_>, sample: Series<'_>, band: Band) -> Result<f64, DtwError> {
+    fn fill(
+        &mut self,
+        prototype: Series<'_>,
+        sample: Series<'_>,
+        band: Band,
+    ) -> Result<f64, DtwError> {
         let (p, s) = (prototype.len(), sample.len());
         if p == 0 || s == 0 {
-            return Err(DtwError::Empty { prototype: p, sample: s });
+            return Err(DtwError::Empty {
+                prototype: p,
+                sample: s,
+            });
         }
         if prototype.channels() != sample.channels() {
-            return Err(DtwError::ChannelMismatch { prototype: prototype.channels(), sample: sample.channels() });
+            return Err(DtwError::ChannelMismatch {
+                prototype: prototype.channels(),
+                sample: sample.channels(),
+            });
         }
         let window = band.window(p, s);
         if p.abs_diff(s) > window {
-            return Err(DtwError::NoPath { prototype: p, sample: s, window });
+            return Err(DtwError::NoPath {
+                prototype: p,
+                sample: s,
+                window,
+            });
         }
 
         self.rows = p;
@@ -208,7 +245,11 @@ impl Dtw {
             let proto_row = prototype.row(i);
             let (lo, hi) = (self.lo(i), self.hi(i));
             let width = hi - lo + 1;
-            let (prev_lo, prev_hi) = if i > 0 { (self.lo(i - 1), self.hi(i - 1)) } else { (0, 0) };
+            let (prev_lo, prev_hi) = if i > 0 {
+                (self.lo(i - 1), self.hi(i - 1))
+            } else {
+                (0, 0)
+            };
             // Costs first, in their own pass: the square roots then vectorise and stay
             // off the dependency chain of the recurrence below.
             let costs = &mut self.row_cost[..width];
@@ -220,7 +261,11 @@ impl Dtw {
                 all_finite &= cost.is_finite();
             }
             let (before, current) = self.cumulative.split_at_mut(i * stride);
-            let prev_row: &[f64] = if i > 0 { &before[(i - 1) * stride..] } else { &[] };
+            let prev_row: &[f64] = if i > 0 {
+                &before[(i - 1) * stride..]
+            } else {
+                &[]
+            };
             let row = &mut current[..width];
             let mut left = f64::INFINITY; // D[i, j-1], carried along the row
             for (k, (cell, &cost)) in row.iter_mut().zip(costs.iter()).enumerate() {
@@ -233,8 +278,16 @@ impl Dtw {
                     }
                 } else {
                     // The bands only move right: lo(i-1) <= lo(i) <= j and j-1 <= hi(i-1).
-                    let up = if j <= prev_hi { prev_row[j - prev_lo] } else { f64::INFINITY };
-                    let diag = if j > prev_lo { prev_row[j - 1 - prev_lo] } else { f64::INFINITY };
+                    let up = if j <= prev_hi {
+                        prev_row[j - prev_lo]
+                    } else {
+                        f64::INFINITY
+                    };
+                    let diag = if j > prev_lo {
+                        prev_row[j - 1 - prev_lo]
+                    } else {
+                        f64::INFINITY
+                    };
                     diag.min(up).min(left)
                 };
                 left = cost + best;
@@ -256,9 +309,21 @@ impl Dtw {
         path.prototype.push(i);
         path.sample.push(j);
         while i > 0 || j > 0 {
-            let diag = if i > 0 && j > 0 { self.at(i - 1, j - 1) } else { f64::INFINITY };
-            let up = if i > 0 { self.at(i - 1, j) } else { f64::INFINITY };
-            let left = if j > 0 { self.at(i, j - 1) } else { f64::INFINITY };
+            let diag = if i > 0 && j > 0 {
+                self.at(i - 1, j - 1)
+            } else {
+                f64::INFINITY
+            };
+            let up = if i > 0 {
+                self.at(i - 1, j)
+            } else {
+                f64::INFINITY
+            };
+            let left = if j > 0 {
+                self.at(i, j - 1)
+            } else {
+                f64::INFINITY
+            };
             // First minimum wins: diagonal, then up, then left (strict < keeps the earlier).
             if diag <= up && diag <= left {
                 i -= 1;
@@ -280,7 +345,12 @@ impl Dtw {
 #[inline]
 fn squared_euclidean(a: &[f64], b: &[f64]) -> f64 {
     let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let tail: f64 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| (x - y) * (x - y)).sum();
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum();
     let mut acc = [0.0f64; 4];
     for (x, y) in ca.zip(cb) {
         for k in 0..4 {
@@ -292,12 +362,20 @@ fn squared_euclidean(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// One-shot DTW distance (allocates a workspace; use [`Dtw`] in loops).
-pub fn dtw_distance(prototype: Series<'_>, sample: Series<'_>, band: Band) -> Result<f64, DtwError> {
+pub fn dtw_distance(
+    prototype: Series<'_>,
+    sample: Series<'_>,
+    band: Band,
+) -> Result<f64, DtwError> {
     Dtw::new().distance(prototype, sample, band)
 }
 
 /// One-shot DTW distance and warping path.
-pub fn dtw_path(prototype: Series<'_>, sample: Series<'_>, band: Band) -> Result<(f64, WarpPath), DtwError> {
+pub fn dtw_path(
+    prototype: Series<'_>,
+    sample: Series<'_>,
+    band: Band,
+) -> Result<(f64, WarpPath), DtwError> {
     let mut path = WarpPath::default();
     let distance = Dtw::new().align(prototype, sample, band, &mut path)?;
     Ok((distance, path))
@@ -374,9 +452,12 @@ mod tests {
     #[test]
     fn hand_computed_univariate_case() {
         // proto 0 1 2, sample 0 0 1 2 (unconstrained): best path repeats proto[0], cost 0.
-        let (d, path) =
-            dtw_path(Series::new(&[0.0, 1.0, 2.0], 1).unwrap(), Series::new(&[0.0, 0.0, 1.0, 2.0], 1).unwrap(), Band::Width(9))
-                .unwrap();
+        let (d, path) = dtw_path(
+            Series::new(&[0.0, 1.0, 2.0], 1).unwrap(),
+            Series::new(&[0.0, 0.0, 1.0, 2.0], 1).unwrap(),
+            Band::Width(9),
+        )
+        .unwrap();
         assert_eq!(d, 0.0);
         assert_eq!(path.prototype, vec![0, 0, 1, 2]);
         assert_eq!(path.sample, vec![0, 1, 2, 3]);
@@ -385,7 +466,12 @@ mod tests {
     #[test]
     fn cost_is_euclidean_not_squared() {
         // One step, 2 channels: (0,0) vs (3,4) costs 5.
-        let d = dtw_distance(Series::new(&[0.0, 0.0], 2).unwrap(), Series::new(&[3.0, 4.0], 2).unwrap(), Band::Auto).unwrap();
+        let d = dtw_distance(
+            Series::new(&[0.0, 0.0], 2).unwrap(),
+            Series::new(&[3.0, 4.0], 2).unwrap(),
+            Band::Auto,
+        )
+        .unwrap();
         assert_eq!(d, 5.0);
     }
 
@@ -393,19 +479,34 @@ mod tests {
     fn matches_full_matrix_dtw_across_shapes_and_bands() {
         let mut dtw = Dtw::new();
         let mut path = WarpPath::default();
-        for (seed, (lp, ls, c, w)) in
-            [(50, 50, 24, 5), (30, 33, 2, 3), (33, 30, 1, 4), (10, 10, 1, 0), (7, 12, 3, 100), (1, 1, 1, 0), (1, 4, 2, 3)]
-                .into_iter()
-                .enumerate()
+        for (seed, (lp, ls, c, w)) in [
+            (50, 50, 24, 5),
+            (30, 33, 2, 3),
+            (33, 30, 1, 4),
+            (10, 10, 1, 0),
+            (7, 12, 3, 100),
+            (1, 1, 1, 0),
+            (1, 4, 2, 3),
+        ]
+        .into_iter()
+        .enumerate()
         {
-            let (a, b) = (walk(lp, c, seed as u64 * 2 + 1), walk(ls, c, seed as u64 * 2 + 2));
+            let (a, b) = (
+                walk(lp, c, seed as u64 * 2 + 1),
+                walk(ls, c, seed as u64 * 2 + 2),
+            );
             let (sa, sb) = (Series::new(&a, c).unwrap(), Series::new(&b, c).unwrap());
             let d = dtw.align(sa, sb, Band::Width(w), &mut path).unwrap();
             let (dn, pn) = naive(&a, &b, c, w);
             assert!((d - dn).abs() < 1e-9 * dn.max(1.0), "distance {d} vs {dn}");
-            let got: Vec<_> = path.prototype.iter().copied().zip(path.sample.iter().copied()).collect();
+            let got: Vec<_> = path
+                .prototype
+                .iter()
+                .copied()
+                .zip(path.sample.iter().copied())
+                .collect();
             assert_eq!(got, pn, "path for {lp}x{ls}x{c} w={w}");
-            assert!(path.len() >= lp.max(ls) && path.len() <= lp + ls - 1);
+            assert!(path.len() >= lp.max(ls) && path.len() < lp + ls);
             assert_eq!(dtw.distance(sa, sb, Band::Width(w)).unwrap(), d);
         }
     }
@@ -415,7 +516,12 @@ mod tests {
         // Constant series: every cost is 0, so every predecessor ties; diagonal must win.
         let a = [1.0; 6];
         let b = [1.0; 4];
-        let (d, path) = dtw_path(Series::new(&a, 1).unwrap(), Series::new(&b, 1).unwrap(), Band::Width(6)).unwrap();
+        let (d, path) = dtw_path(
+            Series::new(&a, 1).unwrap(),
+            Series::new(&b, 1).unwrap(),
+            Band::Width(6),
+        )
+        .unwrap();
         assert_eq!(d, 0.0);
         // From (5,3): diag to (4,2),(3,1),(2,0); then only up remains.
         assert_eq!(path.prototype, vec![0, 1, 2, 3, 4, 5]);
@@ -433,20 +539,63 @@ mod tests {
     #[test]
     fn bad_inputs_give_typed_errors() {
         let a = [0.0; 6];
-        assert_eq!(Series::new(&a, 4).unwrap_err(), DtwError::BadShape { len: 6, channels: 4 });
-        assert_eq!(Series::new(&a, 0).unwrap_err(), DtwError::BadShape { len: 6, channels: 0 });
+        assert_eq!(
+            Series::new(&a, 4).unwrap_err(),
+            DtwError::BadShape {
+                len: 6,
+                channels: 4
+            }
+        );
+        assert_eq!(
+            Series::new(&a, 0).unwrap_err(),
+            DtwError::BadShape {
+                len: 6,
+                channels: 0
+            }
+        );
         let two = Series::new(&a, 2).unwrap();
         let three = Series::new(&a, 3).unwrap();
-        assert_eq!(dtw_distance(two, three, Band::Auto).unwrap_err(), DtwError::ChannelMismatch { prototype: 2, sample: 3 });
+        assert_eq!(
+            dtw_distance(two, three, Band::Auto).unwrap_err(),
+            DtwError::ChannelMismatch {
+                prototype: 2,
+                sample: 3
+            }
+        );
         let empty = Series::new(&[], 2).unwrap();
-        assert_eq!(dtw_distance(empty, two, Band::Auto).unwrap_err(), DtwError::Empty { prototype: 0, sample: 3 });
+        assert_eq!(
+            dtw_distance(empty, two, Band::Auto).unwrap_err(),
+            DtwError::Empty {
+                prototype: 0,
+                sample: 3
+            }
+        );
         let long = [0.0; 40];
-        let e = dtw_distance(Series::new(&long, 1).unwrap(), Series::new(&a, 1).unwrap(), Band::Auto).unwrap_err();
-        assert_eq!(e, DtwError::NoPath { prototype: 40, sample: 6, window: 4 });
+        let e = dtw_distance(
+            Series::new(&long, 1).unwrap(),
+            Series::new(&a, 1).unwrap(),
+            Band::Auto,
+        )
+        .unwrap_err();
+        assert_eq!(
+            e,
+            DtwError::NoPath {
+                prototype: 40,
+                sample: 6,
+                window: 4
+            }
+        );
         let mut nan = [0.0; 6];
         nan[5] = f64::NAN;
         let e = dtw_distance(two, Series::new(&nan, 2).unwrap(), Band::Auto).unwrap_err();
-        assert_eq!(e, DtwError::NonFinite { which: "sample", step: 2, channel: 1 });
+        assert_eq!(
+            e,
+            DtwError::NonFinite {
+                which: "sample",
+                step: 2,
+                channel: 1
+            }
+        );
     }
 
     #[test]
@@ -454,9 +603,20 @@ mod tests {
         // A big call leaves stale cells; a smaller one after it must not read them.
         let mut dtw = Dtw::new();
         let (a, b) = (walk(40, 2, 7), walk(40, 2, 8));
-        dtw.distance(Series::new(&a, 2).unwrap(), Series::new(&b, 2).unwrap(), Band::Width(40)).unwrap();
+        dtw.distance(
+            Series::new(&a, 2).unwrap(),
+            Series::new(&b, 2).unwrap(),
+            Band::Width(40),
+        )
+        .unwrap();
         let (c, d) = (walk(9, 2, 9), walk(11, 2, 10));
-        let got = dtw.distance(Series::new(&c, 2).unwrap(), Series::new(&d, 2).unwrap(), Band::Width(2)).unwrap();
+        let got = dtw
+            .distance(
+                Series::new(&c, 2).unwrap(),
+                Series::new(&d, 2).unwrap(),
+                Band::Width(2),
+            )
+            .unwrap();
         assert!((got - naive(&c, &d, 2, 2).0).abs() < 1e-12);
     }
 }

@@ -3,7 +3,10 @@
 //! arrays and maps `DtwError` onto `ValueError`.
 use std::borrow::Cow;
 
-use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArrayLikeDyn, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use numpy::{
+    AllowTypeChange, IntoPyArray, PyArray1, PyArrayLikeDyn, PyReadonlyArrayDyn,
+    PyUntypedArrayMethods,
+};
 use psg_io::dtw::{Band, Dtw, DtwError, Series, WarpPath};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -29,13 +32,23 @@ fn series_shape(name: &str, shape: &[usize]) -> PyResult<(usize, usize)> {
     match *shape {
         [t] => Ok((t, 1)),
         [t, c] => Ok((t, c)),
-        _ => Err(PyValueError::new_err(format!("{name} must be (T,) or (T, C), got shape {shape:?}"))),
+        _ => Err(PyValueError::new_err(format!(
+            "{name} must be (T,) or (T, C), got shape {shape:?}"
+        ))),
     }
 }
 
 /// Path index arrays as int64, so offsets and differences cannot wrap.
-fn path_arrays<'py>(py: Python<'py>, path: WarpPath) -> (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i64>>) {
-    let to_i64 = |v: Vec<usize>| v.into_iter().map(|x| x as i64).collect::<Vec<_>>().into_pyarray(py);
+fn path_arrays<'py>(
+    py: Python<'py>,
+    path: WarpPath,
+) -> (Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<i64>>) {
+    let to_i64 = |v: Vec<usize>| {
+        v.into_iter()
+            .map(|x| x as i64)
+            .collect::<Vec<_>>()
+            .into_pyarray(py)
+    };
     (to_i64(path.prototype), to_i64(path.sample))
 }
 
@@ -58,7 +71,9 @@ fn dtw<'py>(
     let mut dtw = Dtw::new();
     if return_path {
         let mut path = WarpPath::default();
-        let d = dtw.align(sp, ss, band(window), &mut path).map_err(value_error)?;
+        let d = dtw
+            .align(sp, ss, band(window), &mut path)
+            .map_err(value_error)?;
         let (p, s) = path_arrays(py, path);
         Ok((d, p, s).into_pyobject(py)?.into_any())
     } else {
@@ -107,33 +122,36 @@ fn dtw_batch<'py>(
     let band = band(window);
 
     // Each pair's failure carries its index so the caller can find the bad row.
-    let result = py.detach(move || -> Result<(Vec<f64>, FlatPaths), (usize, DtwError)> {
-        let mut dtw = Dtw::new();
-        let mut path = WarpPath::default();
-        let mut distances = Vec::with_capacity(n);
-        let mut flat = FlatPaths::default();
-        if return_path {
-            let guess = n * (tp.max(ts) + tp.min(ts) / 4);
-            flat.prototype.reserve(guess);
-            flat.sample.reserve(guess);
-            flat.offsets.reserve(n + 1);
-            flat.offsets.push(0);
-        }
-        for k in 0..n {
-            let at = |e| (k, e);
-            let a = Series::new(&vp[k * tp * c..(k + 1) * tp * c], c).map_err(at)?;
-            let b = Series::new(&vs[k * ts * c..(k + 1) * ts * c], c).map_err(at)?;
+    let result = py.detach(
+        move || -> Result<(Vec<f64>, FlatPaths), (usize, DtwError)> {
+            let mut dtw = Dtw::new();
+            let mut path = WarpPath::default();
+            let mut distances = Vec::with_capacity(n);
+            let mut flat = FlatPaths::default();
             if return_path {
-                distances.push(dtw.align(a, b, band, &mut path).map_err(at)?);
-                flat.prototype.extend(path.prototype.iter().map(|&x| x as i64));
-                flat.sample.extend(path.sample.iter().map(|&x| x as i64));
-                flat.offsets.push(flat.prototype.len() as i64);
-            } else {
-                distances.push(dtw.distance(a, b, band).map_err(at)?);
+                let guess = n * (tp.max(ts) + tp.min(ts) / 4);
+                flat.prototype.reserve(guess);
+                flat.sample.reserve(guess);
+                flat.offsets.reserve(n + 1);
+                flat.offsets.push(0);
             }
-        }
-        Ok((distances, flat))
-    });
+            for k in 0..n {
+                let at = |e| (k, e);
+                let a = Series::new(&vp[k * tp * c..(k + 1) * tp * c], c).map_err(at)?;
+                let b = Series::new(&vs[k * ts * c..(k + 1) * ts * c], c).map_err(at)?;
+                if return_path {
+                    distances.push(dtw.align(a, b, band, &mut path).map_err(at)?);
+                    flat.prototype
+                        .extend(path.prototype.iter().map(|&x| x as i64));
+                    flat.sample.extend(path.sample.iter().map(|&x| x as i64));
+                    flat.offsets.push(flat.prototype.len() as i64);
+                } else {
+                    distances.push(dtw.distance(a, b, band).map_err(at)?);
+                }
+            }
+            Ok((distances, flat))
+        },
+    );
     let (distances, flat) =
         result.map_err(|(k, e)| PyValueError::new_err(format!("pair {k}: {e}")))?;
     let distances = distances.into_pyarray(py);
