@@ -170,7 +170,13 @@ fn paced_server_streams_on_its_own_clock_and_stops_cleanly() {
     };
     let server = RdtServer::start(cfg, snap).unwrap();
     let mut source = RdtSource::open(RdtSourceConfig::new(server.addr())).unwrap();
-    poll_until_packets_at_least(&mut source, 20);
+    poll_until_packets_at_least(&mut source, 1);
+    let t0 = Instant::now();
+    poll_until_packets_at_least(&mut source, 101);
+    let rate = 100.0 / t0.elapsed().as_secs_f64();
+    // Loose bound for a loaded 2-core CI box; a receive timeout rounded to
+    // scheduler ticks once capped this near 100 Hz.
+    assert!(rate > 200.0, "500 Hz configured, measured {rate:.0} Hz");
     assert_eq!(source.latest().unwrap().values[0], 2.0);
     assert_eq!(source.stats().gaps, 0);
     let port = server.port();
@@ -239,4 +245,38 @@ fn malformed_datagrams_from_the_sensor_are_counted_never_trusted() {
     poll_until_packets(&mut source, 1, 3);
     assert_eq!(source.stats().malformed, 2);
     assert_eq!(source.latest().unwrap().values[0], 1.0);
+}
+
+#[test]
+fn open_source_builds_both_sources_from_urls() {
+    let s = snapshot(0.0, [0.5, 0.0, 0.0], [0.0; 3]);
+    let snap = shared(s.clone());
+    let server = virtual_server(PacketLossConfig::default(), &snap);
+    // cpf of 500000 counts/N reads the emulator's 1e6 counts/N as double the force.
+    let mut source =
+        psg_io::source::open_source(&format!("rdt://{}?cpf=500000", server.addr())).unwrap();
+    assert_eq!((source.name(), source.channels().len()), ("loadcell", 6));
+    server.emit_for(&s);
+    let deadline = Instant::now() + TIMEOUT;
+    while source.latest().is_none() && Instant::now() < deadline {
+        source.poll(1).unwrap();
+    }
+    assert_eq!(source.latest().unwrap().values[0], 1.0);
+
+    let mocap = psg_io::source::open_source("natnet://127.0.0.1:1510?models=2&markers=5").unwrap();
+    assert_eq!((mocap.name(), mocap.channels().len()), ("mocap", 30));
+    for bad in [
+        "rdt://127.0.0.1?cfp=1",
+        "rdt://127.0.0.1?cpf=-3",
+        "natnet://127.0.0.1?markers=2.5",
+        "natnet://",
+    ] {
+        let err = psg_io::source::open_source(bad)
+            .err()
+            .unwrap_or_else(|| panic!("{bad} must fail"));
+        assert!(
+            matches!(err, psg_io::source::SourceError::BadUrl { .. }),
+            "{bad}: {err}"
+        );
+    }
 }

@@ -4,10 +4,13 @@
 //! through [`UdpServer::emit_for`] (virtual time, no sleeping).
 use std::io::{self, ErrorKind};
 use std::net::{Ipv4Addr, SocketAddr, UdpSocket};
+use std::os::fd::AsFd;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
+
+use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
 
 use crate::plant::{RigSnapshot, SharedSnapshot};
 
@@ -83,7 +86,7 @@ impl<D: UdpDevice> UdpServer<D> {
 
     /// The protocol state, e.g. to read its counters.
     pub fn device(&self) -> MutexGuard<'_, D> {
-        self.device.lock().unwrap_or_else(|p| p.into_inner())
+        lock(&self.device)
     }
 
     /// Virtual time: answer every datagram that has arrived, then emit for
@@ -139,32 +142,45 @@ fn run_paced<D: UdpDevice>(
     let start = Instant::now();
     let mut next = start + period;
     let mut buf = [0u8; 2048];
+    // Non-blocking reads plus poll(2): SO_RCVTIMEO rounds to scheduler ticks
+    // (10 ms at HZ=100), which would cap the stream near 100 Hz.
+    if socket.set_nonblocking(true).is_err() {
+        return;
+    }
     while !stop.load(Ordering::SeqCst) {
+        loop {
+            match socket.recv_from(&mut buf) {
+                Ok((n, from)) if !stop.load(Ordering::SeqCst) => {
+                    let t = start.elapsed().as_secs_f64();
+                    lock(device).on_datagram(socket, from, &buf[..n], t);
+                }
+                Ok(_) => return,
+                Err(e) if e.kind() == ErrorKind::Interrupted => continue,
+                Err(_) => break, // WouldBlock: drained (an ICMP report ends the round too)
+            }
+        }
         let now = Instant::now();
         if now >= next {
-            let snap = snapshot.lock().unwrap_or_else(|p| p.into_inner()).clone();
+            let snap = lock(snapshot).clone();
             let t = now.duration_since(start).as_secs_f64();
-            device
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .on_tick(socket, &snap, t);
+            lock(device).on_tick(socket, &snap, t);
             next += period;
             if next < now {
                 next = now + period; // fell behind (a stalled machine): skip the missed ticks
             }
             continue;
         }
-        // Wait for a request, at most until the next deadline (absolute, so no drift).
-        let _ = socket.set_read_timeout(Some((next - now).max(Duration::from_micros(100))));
-        match socket.recv_from(&mut buf) {
-            Ok((n, from)) if !stop.load(Ordering::SeqCst) => {
-                let t = start.elapsed().as_secs_f64();
-                device
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .on_datagram(socket, from, &buf[..n], t);
-            }
-            _ => {}
-        }
+        // Wait for a request, at most until the next absolute deadline (so no
+        // drift); whole milliseconds, rounded up.
+        let wait_ms = (next - now).as_micros().div_ceil(1000);
+        let timeout = PollTimeout::try_from(wait_ms).unwrap_or(PollTimeout::MAX);
+        let _ = poll(
+            &mut [PollFd::new(socket.as_fd(), PollFlags::POLLIN)],
+            timeout,
+        );
     }
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
 }
