@@ -5,7 +5,8 @@
 //! - [`plant`]: the physics of the rig (hardware.md);
 //! - [`device`]: firmware + emulated HAL + plant, stepped in plant time;
 //! - [`serve`]: the PSoC link on a pty or TCP, stream faults, the real-time runner;
-//! - [`virtual_rig`]: lockstep stepping with the host sampler's virtual clock.
+//! - [`virtual_rig`]: lockstep stepping with the host sampler's virtual clock;
+//! - [`virtual_session`]: a virtual rig with its load cell and mocap servers and the host sampler.
 pub mod config;
 pub mod device;
 pub mod emulator;
@@ -13,6 +14,7 @@ pub mod firmware;
 pub mod plant;
 pub mod serve;
 pub mod virtual_rig;
+pub mod virtual_session;
 
 pub use config::{Behaviour, ConfigError, Robot, SimConfig};
 pub use virtual_rig::VirtualRig;

@@ -303,6 +303,25 @@ def run_virtual(
     """Rig and host sampler in lockstep in virtual time through the full byte path.
     Returns columns, values (n, k), tick, host_time_s, device_time_us, flags, overruns."""
 
+def virtual_sampler(
+    duties: npt.NDArray[np.float64],  # (m, n_channels): row i in effect from tick i * hold_ticks
+    *,
+    config: str | os.PathLike[str] | None = None,
+    seed: int = 0,
+    robot: str = "psg",
+    behaviour: str = "free",
+    rate_hz: float = 10.0,
+    hold_ticks: int = 1,
+    ticks: int | None = None,  # the sampler stops by itself after this many ticks; default m * hold_ticks
+    loadcell: bool = True,  # the emulated ATI sensor over RDT/UDP on 127.0.0.1
+    mocap: bool = True,  # the emulated Motive over NatNet/UDP on 127.0.0.1
+    max_pressure_kpa: float = 290.0,
+    calibration: str | os.PathLike[str] | None = None,
+) -> Sampler:
+    """A Sampler (not started) on a virtual-time rig, every source through its real
+    byte path; the duties are commanded on the sampler thread (tick 0 is read vented).
+    ``start()``, then ``read()`` until ``running`` is False (or ``stop()`` early)."""
+
 def plant_run(steps: int, *, config: str | os.PathLike[str] | None = None, seed: int = 0,
               robot: str = "psg", behaviour: str = "free", duty: float = 0.6) -> float:
     """Step the plant alone (benchmark); returns the plant seconds simulated."""

@@ -1,6 +1,7 @@
 //! Emulator bindings: the real-time emulated rig (`Emulator`), the
-//! virtual-time run through the full byte path (`run_virtual`) and the plant
-//! alone for benchmarks (`plant_run`). Logic lives in `firmware_sim`.
+//! virtual-time run through the full byte path (`run_virtual`), a
+//! virtual-time `Sampler` with the load cell and mocap (`virtual_sampler`)
+//! and the plant alone for benchmarks (`plant_run`). Logic lives in `firmware_sim`.
 use std::path::PathBuf;
 use std::str::FromStr;
 
@@ -11,7 +12,8 @@ use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedAr
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use crate::errors::{config_error, new_err, ErrorKind};
+use crate::errors::{calibration_error, config_error, new_err, ErrorKind};
+use crate::sampler_py::PySampler;
 
 fn cfg_err(e: ConfigError) -> PyErr {
     config_error(e.to_string())
@@ -180,6 +182,72 @@ fn run_virtual<'py>(
     Ok(d)
 }
 
+/// A `Sampler` (not started) on a virtual-time rig: the PSoC over the
+/// in-memory byte path and, when asked, the load cell (RDT) and the mocap
+/// (NatNet) over UDP on 127.0.0.1, their servers stepped with the plant.
+/// `duties` (m, N) are commanded on the sampler thread, row `i` in effect
+/// from tick `i * hold_ticks` (tick 0 is read vented, before any command);
+/// the sampler stops by itself after `ticks` ticks
+/// (default `m * hold_ticks`). Read it like a real-time sampler.
+#[pyfunction]
+#[pyo3(signature = (duties, *, config=None, seed=0, robot="psg", behaviour="free", rate_hz=10.0, hold_ticks=1, ticks=None, loadcell=true, mocap=true, max_pressure_kpa=290.0, calibration=None))]
+#[allow(clippy::too_many_arguments)]
+fn virtual_sampler<'py>(
+    py: Python<'py>,
+    duties: PyReadonlyArray2<'py, f64>,
+    config: Option<PathBuf>,
+    seed: u64,
+    robot: &str,
+    behaviour: &str,
+    rate_hz: f64,
+    hold_ticks: u64,
+    ticks: Option<u64>,
+    loadcell: bool,
+    mocap: bool,
+    max_pressure_kpa: f64,
+    calibration: Option<PathBuf>,
+) -> PyResult<PySampler> {
+    let cfg = load_config(py, config, robot, behaviour, None)?;
+    let n = cfg.n_channels();
+    let shape = duties.shape();
+    if shape[1] != n || shape[0] == 0 {
+        return Err(config_error(format!("duties has shape {shape:?}, expected (m >= 1, {n}) for {n} channels")));
+    }
+    if hold_ticks == 0 {
+        return Err(config_error("hold_ticks must be >= 1"));
+    }
+    if !(max_pressure_kpa.is_finite() && max_pressure_kpa > 0.0) {
+        return Err(config_error(format!("max_pressure_kpa = {max_pressure_kpa} must be a positive number of kPa")));
+    }
+    let schedule: Vec<Vec<f64>> = duties.as_array().rows().into_iter().map(|r| r.to_vec()).collect();
+    for (i, row) in schedule.iter().enumerate() {
+        psg_io::psoc::validate_duties(row, n).map_err(|e| new_err(ErrorKind::Safety, format!("duties[{i}]: {e}")))?;
+    }
+    let ticks = ticks.unwrap_or(schedule.len() as u64 * hold_ticks);
+    if ticks == 0 {
+        return Err(config_error("ticks must be >= 1"));
+    }
+    let calibration = match calibration {
+        Some(path) => Some(psg_io::sensors::Calibration::from_path(&path).map_err(|e| calibration_error(&e))?),
+        None => None,
+    };
+    let psoc = psg_io::psoc::PsocConfig { calibration, max_pressure_kpa: Some(max_pressure_kpa), ..psg_io::psoc::PsocConfig::default() };
+    // Row i is in effect from tick i * hold_ticks: it is commanded at the tick
+    // before (after that tick's row is fused). Tick 0's row is read vented.
+    let controller: psg_io::sampler::Controller = Box::new(move |tick, _now, _row| {
+        let next = tick + 1;
+        if tick != 0 && next % hold_ticks != 0 {
+            return None;
+        }
+        schedule.get((next / hold_ticks) as usize).cloned()
+    });
+    let options = firmware_sim::virtual_session::VirtualSessionOptions { rate_hz, ticks, loadcell, mocap, psoc };
+    let sampler = py
+        .detach(move || firmware_sim::virtual_session::virtual_sampler(&cfg, seed, options, Some(controller)))
+        .map_err(|e| new_err(ErrorKind::Base, e.to_string()))?;
+    PySampler::from_sampler(py, sampler, rate_hz)
+}
+
 /// Step the plant alone `steps` times with every regulator commanded at
 /// `duty` (0..1 of 5 V); returns the plant time simulated, seconds (benchmark).
 #[pyfunction]
@@ -208,6 +276,7 @@ fn default_config_toml() -> &'static str {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEmulator>()?;
     m.add_function(wrap_pyfunction!(run_virtual, m)?)?;
+    m.add_function(wrap_pyfunction!(virtual_sampler, m)?)?;
     m.add_function(wrap_pyfunction!(plant_run, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_toml, m)?)?;
     Ok(())

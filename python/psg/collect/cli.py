@@ -22,7 +22,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from psg.dataset import DatasetError, DatasetWriter
+import numpy as np
+
+from psg.dataset import DatasetError, DatasetWriter, QualitySpec
 from psg.features import GRIPPER, N_FINGERS
 
 from .actuation import make_pattern
@@ -96,6 +98,16 @@ def _check_port(port: str) -> None:
         raise PortError(f"port {port}: permission denied (add yourself to the 'dialout' group)")
 
 
+def _check_source_url(url: str | None, flag: str, schemes: tuple[str, ...]) -> None:
+    if url is None:
+        return
+    if url.startswith("can:"):
+        raise PortError(f"{flag} {url}: the Net F/T CAN load cell is read through python-can (psg.peripherals), "
+                        "which the sampler does not fuse yet; use rdt://HOST[:PORT] or none")
+    if not url.startswith(tuple(f"{s}://" for s in schemes)):
+        raise PortError(f"{flag} {url}: expected " + " or ".join(f"{s}://HOST[:PORT]" for s in schemes) + " or none")
+
+
 def calibration_hash(path: Path | None) -> str:
     if path is None:
         return "default"
@@ -105,50 +117,79 @@ def calibration_hash(path: Path | None) -> str:
         raise PortError(f"calibration file {path}: {e}") from None
 
 
+def _open_error(port: str, e: Exception) -> PortError:
+    msg = str(e)
+    busy = any(w in msg.lower() for w in ("busy", "ebusy", "locked", "exclusive"))
+    hint = busy and "ModemManager" not in msg  # the bridge's own busy message already carries the hint
+    return PortError(f"cannot open the device at {port}: {msg}" + ("\n" + MODEMMANAGER_HINT if hint else ""))
+
+
 class Rig:
-    """The sources of one session: the emulator (when asked for) and the sampler."""
+    """Real time: one sampler for the session, on the rig or on the emulator started here.
+
+    ``episode_sampler`` places or removes the emulator's contact bulb and hands back the
+    running sampler; the episode loop commands the duties (``live``)."""
+
+    live = True
 
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args
+        self.port, self.loadcell, self.mocap = args.port, _none(args.loadcell), _none(args.mocap)
         if not args.emulate:
             _check_port(args.port)
+        _check_source_url(self.loadcell, "--loadcell", ("rdt",))
+        _check_source_url(self.mocap, "--mocap", ("natnet",))
         self.io = _bridge()
         self.emulator = None
-        self.port, self.loadcell, self.mocap = args.port, _none(args.loadcell), _none(args.mocap)
         if args.emulate:
-            kw: dict[str, Any] = {"seed": args.seed, "robot": "psg", "behaviour": "free"}
-            if args.virtual_time:
-                kw["virtual_time"] = True
             try:
-                self.emulator = self.io.Emulator(**kw)
-            except TypeError as e:
-                raise PortError(f"this emulator build does not support these options ({e})") from None
-            self.emulator.start()
+                self.emulator = self.io.Emulator(seed=args.seed, robot="psg", behaviour="free")
+                self.emulator.start()
+            except (OSError, getattr(self.io, "PsgError", OSError)) as e:
+                raise PortError(f"cannot start the emulator: {e}") from None
             ep = self.emulator.endpoints()
             self.port = ep["psoc"]
-            self.loadcell = ep.get("rdt") if args.loadcell is None else self.loadcell
-            self.mocap = ep.get("natnet") if args.mocap is None else self.mocap
+            self.loadcell = f"rdt://{ep['rdt']}" if args.loadcell is None else self.loadcell
+            self.mocap = f"natnet://{ep['natnet']}" if args.mocap is None else self.mocap
         self.sampler = self.open_sampler()
+
+    @property
+    def sources(self) -> list[str]:
+        return list(self.sampler.sources)
 
     def open_sampler(self) -> Any:
         a = self.args
         kw: dict[str, Any] = {"rate_hz": a.rate, "max_pressure_kpa": a.max_pressure, "loadcell": self.loadcell, "mocap": self.mocap}
         if a.calibration is not None:
             kw["calibration"] = str(a.calibration)
-        if self.emulator is not None and a.virtual_time and hasattr(self.emulator, "clock"):
-            kw["clock"] = self.emulator.clock()
         try:
             s = self.io.Sampler(self.port, **kw)
             s.start()
         except (OSError, getattr(self.io, "PsgError", OSError)) as e:
-            msg = str(e)
-            busy = any(w in msg.lower() for w in ("busy", "ebusy", "locked", "exclusive"))
-            raise PortError(f"cannot open the device at {self.port}: {msg}" + ("\n" + MODEMMANAGER_HINT if busy or "ttyACM" in str(self.port) else "")) from None
+            raise _open_error(self.port, e) from None
         return s
 
-    def set_behaviour(self, behaviour: str) -> None:
+    def episode_sampler(self, behaviour: str, pattern: Any, target: int, seed: int) -> Any:
         if self.emulator is not None:
             self.emulator.set_behaviour(behaviour)  # places or removes the contact bulb
+        return self.sampler
+
+    def end_episode(self, sampler: Any) -> None:
+        """The session's sampler keeps running between episodes."""
+
+    def reconnect(self, timeout_s: float, stopper: Stopper) -> bool:
+        try:
+            self.sampler.stop()
+        except Exception:
+            pass
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and stopper.reason is None:
+            try:
+                self.sampler = self.open_sampler()
+                return True
+            except PortError:
+                time.sleep(1.0)  # retry pacing against a device being re-plugged, not synchronisation
+        return False
 
     def close(self) -> None:
         for part in (self.sampler, self.emulator):
@@ -157,6 +198,58 @@ class Rig:
                     part.stop()
                 except Exception:  # already stopped or the link is gone
                     pass
+
+
+class VirtualRig:
+    """Virtual time: per episode, a fresh emulated rig (bulb placed or removed) stepped in
+    lockstep with a host sampler, through the full byte path: PSoC frames over an
+    in-memory transport, the load cell over RDT/UDP and the mocap over NatNet/UDP on
+    127.0.0.1 (``psg._psg_io.virtual_sampler``). The pattern's duties are precomputed
+    (it is a pure function of seed and time) and commanded on the sampler thread at
+    their ticks, since nothing here may wait on wall time."""
+
+    live = False
+    TAIL_TICKS = 50  # ticks past the target, so the loop still finds the sampler running to vent it
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        for flag, url in (("--loadcell", args.loadcell), ("--mocap", args.mocap)):
+            if _none(url) is not None:
+                raise PortError(f"{flag} {url}: with --virtual-time only the emulator's own (default) or none")
+        self.loadcell = args.loadcell != "none"
+        self.mocap = args.mocap != "none"
+        self.io = _bridge()
+        if not hasattr(self.io, "virtual_sampler"):
+            raise PortError("this build of psg._psg_io has no virtual_sampler; run `make dev`")
+        self.sampler: Any = None
+
+    @property
+    def sources(self) -> list[str]:
+        return ["psoc"] + (["loadcell"] if self.loadcell else []) + (["mocap"] if self.mocap else [])
+
+    def episode_sampler(self, behaviour: str, pattern: Any, target: int, seed: int) -> Any:
+        a = self.args
+        duties = np.array([pattern.duty_at(k / a.rate) for k in range(target + 1)])
+        kw: dict[str, Any] = {"seed": seed, "behaviour": behaviour, "rate_hz": a.rate, "ticks": target + self.TAIL_TICKS,
+                              "loadcell": self.loadcell, "mocap": self.mocap, "max_pressure_kpa": a.max_pressure}
+        if a.calibration is not None:
+            kw["calibration"] = str(a.calibration)
+        try:
+            self.sampler = self.io.virtual_sampler(duties, **kw)
+            self.sampler.start()
+        except (OSError, getattr(self.io, "PsgError", OSError)) as e:
+            raise PortError(f"cannot start the virtual-time rig: {e}") from None
+        return self.sampler
+
+    def end_episode(self, sampler: Any) -> None:
+        sampler.stop()
+
+    def reconnect(self, timeout_s: float, stopper: Stopper) -> bool:
+        return False  # nothing to lose in memory
+
+    def close(self) -> None:
+        if self.sampler is not None:
+            self.sampler.stop()
 
 
 def _firmware(sampler: Any) -> dict[str, Any]:
@@ -173,54 +266,42 @@ def _install_signals(stopper: Stopper) -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def record(args: argparse.Namespace, rig: Rig, writer: DatasetWriter, stopper: Stopper, display: LiveDisplay) -> tuple[list[EpisodeResult], int]:
+def record(args: argparse.Namespace, rig: Rig | VirtualRig, writer: DatasetWriter, stopper: Stopper, display: LiveDisplay) -> tuple[list[EpisodeResult], int]:
     target = args.samples if args.samples is not None else (round(args.duration * args.rate) if args.duration is not None else 12000)
     scenarios = list(SCENARIOS) if args.scenario == "all" else [args.scenario]
     results: list[EpisodeResult] = []
     for k, scenario in enumerate(scenarios):
         actuation, behaviour = scenario.split("-")
-        rig.set_behaviour(behaviour)
         remaining = target
         while remaining > 0 and stopper.reason is None:
             seed = args.seed + k
             pattern = make_pattern(actuation, n_channels=N_FINGERS, seed=seed, low=args.duty_min, high=args.duty_max,
                                    period_min_s=args.period_min, period_max_s=args.period_max, hold_min_s=args.hold_min, hold_max_s=args.hold_max)
-            mapper = RowMapper(GRIPPER, list(rig.sampler.columns), list(rig.sampler.sources), gripper_sources(), N_FINGERS)
+            sampler = rig.episode_sampler(behaviour, pattern, remaining, seed)
+            mapper = RowMapper(GRIPPER, list(sampler.columns), list(sampler.sources), gripper_sources(), N_FINGERS)
             meta = {
                 "scenario": scenario,
                 "behaviour": behaviour,
                 "seed": seed,
-                "firmware": _firmware(rig.sampler),
+                "firmware": _firmware(sampler),
                 "source": "emulator" if args.emulate else "rig",
                 "virtual_time": bool(args.virtual_time),
                 "max_pressure_kpa": args.max_pressure,
                 "unmapped_features": mapper.unmapped,
             }
-            res = EpisodeLoop(rig.sampler, writer, mapper, pattern, args.rate, remaining, meta, display, stopper).run()
+            try:
+                res = EpisodeLoop(sampler, writer, mapper, pattern, args.rate, remaining, meta, display, stopper, live=rig.live).run()
+            finally:
+                rig.end_episode(sampler)
             results.append(res)
             remaining -= res.entry["sample_count"]
             if not res.disconnected:
                 break
-            if args.on_disconnect == "exit" or not _reconnect(rig, args.reconnect_timeout, stopper):
+            if args.on_disconnect == "exit" or not rig.reconnect(args.reconnect_timeout, stopper):
                 return results, EXIT_DISCONNECT
     if stopper.reason is not None:
         return results, 128 + int(getattr(signal, stopper.reason, signal.SIGINT))
     return results, EXIT_OK
-
-
-def _reconnect(rig: Rig, timeout_s: float, stopper: Stopper) -> bool:
-    try:
-        rig.sampler.stop()
-    except Exception:
-        pass
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and stopper.reason is None:
-        try:
-            rig.sampler = rig.open_sampler()
-            return True
-        except PortError:
-            time.sleep(1.0)  # retry pacing against a device being re-plugged, not synchronisation
-    return False
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -238,9 +319,10 @@ def main(argv: list[str] | None = None) -> int:
     error = None
     try:
         cal = calibration_hash(args.calibration)
-        rig = Rig(args)  # the port first: a missing or busy port writes nothing
-        with DatasetWriter(args.out, fps=args.rate, quality=RowMapper(GRIPPER, list(rig.sampler.columns), list(rig.sampler.sources), gripper_sources(), N_FINGERS).quality,
-                           calibration_hash=cal, resume=args.resume) as writer, LiveDisplay(enabled=not args.quiet) as display:
+        rig = VirtualRig(args) if args.virtual_time else Rig(args)  # the port first: a missing or busy port writes nothing
+        quality = QualitySpec(duty_channels=N_FINGERS, sources=tuple(rig.sources), device_time=True)
+        with DatasetWriter(args.out, fps=args.rate, quality=quality, calibration_hash=cal, resume=args.resume) as writer, \
+                LiveDisplay(enabled=not args.quiet) as display:
             results, code = record(args, rig, writer, stopper, display)
     except PortError as e:
         error, code = str(e), EXIT_PORT
@@ -259,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
         for r in results:
             s = r.summary()
             print(f"episode {s['episode_index']} {s['scenario']}: {s['sample_count']} samples, {s['end_reason']}"
-                  f"{'' if s['complete'] else ' (incomplete)'}, drops {s['drops']}, overruns {s['overruns']}, CRC errors {s['crc_errors']}")
+                  f"{'' if s['complete'] else ' (incomplete)'}, vent {s['vented']}, drops {s['drops']}, overruns {s['overruns']}, CRC errors {s['crc_errors']}")
     return code
 
 

@@ -2,9 +2,11 @@
 
 The loop reads the sampler's rows (``read`` waits in Rust without the GIL), maps them
 onto the dataset layout, journals them, commands the next duty from the seeded pattern
-and refreshes the display. It ends an episode on its sample count, on a stop request
-(SIGINT/SIGTERM set ``stop_reason``) or on a lost link; in every case it vents the
-gripper and saves what it has.
+(real time; in virtual time the sampler thread runs the same schedule itself) and
+refreshes the display. It ends an episode on its sample count, on a stop request
+(SIGINT/SIGTERM set ``stop_reason``), on a lost PSoC link or when the sampler stops;
+in every case it vents the gripper, waits for the device to report its valves vented,
+and saves what it has.
 """
 from __future__ import annotations
 
@@ -18,9 +20,10 @@ from psg.dataset import DatasetWriter
 from psg.features import FLEX_NAMES, FORCE_NAMES, PRESSURE_NAMES
 
 from .display import LiveDisplay, LiveState
-from .mapping import RowMapper
+from .mapping import SAMPLER_VENTED, RowMapper
 
 STATS_EVERY_S = 0.5  # journal the counters and refresh the display this often (host time)
+VENT_CONFIRM_S = 1.0  # how long to wait for a row that shows the device vented
 
 
 @dataclass
@@ -30,7 +33,7 @@ class EpisodeResult:
     stopped: str | None = None  # the signal name when a stop request ended it
 
     def summary(self) -> dict[str, Any]:
-        keys = ("episode_index", "scenario", "behaviour", "sample_count", "complete", "end_reason", "drops", "overruns", "crc_errors", "rate_hz_achieved", "jitter_p99_ms")
+        keys = ("episode_index", "scenario", "behaviour", "sample_count", "complete", "end_reason", "vented", "drops", "overruns", "crc_errors", "rate_hz_achieved", "jitter_p99_ms")
         return {k: self.entry.get(k) for k in keys}
 
 
@@ -60,6 +63,12 @@ def sampler_counters(stats: Mapping[str, Any]) -> dict[str, float]:
     }
 
 
+def psoc_disconnects(stats: Mapping[str, Any]) -> int:
+    """How often the PSoC link (the first source) was lost since the sampler started."""
+    psoc = (stats.get("sources") or {}).get("psoc") or {}
+    return int(psoc.get("disconnects", 0))
+
+
 @dataclass
 class EpisodeLoop:
     sampler: Any  # psg._psg_io.Sampler, started
@@ -72,18 +81,23 @@ class EpisodeLoop:
     display: LiveDisplay
     stopper: Stopper
     read_timeout_s: float = 0.25  # longest wait for rows, so a stop request is seen quickly
+    live: bool = True  # command duties from here (real time); False: the sampler runs the schedule (virtual time)
     clock: Callable[[], float] = time.monotonic
     state: LiveState = field(default_factory=LiveState)
 
     def run(self) -> EpisodeResult:
         rec = self.writer.begin_episode(actuation=self.pattern.to_json(), rate_hz=self.rate_hz, **self.meta)
-        base = sampler_counters(self.sampler.stats())
+        first_stats = self.sampler.stats()
+        base = sampler_counters(first_stats)
+        lost_before = psoc_disconnects(first_stats)
         placeholders = 0
+        self._last_ts = 0.0
         disconnected = False
+        stopped_itself = False
         self.state = LiveState(episode=f"episode {rec.episode_index} ({self.meta.get('scenario')})", target=self.target)
         commanded = self.pattern.duty_at(0.0)
-        self.sampler.set_duty(commanded)
-        t_first = None
+        if self.live:
+            self.sampler.set_duty(commanded)
         last_stats = self.clock()
         counters: dict[str, Any] = {}
         try:
@@ -99,36 +113,43 @@ class EpisodeLoop:
                     if over > 0:
                         feats, q = feats[:-over], {k: v[:-over] for k, v in q.items()}
                     rec.add(feats, q)
+                    seen = q["timestamp"][np.isfinite(q["timestamp"])]
+                    self._last_ts = float(seen[-1]) if len(seen) else self._last_ts
                     placeholders += int(np.isnan(q["timestamp"]).sum())
-                    t_first = t_first if t_first is not None else self.clock()
                     self._latest(feats, q)
-                commanded = self.pattern.duty_at(self.mapper.next_frame / self.rate_hz)
-                self.sampler.set_duty(commanded)
-                if RowMapper.disconnected(batch):
+                if self.live:
+                    commanded = self.pattern.duty_at(self.mapper.next_frame / self.rate_hz)
+                    self.sampler.set_duty(commanded)
+                # a silent load cell or mocap also flags rows disconnected; only the PSoC ends the episode
+                if RowMapper.disconnected(batch) and psoc_disconnects(self.sampler.stats()) > lost_before:
                     disconnected = True
+                    break
+                if len(batch["tick"]) == 0 and not self.sampler.running:
+                    stopped_itself = True
                     break
                 if self.clock() - last_stats >= STATS_EVERY_S:
                     last_stats = self.clock()
-                    counters = self._counters(base, placeholders, rec.n_rows, t_first)
+                    counters = self._counters(base, placeholders, rec.n_rows)
                     rec.update_stats(counters)
                     self.display.update(self.state)
         finally:
-            _vent(self.sampler)
-            counters = self._counters(base, placeholders, rec.n_rows, t_first)
+            vented = vent_and_confirm(self.sampler, wait=not disconnected)
+            counters = self._counters(base, placeholders, rec.n_rows)
+            counters["vented"] = vented
             complete = rec.n_rows >= self.target and not disconnected
-            reason = "disconnect" if disconnected else (self.stopper.reason or "completed")
+            reason = "disconnect" if disconnected else (self.stopper.reason or ("sampler stopped" if stopped_itself and not complete else "completed"))
             self.state.note = {"disconnect": "link lost: episode saved up to the disconnect", "completed": ""}.get(reason, f"stopped by {reason}: saving")
             self.display.update(self.state)
             entry = rec.save(complete=complete, end_reason=reason, stats=counters)
         return EpisodeResult(entry, disconnected=disconnected, stopped=self.stopper.reason)
 
-    def _counters(self, base: Mapping[str, float], placeholders: int, rows: int, t_first: float | None) -> dict[str, Any]:
+    def _counters(self, base: Mapping[str, float], placeholders: int, rows: int) -> dict[str, Any]:
         try:
             now = sampler_counters(self.sampler.stats())
         except Exception:  # a dead link must not stop the save
             now = dict(base)
         d = {k: now[k] - base[k] for k in base if k != "p99_ms"}
-        elapsed = self.clock() - t_first if t_first is not None else 0.0
+        elapsed = self._last_ts  # of the newest recorded row on the sampler clock: wall time, or rig time in virtual time
         out = {
             "drops": int(placeholders + d["dropped_rows"] + d["gaps"]),
             "overruns": int(d["overruns"]),
@@ -154,8 +175,25 @@ class EpisodeLoop:
         self.state.samples = self.mapper.next_frame
 
 
-def _vent(sampler: Any) -> None:
+def vent_and_confirm(sampler: Any, *, wait: bool = True, timeout_s: float = VENT_CONFIRM_S) -> str:
+    """Vent the gripper; how it ended: ``"confirmed"`` (a later row carries the
+    device's own VENTED flag), ``"shutdown"`` (the sampler had already stopped: its
+    shutdown sent VENT and STOP), ``"unconfirmed"`` (link lost or no answer in
+    time: the firmware watchdog vents within 500 ms of the last frame)."""
     try:
         sampler.vent()
-    except Exception:  # the link may be gone; the firmware watchdog vents within 500 ms then
-        pass
+    except Exception:  # the sampler stopped by itself, venting on the way out
+        return "shutdown" if not sampler.running else "unconfirmed"
+    if not wait:
+        return "unconfirmed"
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            flags = sampler.read(0.1)["flags"]
+        except Exception:
+            return "unconfirmed"
+        if len(flags) and int(flags[-1]) & SAMPLER_VENTED:
+            return "confirmed"
+        if not len(flags) and not sampler.running:
+            return "shutdown"
+    return "unconfirmed"
