@@ -214,6 +214,7 @@ class LossLog:
     def write(self, step: int, phase: str, iteration: int, parts: dict[str, float]) -> None:
         self.writer.writerow({"step": step, "phase": phase, "iteration": iteration,
                               **{k: repr(v) for k, v in parts.items() if k in LOSS_COLUMNS}})
+        self.file.flush()  # rows are readable while the run goes on
         if self.tb is not None:
             for k, v in parts.items():
                 self.tb.add_scalar(f"{phase}/{k}", v, step)
