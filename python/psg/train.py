@@ -12,10 +12,10 @@ iteration of a phase; a run has 3 x ``iterations`` steps: embedding, supervised,
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import sys
+import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -24,12 +24,12 @@ import torch
 import torch.distributed as dist
 
 from psg import checkpoint
+from psg.train_log import LossLog, loss_text, progress_bars
 from psg.benchmarks_data import DataError, WindowSet, load_windows
 from psg.dataset import MinMaxScaler
 from psg.models import MODELS, build_model
 
 PHASES = ("embedding", "supervised", "joint")
-LOSS_COLUMNS = ("step", "phase", "iteration", "e0", "gs", "g", "g_u", "g_u_e", "v", "e", "d", "d_stepped")
 
 
 @dataclass
@@ -192,73 +192,22 @@ class Trainer:
         self.steps_done = int(payload["step"])
 
 
-class LossLog:
-    """losses.csv (and TensorBoard when it is installed). On resume, rows after the checkpoint are dropped."""
-
-    def __init__(self, run_dir: Path, resume_step: int):
-        self.path = run_dir / "losses.csv"
-        rows: list[dict[str, str]] = []
-        if resume_step and self.path.exists():
-            with self.path.open(newline="") as f:
-                rows = [r for r in csv.DictReader(f) if int(r["step"]) <= resume_step]
-        self.file = self.path.open("w", newline="")
-        self.writer = csv.DictWriter(self.file, fieldnames=LOSS_COLUMNS, restval="")
-        self.writer.writeheader()
-        self.writer.writerows(rows)
-        try:
-            from torch.utils.tensorboard import SummaryWriter  # optional: only when tensorboard is installed
-            self.tb: Any = SummaryWriter(str(run_dir / "tensorboard"), purge_step=resume_step or None)
-        except ImportError:
-            self.tb = None
-
-    def write(self, step: int, phase: str, iteration: int, parts: dict[str, float]) -> None:
-        self.writer.writerow({"step": step, "phase": phase, "iteration": iteration,
-                              **{k: repr(v) for k, v in parts.items() if k in LOSS_COLUMNS}})
-        self.file.flush()  # rows are readable while the run goes on
-        if self.tb is not None:
-            for k, v in parts.items():
-                self.tb.add_scalar(f"{phase}/{k}", v, step)
-
-    def close(self) -> None:
-        self.file.close()
-        if self.tb is not None:
-            self.tb.close()
-
-
-def _progress(enabled: bool):
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeRemainingColumn
-    from rich.text import Text
-
-    class Rate(ProgressColumn):
-        def render(self, task: Any) -> Text:
-            return Text(f"{task.speed:6.1f} it/s" if task.speed else "   -- it/s")
-
-    return Progress(TextColumn("{task.description:<10}"), BarColumn(), MofNCompleteColumn(), Rate(),
-                    TimeRemainingColumn(), TextColumn("{task.fields[losses]}"), disable=not enabled)
-
-
-def _show(parts: dict[str, float]) -> str:
-    return " ".join(f"{k}={v:.4g}" for k, v in parts.items() if k != "d_stepped")
-
-
 def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: bool | None = None) -> Path:
     """Step the trainer to the end (or to global step ``stop_at``), logging and checkpointing on rank 0."""
-    import time
-
     cfg, lead = trainer.cfg, trainer.rank == 0
     end = trainer.total_steps if stop_at is None else min(stop_at, trainer.total_steps)
     if progress is None:
         progress = lead and sys.stderr.isatty()
     log = LossLog(run_dir, trainer.steps_done) if lead else None
     start_step, t0, saved_at = trainer.steps_done, time.perf_counter(), -1
-    with _progress(bool(progress and lead)) as bars:
+    with progress_bars(bool(progress and lead)) as bars:
         tasks = {p: bars.add_task(p, total=cfg.iterations, losses="",
                                   completed=min(max(trainer.steps_done - i * cfg.iterations, 0), cfg.iterations))
                  for i, p in enumerate(PHASES)}
         while trainer.steps_done < end:
             phase, it, parts = trainer.step()
             s = trainer.steps_done
-            bars.update(tasks[phase], advance=1, losses=_show(parts))
+            bars.update(tasks[phase], advance=1, losses=loss_text(parts))
             if log is not None and (s % max(1, cfg.log_every) == 0 or it == cfg.iterations - 1):
                 log.write(s, phase, it, parts)
             if lead and cfg.checkpoint_every and s % cfg.checkpoint_every == 0:
