@@ -57,7 +57,7 @@ def test_conditional_samples_carry_their_label_and_bad_labels_are_refused(tmp_pa
     assert [e.meta["behaviour"] for e in ds.episodes] == ["high"] * 3 and ds.units == {"level": "V", "ramp": "s"}
     assert ds.fps == 10.0
     gen = load_run(run)
-    _, ids = gen.sample_labelled(3, [0, 1, "high"])
+    _, ids = gen.sample_labelled(3, [0, "1", "high"])  # an index, an index as the CLI passes it, a name
     assert ids.tolist() == [0, 1, 1]
     with pytest.raises(LabelError, match="unknown label"):
         gen.sample_labelled(2, "sideways")

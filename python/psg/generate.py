@@ -53,6 +53,8 @@ class TrainedGenerator:
         for w in wanted:
             if isinstance(w, str) and w in names:
                 ids.append(names.index(w))
+            elif isinstance(w, str) and w.isdigit() and int(w) < len(names):  # "1" from the CLI: an index
+                ids.append(int(w))
             elif isinstance(w, (int, np.integer)) and not isinstance(w, bool) and 0 <= int(w) < len(names):
                 ids.append(int(w))
             else:
@@ -113,15 +115,14 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m psg.generate", description=__doc__.split("\n\n")[0])
     p.add_argument("run_dir", help="a training run directory, or one checkpoint file")
     p.add_argument("--n", type=int, required=True, help="number of windows")
-    p.add_argument("--label", help="CTTGAN: the class to generate (name or index); default: training mix")
+    p.add_argument("--label", help="CTTGAN: the class to generate (its name, or its index); default: the training mix")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
     p.add_argument("--out", required=True, help="a new data-set directory, or FILE.npy")
     a = p.parse_args(argv)
     try:
         gen = load_run(a.run_dir, a.device)
-        label: Any = int(a.label) if a.label is not None and a.label.isdigit() else a.label
-        windows, labels = gen.sample_labelled(a.n, label, a.seed)
+        windows, labels = gen.sample_labelled(a.n, a.label, a.seed)
         out = write_output(Path(a.out), gen, windows, labels, str(a.run_dir))
     except (checkpoint.CheckpointError, LabelError, ValueError, FileExistsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
