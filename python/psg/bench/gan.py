@@ -74,8 +74,8 @@ def main(argv: list[str] | None = None) -> int:
         for preset in a.presets:
             name = DEFAULT_PRESET[model] if preset == "paper" else "tiny"
             steps = a.steps if preset == "tiny" else a.paper_steps
-            res.setdefault(model, {})[preset] = measure(model, name, steps, a.features, a.device)
-    res["_meta"] = {"threads": a.threads, "device": a.device, "torch": torch.__version__}
+            r = measure(model, name, steps, a.features, a.device)
+            res.setdefault(model, {})[preset] = {**r, "threads": a.threads, "device": a.device, "torch": torch.__version__}
     if a.json:
         print(json.dumps(res))
         return 0
