@@ -1,6 +1,7 @@
 """The live terminal display of ``psg-collect`` (rich), refreshed a few times a second."""
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -54,6 +55,11 @@ class LiveDisplay:
         if self._live is not None:
             self._live.__exit__(None, None, None)
             self._live = None
+
+    def log(self, message: str) -> None:
+        """One line on stderr (a terminal shows it above the live view); nothing with --quiet."""
+        if self.enabled:
+            print(message, file=sys.stderr, flush=True)
 
     def update(self, s: LiveState) -> None:
         if self._live is not None:

@@ -113,6 +113,8 @@ class EpisodeLoop:
                     if over > 0:
                         feats, q = feats[:-over], {k: v[:-over] for k, v in q.items()}
                     rec.add(feats, q)
+                    if rec.n_rows == len(feats):  # the first rows are journaled: say so once
+                        self.display.log(f"psg-collect: {self.state.episode} recording into {self.writer.root}")
                     seen = q["timestamp"][np.isfinite(q["timestamp"])]
                     self._last_ts = float(seen[-1]) if len(seen) else self._last_ts
                     placeholders += int(np.isnan(q["timestamp"]).sum())
