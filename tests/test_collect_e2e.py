@@ -201,6 +201,23 @@ def test_signal_vents_saves_and_exits_128_plus_signal(tmp_path, sig):
     assert not list((tmp_path / "ds" / "journal").glob("*.psgj"))  # joined, not left for recovery
 
 
+def test_sigint_in_virtual_time_vents_and_saves(tmp_path):
+    proc = collect_bg("--emulate", "--virtual-time", "--scenario", "rand-tip", "--samples", "200000", "--out", tmp_path / "ds")
+    try:
+        lines = wait_recording(proc)
+        proc.send_signal(signal.SIGINT)
+        _, stderr = finish(proc, lines)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+            close_pipes(proc)
+    assert proc.returncode == 130, stderr
+    (entry,) = index(tmp_path / "ds")
+    assert entry["end_reason"] == "SIGINT" and entry["vented"] == "shutdown" and 1 <= entry["sample_count"] < 200000
+    check_ok(tmp_path / "ds")
+
+
 def test_disconnect_fault_saves_up_to_the_disconnect_and_exits_5(tmp_path):
     faults = json.dumps({"disconnect_at_s": 1.0, "reconnect_after_s": 60.0})
     with sim("--faults", faults) as (_, ep):
@@ -256,7 +273,7 @@ def test_virtual_time_all_scenarios_full_byte_path(tmp_path):
     for e in ds.episodes:
         assert len(e.data) == 300 and e.meta["complete"] and e.meta["virtual_time"]
         assert e.meta["rate_hz_achieved"] == pytest.approx(10.0)  # rig time, not wall time
-        assert e.meta["vented"] == "confirmed"
+        assert e.meta["vented"] == "shutdown"  # the sampler's last tick sent VENT and STOP itself
         assert_features_delivered(e)
         assert_contact_matches(e)
         ts = e.quality["timestamp"].to_numpy()

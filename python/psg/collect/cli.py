@@ -208,8 +208,7 @@ class VirtualRig:
     (it is a pure function of seed and time) and commanded on the sampler thread at
     their ticks, since nothing here may wait on wall time."""
 
-    live = False
-    TAIL_TICKS = 50  # ticks past the target, so the loop still finds the sampler running to vent it
+    live = False  # at its last tick the sampler vents and stops by itself ("vented": "shutdown")
 
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args
@@ -229,8 +228,8 @@ class VirtualRig:
 
     def episode_sampler(self, behaviour: str, pattern: Any, target: int, seed: int) -> Any:
         a = self.args
-        duties = np.array([pattern.duty_at(k / a.rate) for k in range(target + 1)])
-        kw: dict[str, Any] = {"seed": seed, "behaviour": behaviour, "rate_hz": a.rate, "ticks": target + self.TAIL_TICKS,
+        duties = np.array([pattern.duty_at(k / a.rate) for k in range(target)])
+        kw: dict[str, Any] = {"seed": seed, "behaviour": behaviour, "rate_hz": a.rate, "ticks": target,
                               "loadcell": self.loadcell, "mocap": self.mocap, "max_pressure_kpa": a.max_pressure}
         if a.calibration is not None:
             kw["calibration"] = str(a.calibration)

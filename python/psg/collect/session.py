@@ -135,7 +135,7 @@ class EpisodeLoop:
                     rec.update_stats(counters)
                     self.display.update(self.state)
         finally:
-            vented = vent_and_confirm(self.sampler, wait=not disconnected)
+            vented = vent_and_confirm(self.sampler, wait=not disconnected) if self.live else stop_venting(self.sampler)
             counters = self._counters(base, placeholders, rec.n_rows)
             counters["vented"] = vented
             complete = rec.n_rows >= self.target and not disconnected
@@ -175,6 +175,14 @@ class EpisodeLoop:
         self.state.latest = {"pressure kPa": pick(PRESSURE_NAMES), "flex V": pick(FLEX_NAMES), "force N": pick(FORCE_NAMES)}
         self.state.ages_ms = {s: float(q[f"age_{s}_ms"][-1]) for s in self.mapper.sources}
         self.state.samples = self.mapper.next_frame
+
+
+def stop_venting(sampler: Any) -> str:
+    """Virtual time: the sampler thread runs the duty schedule and would command the next
+    duty over a vent, so stop it instead; its shutdown sends VENT then STOP and lets the
+    emulated board take them in. Returns ``"shutdown"``."""
+    sampler.stop()
+    return "shutdown"
 
 
 def vent_and_confirm(sampler: Any, *, wait: bool = True, timeout_s: float = VENT_CONFIRM_S) -> str:
