@@ -316,3 +316,12 @@ def test_resume_continues_numbering_and_refuses_a_mismatch(tmp_path):
     assert nomocap.returncode == EXIT_DATASET and "quality.columns" in nomocap.stderr
     assert len(index(root)) == 5
     check_ok(root)
+
+
+def test_bench_collect_json_measures_cpu_against_a_separate_emulator():
+    out = subprocess.run([sys.executable, "-m", "psg.bench", "collect", "--json", "--cpu-seconds", "3"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    r = json.loads(out.stdout)
+    assert r["cpu_note"] is None, r["cpu_note"]
+    assert 0 < r["cpu_percent_of_core"] < 50 and r["cpu_window_s"] >= 1.0
+    assert r["emulator_cpu_percent_of_core"] > 0 and r["write_s"] > 0 and r["read_s"] > 0
