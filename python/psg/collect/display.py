@@ -54,6 +54,8 @@ class LiveDisplay:
     def __exit__(self, *exc: object) -> None:
         if self._live is not None:
             self._live.__exit__(None, None, None)
+            if not self._live.console.is_terminal:
+                self._live.console.line()  # a pipe gets the last frame without its line end
             self._live = None
 
     def log(self, message: str) -> None:
