@@ -48,7 +48,10 @@ pub enum VirtualSessionError {
     #[error(transparent)]
     Run(#[from] VirtualRunError),
     #[error("cannot start the virtual-time {what}: {source}")]
-    Io { what: &'static str, source: std::io::Error },
+    Io {
+        what: &'static str,
+        source: std::io::Error,
+    },
 }
 
 impl From<psg_io::source::SourceError> for VirtualSessionError {
@@ -73,9 +76,13 @@ pub fn virtual_sampler(
         let mut server_cfg = cfg.rdt.clone();
         server_cfg.port = 0;
         server_cfg.paced = false;
-        let server = RdtServer::start(server_cfg.clone(), rig.snapshot()).map_err(io("RDT load-cell server"))?;
+        let server = RdtServer::start(server_cfg.clone(), rig.snapshot())
+            .map_err(io("RDT load-cell server"))?;
         let mut client = RdtSourceConfig::new(server.addr());
-        client.scale = RdtScale { counts_per_force: server_cfg.counts_per_force, counts_per_torque: server_cfg.counts_per_torque };
+        client.scale = RdtScale {
+            counts_per_force: server_cfg.counts_per_force,
+            counts_per_torque: server_cfg.counts_per_torque,
+        };
         client.adc_rate_hz = server_cfg.adc_rate_hz;
         rig.on_step(Box::new(move |snap| server.emit_for(snap)));
         sources.push(Box::new(RdtSource::open(client)?));
@@ -85,7 +92,8 @@ pub fn virtual_sampler(
         server_cfg.port = 0;
         server_cfg.paced = false;
         server_cfg.markers_per_finger = cfg.finger.markers;
-        let server = NatNetServer::start(server_cfg, rig.snapshot()).map_err(io("NatNet mocap server"))?;
+        let server =
+            NatNetServer::start(server_cfg, rig.snapshot()).map_err(io("NatNet mocap server"))?;
         let mut client = NatNetSourceConfig::new(server.addr());
         client.models = cfg.n_channels() as u16;
         client.markers_per_model = cfg.finger.markers as u16;
@@ -102,7 +110,8 @@ pub fn virtual_sampler(
         ..SamplerConfig::default()
     };
     let clock: Arc<dyn psg_io::clock::Clock> = rig.clock();
-    let mut sampler = Sampler::with_parts(Some(link), sources, clock, config).map_err(VirtualRunError::from)?;
+    let mut sampler =
+        Sampler::with_parts(Some(link), sources, clock, config).map_err(VirtualRunError::from)?;
     if let Some(c) = controller {
         sampler = sampler.with_controller(c);
     }
