@@ -231,6 +231,20 @@ def test_disconnect_fault_saves_up_to_the_disconnect_and_exits_5(tmp_path):
     assert json.loads(out.stdout)["exit_code"] == EXIT_DISCONNECT
 
 
+def test_reconnect_continues_in_a_new_episode(tmp_path):
+    link = tmp_path / "ttyPSG"  # the stable path the emulator keeps pointing at its current pty
+    faults = json.dumps({"disconnect_at_s": 1.0, "reconnect_after_s": 0.5})
+    with sim("--link", str(link), "--faults", faults) as (_, ep):
+        out = collect("--port", link, "--loadcell", f"rdt://{ep['rdt']}", "--mocap", f"natnet://{ep['natnet']}",
+                      "--scenario", "osc-free", "--samples", "40", "--on-disconnect", "reconnect", "--out", tmp_path / "ds", "--quiet")
+    assert out.returncode == 0, out.stderr
+    first, second = index(tmp_path / "ds")
+    assert first["end_reason"] == "disconnect" and not first["complete"]
+    assert second["end_reason"] == "completed" and second["complete"]
+    assert first["sample_count"] + second["sample_count"] == 40  # the rest of the samples, numbering without gaps
+    check_ok(tmp_path / "ds")
+
+
 def test_killed_emulator_process_is_a_disconnect(tmp_path):
     with sim() as (sim_proc, ep):
         proc = collect_bg(*port_args(ep), "--scenario", "osc-free", "--samples", "600", "--out", tmp_path / "ds")
