@@ -46,11 +46,13 @@ class ExperimentConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     # The paper's sizes and full training; meant for a GPU.
     "paper": dict(threads=0),
-    # Small models and data: the whole of experiment A on a 2-core CPU in well under 30 minutes.
+    # Small models and data: the whole of experiment A on a 2-core CPU in under 30 minutes. The GANs'
+    # recurrent nets dominate the time (about 0.5 s per joint iteration on one core), hence 24-step
+    # windows (TimeGAN's length) and 100 iterations per phase: far too few for good synthetic data.
     "quick": dict(
-        train_samples=600, test_samples=200, stride=2, test_stride=5, runs=3, inference_preset="quick",
-        max_epochs=30, patience=5, batch_size=64, lr=3e-3, gan_preset="tiny", timegan_preset="tiny",
-        gan_iterations=300, gan_args=dict(batch_size=64, log_every=50, checkpoint_every=0,
+        window=24, train_samples=600, test_samples=200, stride=2, test_stride=4, runs=3, inference_preset="quick",
+        max_epochs=20, patience=4, batch_size=64, lr=3e-3, gan_preset="tiny", timegan_preset="tiny",
+        gan_iterations=100, gan_args=dict(batch_size=64, log_every=50, checkpoint_every=0,
                                           model_args=dict(hidden=24, d_model=32, n_blocks=1, n_heads=2, d_ff=64)),
         predictive_epochs=10, predictive_iterations=300, tsne_points=300,
     ),

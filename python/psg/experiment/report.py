@@ -181,7 +181,14 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
                     v = _verdict(g["table"], "Mixed", other, tg)
                     if v:
                         lines.append(f"- {v}")
+                augs = [c for c in g["table"] if c.startswith("Half + ")]
+                if augs:  # the same-size comparison: Half + one augmented copy vs Half + synthetic
+                    best = min(augs, key=lambda c: g["table"][c][tg]["mean"])
+                    lines.append(f"- {_verdict(g['table'], 'Mixed', best, tg)} ({best} is the best augmentation here)")
             lines.append("")
+        lines += ["Each training stops early or at the epoch limit; a set twice as large also gets twice the "
+                  "gradient steps per epoch. Mixed and the Half + augmentation sets have the same size, so "
+                  "those rows are the like-for-like comparison; Half has half the steps per epoch.", ""]
         if result["predictive"]:
             lines += ["## Predictive scores (train on synthetic, test on real Half windows; MAE, lower is better)", "",
                       "| set | TTGAN protocol | TimeGAN protocol |", "|---|---|---|"]

@@ -27,6 +27,8 @@ def run_experiment(experiment: str, data: str | Path, cfg: ExperimentConfig, out
     if experiment not in EXPERIMENTS:
         raise ValueError(f"unknown experiment {experiment!r}; choose from {sorted(EXPERIMENTS)}")
     t0 = time.perf_counter()
+    plain_log = log
+    log = lambda msg: plain_log(f"[{time.perf_counter() - t0:7.1f} s] {msg}")  # noqa: E731
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     p = prepare(data, cfg)
