@@ -85,15 +85,20 @@ def bench_cpu(tmp: Path, seconds: float) -> dict[str, Any]:
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         journal, saved = root / "journal" / "episode_000000.psgj", root / "data" / "episode_000000.parquet"
         first = last = None  # (wall s, collect cpu s, emulator cpu s)
-        while proc.poll() is None and not saved.exists():
+        ended = None  # (status, rusage) once reaped; Popen.poll() would reap it without the rusage
+        while ended is None and not saved.exists():
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                ended = (status, usage)
+                break
             try:
                 if journal.exists() and journal.stat().st_size > 0:
                     last = (time.perf_counter(), _cpu_s(proc.pid), _cpu_s(sim.pid))
                     first = first or last
             except (FileNotFoundError, ProcessLookupError):  # it ended between the checks
-                break
+                pass
             time.sleep(0.2)  # sampling interval of the measurement, not synchronisation
-        _, status, usage = os.wait4(proc.pid, 0)
+        status, usage = ended if ended is not None else os.wait4(proc.pid, 0)[1:]
         wall = time.perf_counter() - t_start
         proc.returncode = os.waitstatus_to_exitcode(status)
         err = proc.stderr.read() if proc.stderr else ""
