@@ -29,16 +29,20 @@ def run_experiment(experiment: str, data: str | Path, cfg: ExperimentConfig, out
     t0 = time.perf_counter()
     plain_log = log
     log = lambda msg: plain_log(f"[{time.perf_counter() - t0:7.1f} s] {msg}")  # noqa: E731
+    previous_threads = torch.get_num_threads()
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    p = prepare(data, cfg)
-    out = Path(out)
-    log(f"{experiment}: {len(p.train)} training / {len(p.test)} test windows; targets {list(p.target_cols)}")
-    if keep_generators:
-        gen_dir = out / "generators"
-        gen_dir.mkdir(parents=True, exist_ok=True)
-        result = EXPERIMENTS[experiment](p, cfg, gen_dir, log)
-    else:
-        with tempfile.TemporaryDirectory(prefix="psg-experiment-") as tmp:
-            result = EXPERIMENTS[experiment](p, cfg, Path(tmp), log)
+    try:
+        p = prepare(data, cfg)
+        out = Path(out)
+        log(f"{experiment}: {len(p.train)} training / {len(p.test)} test windows; targets {list(p.target_cols)}")
+        if keep_generators:
+            gen_dir = out / "generators"
+            gen_dir.mkdir(parents=True, exist_ok=True)
+            result = EXPERIMENTS[experiment](p, cfg, gen_dir, log)
+        else:
+            with tempfile.TemporaryDirectory(prefix="psg-experiment-") as tmp:
+                result = EXPERIMENTS[experiment](p, cfg, Path(tmp), log)
+    finally:
+        torch.set_num_threads(previous_threads)  # a library call leaves the process as it found it
     return write(out, experiment, p, cfg, str(data), result, time.perf_counter() - t0)
