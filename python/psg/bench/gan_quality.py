@@ -42,12 +42,12 @@ def run_one(dataset: str, model: str, a: argparse.Namespace, out: Path) -> dict[
     run_dir = out / f"{dataset}-{model}"
     shutil.rmtree(run_dir, ignore_errors=True)
     cfg = make_config(model, PRESET[model], data=dataset, out=str(run_dir), seq_len=24, batch_size=a.batch_size,
-                      iterations=a.iterations, seed=a.seed, threads=a.threads, checkpoint_every=0, log_every=50,
+                      iterations=a.iterations, seed=a.seed, threads=a.threads, checkpoint_every=0, log_every=50, device=a.device,
                       model_args=model_args)
     t0 = time.perf_counter()
     train(cfg, data=real, progress=False)
     train_s = time.perf_counter() - t0
-    gen = load_run(run_dir)
+    gen = load_run(run_dir, a.device)
     synthetic = WindowSet(gen.sample_labelled(len(real.windows), seed=a.seed)[0], real.feature_names, source="generated")
     r, s = prepare(real, synthetic, "auto", a.seed)
     t1 = time.perf_counter()
@@ -74,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--disc-iterations", type=int, default=2000)
     p.add_argument("--pred-iterations", type=int, default=5000)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--device", default="cpu", help="training and sampling device (the metrics run on the CPU)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("runs/gan_quality"))
     p.add_argument("--json", action="store_true")
