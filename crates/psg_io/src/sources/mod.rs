@@ -67,6 +67,41 @@ impl Unwrap32 {
     }
 }
 
+/// Counts of `[Fx, Fy, Fz, Tx, Ty, Tz]` to N and N·m: forces divide by `counts_per_force`,
+/// torques by `counts_per_torque` (the RDT and Net F/T CAN scalings differ only in width).
+pub(crate) fn counts_to_wrench<C: Copy + Into<f64>>(
+    counts: &[C; 6],
+    counts_per_force: f64,
+    counts_per_torque: f64,
+) -> [f64; 6] {
+    std::array::from_fn(|i| {
+        let per = if i < 3 {
+            counts_per_force
+        } else {
+            counts_per_torque
+        };
+        counts[i].into() / per
+    })
+}
+
+/// A wrench in counts, rounded but not yet narrowed: the caller's `as` cast
+/// saturates to its integer width and maps NaN to 0, as a sensor at its rail does.
+pub(crate) fn wrench_to_counts(
+    force_n: &[f64; 3],
+    torque_nm: &[f64; 3],
+    counts_per_force: f64,
+    counts_per_torque: f64,
+) -> [f64; 6] {
+    std::array::from_fn(|i| {
+        let (value, per) = if i < 3 {
+            (force_n[i], counts_per_force)
+        } else {
+            (torque_nm[i - 3], counts_per_torque)
+        };
+        (value * per).round()
+    })
+}
+
 /// A parsed `scheme://HOST[:PORT][?key=value&...]` source URL.
 #[derive(Clone, Debug)]
 pub(crate) struct SourceUrl {

@@ -72,30 +72,18 @@ impl Default for NetFtScale {
 impl NetFtScale {
     /// `[Fx, Fy, Fz, Tx, Ty, Tz]` in N and N·m.
     pub fn to_wrench(&self, counts: &[i16; 6]) -> [f64; 6] {
-        let mut out = [0.0; 6];
-        for (i, c) in counts.iter().enumerate() {
-            let per = if i < 3 {
-                self.counts_per_force
-            } else {
-                self.counts_per_torque
-            };
-            out[i] = f64::from(*c) / per;
-        }
-        out
+        super::counts_to_wrench(counts, self.counts_per_force, self.counts_per_torque)
     }
 
     /// Counts of a wrench, rounded and saturated to i16 (NaN gives 0).
     pub fn to_counts(&self, force_n: &[f64; 3], torque_nm: &[f64; 3]) -> [i16; 6] {
-        let mut out = [0i16; 6];
-        for i in 0..6 {
-            let (v, per) = if i < 3 {
-                (force_n[i], self.counts_per_force)
-            } else {
-                (torque_nm[i - 3], self.counts_per_torque)
-            };
-            out[i] = (v * per).round() as i16; // `as` saturates
-        }
-        out
+        super::wrench_to_counts(
+            force_n,
+            torque_nm,
+            self.counts_per_force,
+            self.counts_per_torque,
+        )
+        .map(|c| c as i16)
     }
 }
 

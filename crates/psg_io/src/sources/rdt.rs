@@ -211,31 +211,18 @@ impl Default for RdtScale {
 impl RdtScale {
     /// Forces (N) and torques (N·m) of a record: `[Fx, Fy, Fz, Tx, Ty, Tz]`.
     pub fn to_wrench(&self, counts: &[i32; 6]) -> [f64; 6] {
-        let mut out = [0.0; 6];
-        for (i, c) in counts.iter().enumerate() {
-            let per = if i < 3 {
-                self.counts_per_force
-            } else {
-                self.counts_per_torque
-            };
-            out[i] = f64::from(*c) / per;
-        }
-        out
+        super::counts_to_wrench(counts, self.counts_per_force, self.counts_per_torque)
     }
 
     /// Counts of a wrench, rounded and saturated to the i32 range (a non-finite value gives 0).
     pub fn to_counts(&self, force_n: &[f64; 3], torque_nm: &[f64; 3]) -> [i32; 6] {
-        let mut out = [0i32; 6];
-        for i in 0..6 {
-            let (value, per) = if i < 3 {
-                (force_n[i], self.counts_per_force)
-            } else {
-                (torque_nm[i - 3], self.counts_per_torque)
-            };
-            // `as` saturates on overflow and maps NaN to 0, which is what a sensor at its rail does.
-            out[i] = (value * per).round() as i32;
-        }
-        out
+        super::wrench_to_counts(
+            force_n,
+            torque_nm,
+            self.counts_per_force,
+            self.counts_per_torque,
+        )
+        .map(|c| c as i32)
     }
 }
 
