@@ -4,13 +4,15 @@
 //!
 //! Each protocol has a pure codec file (`rdt`, `natnet` + `natnet_frame`,
 //! `netft_can`) that only turns bytes into values and rejects what does not
-//! parse with a typed error; the `*_source` files add the sockets.
+//! parse with a typed error; the `*_source` files add the sockets (the UDP
+//! client side they share is `udp_client`).
 pub mod natnet;
 pub mod natnet_frame;
 pub mod natnet_source;
 pub mod netft_can;
 pub mod rdt;
 pub mod rdt_source;
+mod udp_client;
 
 pub use natnet_source::{NatNetSource, NatNetSourceConfig};
 pub use rdt_source::{RdtSource, RdtSourceConfig};
@@ -184,36 +186,6 @@ impl SourceUrl {
                 reason: format!("unknown parameter {k:?} (known: {})", known.join(", ")),
             }),
         }
-    }
-}
-
-/// Block until `socket` has a datagram to read or `timeout` passes; `true` = readable.
-/// For callers that wait for data (tests, a stand-alone reader) instead of
-/// polling on a sampler tick.
-pub(crate) fn wait_readable(
-    socket: &std::net::UdpSocket,
-    timeout: std::time::Duration,
-) -> std::io::Result<bool> {
-    use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
-    use std::os::fd::AsFd;
-    let mut fds = [PollFd::new(socket.as_fd(), PollFlags::POLLIN)];
-    let timeout = PollTimeout::try_from(timeout).unwrap_or(PollTimeout::MAX);
-    loop {
-        match poll(&mut fds, timeout) {
-            Ok(n) => return Ok(n > 0),
-            Err(nix::errno::Errno::EINTR) => continue,
-            Err(e) => return Err(e.into()),
-        }
-    }
-}
-
-/// The local address a UDP client binds for `server`: loopback for a
-/// loopback server (the emulator), else any interface.
-pub(crate) fn client_bind_addr(server: &SocketAddr) -> SocketAddr {
-    if server.ip().is_loopback() {
-        SocketAddr::from(([127, 0, 0, 1], 0))
-    } else {
-        SocketAddr::from(([0, 0, 0, 0], 0))
     }
 }
 

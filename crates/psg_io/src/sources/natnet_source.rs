@@ -6,16 +6,19 @@
 //! streams FRAMEOFDATA to this socket while KEEPALIVEs arrive. Each reading is
 //! the labelled markers of the newest frame, in mm, in a fixed channel layout
 //! (`models × markers_per_model`); an occluded or absent marker is NaN.
-use std::io::ErrorKind;
-use std::net::{SocketAddr, UdpSocket};
+use std::net::SocketAddr;
 
 use super::natnet::{
     encode_connect, encode_request, msg, split_message, ModelDef, NatNetError, ServerInfo, Version,
     COMMAND_PORT,
 };
 use super::natnet_frame::FrameOfData;
-use super::{client_bind_addr, SequenceTracker, SourceUrl};
+use super::udp_client::{Received, UdpClient};
+use super::{SequenceTracker, SourceUrl};
 use crate::source::{flags, Reading, Source, SourceError, SourceStats};
+
+/// The source's name: the column prefix.
+const NAME: &str = "mocap";
 
 /// Where the mocap is and which markers the readings carry.
 #[derive(Clone, Debug)]
@@ -76,7 +79,7 @@ impl NatNetSourceConfig {
 /// The motion capture over NatNet.
 pub struct NatNetSource {
     cfg: NatNetSourceConfig,
-    socket: UdpSocket,
+    link: UdpClient,
     channels: Vec<String>,
     server_info: Option<ServerInfo>,
     model_def: Option<ModelDef>,
@@ -89,15 +92,12 @@ pub struct NatNetSource {
     last_heard_ns: Option<u64>,
     last_keepalive_ns: Option<u64>,
     last_connect_ns: Option<u64>,
-    silent: bool,
 }
 
 impl NatNetSource {
     /// Bind a client socket and send CONNECT.
     pub fn open(cfg: NatNetSourceConfig) -> Result<Self, SourceError> {
-        let socket = UdpSocket::bind(client_bind_addr(&cfg.server))?;
-        socket.connect(cfg.server)?;
-        socket.set_nonblocking(true)?;
+        let link = UdpClient::connect(cfg.server, NAME)?;
         let mut channels = Vec::with_capacity(3 * cfg.marker_count());
         for model in 1..=cfg.models {
             for marker in 1..=cfg.markers_per_model {
@@ -108,7 +108,7 @@ impl NatNetSource {
         }
         let mut source = NatNetSource {
             cfg,
-            socket,
+            link,
             channels,
             server_info: None,
             model_def: None,
@@ -120,7 +120,6 @@ impl NatNetSource {
             last_heard_ns: None,
             last_keepalive_ns: None,
             last_connect_ns: None,
-            silent: false,
         };
         source.send(&encode_connect(Version::V4_1))?;
         Ok(source)
@@ -138,7 +137,7 @@ impl NatNetSource {
 
     /// Wait until a datagram from the server is ready for `poll`, or `timeout`; `true` = ready.
     pub fn wait(&self, timeout: std::time::Duration) -> std::io::Result<bool> {
-        super::wait_readable(&self.socket, timeout)
+        self.link.wait(timeout)
     }
 
     /// Why the last rejected datagram was rejected.
@@ -158,20 +157,22 @@ impl NatNetSource {
     }
 
     fn send(&mut self, packet: &[u8]) -> Result<(), SourceError> {
-        match self.socket.send(packet) {
-            Ok(_) => Ok(()),
-            Err(e) if e.kind() == ErrorKind::ConnectionRefused => Err(self.disconnected()),
-            Err(e) => Err(e.into()),
-        }
+        self.link.send(packet, &mut self.stats)
     }
 
-    fn disconnected(&mut self) -> SourceError {
-        if !self.silent {
-            self.silent = true;
-            self.stats.disconnects += 1;
-        }
-        SourceError::Disconnected {
-            name: "mocap".to_string(),
+    /// Take in every datagram that is waiting; `Ok(true)` = the server's port refused.
+    fn drain(&mut self, buf: &mut [u8], now_ns: u64) -> std::io::Result<bool> {
+        loop {
+            match self.link.recv(buf)? {
+                Received::Datagram(n) => {
+                    if let Err(e) = self.take_packet(&buf[..n], now_ns) {
+                        self.stats.malformed += 1;
+                        self.last_error = Some(e);
+                    }
+                }
+                Received::Drained => return Ok(false),
+                Received::Refused => return Ok(true),
+            }
         }
     }
 
@@ -202,7 +203,7 @@ impl NatNetSource {
         self.stats.packets += 1;
         self.stats.gaps += self.frames.observe(frame.frame_number);
         self.last_heard_ns = Some(now_ns);
-        self.silent = false;
+        self.link.heard();
         let per_model = usize::from(self.cfg.markers_per_model);
         let mut values = vec![f64::NAN; 3 * self.cfg.marker_count()];
         for m in &frame.labeled_markers {
@@ -242,7 +243,7 @@ impl NatNetSource {
 
 impl Source for NatNetSource {
     fn name(&self) -> &str {
-        "mocap"
+        NAME
     }
 
     fn channels(&self) -> &[String] {
@@ -250,29 +251,11 @@ impl Source for NatNetSource {
     }
 
     fn poll(&mut self, now_ns: u64) -> Result<(), SourceError> {
+        // The buffer leaves `self` while `drain` borrows it, and always comes back.
         let mut buf = std::mem::take(&mut self.buf);
-        let mut refused = false;
-        loop {
-            match self.socket.recv(&mut buf) {
-                Ok(n) => {
-                    if let Err(e) = self.take_packet(&buf[..n], now_ns) {
-                        self.stats.malformed += 1;
-                        self.last_error = Some(e);
-                    }
-                }
-                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                Err(e) if e.kind() == ErrorKind::Interrupted => continue,
-                Err(e) if e.kind() == ErrorKind::ConnectionRefused => {
-                    refused = true;
-                    break;
-                }
-                Err(e) => {
-                    self.buf = buf;
-                    return Err(e.into());
-                }
-            }
-        }
+        let drained = self.drain(&mut buf, now_ns);
         self.buf = buf;
+        let refused = drained?;
         let heard = *self.last_heard_ns.get_or_insert(now_ns);
         let last_connect = *self.last_connect_ns.get_or_insert(now_ns);
         let silence = now_ns.saturating_sub(heard);
@@ -291,7 +274,7 @@ impl Source for NatNetSource {
             let _ = self.send(&encode_request(msg::KEEPALIVE));
         }
         if refused || silence >= self.cfg.silence_timeout_ns {
-            return Err(self.disconnected());
+            return Err(self.link.disconnected(&mut self.stats));
         }
         Ok(())
     }

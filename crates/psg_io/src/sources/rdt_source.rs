@@ -6,18 +6,21 @@
 //! `stats().gaps`; a datagram that is not whole records is `malformed`. If
 //! the stream falls silent the request is re-sent (the sensor keeps only the
 //! latest requester, so another client may have taken it over).
-use std::io::ErrorKind;
-use std::net::{SocketAddr, UdpSocket};
+use std::net::SocketAddr;
 
 use super::rdt::{
     decode_records, RdtCommand, RdtError, RdtRecord, RdtRequest, RdtScale, DEFAULT_ADC_RATE_HZ,
     RDT_PORT,
 };
-use super::{client_bind_addr, SequenceTracker, SourceUrl, Unwrap32};
+use super::udp_client::{Received, UdpClient};
+use super::{SequenceTracker, SourceUrl, Unwrap32};
 use crate::source::{flags, Reading, Source, SourceError, SourceStats};
 
 /// Source-specific flag: the status word has bits set other than the overload bit.
 pub const FLAG_STATUS_ERROR: u32 = 1 << 16;
+
+/// The source's name: the column prefix.
+const NAME: &str = "loadcell";
 
 /// Channels of every reading: forces in N, torques in N·m.
 pub const CHANNELS: [&str; 6] = ["fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm"];
@@ -64,7 +67,7 @@ impl RdtSourceConfig {
 /// The load cell over RDT.
 pub struct RdtSource {
     cfg: RdtSourceConfig,
-    socket: UdpSocket,
+    link: UdpClient,
     channels: Vec<String>,
     sequence: SequenceTracker,
     ft_clock: Unwrap32,
@@ -74,18 +77,15 @@ pub struct RdtSource {
     /// Sampler time of the last record, or of the last request when none came since.
     last_heard_ns: Option<u64>,
     last_request_ns: Option<u64>,
-    silent: bool,
 }
 
 impl RdtSource {
     /// Bind a client socket and send the streaming request.
     pub fn open(cfg: RdtSourceConfig) -> Result<Self, SourceError> {
-        let socket = UdpSocket::bind(client_bind_addr(&cfg.server))?;
-        socket.connect(cfg.server)?;
-        socket.set_nonblocking(true)?;
+        let link = UdpClient::connect(cfg.server, NAME)?;
         let mut source = RdtSource {
             cfg,
-            socket,
+            link,
             channels: CHANNELS.iter().map(|c| c.to_string()).collect(),
             sequence: SequenceTracker::default(),
             ft_clock: Unwrap32::default(),
@@ -94,7 +94,6 @@ impl RdtSource {
             last_error: None,
             last_heard_ns: None,
             last_request_ns: None,
-            silent: false,
         };
         source.send(RdtCommand::RealTime)?;
         Ok(source)
@@ -102,7 +101,7 @@ impl RdtSource {
 
     /// The address this client receives on.
     pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
-        self.socket.local_addr()
+        self.link.local_addr()
     }
 
     /// Zero the sensor at its current load (software bias, command 0x0042).
@@ -117,7 +116,7 @@ impl RdtSource {
 
     /// Wait until a datagram from the sensor is ready for `poll`, or `timeout`; `true` = ready.
     pub fn wait(&self, timeout: std::time::Duration) -> std::io::Result<bool> {
-        super::wait_readable(&self.socket, timeout)
+        self.link.wait(timeout)
     }
 
     /// Why the last rejected datagram was rejected.
@@ -129,27 +128,11 @@ impl RdtSource {
         if command == RdtCommand::RealTime {
             self.sequence.reset(); // the sensor restarts rdt_sequence at 1
         }
-        match self.socket.send(
-            &RdtRequest {
-                command,
-                sample_count: 0,
-            }
-            .encode(),
-        ) {
-            Ok(_) => Ok(()),
-            Err(e) if e.kind() == ErrorKind::ConnectionRefused => Err(self.disconnected()),
-            Err(e) => Err(e.into()),
-        }
-    }
-
-    fn disconnected(&mut self) -> SourceError {
-        if !self.silent {
-            self.silent = true;
-            self.stats.disconnects += 1;
-        }
-        SourceError::Disconnected {
-            name: self.name().to_string(),
-        }
+        let request = RdtRequest {
+            command,
+            sample_count: 0,
+        };
+        self.link.send(&request.encode(), &mut self.stats)
     }
 
     fn take_record(&mut self, record: &RdtRecord, now_ns: u64) {
@@ -174,7 +157,7 @@ impl RdtSource {
 
 impl Source for RdtSource {
     fn name(&self) -> &str {
-        "loadcell"
+        NAME
     }
 
     fn channels(&self) -> &[String] {
@@ -183,30 +166,23 @@ impl Source for RdtSource {
 
     fn poll(&mut self, now_ns: u64) -> Result<(), SourceError> {
         let mut buf = [0u8; 2048];
-        let mut refused = false;
-        loop {
-            match self.socket.recv(&mut buf) {
-                Ok(n) => match decode_records(&buf[..n]) {
+        let refused = loop {
+            match self.link.recv(&mut buf)? {
+                Received::Datagram(n) => match decode_records(&buf[..n]) {
                     Ok(records) => {
                         records.iter().for_each(|r| self.take_record(r, now_ns));
                         self.last_heard_ns = Some(now_ns);
-                        self.silent = false;
+                        self.link.heard();
                     }
                     Err(e) => {
                         self.stats.malformed += 1;
                         self.last_error = Some(e);
                     }
                 },
-                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                Err(e) if e.kind() == ErrorKind::Interrupted => continue,
-                // ICMP port unreachable: nobody listens at the sensor's address.
-                Err(e) if e.kind() == ErrorKind::ConnectionRefused => {
-                    refused = true;
-                    break;
-                }
-                Err(e) => return Err(e.into()),
+                Received::Drained => break false,
+                Received::Refused => break true,
             }
-        }
+        };
         let heard = *self.last_heard_ns.get_or_insert(now_ns);
         let silence = now_ns.saturating_sub(heard);
         let since_request = now_ns.saturating_sub(*self.last_request_ns.get_or_insert(now_ns));
@@ -216,7 +192,7 @@ impl Source for RdtSource {
             let _ = self.send(RdtCommand::RealTime);
         }
         if refused || silence >= self.cfg.silence_timeout_ns {
-            return Err(self.disconnected());
+            return Err(self.link.disconnected(&mut self.stats));
         }
         Ok(())
     }
