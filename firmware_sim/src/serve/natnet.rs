@@ -117,16 +117,6 @@ impl NatNetDevice {
         })
     }
 
-    /// Counters so far.
-    pub fn stats(&self) -> NatNetServerStats {
-        self.stats
-    }
-
-    /// The client frames go to, if any.
-    pub fn client(&self) -> Option<SocketAddr> {
-        self.client
-    }
-
     /// What SERVERINFO says.
     pub fn server_info(&self) -> ServerInfo {
         ServerInfo {
@@ -260,6 +250,16 @@ impl NatNetDevice {
 }
 
 impl UdpDevice for NatNetDevice {
+    type Stats = NatNetServerStats;
+
+    fn stats(&self) -> NatNetServerStats {
+        self.stats
+    }
+
+    fn client(&self) -> Option<SocketAddr> {
+        self.client
+    }
+
     fn on_datagram(&mut self, socket: &UdpSocket, from: SocketAddr, bytes: &[u8], now_s: f64) {
         if let Err(e) = self.handle(socket, from, bytes, now_s) {
             self.stats.bad_requests += 1;
@@ -286,10 +286,8 @@ impl UdpDevice for NatNetDevice {
     }
 }
 
-/// The running emulated Motive.
-pub struct NatNetServer {
-    inner: UdpServer<NatNetDevice>,
-}
+/// The running emulated Motive; `emit_for` streams one frame in virtual time.
+pub type NatNetServer = UdpServer<NatNetDevice>;
 
 impl NatNetServer {
     /// Bind 127.0.0.1:`cfg.port` and serve the markers of `snapshot` (its
@@ -307,38 +305,6 @@ impl NatNetServer {
         };
         let rate = cfg.paced.then_some(cfg.rate_hz);
         let device = NatNetDevice::new(cfg.clone(), snapshot.clone(), fingers)?;
-        Ok(NatNetServer {
-            inner: UdpServer::start(cfg.port, rate, device, snapshot, "natnet-server")?,
-        })
-    }
-
-    /// The bound address (127.0.0.1:port).
-    pub fn addr(&self) -> SocketAddr {
-        self.inner.addr()
-    }
-
-    /// The bound port.
-    pub fn port(&self) -> u16 {
-        self.addr().port()
-    }
-
-    /// Virtual time: answer pending requests, then stream one frame for `snapshot`.
-    pub fn emit_for(&self, snapshot: &RigSnapshot) {
-        self.inner.emit_for(snapshot);
-    }
-
-    /// Counters so far.
-    pub fn stats(&self) -> NatNetServerStats {
-        self.inner.device().stats()
-    }
-
-    /// The current client.
-    pub fn client(&self) -> Option<SocketAddr> {
-        self.inner.device().client()
-    }
-
-    /// Stop serving and close the socket.
-    pub fn stop(self) {
-        self.inner.stop();
+        UdpServer::bind(cfg.port, rate, device, snapshot, "natnet-server")
     }
 }

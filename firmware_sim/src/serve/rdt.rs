@@ -132,19 +132,9 @@ impl RdtDevice {
         })
     }
 
-    /// Counters so far.
-    pub fn stats(&self) -> RdtServerStats {
-        self.stats
-    }
-
     /// Why the last bad request was rejected.
     pub fn last_error(&self) -> Option<RdtError> {
         self.last_error
-    }
-
-    /// The client streams go to, if any.
-    pub fn client(&self) -> Option<SocketAddr> {
-        self.stream.map(|s| s.client)
     }
 
     fn raw_counts(&self, snap: &RigSnapshot) -> [i32; 6] {
@@ -209,6 +199,16 @@ impl RdtDevice {
 }
 
 impl UdpDevice for RdtDevice {
+    type Stats = RdtServerStats;
+
+    fn stats(&self) -> RdtServerStats {
+        self.stats
+    }
+
+    fn client(&self) -> Option<SocketAddr> {
+        self.stream.map(|s| s.client)
+    }
+
     fn on_datagram(&mut self, _socket: &UdpSocket, from: SocketAddr, bytes: &[u8], _now_s: f64) {
         if let Err(e) = self.handle(from, bytes) {
             self.stats.bad_requests += 1;
@@ -241,48 +241,14 @@ impl UdpDevice for RdtDevice {
     }
 }
 
-/// The running emulated sensor.
-pub struct RdtServer {
-    inner: UdpServer<RdtDevice>,
-}
+/// The running emulated sensor; `emit_for` streams one record in virtual time.
+pub type RdtServer = UdpServer<RdtDevice>;
 
 impl RdtServer {
     /// Bind 127.0.0.1:`cfg.port` and serve the load cell of `snapshot`.
     pub fn start(cfg: RdtServerConfig, snapshot: SharedSnapshot) -> io::Result<Self> {
         let rate = cfg.paced.then_some(cfg.rate_hz);
         let device = RdtDevice::new(cfg.clone(), snapshot.clone())?;
-        Ok(RdtServer {
-            inner: UdpServer::start(cfg.port, rate, device, snapshot, "rdt-server")?,
-        })
-    }
-
-    /// The bound address (127.0.0.1:port).
-    pub fn addr(&self) -> SocketAddr {
-        self.inner.addr()
-    }
-
-    /// The bound port.
-    pub fn port(&self) -> u16 {
-        self.addr().port()
-    }
-
-    /// Virtual time: answer pending requests, then stream one record for `snapshot`.
-    pub fn emit_for(&self, snapshot: &RigSnapshot) {
-        self.inner.emit_for(snapshot);
-    }
-
-    /// Counters so far.
-    pub fn stats(&self) -> RdtServerStats {
-        self.inner.device().stats()
-    }
-
-    /// The current streaming client.
-    pub fn client(&self) -> Option<SocketAddr> {
-        self.inner.device().client()
-    }
-
-    /// Stop serving and close the socket.
-    pub fn stop(self) {
-        self.inner.stop();
+        UdpServer::bind(cfg.port, rate, device, snapshot, "rdt-server")
     }
 }

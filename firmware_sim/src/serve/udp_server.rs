@@ -17,13 +17,20 @@ use crate::plant::{RigSnapshot, SharedSnapshot};
 /// The protocol logic behind a [`UdpServer`]. `now_s` is the server's time
 /// line: wall seconds since start when paced, the plant's `t_s` in virtual time.
 pub trait UdpDevice: Send + 'static {
+    /// The device's counters.
+    type Stats: Copy;
     /// A datagram arrived from `from`.
     fn on_datagram(&mut self, socket: &UdpSocket, from: SocketAddr, bytes: &[u8], now_s: f64);
     /// The periodic emission for the rig state `snapshot`.
     fn on_tick(&mut self, socket: &UdpSocket, snapshot: &RigSnapshot, now_s: f64);
+    /// Counters so far.
+    fn stats(&self) -> Self::Stats;
+    /// The client the device streams to, if any.
+    fn client(&self) -> Option<SocketAddr>;
 }
 
-/// A running UDP server around a device `D`.
+/// A running UDP server around a device `D`. Each protocol adds its own
+/// `start(cfg, snapshot)` (see `RdtServer`, `NatNetServer`).
 pub struct UdpServer<D: UdpDevice> {
     socket: Arc<UdpSocket>,
     device: Arc<Mutex<D>>,
@@ -36,7 +43,7 @@ impl<D: UdpDevice> UdpServer<D> {
     /// Bind 127.0.0.1:`port` (0 = a free port). With `rate_hz = Some(r)` a
     /// thread emits at `r` on absolute deadlines and answers requests; with
     /// `None` nothing runs until [`emit_for`](Self::emit_for) is called.
-    pub fn start(
+    pub fn bind(
         port: u16,
         rate_hz: Option<f64>,
         device: D,
@@ -84,6 +91,21 @@ impl<D: UdpDevice> UdpServer<D> {
         self.addr
     }
 
+    /// The bound port.
+    pub fn port(&self) -> u16 {
+        self.addr.port()
+    }
+
+    /// The device's counters so far.
+    pub fn stats(&self) -> D::Stats {
+        self.device().stats()
+    }
+
+    /// The client the device streams to, if any.
+    pub fn client(&self) -> Option<SocketAddr> {
+        self.device().client()
+    }
+
     /// The protocol state, e.g. to read its counters.
     pub fn device(&self) -> MutexGuard<'_, D> {
         lock(&self.device)
@@ -110,7 +132,7 @@ impl<D: UdpDevice> UdpServer<D> {
         device.on_tick(&self.socket, snapshot, snapshot.t_s);
     }
 
-    /// Stop the thread (if any) and close the socket.
+    /// Stop serving: end the thread (if any) and close the socket.
     pub fn stop(mut self) {
         self.shutdown();
     }
