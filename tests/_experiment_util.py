@@ -23,7 +23,7 @@ def finger_episode(rng: np.random.Generator, n: int, oscillating: bool, contact:
         p = np.clip(np.cumsum(rng.normal(0, 3, n)) + 40, 0, 80)
     bend = p / 80.0
     flex = 1.0 + 0.8 * bend + rng.normal(0, 0.01, n)
-    k = 1.5 if contact else 0.1
+    k = 1.5 if contact else 0.0  # free bending: nothing presses the load cell, its reading is noise (as the emulator's)
     force = np.stack([k * bend, 0.5 * k * bend**2], axis=1) + rng.normal(0, 0.01, (n, 2))
     ang = 1.2 * bend * (0.6 if contact else 1.0)
     m1 = np.stack([30 * np.sin(ang), 30 * np.cos(ang)], axis=1)

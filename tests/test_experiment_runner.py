@@ -39,6 +39,17 @@ def test_experiment_a_writes_tables_figures_and_every_number(finger, tmp_path):
     half = [r["nrmse"]["force"] for r in runs if r["condition"] == "Half"]
     assert table["Half"]["force"]["values"] == half and all(v > 0 for v in half)
     assert {"TTGAN", "TimeGAN"} <= set(res["result"]["predictive"][0])
+    # tiny trains on Overall only; each scenario gets the Overall models' scores on its own test windows, and a
+    # force that is only sensor noise (free bending) is flagged next to its number instead of given a verdict.
+    free = text[text.index("## osc_free: the Overall models"):text.index("## rand_tip")]
+    assert "| Complete |" in free and " ⚠ |" in free and "no verdict Mixed vs Half on force" in free
+    assert "ground truth of `force`" in free and "essentially noise" in free
+    tip = text[text.index("## osc_tip: the Overall models"):text.index("## osc_free")]
+    assert "essentially noise" not in tip.split("ground truth of `markers`")[0]
+    by_scenario = res["result"]["groups"]["Overall"]["by_scenario"]
+    assert not by_scenario["osc_free"]["truth"]["force"]["meaningful"] and by_scenario["osc_tip"]["truth"]["force"]["meaningful"]
+    assert by_scenario["osc_free"]["table"]["Half"]["force"]["values"] == [r["nrmse_by_scenario"]["osc_free"]["force"]
+                                                                           for r in runs if r["condition"] == "Half"]
 
 
 def test_compensation_and_b_run_and_report(finger, tmp_path):
@@ -48,6 +59,8 @@ def test_compensation_and_b_run_and_report(finger, tmp_path):
     b = run_experiment("b", finger, cfg, tmp_path / "b", log=_quiet).read_text()
     assert "## Skew: 50 % of `free` removed" in b and "## Skew: 50 % of `tip` removed" in b
     assert "| Mixed-CTTGAN |" in b and "| Mixed-TTGAN |" in b and "| Skewed |" in b
+    free_only = b[b.index("Test windows of `free` only"):b.index("## Skew: 50 % of `tip`")]
+    assert "no verdict Mixed-CTTGAN vs Skewed on force" in free_only
 
 
 def test_b_without_behaviour_labels_says_so(tmp_path, capsys):

@@ -74,3 +74,24 @@ def test_bad_training_data_is_rejected():
     w[3, 4, 2] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         train_inference(w, [0, 1], {"force": [2]})
+
+
+def test_batches_per_epoch_gives_every_set_the_same_steps():
+    import torch
+
+    from psg.train_inference import _epoch_batches
+
+    gen = torch.Generator().manual_seed(0)
+    small, large = np.arange(50), np.arange(1000)
+    for idx in (small, large):
+        batches = _epoch_batches(idx, 16, 10, gen)
+        assert len(batches) == 10 and all(len(b) == 16 for b in batches)
+        assert set(torch.cat(batches).tolist()) <= set(idx.tolist())
+    # Within one pass no window repeats; the small set needs several reshuffled passes.
+    first_pass = torch.cat(_epoch_batches(small, 16, 3, gen)).tolist()
+    assert len(set(first_pass)) == len(first_pass) == 48
+    assert sum(len(b) for b in _epoch_batches(small, 16, 0, gen)) == 50  # 0 = one whole pass, last batch partial
+    w = _toy(n=40)
+    cfg = InferenceTrainConfig(preset="quick", model_args={"hidden": 8}, max_epochs=2, batch_size=8,
+                               batches_per_epoch=7, seed=0, threads=1)
+    assert len(train_inference(w, [0, 1], {"force": [2]}, cfg).history) == 2

@@ -47,3 +47,24 @@ def test_bad_inputs():
         nrmse(np.zeros(0), np.zeros(0))
     with pytest.raises(ValueError, match="outside"):
         nrmse_by_group(np.zeros((2, 3)), np.arange(6.0).reshape(2, 3), {"force": [3]})
+
+
+def test_truth_quality_tells_noise_from_signal():
+    from psg.metrics.nrmse import truth_quality
+
+    rng = np.random.default_rng(1)
+    t = np.arange(40) / 10.0
+    noise = rng.normal(scale=0.05, size=(200, 40, 3))  # (N, T, F), like a load cell in free bending
+    q = truth_quality(noise)
+    assert q["noise_std"] == pytest.approx(0.05, rel=0.1) and q["signal_to_noise"] < 1 and not q["meaningful"]
+    assert q["floor_nrmse"] == pytest.approx(100 * q["noise_std"] / q["range"])
+    # A slow 5 N oscillation under the same noise: the noise estimate stays put, the signal dominates.
+    phase = rng.uniform(0, 2 * np.pi, size=(200, 1, 1))
+    loaded = 5.0 * np.sin(0.5 * t[None, :, None] + phase) + noise
+    q = truth_quality(loaded)
+    assert q["noise_std"] == pytest.approx(0.05, rel=0.15)
+    assert q["signal_std"] == pytest.approx(5.0 / np.sqrt(2), rel=0.1) and q["meaningful"]
+    assert q["constant_nrmse"] == pytest.approx(100 * loaded.std(axis=(0, 1)).mean() / q["range"], rel=0.05)
+    assert truth_quality(np.ones((3, 4, 2)))["signal_to_noise"] == 0.0
+    with pytest.raises(ValueError, match="T >= 3"):
+        truth_quality(np.zeros((3, 2, 2)))

@@ -27,7 +27,9 @@ class InferenceTrainConfig:
     preset: str = "paper"  # model preset in psg.models.inference.PRESETS ("paper", "authors_checkpoint", "quick")
     model_args: dict[str, Any] = field(default_factory=dict)  # overrides of the preset (hidden, cell, ...)
     max_epochs: int = 100  # upper bound on passes over the training windows
-    max_batches_per_epoch: int = 0  # cap on mini-batches per epoch (0 = the whole training split)
+    # Mini-batches per epoch, drawn from reshuffled passes over the training split, so every training set,
+    # small or large, gets the same optimiser steps and the cost is bounded (0 = one pass per epoch).
+    batches_per_epoch: int = 0
     batch_size: int = 128  # windows per mini-batch
     lr: float = 1e-3  # Adam learning rate
     val_fraction: float = 0.1  # share of the training windows held out for early stopping
@@ -56,6 +58,20 @@ def _group_slices(target_cols: Mapping[str, Sequence[int]]) -> list[slice]:
 
 def _loss(pred: torch.Tensor, truth: torch.Tensor, slices: list[slice]) -> torch.Tensor:
     return torch.stack([((pred[..., s] - truth[..., s]) ** 2).mean() for s in slices]).mean()
+
+
+def _epoch_batches(train_idx: np.ndarray, batch_size: int, n_batches: int, gen: torch.Generator) -> list[torch.Tensor]:
+    """One epoch's mini-batches of training indices: one shuffled pass, or exactly ``n_batches``
+    taken from as many reshuffled passes as that needs (the last partial batch of a pass is dropped)."""
+    idx = torch.from_numpy(train_idx)
+    if not n_batches:
+        return list(idx[torch.randperm(len(idx), generator=gen)].split(batch_size))
+    per_pass = max(1, len(idx) // batch_size)
+    out: list[torch.Tensor] = []
+    while len(out) < n_batches:
+        full = idx[torch.randperm(len(idx), generator=gen)].split(batch_size)
+        out.extend(full[:per_pass])
+    return out[:n_batches]
 
 
 def train_inference(
@@ -105,10 +121,7 @@ def _fit(w: np.ndarray, input_cols: Sequence[int], target_cols: Mapping[str, Seq
     history: list[dict[str, float]] = []
     for epoch in range(1, cfg.max_epochs + 1):
         model.train()
-        perm = torch.from_numpy(train_idx)[torch.randperm(len(train_idx), generator=gen)]
-        batches = perm.split(cfg.batch_size)
-        if cfg.max_batches_per_epoch:
-            batches = batches[: cfg.max_batches_per_epoch]
+        batches = _epoch_batches(train_idx, cfg.batch_size, cfg.batches_per_epoch, gen)
         total = 0.0
         for idx in batches:
             xb, yb = x[idx].to(dev), y[idx].to(dev)  # (B, T, I), (B, T, O)

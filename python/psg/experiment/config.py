@@ -22,7 +22,7 @@ class ExperimentConfig:
     inference_preset: str = "paper"  # psg.models.inference preset ("paper", "authors_checkpoint", "quick")
     inference_args: dict[str, Any] = field(default_factory=dict)  # overrides of that preset (hidden, cell, ...)
     max_epochs: int = 100  # inference training: epoch limit (early stopping usually ends it sooner)
-    max_batches_per_epoch: int = 0  # inference training: cap on mini-batches per epoch (0 = all)
+    batches_per_epoch: int = 0  # inference training: mini-batches per epoch, equal for every set (0 = one pass)
     patience: int = 10  # inference training: early-stopping patience in epochs
     batch_size: int = 128  # inference training: windows per mini-batch
     lr: float = 1e-3  # inference training: Adam learning rate
@@ -46,14 +46,18 @@ class ExperimentConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     # The paper's sizes and full training; meant for a GPU.
     "paper": dict(threads=0),
-    # Small models and data: the whole of experiment A on a 2-core CPU in under 30 minutes. The GANs'
-    # recurrent nets dominate the time (about 0.5 s per joint iteration on one core), hence 24-step
-    # windows (TimeGAN's length) and 100 iterations per phase: far too few for good synthetic data.
+    # The paper's split (first 9000 / last 3000 samples per scenario) with CPU-sized models: the whole of
+    # experiment A in about 15 minutes on a 2-core CPU. The inference model gets 25 mini-batches per epoch
+    # whatever the set's size, at most 40 epochs (1000 Adam steps; its validation loss is near its plateau
+    # there) and is trained on Overall only; per-scenario rows score those models on each scenario's test
+    # windows. The GANs' recurrent nets cost about 0.1 s per step on one core, so 150 iterations per phase
+    # (24-step windows, TimeGAN's length) is what fits: far too few for good synthetic data.
     "quick": dict(
-        window=24, train_samples=600, test_samples=200, stride=2, test_stride=4, runs=3, inference_preset="quick",
-        max_epochs=20, patience=4, batch_size=64, lr=3e-3, gan_preset="tiny", timegan_preset="tiny",
-        gan_iterations=100, gan_args=dict(batch_size=64, log_every=50, checkpoint_every=0,
-                                          model_args=dict(hidden=24, d_model=32, n_blocks=1, n_heads=2, d_ff=64)),
+        window=24, train_samples=9000, test_samples=3000, stride=2, test_stride=4, runs=3, per_scenario=False,
+        inference_preset="quick", max_epochs=40, batches_per_epoch=25, patience=6, batch_size=64, lr=3e-3,
+        gan_preset="tiny", timegan_preset="tiny", gan_iterations=150,
+        gan_args=dict(batch_size=64, log_every=50, checkpoint_every=0,
+                      model_args=dict(hidden=24, d_model=32, n_blocks=1, n_heads=2, d_ff=64)),
         predictive_epochs=10, predictive_iterations=300, tsne_points=300,
     ),
     # Seconds-long end-to-end run for the test suite; its numbers mean nothing.

@@ -7,7 +7,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from psg.metrics.nrmse import nrmse_by_group
+from psg.metrics.nrmse import nrmse_by_group, truth_quality_by_group
 
 from .data import ExperimentError, Prepared, Windows, first_part, restrict
 from .runs import Scored, augmented, fit_and_score, summarise
@@ -27,6 +27,17 @@ def _table(records: list[dict[str, Any]], groups: list[str]) -> dict[str, dict[s
         rows = [r for r in records if r["condition"] == cond]
         out[cond] = {g: summarise([r["nrmse"][g] for r in rows]) for g in groups}
     return out
+
+
+def _truth(p: Prepared, mask: np.ndarray | None = None) -> dict[str, dict[str, Any]]:
+    """Signal-to-noise etc. of each target group's test ground truth (or of the masked windows)."""
+    return truth_quality_by_group(p.test.x if mask is None else p.test.x[mask], p.target_cols)
+
+
+def _by_scenario(p: Prepared, prediction: np.ndarray) -> dict[str, dict[str, float]]:
+    """NRMSE per target group on each scenario's test windows (normalised by that subset's range)."""
+    return {s: nrmse_by_group(prediction[p.test.scenario == s], p.test.x[p.test.scenario == s], p.target_cols)
+            for s in p.scenarios if (p.test.scenario == s).any()}
 
 
 def _scaled(p: Prepared, x: np.ndarray) -> np.ndarray:
@@ -66,6 +77,8 @@ def run_a(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
                 sets[f"Half + {method}"] = augmented(q, q.half, method, seed)
             for cond, x in sets.items():
                 scored = fit_and_score(q, x, cfg, seed, cond)
+                if group == "Overall" and len(p.scenarios) > 1:
+                    scored.record["nrmse_by_scenario"] = _by_scenario(q, scored.prediction)
                 records.append(scored.record)
                 log(f"  {cond:<20} " + "  ".join(f"{g} {v:.2f} %" for g, v in scored.nrmse.items()))
                 if group == "Overall" and r == 0 and cond in ("Complete", "Half", "Mixed"):
@@ -79,9 +92,16 @@ def run_a(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
                 if r == 0:
                     result["tsne_sets"] = {"real": _scaled(q, q.half.x), "TTGAN": _scaled(q, synth),
                                            "TimeGAN": _scaled(q, tg)}
-        result["groups"][group] = {"runs": records, "table": _table(records, target_groups),
+        result["groups"][group] = {"runs": records, "table": _table(records, target_groups), "truth": _truth(q),
                                    "train_windows": len(q.train), "half_windows": len(q.half),
                                    "test_windows": len(q.test)}
+        if group == "Overall" and len(p.scenarios) > 1:  # the Overall models scored on each scenario's windows
+            result["groups"][group]["by_scenario"] = {
+                s: {"table": {cond: {g: summarise([r["nrmse_by_scenario"][s][g] for r in records
+                                                   if r["condition"] == cond]) for g in target_groups}
+                              for cond in result["groups"][group]["table"]},
+                    "truth": _truth(q, q.test.scenario == s), "test_windows": int((q.test.scenario == s).sum())}
+                for s in p.scenarios if (q.test.scenario == s).any()}
     return result
 
 
@@ -112,7 +132,7 @@ def run_compensation(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str
         fracs = sorted({x["fraction"] for x in rows}, reverse=True)
         curves[curve] = {str(f): {g: summarise([x["nrmse"][g] for x in rows if x["fraction"] == f])
                                   for g in target_groups} for f in fracs}
-    return {"runs": records, "curves": curves, "full_windows": full}
+    return {"runs": records, "curves": curves, "full_windows": full, "truth": _truth(p)}
 
 
 def run_b(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
@@ -152,6 +172,7 @@ def run_b(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
         table_b = {cond: {g: summarise([x["nrmse_skewed_behaviour"][g] for x in records if x["condition"] == cond])
                           for g in target_groups} for cond in table}
         result["skews"][b] = {"runs": records, "table": table, "table_skewed_behaviour": table_b,
+                              "truth": _truth(p), "truth_skewed_behaviour": _truth(p, test_b),
                               "removed_windows": removed, "train_windows": len(p.train)}
     return result
 

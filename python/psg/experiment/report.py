@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from psg.metrics.nrmse import MIN_SIGNAL_TO_NOISE
+
 from .data import Prepared
 
 
@@ -14,18 +16,42 @@ def _pm(cell: dict[str, Any]) -> str:
     return f"{cell['mean']:.2f} ± {cell['std']:.2f}"
 
 
-def _md_table(table: dict[str, dict[str, Any]], groups: list[str]) -> list[str]:
+NOISE_MARK = "⚠"  # next to a number whose ground truth is essentially noise
+
+
+def _md_table(table: dict[str, dict[str, Any]], groups: list[str],
+              truth: dict[str, dict[str, Any]] | None = None) -> list[str]:
+    """Mean ± std per condition and target group; a group whose ground truth is noise gets NOISE_MARK."""
+    mark = {g: f" {NOISE_MARK}" if truth and not truth[g]["meaningful"] else "" for g in groups}
     lines = ["| condition | " + " | ".join(f"{g} NRMSE % (mean ± std)" for g in groups) + " |",
              "|---|" + "---|" * len(groups)]
     for cond, row in table.items():
-        lines.append(f"| {cond} | " + " | ".join(_pm(row[g]) for g in groups) + " |")
+        lines.append(f"| {cond} | " + " | ".join(_pm(row[g]) + mark[g] for g in groups) + " |")
     return lines
 
 
-def _verdict(table: dict[str, dict[str, Any]], a: str, b: str, group: str) -> str:
+def _truth_lines(truth: dict[str, dict[str, Any]], units: dict[str, str]) -> list[str]:
+    """What the test ground truth of each group allows NRMSE to say (see psg.metrics.nrmse.truth_quality)."""
+    lines = []
+    for g, q in truth.items():
+        u = f" {units[g]}" if units.get(g) else ""
+        text = (f"- ground truth of `{g}`: range {q['range']:.3g}{u}, signal std {q['signal_std']:.3g}{u}, "
+                f"noise std {q['noise_std']:.3g}{u}, signal/noise {q['signal_to_noise']:.2f}; a perfect noise-free "
+                f"prediction would score {q['floor_nrmse']:.2f} %, the best constant {q['constant_nrmse']:.2f} %.")
+        if not q["meaningful"]:
+            text += (f" **{NOISE_MARK} essentially noise (signal/noise < {MIN_SIGNAL_TO_NOISE:g}): NRMSE of `{g}` "
+                     "here measures the sensor's noise and drift, not the model, and is not meaningful.**")
+        lines.append(text)
+    return lines
+
+
+def _verdict(table: dict[str, dict[str, Any]], a: str, b: str, group: str,
+             truth: dict[str, dict[str, Any]] | None = None) -> str:
     """Plain statement of whether condition ``a`` has a lower NRMSE than ``b``, with the noise in mind."""
     if a not in table or b not in table:
         return ""
+    if truth and not truth[group]["meaningful"]:
+        return f"no verdict {a} vs {b} on {group}: its ground truth is essentially noise ({NOISE_MARK})."
     ma, mb = table[a][group]["mean"], table[b][group]["mean"]
     noise = max(table[a][group]["std"], table[b][group]["std"])
     if ma < mb:
@@ -33,6 +59,39 @@ def _verdict(table: dict[str, dict[str, Any]], a: str, b: str, group: str) -> st
     else:
         word = f"**{a} does not beat {b}**" if ma - mb > noise else f"{a} is not lower than {b} (within the run-to-run std)"
     return f"{word} on {group}: {ma:.2f} % vs {mb:.2f} % (std up to {noise:.2f})."
+
+
+def _steps_note(cfg: Any) -> str:
+    if cfg.batches_per_epoch:
+        return (f"Every training set gets the same optimiser steps: {cfg.batches_per_epoch} mini-batches of "
+                f"{cfg.batch_size} windows per epoch, at most {cfg.max_epochs} epochs (early stopping, patience "
+                f"{cfg.patience}); sets differ only in how many distinct windows those steps see.")
+    return ("Each training stops early or at the epoch limit; a set twice as large also gets twice the gradient "
+            "steps per epoch. Mixed and the Half + augmentation sets have the same size, so those rows are the "
+            "like-for-like comparison; Half has half the steps per epoch.")
+
+
+def _group_units(p: Prepared) -> dict[str, str]:
+    """A target group's unit when all its features share one (else empty)."""
+    out = {}
+    for g, cols in p.target_cols.items():
+        us = {p.units.get(p.feature_names[c], "") for c in cols}
+        out[g] = us.pop() if len(us) == 1 else ""
+    return out
+
+
+def _verdicts_a(table: dict[str, dict[str, Any]], groups: list[str], truth: dict[str, dict[str, Any]]) -> list[str]:
+    lines = []
+    for tg in groups:
+        for other in ("Half", "Complete"):
+            v = _verdict(table, "Mixed", other, tg, truth)
+            if v:
+                lines.append(f"- {v}")
+        augs = [c for c in table if c.startswith("Half + ")]
+        if augs and truth[tg]["meaningful"]:  # the same-size comparison: Half + one augmented copy vs Half + synthetic
+            best = min(augs, key=lambda c: table[c][tg]["mean"])
+            lines.append(f"- {_verdict(table, 'Mixed', best, tg)} ({best} is the best augmentation here)")
+    return lines
 
 
 def _plt():
@@ -171,24 +230,23 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
              f"`{cfg.gan_preset}` / `{cfg.timegan_preset}`; wall time {seconds:.0f} s",
              "- NRMSE = RMSE / (max − min of the ground truth) per target group, in physical units, on the unseen "
              "test set. Every run's seed and config are in results.json.", ""]
+    units = _group_units(p)
     if experiment == "a":
         for name, g in result["groups"].items():
             lines += [f"## {name}", "", f"{g['train_windows']} Complete / {g['half_windows']} Half training windows, "
                       f"{g['test_windows']} test windows.", ""]
-            lines += _md_table(g["table"], groups) + [""]
-            for tg in groups:
-                for other in ("Half", "Complete"):
-                    v = _verdict(g["table"], "Mixed", other, tg)
-                    if v:
-                        lines.append(f"- {v}")
-                augs = [c for c in g["table"] if c.startswith("Half + ")]
-                if augs:  # the same-size comparison: Half + one augmented copy vs Half + synthetic
-                    best = min(augs, key=lambda c: g["table"][c][tg]["mean"])
-                    lines.append(f"- {_verdict(g['table'], 'Mixed', best, tg)} ({best} is the best augmentation here)")
-            lines.append("")
-        lines += ["Each training stops early or at the epoch limit; a set twice as large also gets twice the "
-                  "gradient steps per epoch. Mixed and the Half + augmentation sets have the same size, so "
-                  "those rows are the like-for-like comparison; Half has half the steps per epoch.", ""]
+            lines += _md_table(g["table"], groups, g["truth"]) + [""] + _truth_lines(g["truth"], units) + [""]
+            lines += _verdicts_a(g["table"], groups, g["truth"]) + [""]
+        overall = result["groups"].get("Overall", {})
+        for name, g in overall.get("by_scenario", {}).items():
+            if name in result["groups"]:
+                continue  # that scenario has its own models above
+            lines += [f"## {name}: the Overall models on this scenario's test windows", "",
+                      f"{g['test_windows']} test windows; NRMSE normalised by this subset's range. The models were "
+                      "trained on every scenario (Overall), not on this one alone.", ""]
+            lines += _md_table(g["table"], groups, g["truth"]) + [""] + _truth_lines(g["truth"], units) + [""]
+            lines += _verdicts_a(g["table"], groups, g["truth"]) + [""]
+        lines += [_steps_note(cfg), ""]
         if result["predictive"]:
             lines += ["## Predictive scores (train on synthetic, test on real Half windows; MAE, lower is better)", "",
                       "| set | TTGAN protocol | TimeGAN protocol |", "|---|---|---|"]
@@ -214,27 +272,34 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
         for curve, pts in result["curves"].items():
             for frac, row in pts.items():
                 lines.append(f"- {curve} at {100 * float(frac):g} %: " + ", ".join(f"{g} {_pm(row[g])} %" for g in groups))
-        lines.append("")
-        curves = result["curves"]
+        lines += [""] + _truth_lines(result["truth"], units) + ["", _steps_note(cfg), ""]
+        curves, truth = result["curves"], result["truth"]
         for frac in curves["Compensated"]:
             for g in groups:
                 pair = {"Compensated": curves["Compensated"][frac], "Original-only": curves["Original-only"][frac]}
-                lines.append(f"- at {100 * float(frac):g} % original: " + _verdict(pair, "Compensated", "Original-only", g))
+                lines.append(f"- at {100 * float(frac):g} % original: "
+                             + _verdict(pair, "Compensated", "Original-only", g, truth))
             complete = {"Compensated": curves["Compensated"][frac], "Complete": curves["Complete"]["1.0"]}
             for g in groups:
-                lines.append(f"- at {100 * float(frac):g} % original: " + _verdict(complete, "Compensated", "Complete", g))
+                lines.append(f"- at {100 * float(frac):g} % original: "
+                             + _verdict(complete, "Compensated", "Complete", g, truth))
         lines += ["", f"![NRMSE against data amount]({figure_compensation(result['curves'], groups, fig_dir)})", ""]
     elif experiment == "b":
         for b, s in result["skews"].items():
             lines += [f"## Skew: {100 * cfg.skew_fraction:g} % of `{b}` removed ({s['removed_windows']} of "
                       f"{s['train_windows']} windows)", "", "Whole test set:", ""]
-            lines += _md_table(s["table"], groups) + ["", f"Test windows of `{b}` only (NRMSE normalised by the "
-                                                      "range of this subset's ground truth):", ""]
-            lines += _md_table(s["table_skewed_behaviour"], groups) + [""]
+            lines += _md_table(s["table"], groups, s["truth"]) + [""] + _truth_lines(s["truth"], units)
+            lines += ["", f"Test windows of `{b}` only (NRMSE normalised by the range of this subset's ground truth):", ""]
+            lines += _md_table(s["table_skewed_behaviour"], groups, s["truth_skewed_behaviour"]) + [""]
+            lines += _truth_lines(s["truth_skewed_behaviour"], units) + [""]
             for tg in groups:
                 for a, other in (("Mixed-CTTGAN", "Skewed"), ("Mixed-CTTGAN", "Mixed-TTGAN")):
-                    lines.append(f"- {_verdict(s['table_skewed_behaviour'], a, other, tg)} (on `{b}`)")
+                    lines.append(f"- {_verdict(s['table_skewed_behaviour'], a, other, tg, s['truth_skewed_behaviour'])}"
+                                 f" (on `{b}`)")
+            for tg in groups:
+                lines.append(f"- {_verdict(s['table'], 'Mixed-CTTGAN', 'Skewed', tg, s['truth'])} (whole test set)")
             lines.append("")
+        lines += [_steps_note(cfg), ""]
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")
     payload = {"experiment": experiment, "data": data_dir, "config": cfg.to_dict(), "seconds": round(seconds, 1),

@@ -23,7 +23,7 @@ class Scored:
 
 def inference_config(cfg: Any, seed: int) -> InferenceTrainConfig:
     return InferenceTrainConfig(preset=cfg.inference_preset, model_args=dict(cfg.inference_args),
-                                max_epochs=cfg.max_epochs, max_batches_per_epoch=cfg.max_batches_per_epoch,
+                                max_epochs=cfg.max_epochs, batches_per_epoch=cfg.batches_per_epoch,
                                 batch_size=cfg.batch_size, lr=cfg.lr, patience=cfg.patience, seed=seed,
                                 device=cfg.device, threads=cfg.threads)
 

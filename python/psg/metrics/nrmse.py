@@ -49,3 +49,54 @@ def nrmse_by_group(
             raise ValueError(f"target group {name!r} names columns {cols} outside 0..{pred.shape[-1] - 1}")
         out[name] = nrmse(pred[..., cols], true[..., cols])
     return out
+
+
+# A group whose signal is below this many noise standard deviations is "essentially noise":
+# its NRMSE measures the sensor's noise and drift, not the model.
+MIN_SIGNAL_TO_NOISE = 3.0
+
+
+def truth_quality(truth: np.ndarray) -> dict[str, float | bool]:
+    """How much of one group's ground truth (N, T, F) windows, time on axis 1, is signal.
+
+    The white-noise std is estimated per feature from second differences along time (robustly, by
+    their MAD) and pooled over the group's features:
+    ``noise_std``. ``signal_to_noise`` = signal_std / noise_std, signal variance = total minus noise.
+    ``floor_nrmse`` is the NRMSE in % of a perfect prediction of the noise-free signal
+    (noise_std / range), the best any model can score; ``constant_nrmse`` that of the best constant
+    (each feature's mean), what a model that learnt nothing scores. The range is pooled over the
+    group's features, as NRMSE's is, so for markers it is mostly the spread between their positions,
+    not their motion. ``meaningful`` is False below :data:`MIN_SIGNAL_TO_NOISE`: NRMSE then measures
+    the sensor's noise and drift more than the model.
+    """
+    true = np.asarray(truth, dtype=np.float64)
+    if true.ndim != 3 or true.shape[1] < 3 or true.size == 0:
+        raise ValueError(f"need (N, T >= 3, F) windows to estimate the noise, got shape {true.shape}")
+    if not np.isfinite(true).all():
+        raise ValueError("ground truth holds NaN or inf")
+    # Second differences x[t+1] - 2 x[t] + x[t-1] cancel a smooth signal up to its curvature; on white
+    # noise their variance is 6 sigma^2. MAD * 1.4826 is a robust std (a step or a contact barely moves it).
+    diff = np.diff(true, n=2, axis=1).reshape(-1, true.shape[2])  # (N * (T - 2), F)
+    mad = np.median(np.abs(diff - np.median(diff, axis=0)), axis=0)
+    noise_var = float(np.mean((1.4826 * mad) ** 2 / 6.0))
+    total_var = float(np.mean(true.reshape(-1, true.shape[2]).var(axis=0)))
+    signal_var = max(total_var - noise_var, 0.0)
+    span = float(true.max() - true.min())
+    noise_std = float(np.sqrt(noise_var))
+    if noise_var > 0:
+        snr = float(np.sqrt(signal_var / noise_var))
+    else:  # noise-free: any variation is signal; a constant has none
+        snr = float("inf") if signal_var > 0 else 0.0
+
+    def pct(v: float) -> float:
+        return 100.0 * v / span if span > 0 else float("inf")
+
+    return {"range": span, "signal_std": float(np.sqrt(signal_var)), "noise_std": noise_std, "signal_to_noise": snr,
+            "floor_nrmse": pct(noise_std), "constant_nrmse": pct(float(np.sqrt(total_var))),
+            "meaningful": bool(snr >= MIN_SIGNAL_TO_NOISE)}
+
+
+def truth_quality_by_group(truth: np.ndarray, groups: Mapping[str, Sequence[int]]) -> dict[str, dict[str, float | bool]]:
+    """:func:`truth_quality` per target sub-group (name -> column indices along the last axis)."""
+    true = np.asarray(truth)
+    return {name: truth_quality(true[..., list(cols)]) for name, cols in groups.items()}
