@@ -1,8 +1,8 @@
 """Feature layouts: the named, ordered measurement columns of a dataset and their groups.
 
 The gripper's layout (:data:`GRIPPER`) is the default that ``psg-collect`` writes:
-3 pressures, 3 flex voltages, 30 markers x 3 coordinates and 3 resultant forces,
-99 features per sample. Every other module reads sizes and column sets from a
+3 pressures, 3 flex voltages, 30 markers x 3 coordinates and 3 resultant forces.
+:data:`SINGLE_FINGER` is the single finger's (planar markers, 2-axis force). Every other module reads sizes and column sets from a
 :class:`FeatureLayout` (usually the one stored in ``meta/info.json``), never from
 literal counts, so a single finger, a continuum body or an imported recording works
 the same way.
@@ -161,23 +161,45 @@ def marker_name(finger: int, marker: int, axis: str) -> str:
     return f"marker_f{finger}_m{marker:02d}_{axis}"
 
 
-def _gripper() -> FeatureLayout:
-    names = PRESSURE_NAMES + FLEX_NAMES + MARKER_NAMES + FORCE_NAMES
+def rig_layout(n_fingers: int, marker_axes: tuple[str, ...] = AXES, force_axes: tuple[str, ...] = AXES) -> FeatureLayout:
+    """The layout a psg rig records: per finger a pressure and a flex voltage (the inputs),
+    ``N_MARKERS_PER_FINGER`` markers with ``marker_axes`` coordinates and the load cell's
+    ``force_axes`` (the targets ``markers`` and ``force``), labelled by scenario and behaviour.
+
+    The gripper measures 3D markers and a 3-axis force; a single finger bends in a plane,
+    so it records only the in-plane coordinates and force axes.
+    """
+    pressures = tuple(f"pressure_{i}" for i in range(1, n_fingers + 1))
+    flexes = tuple(f"flex_{i}" for i in range(1, n_fingers + 1))
+    markers = tuple(
+        marker_name(f, m, a) for f in range(1, n_fingers + 1) for m in range(1, N_MARKERS_PER_FINGER + 1) for a in marker_axes
+    )
+    forces = tuple(f"force_{a}" for a in force_axes)
     units = {
-        **{n: "kPa" for n in PRESSURE_NAMES},
-        **{n: "V" for n in FLEX_NAMES},
-        **{n: "mm" for n in MARKER_NAMES},
-        **{n: "N" for n in FORCE_NAMES},
+        **{n: "kPa" for n in pressures},
+        **{n: "V" for n in flexes},
+        **{n: "mm" for n in markers},
+        **{n: "N" for n in forces},
     }
     groups = {
-        "inputs": list(FLEX_NAMES + PRESSURE_NAMES),
-        "targets": {"force": list(FORCE_NAMES), "markers": list(MARKER_NAMES)},
+        "inputs": list(flexes + pressures),
+        "targets": {"force": list(forces), "markers": list(markers)},
         "labels": ["scenario", "behaviour"],
     }
-    return FeatureLayout(names=names, units=units, groups=groups)
+    return FeatureLayout(names=pressures + flexes + markers + forces, units=units, groups=groups)
+
+
+def _gripper() -> FeatureLayout:
+    return rig_layout(N_FINGERS)
 
 
 GRIPPER: FeatureLayout = _gripper()
 FEATURE_NAMES: tuple[str, ...] = GRIPPER.names
 UNITS: dict[str, str] = dict(GRIPPER.units)
 GROUPS: dict[str, Any] = GRIPPER.to_json()["groups"]
+
+# --- the single pneumatic soft finger (PSF) ------------------------------------------------
+# One finger bending in the x-z plane (the emulator's `robot = "psf"`): 1 pressure + 1 flex
+# in, a 2-axis contact force (Fx, Fz) and 10 planar markers (x, z) out, 24 features.
+PLANAR_AXES = ("x", "z")
+SINGLE_FINGER: FeatureLayout = rig_layout(1, marker_axes=PLANAR_AXES, force_axes=PLANAR_AXES)

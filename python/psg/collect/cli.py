@@ -25,11 +25,12 @@ from typing import Any
 import numpy as np
 
 from psg.dataset import DatasetError, DatasetWriter, QualitySpec
-from psg.features import GRIPPER, N_FINGERS
+from psg.robots import DEFAULT_ROBOT, ROBOTS, Robot, robot_for_device, sampler_sources
+from psg.robots import robot as robot_named
 
 from .actuation import make_pattern
 from .display import LiveDisplay
-from .mapping import RowMapper, gripper_sources
+from .mapping import RowMapper
 from .session import EpisodeLoop, EpisodeResult, Stopper
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_PORT, EXIT_DATASET, EXIT_DISCONNECT = 0, 1, 2, 3, 4, 5
@@ -49,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--port", help="device port: a path (/dev/ttyACM0, a pty) or a URL (socket://HOST:PORT)")
     src.add_argument("--emulate", action="store_true", help="record from the built-in emulator through the full byte path")
+    p.add_argument("--robot", choices=sorted(ROBOTS), help="psg (3-finger gripper) or psf (single finger); sets the feature layout "
+                   "(default: psg with --emulate; with --port, the robot whose channel count INFO reports)")
     p.add_argument("--scenario", choices=SCENARIOS + ("all",), required=True, help="actuation x behaviour; 'all' records the four in turn")
     n = p.add_mutually_exclusive_group()
     n.add_argument("--duration", type=float, metavar="SECONDS", help="episode length in seconds (at --rate)")
@@ -143,7 +146,7 @@ class Rig:
         self.emulator = None
         if args.emulate:
             try:
-                self.emulator = self.io.Emulator(seed=args.seed, robot="psg", behaviour="free")
+                self.emulator = self.io.Emulator(seed=args.seed, robot=args.robot or DEFAULT_ROBOT, behaviour="free")
                 self.emulator.start()
             except (OSError, getattr(self.io, "PsgError", OSError)) as e:
                 raise PortError(f"cannot start the emulator: {e}") from None
@@ -152,6 +155,12 @@ class Rig:
             self.loadcell = f"rdt://{ep['rdt']}" if args.loadcell is None else self.loadcell
             self.mocap = f"natnet://{ep['natnet']}" if args.mocap is None else self.mocap
         self.sampler = self.open_sampler()
+        try:  # the layout follows the board: INFO's channel count, checked against --robot
+            name = args.robot or (DEFAULT_ROBOT if args.emulate else None)
+            self.robot: Robot = robot_for_device(int(_firmware(self.sampler).get("n_channels", 0)), name)
+        except ValueError:
+            self.close()
+            raise
 
     @property
     def sources(self) -> list[str]:
@@ -217,6 +226,7 @@ class VirtualRig:
                 raise PortError(f"{flag} {url}: with --virtual-time only the emulator's own (default) or none")
         self.loadcell = args.loadcell != "none"
         self.mocap = args.mocap != "none"
+        self.robot: Robot = robot_named(args.robot or DEFAULT_ROBOT)
         self.io = _bridge()
         if not hasattr(self.io, "virtual_sampler"):
             raise PortError("this build of psg._psg_io has no virtual_sampler; run `make dev`")
@@ -229,7 +239,7 @@ class VirtualRig:
     def episode_sampler(self, behaviour: str, pattern: Any, target: int, seed: int) -> Any:
         a = self.args
         duties = np.array([pattern.duty_at(k / a.rate) for k in range(target)])
-        kw: dict[str, Any] = {"seed": seed, "behaviour": behaviour, "rate_hz": a.rate, "ticks": target,
+        kw: dict[str, Any] = {"seed": seed, "robot": self.robot.name, "behaviour": behaviour, "rate_hz": a.rate, "ticks": target,
                               "loadcell": self.loadcell, "mocap": self.mocap, "max_pressure_kpa": a.max_pressure}
         if a.calibration is not None:
             kw["calibration"] = str(a.calibration)
@@ -274,13 +284,15 @@ def record(args: argparse.Namespace, rig: Rig | VirtualRig, writer: DatasetWrite
         remaining = target
         while remaining > 0 and stopper.reason is None:
             seed = args.seed + k
-            pattern = make_pattern(actuation, n_channels=N_FINGERS, seed=seed, low=args.duty_min, high=args.duty_max,
+            pattern = make_pattern(actuation, n_channels=rig.robot.n_channels, seed=seed, low=args.duty_min, high=args.duty_max,
                                    period_min_s=args.period_min, period_max_s=args.period_max, hold_min_s=args.hold_min, hold_max_s=args.hold_max)
             sampler = rig.episode_sampler(behaviour, pattern, remaining, seed)
-            mapper = RowMapper(GRIPPER, list(sampler.columns), list(sampler.sources), gripper_sources(), N_FINGERS)
+            layout = rig.robot.layout
+            mapper = RowMapper(layout, list(sampler.columns), list(sampler.sources), sampler_sources(layout), rig.robot.n_channels)
             meta = {
                 "scenario": scenario,
                 "behaviour": behaviour,
+                "robot": rig.robot.name,
                 "seed": seed,
                 "firmware": _firmware(sampler),
                 "source": "emulator" if args.emulate else "rig",
@@ -319,8 +331,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cal = calibration_hash(args.calibration)
         rig = VirtualRig(args) if args.virtual_time else Rig(args)  # the port first: a missing or busy port writes nothing
-        quality = QualitySpec(duty_channels=N_FINGERS, sources=tuple(rig.sources), device_time=True)
-        with DatasetWriter(args.out, fps=args.rate, quality=quality, calibration_hash=cal, resume=args.resume) as writer, \
+        quality = QualitySpec(duty_channels=rig.robot.n_channels, sources=tuple(rig.sources), device_time=True)
+        with DatasetWriter(args.out, layout=rig.robot.layout, fps=args.rate, quality=quality, calibration_hash=cal, resume=args.resume) as writer, \
                 LiveDisplay(enabled=not args.quiet) as display:
             results, code = record(args, rig, writer, stopper, display)
     except PortError as e:
