@@ -6,7 +6,7 @@ every scenario and is never seen by a model, a scaler or an early-stopping split
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +56,7 @@ class Prepared:
     test: Windows  # the unseen test set
     scenarios: list[str]  # scenario names in data-set order ("all" when unlabelled)
     has_behaviour: bool  # every episode names its behaviour (experiment B needs it)
+    dropped: dict[str, int] = field(default_factory=dict)  # "train"/"test" -> windows dropped for a missing value
 
     def window_set(self, w: Windows, label: str | None = None) -> WindowSet:
         """A generative-model training set (psg.train) of these windows, optionally labelled."""
@@ -70,8 +71,10 @@ class Prepared:
                          source="experiment")
 
 
-def _windows_of(slices: list[psgds.Episode], length: int, stride: int, labelled: bool) -> Windows:
+def _windows_of(slices: list[psgds.Episode], length: int, stride: int, labelled: bool) -> tuple[Windows, int]:
+    """The complete windows of ``slices`` and how many were dropped for a missing value."""
     xs, eps, starts, scen, beh = [], [], [], [], []
+    dropped = 0
     for e in slices:
         w = psgds.windows(e.data, length, stride)  # (n, T, F) view
         if not len(w):
@@ -79,6 +82,7 @@ def _windows_of(slices: list[psgds.Episode], length: int, stride: int, labelled:
         offset = int(e.meta.get("slice", [0, 0])[0])
         start = offset + stride * np.arange(len(w))
         keep = ~np.isnan(w).any(axis=(1, 2))
+        dropped += int((~keep).sum())
         xs.append(np.array(w[keep], dtype=np.float64))
         eps.append(np.full(keep.sum(), e.index))
         starts.append(start[keep])
@@ -87,7 +91,7 @@ def _windows_of(slices: list[psgds.Episode], length: int, stride: int, labelled:
     if not xs:
         raise ExperimentError(f"no complete window of {length} steps in this split")
     return Windows(np.concatenate(xs), np.concatenate(eps), np.concatenate(starts),
-                   np.concatenate(scen), np.concatenate(beh))
+                   np.concatenate(scen), np.concatenate(beh)), dropped
 
 
 def prepare(root: str | Path, cfg: Any) -> Prepared:
@@ -104,9 +108,9 @@ def prepare(root: str | Path, cfg: Any) -> Prepared:
         half_eps, _ = psgds.split(ds, cfg.train_samples // 2, cfg.test_samples, by=by)
     except ValueError as e:
         raise ExperimentError(f"{root}: {e}; use a smaller preset or --train-samples/--test-samples") from None
-    train = _windows_of(train_eps, cfg.window, cfg.stride, labelled)
-    half = _windows_of(half_eps, cfg.window, cfg.stride, labelled)
-    test = _windows_of(test_eps, cfg.window, cfg.test_stride, labelled)
+    train, train_dropped = _windows_of(train_eps, cfg.window, cfg.stride, labelled)
+    half, _ = _windows_of(half_eps, cfg.window, cfg.stride, labelled)
+    test, test_dropped = _windows_of(test_eps, cfg.window, cfg.test_stride, labelled)
     names = ds.feature_names
     scaler = psgds.MinMaxScaler().fit(train.x, names)
     return Prepared(
@@ -115,6 +119,7 @@ def prepare(root: str | Path, cfg: Any) -> Prepared:
         train=train, half=half, test=test,
         scenarios=[str(s) for s in ds.scenarios] if labelled else ["all"],
         has_behaviour=all(e.meta.get("behaviour") for e in ds.episodes),
+        dropped={"train": train_dropped, "test": test_dropped},
     )
 
 

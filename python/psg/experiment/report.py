@@ -103,65 +103,94 @@ def _plt():
     return plt
 
 
-def _trace(p: Prepared) -> np.ndarray:
-    """Indices of the test windows of one episode in time order (the longest test stretch)."""
-    episodes, counts = np.unique(p.test.episode, return_counts=True)
-    ep = episodes[np.argmax(counts)]
+def _trace(p: Prepared, cols: list[int]) -> np.ndarray:
+    """Indices, in time order, of the test windows of the episode where ``cols`` move most
+    (a force plot of free bending would show only sensor noise, a marker plot of tip contact nothing)."""
+    last = p.test.x[:, -1][:, cols]  # (n, len(cols)) last step of each window
+    episodes = np.unique(p.test.episode)
+    spread = [last[p.test.episode == ep].var(axis=0).sum() if (p.test.episode == ep).sum() > 1 else -1.0
+              for ep in episodes]
+    ep = episodes[int(np.argmax(spread))]
     idx = np.flatnonzero(p.test.episode == ep)
     return idx[np.argsort(p.test.start[idx])]
 
 
+def _broken(t: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``t`` and ``ys`` with a NaN after each gap (windows dropped for missing values), so lines do not
+    bridge a gap."""
+    dt = np.diff(t)
+    gaps = np.flatnonzero(dt > 1.5 * np.median(dt)) + 1 if len(dt) else np.array([], dtype=int)
+    return tuple(np.insert(np.asarray(v, dtype=np.float64), gaps, np.nan, axis=0) for v in (t, *ys))
+
+
+def _where(p: Prepared, idx: np.ndarray) -> str:
+    return f"test windows of `{p.test.scenario[idx[0]]}` (episode {p.test.episode[idx[0]]}), Overall models, run 1"
+
+
 def figures_a(p: Prepared, examples: dict[str, np.ndarray], fig_dir: Path) -> dict[str, str]:
-    """Force vs ground truth over time, marker trajectory, error over time with the worst points."""
+    """Force vs ground truth over time, marker trajectory, error over time with the worst points.
+    Each point is the last step of one test window."""
     plt = _plt()
     fig_dir.mkdir(parents=True, exist_ok=True)
-    idx = _trace(p)
-    t = (p.test.start[idx] + p.test.x.shape[1] - 1) / p.fps  # time of each window's last step, s
-    truth = p.test.x[idx, -1]  # (n, F) last step of each window
     names = list(p.target_cols)
     out: dict[str, str] = {}
     first = p.target_cols[names[0]]
-    fig, axes = plt.subplots(len(first), 1, figsize=(9, 2.2 * len(first)), sharex=True, squeeze=False)
+    idx = _trace(p, first)
+    t = (p.test.start[idx] + p.test.x.shape[1] - 1) / p.fps  # time of each window's last step, s
+    truth = p.test.x[idx, -1]  # (n, F)
+    fig, axes = plt.subplots(len(first), 1, figsize=(10, 2.2 * len(first) + 0.6), sharex=True, squeeze=False)
     for k, col in enumerate(first):
         ax = axes[k, 0]
-        ax.plot(t, truth[:, col], "k-", lw=1.5, label="ground truth")
+        ax.plot(*_broken(t, truth[:, col]), "k-", lw=2, label="ground truth")
         for cond, pred in examples.items():
-            ax.plot(t, pred[idx, -1, col], lw=1, label=cond)
+            ax.plot(*_broken(t, pred[idx, -1, col]), lw=1, label=cond)
         ax.set_ylabel(f"{p.feature_names[col]} [{p.units[p.feature_names[col]]}]")
-    axes[0, 0].legend(fontsize=8, ncol=4)
-    axes[-1, 0].set_xlabel("time [s]")
-    fig.suptitle(f"{names[0]}: estimation against ground truth (Overall, run 1)")
+    axes[0, 0].legend(fontsize=8, ncol=4, loc="upper right")
+    axes[-1, 0].set_xlabel("time in the episode [s]")
+    fig.suptitle(f"{names[0]}: estimation against ground truth\n{_where(p, idx)}", fontsize=10)
     fig.tight_layout()
     fig.savefig(fig_dir / "estimation_over_time.png", dpi=110)
     plt.close(fig)
     out["estimation"] = "figures/estimation_over_time.png"
 
     marker_group = names[1] if len(names) > 1 else names[0]
-    cols = p.target_cols[marker_group][:2]
-    if len(cols) == 2:
-        fig, ax = plt.subplots(figsize=(5, 5))
-        ax.plot(truth[:, cols[0]], truth[:, cols[1]], "k-", lw=1.5, label="ground truth")
+    mcols = p.target_cols[marker_group]
+    if len(mcols) >= 2:
+        midx = _trace(p, mcols)
+        mtruth = p.test.x[midx, -1]
+        # The point (columns sharing a name prefix, e.g. marker_f1_m05_x/_y/_z) that moves most; its two
+        # most-moving coordinates.
+        points: dict[str, list[int]] = {}
+        for c in mcols:
+            points.setdefault(p.feature_names[c].rsplit("_", 1)[0], []).append(c)
+        var = mtruth.var(axis=0)
+        best = max(points.values(), key=lambda cs: var[cs].sum())
+        cols = sorted(sorted(best, key=lambda c: -var[c])[:2]) if len(best) >= 2 else mcols[:2]
+        fig, ax = plt.subplots(figsize=(6, 6))
+        ax.plot(mtruth[:, cols[0]], mtruth[:, cols[1]], "k-", lw=2, label="ground truth")
         for cond, pred in examples.items():
-            ax.plot(pred[idx, -1, cols[0]], pred[idx, -1, cols[1]], lw=1, label=cond)
-        ax.set_xlabel(p.feature_names[cols[0]])
-        ax.set_ylabel(p.feature_names[cols[1]])
-        ax.set_title(f"{marker_group}: trajectory of the first two coordinates")
+            ax.plot(pred[midx, -1, cols[0]], pred[midx, -1, cols[1]], lw=1, label=cond)
+        ax.set_xlabel(f"{p.feature_names[cols[0]]} [{p.units[p.feature_names[cols[0]]]}]")
+        ax.set_ylabel(f"{p.feature_names[cols[1]]} [{p.units[p.feature_names[cols[1]]]}]")
+        ax.set_title(f"{marker_group}: trajectory of the most-moving point\n{_where(p, midx)}", fontsize=9)
         ax.legend(fontsize=8)
         fig.tight_layout()
         fig.savefig(fig_dir / "trajectory.png", dpi=110)
         plt.close(fig)
         out["trajectory"] = "figures/trajectory.png"
 
-    cond = "Mixed" if "Mixed" in examples else next(iter(examples))
-    err = np.linalg.norm(examples[cond][idx, -1][:, first] - truth[:, first], axis=1)
-    worst = np.argsort(err)[-5:]
-    fig, ax = plt.subplots(figsize=(9, 3))
-    ax.plot(t, err, lw=1)
-    ax.plot(t[worst], err[worst], "rv", label="5 worst points")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel(f"|error| of {names[0]}")
-    ax.set_title(f"{cond}: error over time (Overall, run 1)")
-    ax.legend()
+    unit = p.units[p.feature_names[first[0]]]
+    fig, ax = plt.subplots(figsize=(10, 3.2))
+    shown = [c for c in ("Complete", "Mixed") if c in examples] or [next(iter(examples))]
+    for cond in shown:
+        err = np.linalg.norm(examples[cond][idx, -1][:, first] - truth[:, first], axis=1)
+        (line,) = ax.plot(*_broken(t, err), lw=1, label=cond)
+        worst = np.argsort(err)[-5:]
+        ax.plot(t[worst], err[worst], "v", color=line.get_color(), ms=8, label=f"{cond}: 5 worst points")
+    ax.set_xlabel("time in the episode [s]")
+    ax.set_ylabel(f"|error| of {names[0]} [{unit}]")
+    ax.set_title(f"error over time; {_where(p, idx)}", fontsize=9)
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(fig_dir / "error_over_time.png", dpi=110)
     plt.close(fig)
@@ -229,7 +258,12 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
              f"- inference model: preset `{cfg.inference_preset}` {cfg.inference_args or ''}; generative models: "
              f"`{cfg.gan_preset}` / `{cfg.timegan_preset}`; wall time {seconds:.0f} s",
              "- NRMSE = RMSE / (max − min of the ground truth) per target group, in physical units, on the unseen "
-             "test set. Every run's seed and config are in results.json.", ""]
+             "test set. Every run's seed and config are in results.json."]
+    if any(p.dropped.values()):
+        lines.append(f"- windows dropped because they hold a missing value (e.g. an occluded marker; nothing is "
+                     f"interpolated): {p.dropped.get('train', 0)} training, {p.dropped.get('test', 0)} test; the "
+                     f"{len(p.train)} / {len(p.test)} kept are the stretches without one")
+    lines.append("")
     units = _group_units(p)
     if experiment == "a":
         for name, g in result["groups"].items():
