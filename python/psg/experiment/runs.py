@@ -42,7 +42,8 @@ def fit_and_score(p: Prepared, train_x: np.ndarray, cfg: Any, seed: int, conditi
     scores = nrmse_by_group(physical, p.test.x, p.target_cols)
     record = {"condition": condition, "seed": seed, "train_windows": int(len(train_x)),
               "test_windows": int(len(p.test)), "epochs": len(result.history), "best_epoch": result.best_epoch,
-              "seconds": round(time.perf_counter() - t0, 2), "nrmse": scores}
+              "seconds": round(time.perf_counter() - t0, 2), "nrmse": scores,
+              "val_loss": [round(h["val_loss"], 6) for h in result.history]}  # the validation curve, per epoch
     return Scored(scores, record, physical)
 
 
