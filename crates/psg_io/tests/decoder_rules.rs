@@ -1,4 +1,6 @@
 //! The receiver rules of docs/protocol.md, one by one, with the typed error each gives.
+mod common;
+
 use psg_io::codec::{DecodeEvent, StreamDecoder};
 use psg_io::error::FrameError;
 use psg_io::protocol::*;
@@ -207,18 +209,10 @@ fn duties_reject_zero_or_more_than_six_channels() {
 #[test]
 fn info_converts_counts_to_volts() {
     let info = Info {
-        fw_version: [1, 0, 0],
-        protocol_version: 1,
         adc_bits: 12,
-        pwm_bits: 16,
-        n_channels: 3,
         adc_vref_mv: 5000,
         supply_divider_milli: 2000,
-        pwm_high_mv: 10000,
-        max_rate_hz: 1000,
-        watchdog_ms: 500,
-        overpressure_counts: 3944,
-        serial: 1,
+        ..common::test_info()
     };
     assert!((info.counts_to_volts(4095) - 5.0).abs() < 1e-12);
     assert!((info.supply_volts(2048) - 5.0012).abs() < 1e-3);

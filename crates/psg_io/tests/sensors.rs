@@ -1,4 +1,6 @@
 //! Sensor models against datasheet numbers, and calibration files.
+mod common;
+
 use psg_io::error::CalibrationError;
 use psg_io::protocol::{Info, RawSample};
 use psg_io::sensors::*;
@@ -7,20 +9,13 @@ fn close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol
 }
 
+/// The shared test board (12-bit ADC at 5 V, 1:2 supply divider, 10 V PWM).
 fn info() -> Info {
     Info {
         fw_version: [1, 0, 0],
-        protocol_version: 1,
-        adc_bits: 12,
-        pwm_bits: 16,
-        n_channels: 3,
-        adc_vref_mv: 5000,
-        supply_divider_milli: 2000,
-        pwm_high_mv: 10000,
-        max_rate_hz: 1000,
-        watchdog_ms: 500,
         overpressure_counts: 3944,
         serial: 7,
+        ..common::test_info()
     }
 }
 
