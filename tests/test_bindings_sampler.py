@@ -11,19 +11,13 @@ import time
 
 import numpy as np
 import pytest
+from _protocol_util import CRC, oracle_frame
 from cobs import cobs
-from crc import Calculator, Crc16
 
 from psg import _psg_io as m
 
-CRC = Calculator(Crc16.IBM_3740)
 GET_INFO, START, STOP, SET_DUTY, HEARTBEAT, VENT = 1, 2, 3, 4, 5, 6
 INFO, SAMPLE, ACK = 0x81, 0x82, 0x83
-
-
-def frame(msg_type: int, seq: int, t_us: int, payload: bytes = b"") -> bytes:
-    raw = struct.pack("<BBHI", 1, msg_type, seq & 0xFFFF, t_us & 0xFFFFFFFF) + payload
-    return cobs.encode(raw + struct.pack("<H", CRC.checksum(raw))) + b"\x00"
 
 
 class FakePsoc:
@@ -42,7 +36,8 @@ class FakePsoc:
         self._thread.start()
 
     def _send(self, msg_type: int, payload: bytes = b"") -> None:
-        os.write(self.master, frame(msg_type, self.seq, int(time.monotonic() * 1e6), payload))
+        t_us = int(time.monotonic() * 1e6) & 0xFFFFFFFF  # the device clock wraps
+        os.write(self.master, oracle_frame(msg_type, self.seq & 0xFFFF, t_us, payload))
         self.seq += 1
 
     def _answer(self, raw: bytes) -> None:

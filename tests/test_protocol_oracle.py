@@ -9,14 +9,13 @@ import struct
 from pathlib import Path
 
 import pytest
+from _protocol_util import CRC, oracle_frame
 from cobs import cobs
-from crc import Calculator, Crc16
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from psg import _psg_io as io
 
-CRC = Calculator(Crc16.IBM_3740.value)
 GOLDEN = Path(__file__).resolve().parents[1] / "crates" / "psg_io" / "tests" / "data" / "golden_v1.txt"
 
 TYPES = {"GET_INFO": 0x01, "START": 0x02, "STOP": 0x03, "SET_DUTY": 0x04, "HEARTBEAT": 0x05, "VENT": 0x06,
@@ -32,11 +31,6 @@ def oracle_decode(wire: bytes) -> tuple[int, int, int, int, bytes]:
     assert CRC.checksum(body) == crc, "CRC-16/IBM-3740 mismatch"
     version, msg_type, seq, t_us = struct.unpack("<BBHI", body[:8])
     return version, msg_type, seq, t_us, body[8:]
-
-
-def oracle_encode(msg_type: int, seq: int, t_us: int, payload: bytes, version: int = 1) -> bytes:
-    raw = struct.pack("<BBHI", version, msg_type, seq, t_us) + payload
-    return cobs.encode(raw + struct.pack("<H", CRC.checksum(raw))) + b"\x00"
 
 
 u16 = st.integers(0, 0xFFFF)
@@ -105,7 +99,7 @@ def test_rust_frames_decode_and_verify_with_the_oracles(m: dict) -> None:
 @settings(max_examples=300, deadline=None)
 @given(messages())
 def test_oracle_frames_decode_in_rust(m: dict) -> None:
-    wire = oracle_encode(TYPES[m["type"]], m["seq"], m["t_us"], expected_payload(m))
+    wire = oracle_frame(TYPES[m["type"]], m["seq"], m["t_us"], expected_payload(m))
     got = io.decode_frame(wire)
     got.pop("error_name", None)
     got.pop("code_name", None)
@@ -144,7 +138,7 @@ def test_golden_vectors_verify_with_the_oracles_and_decode_in_rust() -> None:
     (1, 0x02, b"\x0a", "payload of 1 bytes"),
 ])
 def test_oracle_made_invalid_frames_raise_protocol_error(version: int, msg_type: int, payload: bytes, why: str) -> None:
-    wire = oracle_encode(msg_type, 1, 2, payload, version=version)
+    wire = oracle_frame(msg_type, 1, 2, payload, version=version)
     assert io.encode_frame(1, 2, msg_type, payload, version=version) == wire
     with pytest.raises(io.ProtocolError, match=why):
         io.decode_frame(wire)

@@ -18,17 +18,11 @@ from typing import Any
 
 import pytest
 import serial
+from _protocol_util import CRC, oracle_frame
 from cobs import cobs
-from crc import Calculator, Crc16
 
-CRC = Calculator(Crc16.IBM_3740.value)
 GET_INFO, START, STOP, SET_DUTY, HEARTBEAT = 0x01, 0x02, 0x03, 0x04, 0x05
 INFO, SAMPLE, ACK, NACK, FAULT = 0x81, 0x82, 0x83, 0x84, 0x85
-
-
-def frame(msg_type: int, seq: int, payload: bytes = b"") -> bytes:
-    raw = struct.pack("<BBHI", 1, msg_type, seq, 0) + payload
-    return cobs.encode(raw + struct.pack("<H", CRC.checksum(raw))) + b"\x00"
 
 
 def parse(wire: bytes) -> list[tuple[int, int, bytes]]:
@@ -86,7 +80,7 @@ def test_endpoints_and_raw_protocol_over_the_pty() -> None:
         assert ep["psoc"].startswith("/dev/pts/")
         assert all(ep[k].startswith("127.0.0.1:") for k in ("rdt", "socketcand", "natnet"))
         with serial.Serial(ep["psoc"], timeout=0.05) as port:
-            port.write(frame(GET_INFO, 0) + frame(0x42, 1) + frame(START, 2, struct.pack("<H", 0)))
+            port.write(oracle_frame(GET_INFO, 0) + oracle_frame(0x42, 1) + oracle_frame(START, 2, payload=struct.pack("<H", 0)))
             frames = parse(read_for(port, 0.3))
             types = [f[0] for f in frames]
             assert types == [INFO, NACK, NACK], frames
@@ -94,7 +88,7 @@ def test_endpoints_and_raw_protocol_over_the_pty() -> None:
             assert len(info) == 24 and info[3] == 1 and info[4] == 12 and info[6] == 3
             assert frames[1][2] == struct.pack("<HBB", 1, 0x42, 1)  # UNKNOWN_TYPE
             assert frames[2][2] == struct.pack("<HBB", 2, START, 3)  # BAD_ARGUMENT
-            port.write(frame(START, 3, struct.pack("<H", 100)))
+            port.write(oracle_frame(START, 3, payload=struct.pack("<H", 100)))
             frames = parse(read_for(port, 0.4))
             assert frames[0][0] == ACK
             samples = [f for f in frames if f[0] == SAMPLE]
@@ -104,7 +98,7 @@ def test_endpoints_and_raw_protocol_over_the_pty() -> None:
             # 0.4 s without a host frame: the watchdog vents and reports once.
             frames = parse(read_for(port, 0.4))
             assert [f for f in frames if f[0] == FAULT][0][2][:2] == bytes([1, 0xFF])
-            port.write(frame(STOP, 4))
+            port.write(oracle_frame(STOP, 4))
 
 
 def sampler_run(port: str, seconds: float, duty: float = 0.6) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -173,10 +167,10 @@ def test_sensor_saturation_trips_overpressure() -> None:
     faults = {"saturate_at_s": 0.3, "saturate_s": 0.5, "saturate_sensor": "pressure", "saturate_channel": 1}
     with sim("--seed", "6", "--faults", json.dumps(faults)) as ep:
         with serial.Serial(ep["psoc"], timeout=0.05) as port:
-            port.write(frame(START, 0, struct.pack("<H", 50)))
+            port.write(oracle_frame(START, 0, payload=struct.pack("<H", 50)))
             wire = b""
             for k in range(10):
-                port.write(frame(HEARTBEAT, 1 + k))
+                port.write(oracle_frame(HEARTBEAT, 1 + k))
                 wire += read_for(port, 0.1)
     frames = parse(wire)
     faults_seen = [f[2] for f in frames if f[0] == FAULT]
@@ -191,7 +185,7 @@ def rest_flex_counts(seed: int, n: int = 20) -> list[float]:
     """Mean flex counts per channel over the first `n` samples at rest."""
     with sim("--seed", str(seed)) as ep:
         with serial.Serial(ep["psoc"], timeout=0.05) as port:
-            port.write(frame(START, 0, struct.pack("<H", 100)))
+            port.write(oracle_frame(START, 0, payload=struct.pack("<H", 100)))
             frames = parse(read_for(port, 0.35))
     samples = [f[2] for f in frames if f[0] == SAMPLE][:n]
     assert len(samples) == n
@@ -213,7 +207,7 @@ def test_single_finger_robot_reports_one_channel() -> None:
     with sim("--robot", "psf") as ep:
         assert ep["n_channels"] == 1 and ep["robot"] == "psf"
         with serial.Serial(ep["psoc"], timeout=0.05) as port:
-            port.write(frame(GET_INFO, 0) + frame(START, 1, struct.pack("<H", 100)))
+            port.write(oracle_frame(GET_INFO, 0) + oracle_frame(START, 1, payload=struct.pack("<H", 100)))
             frames = parse(read_for(port, 0.2))
     assert frames[0][0] == INFO and frames[0][2][6] == 1
     sample = next(f[2] for f in frames if f[0] == SAMPLE)
