@@ -199,6 +199,7 @@ pub struct FingerConfig {
     pub creep_tau_s: f64,
     pub spread: f64,
     pub markers: usize,
+    pub bending_stiffness_nmm_per_rad: f64,
 }
 
 impl Default for FingerConfig {
@@ -214,24 +215,72 @@ impl Default for FingerConfig {
             creep_tau_s: 1.5,
             spread: 0.05,
             markers: 10,
+            bending_stiffness_nmm_per_rad: 600.0,
         }
     }
 }
 
-/// The rigid bulb of Tip Contact, centred on the gripper axis, and the contact law.
+/// The rigid bulb of Tip Contact, centred on the gripper axis, and the
+/// compliant contact law of the fingers' soft pads on it (plant::contact).
 #[derive(Clone, Debug, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ContactConfig {
     pub bulb_radius_mm: f64,
     pub bulb_depth_mm: f64,
-    pub force_n_per_rad: f64,
+    /// k of F_n = k·δⁿ, N/mmⁿ (δ: indentation, mm).
+    pub normal_stiffness: f64,
+    /// n of F_n = k·δⁿ (1.5: Hertz).
+    pub normal_exponent: f64,
+    /// Hunt–Crossley α of F_n = k·δⁿ·(1 + α·δ̇), s/mm.
+    pub normal_damping_s_per_mm: f64,
+    /// Stick stiffness against tangential slip, N/mm.
+    pub tangential_stiffness_n_per_mm: f64,
+    /// Coulomb friction coefficient of the pads on the bulb.
     pub friction: f64,
     pub stem_mm: f64,
 }
 
 impl Default for ContactConfig {
     fn default() -> Self {
-        ContactConfig { bulb_radius_mm: 20.0, bulb_depth_mm: 95.0, force_n_per_rad: 15.0, friction: 0.1, stem_mm: 40.0 }
+        ContactConfig {
+            bulb_radius_mm: 20.0,
+            bulb_depth_mm: 75.0,
+            normal_stiffness: 3.0,
+            normal_exponent: 1.5,
+            normal_damping_s_per_mm: 0.001,
+            tangential_stiffness_n_per_mm: 5.0,
+            friction: 0.8,
+            stem_mm: 40.0,
+        }
+    }
+}
+
+/// Most finger sub-steps per plant step a stiff contact may need.
+pub const MAX_CONTACT_SUBSTEPS: u32 = 100;
+
+impl SimConfig {
+    /// Finger sub-steps per plant step that keep the stiffest contact mode
+    /// resolved (ω·dt ≤ 0.25 at a 200 N grip); 1 for the defaults.
+    pub fn contact_substeps(&self) -> u32 {
+        let ratio = self.contact_step_ratio(200.0);
+        if ratio.is_finite() {
+            (ratio / 0.25).ceil().clamp(1.0, f64::from(u32::MAX)) as u32
+        } else {
+            u32::MAX
+        }
+    }
+
+    /// Angular frequency × plant step of the stiffest contact mode, a rough
+    /// bound: the contact law's slope at `load_n` (or the stick spring) on a
+    /// lever of half a finger, against a nominal half's inertia.
+    pub fn contact_step_ratio(&self, load_n: f64) -> f64 {
+        let c = &self.contact;
+        let n = c.normal_exponent;
+        let slope = n * c.normal_stiffness.powf(1.0 / n) * load_n.powf((n - 1.0) / n);
+        let lever = 0.5 * self.finger.length_mm;
+        let k = slope.max(c.tangential_stiffness_n_per_mm) * lever * lever / self.finger.bending_stiffness_nmm_per_rad;
+        let omega = std::f64::consts::TAU * self.finger.natural_hz;
+        omega * (0.5 * k).sqrt() * f64::from(self.plant.step_us) * 1e-6
     }
 }
 
@@ -467,11 +516,18 @@ impl SimConfig {
         positive("finger.creep_tau_s", f.creep_tau_s)?;
         check("finger.spread", f.spread, (0.0..0.5).contains(&f.spread), "must be 0 to 0.5")?;
         check("finger.markers", f.markers as f64, (1..=32).contains(&f.markers), "must be 1 to 32")?;
+        positive("finger.bending_stiffness_nmm_per_rad", f.bending_stiffness_nmm_per_rad)?;
         let c = &self.contact;
         positive("contact.bulb_radius_mm", c.bulb_radius_mm)?;
         positive("contact.bulb_depth_mm", c.bulb_depth_mm)?;
-        non_negative("contact.force_n_per_rad", c.force_n_per_rad)?;
+        positive("contact.normal_stiffness", c.normal_stiffness)?;
+        check("contact.normal_exponent", c.normal_exponent, (1.0..=3.0).contains(&c.normal_exponent), "must be 1 to 3")?;
+        non_negative("contact.normal_damping_s_per_mm", c.normal_damping_s_per_mm)?;
+        positive("contact.tangential_stiffness_n_per_mm", c.tangential_stiffness_n_per_mm)?;
         non_negative("contact.friction", c.friction)?;
+        // The fingers sub-step a stiff contact (plant::rig); beyond that many sub-steps, refuse.
+        let substeps = self.contact_substeps();
+        check("contact.normal_stiffness", c.normal_stiffness, substeps <= MAX_CONTACT_SUBSTEPS, "is too stiff for plant.step_us (over 100 finger sub-steps per plant step): soften the contact or shorten the step")?;
         non_negative("contact.stem_mm", c.stem_mm)?;
         let x = &self.flex;
         positive("flex.r_flat_kohm", x.r_flat_kohm)?;

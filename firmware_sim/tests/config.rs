@@ -51,6 +51,16 @@ fn wrong_types_and_values_are_named() {
     assert!(e.contains("faults.saturate_channel"), "{e}");
     let e = error_of("[finger]\nnatural_hz = 200.0\n");
     assert!(e.contains("finger.natural_hz"), "{e}");
+    let e = error_of("[contact]\nnormal_exponent = 5.0\n");
+    assert!(e.contains("contact.normal_exponent") && e.contains("1 to 3"), "{e}");
+    // A coarse plant step sub-steps the fingers; a contact needing over 100 sub-steps is refused.
+    let coarse = SimConfig::from_toml_str("[plant]\nstep_us = 5000\n", "t").unwrap();
+    assert!(coarse.contact_substeps() > 1 && SimConfig::default().contact_substeps() == 1);
+    let e = error_of("[plant]\nstep_us = 5000\n[contact]\nnormal_stiffness = 1e6\n");
+    assert!(e.contains("contact.normal_stiffness") && e.contains("step"), "{e}");
+    // The rigid stop's gain is gone: its key is named as unknown.
+    let e = error_of("[contact]\nforce_n_per_rad = 15.0\n");
+    assert!(e.contains("unknown field `force_n_per_rad`"), "{e}");
 }
 
 #[test]

@@ -183,3 +183,85 @@ fn overpressure_trips_with_a_gain_stage() {
     assert!(dev.rig().pressure_kpa(0) < 300.0, "vented before 300 kPa is exceeded for long");
     assert!(dev.firmware().is_vented());
 }
+
+/// One channel's settled state at one pressure level.
+#[derive(Clone, Copy, Debug)]
+struct Level {
+    p_kpa: f64,
+    flex_v: f64,
+    tip_mm: [f64; 3],
+    force_n: f64,
+}
+
+/// Settle every channel at each duty in turn; per channel, its levels.
+fn sweep(cfg: &SimConfig, seed: u64, duties: &[f64]) -> Vec<Vec<Level>> {
+    let mut rig = Rig::new(cfg, seed).unwrap();
+    let mut per_channel = vec![vec![]; rig.n_channels()];
+    for &d in duties {
+        settle(&mut rig, d, 4.0);
+        for (ch, levels) in per_channel.iter_mut().enumerate() {
+            levels.push(Level { p_kpa: rig.pressure_kpa(ch), flex_v: divider_volts(&rig, ch), tip_mm: rig.tip_mm(ch), force_n: rig.contact_force_n(ch) });
+        }
+    }
+    per_channel
+}
+
+#[test]
+fn in_tip_contact_the_finger_still_bends_with_pressure_and_pushes_harder() {
+    // A compliant contact: against the bulb the finger bows, its pad indents and
+    // slides, so flex and tip keep following pressure (less than free), and the
+    // contact force rises with every pressure step.
+    let duties = [0.45, 0.55, 0.65, 0.75, 0.85, 1.0]; // ≈110 to 250 kPa, all past first touch
+    let tip_cfg = SimConfig { behaviour: Behaviour::Tip, ..SimConfig::default() };
+    for seed in [0, 3] {
+        let free = sweep(&SimConfig::default(), seed, &duties);
+        let tip = sweep(&tip_cfg, seed, &duties);
+        for (ch, (free, tip)) in free.iter().zip(&tip).enumerate() {
+            let span = |l: &[Level]| l[0].flex_v - l[l.len() - 1].flex_v;
+            let ratio = span(tip) / span(free);
+            assert!(span(tip) > 0.1 && (0.15..0.8).contains(&ratio), "seed {seed} ch {ch}: flex span in contact {:.3} V vs free {:.3} V", span(tip), span(free));
+            for w in tip.windows(2) {
+                assert!(w[1].p_kpa > w[0].p_kpa + 10.0, "the sweep raises the pressure");
+                assert!(w[1].flex_v < w[0].flex_v - 0.01, "seed {seed} ch {ch}: flex keeps falling in contact: {:.3} -> {:.3} V", w[0].flex_v, w[1].flex_v);
+                assert!(w[1].force_n > w[0].force_n + 1.0, "seed {seed} ch {ch}: force rises with pressure: {:.2} -> {:.2} N", w[0].force_n, w[1].force_n);
+            }
+            let last = tip[tip.len() - 1].force_n;
+            assert!(tip[0].force_n > 1.0 && last > 15.0 && last < 60.0, "seed {seed} ch {ch}: contact force {tip:?}");
+            // The tip moves on the bulb (indents, slides) but far less than in free bending.
+            let travel = |l: &[Level]| {
+                let (a, b) = (l[0].tip_mm, l[l.len() - 1].tip_mm);
+                ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+            };
+            assert!(travel(tip) > 1.0 && travel(tip) < 0.3 * travel(free), "seed {seed} ch {ch}: tip travel {:.1} mm vs free {:.1} mm", travel(tip), travel(free));
+            assert!(free.iter().all(|l| l.force_n == 0.0), "free bending touches nothing");
+        }
+    }
+}
+
+#[test]
+fn a_bulb_placed_over_a_bent_finger_pushes_it_out_without_a_jolt() {
+    let mut rig = Rig::new(&SimConfig::default(), 2).unwrap();
+    settle(&mut rig, 1.0, 4.0);
+    rig.set_behaviour(Behaviour::Tip);
+    // Just touching, not buried: the first step's force stays moderate.
+    rig.step();
+    assert!(rig.snapshot().force_n.iter().all(|f| f.abs() < 100.0), "{:?}", rig.snapshot().force_n);
+    settle(&mut rig, 1.0, 4.0);
+    for ch in 0..3 {
+        assert!(rig.contact_force_n(ch) > 10.0);
+    }
+}
+
+#[test]
+fn a_coarse_plant_step_sub_steps_the_contact_to_the_same_grip() {
+    let fine = SimConfig { behaviour: Behaviour::Tip, ..SimConfig::default() };
+    let mut coarse = fine.clone();
+    coarse.plant.step_us = 5000;
+    assert!(coarse.contact_substeps() > 1);
+    let (a, b) = (sweep(&fine, 1, &[0.8]), sweep(&coarse, 1, &[0.8]));
+    for (x, y) in a.iter().zip(&b) {
+        let (x, y) = (x[0], y[0]);
+        assert!(x.force_n > 10.0 && (x.force_n - y.force_n).abs() < 0.05 * x.force_n, "{x:?} vs {y:?}");
+        assert!((x.flex_v - y.flex_v).abs() < 0.02, "{x:?} vs {y:?}");
+    }
+}

@@ -1,7 +1,12 @@
-//! PneuNet finger bending: pressure drives the bending angle through second-
-//! order dynamics with nonlinear stiffening (K(θ) = θ + aθ³) and a creeping
-//! (viscoelastic) share of the drive, which gives rate-dependent hysteresis.
-//! In Tip Contact the bulb stops the tip and the excess drive becomes force.
+//! PneuNet finger bending, as two constant-curvature halves (proximal,
+//! distal). Per half, the moment balance: the pressure moment (uniform along
+//! the finger) against the elastic moment, stiffening as it bends
+//! (K(φ) = φ + aφ³ of the half's curvature as a whole-finger angle φ), and
+//! the contact forces' moments, with second-order dynamics. A creeping
+//! (viscoelastic) share of the drive gives rate-dependent hysteresis. Free,
+//! both halves bend alike (constant curvature); against the bulb they differ:
+//! the finger bows and keeps responding to pressure.
+use super::geometry::Bend;
 use crate::config::FingerConfig;
 
 /// One unit's fabrication: the nominal parameters times its spread factors.
@@ -13,11 +18,13 @@ pub struct FingerParams {
     pub damping_ratio: f64,
     pub creep_fraction: f64,
     pub creep_tau_s: f64,
+    /// Elastic moment per rad of whole-finger bend (EI/L), N·mm/rad.
+    pub bending_stiffness_nmm: f64,
 }
 
 impl FingerParams {
-    /// `factors`: relative deviations of gain, stiffening and natural frequency.
-    pub fn from_config(cfg: &FingerConfig, factors: [f64; 3]) -> FingerParams {
+    /// `factors`: relative deviations of gain, stiffening, natural frequency and bending stiffness.
+    pub fn from_config(cfg: &FingerConfig, factors: [f64; 4]) -> FingerParams {
         FingerParams {
             gain_rad_per_kpa: cfg.gain_rad_per_kpa * factors[0],
             stiffening: cfg.stiffening * factors[1],
@@ -25,27 +32,29 @@ impl FingerParams {
             damping_ratio: cfg.damping_ratio,
             creep_fraction: cfg.creep_fraction,
             creep_tau_s: cfg.creep_tau_s,
+            bending_stiffness_nmm: cfg.bending_stiffness_nmm_per_rad * factors[3],
         }
     }
 }
 
 pub struct Finger {
     pub params: FingerParams,
-    /// Bending angle of the whole finger, rad.
-    pub theta: f64,
-    /// dθ/dt, rad/s.
-    pub theta_dot: f64,
+    /// Bending angle of each half, rad.
+    pub bend: Bend,
+    /// Its rate, rad/s.
+    pub rate: Bend,
     /// Slow (creeping) share of the pressure, kPa.
     creep_kpa: f64,
-    /// Angle at which the bulb stops the tip (None in Free Bending or out of reach).
-    pub contact_theta: Option<f64>,
-    /// Tip contact force magnitude, N (0 when free).
-    pub contact_force_n: f64,
 }
 
 impl Finger {
     pub fn new(params: FingerParams) -> Finger {
-        Finger { params, theta: 0.0, theta_dot: 0.0, creep_kpa: 0.0, contact_theta: None, contact_force_n: 0.0 }
+        Finger { params, bend: Bend::default(), rate: Bend::default(), creep_kpa: 0.0 }
+    }
+
+    /// Bending angle of the whole finger, rad.
+    pub fn theta(&self) -> f64 {
+        self.bend.total()
     }
 
     /// Elastic restoring "drive" of a bend: K(θ) = θ + aθ³ (stiffens as it bends).
@@ -65,26 +74,31 @@ impl Finger {
         theta
     }
 
-    /// Advance one plant step under pressure `p_kpa`; `force_n_per_rad` turns the
-    /// excess drive against the bulb into contact force.
-    pub fn step(&mut self, p_kpa: f64, dt: f64, force_n_per_rad: f64) {
+    /// Advance one plant step under pressure `p_kpa`, with the contact forces'
+    /// generalised moments on the proximal and distal bend (N·mm; 0 when free).
+    pub fn step(&mut self, p_kpa: f64, dt: f64, contact_nmm: [f64; 2]) {
         let p = &self.params;
         self.creep_kpa += (p_kpa - self.creep_kpa) * (1.0 - (-dt / p.creep_tau_s).exp());
         let effective = (1.0 - p.creep_fraction) * p_kpa + p.creep_fraction * self.creep_kpa;
         let drive = p.gain_rad_per_kpa * effective;
+        // Per half, in units of the bending stiffness: inertia 2/ω² (so that a
+        // uniform bend has the whole finger's natural frequency ω), elastic
+        // moment K(2θᵢ) (the half's curvature as a whole-finger angle).
+        let (w2, c) = (0.5 * p.omega * p.omega, 2.0 * p.damping_ratio * p.omega);
+        let inv_k = 1.0 / p.bending_stiffness_nmm;
+        let accel_prox = w2 * (drive - self.stiffness(2.0 * self.bend.proximal) + contact_nmm[0] * inv_k) - c * self.rate.proximal;
+        let accel_dist = w2 * (drive - self.stiffness(2.0 * self.bend.distal) + contact_nmm[1] * inv_k) - c * self.rate.distal;
         // Semi-implicit Euler: velocity first, then position (stable for ω·dt ≪ 1).
-        let accel = p.omega * p.omega * (drive - self.stiffness(self.theta)) - 2.0 * p.damping_ratio * p.omega * self.theta_dot;
-        self.theta_dot += accel * dt;
-        self.theta += self.theta_dot * dt;
-        self.contact_force_n = 0.0;
-        if let Some(stop) = self.contact_theta {
-            if self.theta >= stop {
-                // The rigid bulb stops the tip: an inelastic stop, the excess drive pushes.
-                self.theta = stop;
-                self.theta_dot = self.theta_dot.min(0.0);
-                self.contact_force_n = force_n_per_rad * (drive - self.stiffness(stop)).max(0.0);
-            }
-        }
+        self.rate.proximal += accel_prox * dt;
+        self.rate.distal += accel_dist * dt;
+        self.bend.proximal += self.rate.proximal * dt;
+        self.bend.distal += self.rate.distal * dt;
+    }
+
+    /// Hold the finger still in shape `bend` (the bulb placed over it).
+    pub fn place(&mut self, bend: Bend) {
+        self.bend = bend;
+        self.rate = Bend::default();
     }
 }
 
@@ -93,17 +107,17 @@ mod tests {
     use super::*;
 
     fn finger() -> Finger {
-        Finger::new(FingerParams::from_config(&FingerConfig::default(), [1.0; 3]))
+        Finger::new(FingerParams::from_config(&FingerConfig::default(), [1.0; 4]))
     }
 
     #[test]
-    fn settles_at_the_static_angle() {
+    fn settles_at_the_static_angle_with_constant_curvature() {
         let mut f = finger();
         for _ in 0..20_000 {
-            f.step(200.0, 0.001, 4.0);
+            f.step(200.0, 0.001, [0.0; 2]);
         }
-        assert!((f.theta - f.static_angle(200.0)).abs() < 1e-3);
-        assert_eq!(f.contact_force_n, 0.0);
+        assert!((f.theta() - f.static_angle(200.0)).abs() < 1e-3);
+        assert!((f.bend.proximal - f.bend.distal).abs() < 1e-9, "free: both halves alike");
     }
 
     #[test]
@@ -120,29 +134,32 @@ mod tests {
         let (mut up, mut down) = (0.0, 0.0);
         for k in 0..2000 {
             let p = 0.1 * k as f64;
-            f.step(p, 0.001, 0.0);
+            f.step(p, 0.001, [0.0; 2]);
             if k == 1000 {
-                up = f.theta;
+                up = f.theta();
             }
         }
         for k in (0..2000).rev() {
             let p = 0.1 * k as f64;
-            f.step(p, 0.001, 0.0);
+            f.step(p, 0.001, [0.0; 2]);
             if k == 1000 {
-                down = f.theta;
+                down = f.theta();
             }
         }
         assert!(down > up + 0.01, "up {up} down {down}");
     }
 
     #[test]
-    fn the_bulb_stops_the_tip_and_builds_force() {
+    fn a_moment_on_the_distal_half_bows_the_finger() {
+        // A restoring moment on the distal half only (a force near the tip
+        // pushing it back) leaves the proximal half to bend as before.
         let mut f = finger();
-        f.contact_theta = Some(0.8);
-        for _ in 0..5000 {
-            f.step(250.0, 0.001, 10.0);
+        let k = f.params.bending_stiffness_nmm;
+        for _ in 0..20_000 {
+            f.step(200.0, 0.001, [0.0, -0.5 * k]);
         }
-        assert_eq!(f.theta, 0.8);
-        assert!(f.contact_force_n > 10.0, "force {}", f.contact_force_n);
+        let free_half = 0.5 * f.static_angle(200.0);
+        assert!((f.bend.proximal - free_half).abs() < 1e-3);
+        assert!(f.bend.distal < free_half - 0.1, "{:?}", f.bend);
     }
 }

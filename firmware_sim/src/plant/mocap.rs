@@ -1,10 +1,10 @@
-//! Motion capture of the finger markers: true positions by constant-curvature
-//! kinematics, measured at the mocap rate with Gaussian noise and occasional
+//! Motion capture of the finger markers: true positions by the fingers'
+//! piecewise-constant-curvature kinematics, measured at the mocap rate with Gaussian noise and occasional
 //! occlusions (a hidden marker keeps its last position and reads not visible).
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use super::geometry::FingerFrame;
+use super::geometry::{Bend, FingerFrame};
 use super::rng::gauss;
 use crate::config::MocapConfig;
 
@@ -40,7 +40,7 @@ impl Mocap {
     }
 
     /// Take a new mocap frame if plant time `t_us` has entered one; returns true if it did.
-    pub fn update(&mut self, t_us: u64, frames: &[FingerFrame], thetas: &[f64], planar: bool, rng: &mut ChaCha8Rng) -> bool {
+    pub fn update(&mut self, t_us: u64, frames: &[FingerFrame], bends: &[Bend], planar: bool, rng: &mut ChaCha8Rng) -> bool {
         let frame = (t_us as f64 * self.cfg.rate_hz / 1e6).floor() as u64;
         if self.frame == Some(frame) {
             return false;
@@ -48,7 +48,8 @@ impl Mocap {
         self.frame = Some(frame);
         let p_occlude = self.cfg.occlusion_rate_hz / self.cfg.rate_hz;
         let mean_frames = (self.cfg.occlusion_mean_s * self.cfg.rate_hz).max(1.0);
-        for (f, (geom, &theta)) in frames.iter().zip(thetas).enumerate() {
+        for (f, (geom, &bend)) in frames.iter().zip(bends).enumerate() {
+            let shape = geom.shape(bend);
             for j in 0..self.markers_per_finger {
                 let k = f * self.markers_per_finger + j;
                 if self.hidden_frames[k] > 0 {
@@ -63,7 +64,7 @@ impl Mocap {
                     self.visible[k] = false;
                     continue;
                 }
-                let truth = geom.point(theta, self.arc_length(j, geom.length));
+                let truth = geom.to_gripper(shape.planar(self.arc_length(j, geom.length)).pos);
                 let sigma = self.cfg.noise_mm;
                 let y = if planar { truth[1] } else { truth[1] + gauss(rng, sigma) };
                 self.measured_mm[k] = [truth[0] + gauss(rng, sigma), y, truth[2] + gauss(rng, sigma)];

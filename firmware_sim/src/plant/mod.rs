@@ -1,5 +1,6 @@
 //! The physical model of the rig (hardware.md): regulators, fingers, flex and
 //! pressure sensors, markers, load cell, composed in [`rig::Rig`].
+pub mod contact;
 pub mod finger;
 pub mod flex;
 pub mod geometry;

@@ -7,9 +7,10 @@
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
+use super::contact::{BulbContact, ContactLaw};
 use super::finger::{Finger, FingerParams};
 use super::flex::FlexSensor;
-use super::geometry::{add, cross, norm, scale, sub, FingerFrame};
+use super::geometry::{add, cross, scale, sub, Bend, FingerFrame};
 use super::load_cell::LoadCell;
 use super::mocap::Mocap;
 use super::pressure_sensor::PressureSensor;
@@ -31,9 +32,6 @@ pub enum Analog {
     Monitor(usize),
 }
 
-/// Largest bend searched for a bulb contact, rad (a full curl).
-const MAX_BEND_RAD: f64 = std::f64::consts::TAU;
-
 pub struct Rig {
     cfg: SimConfig,
     step_us: u64,
@@ -50,9 +48,14 @@ pub struct Rig {
     input_v: Vec<f64>,
     behaviour: Behaviour,
     bulb_centre: [f64; 3],
+    contact_law: ContactLaw,
+    /// Finger and contact integration steps per plant step (a stiff contact needs several).
+    finger_substeps: u32,
+    /// Each finger's contact with the bulb (Tip Contact); None in Free Bending.
+    contacts: Vec<Option<BulbContact>>,
     rng_load_cell: ChaCha8Rng,
     rng_mocap: ChaCha8Rng,
-    thetas: Vec<f64>,
+    bends: Vec<Bend>,
     snapshot: RigSnapshot,
 }
 
@@ -76,7 +79,7 @@ impl Rig {
             frames.push(FingerFrame::new(i, n, cfg.finger.mount_radius_mm, cfg.finger.length_mm));
             let gain = 1.0 + cfg.regulator.gain_error_fs * fab.gen_range(-1.0..=1.0);
             regulators.push(Regulator::new(&cfg.regulator, cfg.plant.supply_kpa, gain, dt));
-            let factors = [factor(&mut fab, spread), factor(&mut fab, spread), factor(&mut fab, spread)];
+            let factors = [factor(&mut fab, spread), factor(&mut fab, spread), factor(&mut fab, spread), factor(&mut fab, spread)];
             fingers.push(Finger::new(FingerParams::from_config(&cfg.finger, factors)));
             let r_flat = cfg.flex.r_flat_kohm * (1.0 + cfg.flex.unit_spread * fab.gen_range(-1.0..=1.0));
             flex.push(FlexSensor::new(&cfg.flex, r_flat));
@@ -99,9 +102,12 @@ impl Rig {
             input_v: vec![0.0; n],
             behaviour: Behaviour::Free,
             bulb_centre: [0.0, 0.0, -cfg.contact.bulb_depth_mm],
+            contact_law: ContactLaw::from_config(&cfg.contact),
+            finger_substeps: cfg.contact_substeps(),
+            contacts: (0..n).map(|_| None).collect(),
             rng_load_cell: stream(seed, Stream::LoadCell),
             rng_mocap: stream(seed, Stream::Mocap),
-            thetas: vec![0.0; n],
+            bends: vec![Bend::default(); n],
             snapshot: RigSnapshot { markers_mm: vec![[0.0; 3]; n * markers], marker_visible: vec![true; n * markers], ..RigSnapshot::default() },
         };
         rig.set_behaviour(cfg.behaviour);
@@ -126,19 +132,37 @@ impl Rig {
         self.step_us
     }
 
-    /// Place (Tip) or remove (Free) the bulb. A finger already bent past its
-    /// contact angle is pushed back to it, as the bulb would.
+    /// Place (Tip) or remove (Free) the bulb. A finger bent past its first
+    /// touch (inside the bulb, or curled beyond it) is unbent to that touch and
+    /// held still, as placing the bulb between the fingers would push it.
     pub fn set_behaviour(&mut self, behaviour: Behaviour) {
         self.behaviour = behaviour;
-        let c = &self.cfg.contact;
-        for (finger, frame) in self.fingers.iter_mut().zip(&self.frames) {
-            finger.contact_theta = match behaviour {
+        let radius = self.cfg.contact.bulb_radius_mm;
+        for i in 0..self.fingers.len() {
+            self.contacts[i] = match behaviour {
                 Behaviour::Free => None,
-                Behaviour::Tip => frame.contact_angle(self.bulb_centre, c.bulb_radius_mm, MAX_BEND_RAD),
+                Behaviour::Tip => Some(BulbContact::new(&self.frames[i], self.bulb_centre, radius)),
             };
-            if let Some(stop) = finger.contact_theta {
-                finger.theta = finger.theta.min(stop);
+            if let Some(bulb) = &self.contacts[i] {
+                let (frame, finger) = (&self.frames[i], &mut self.fingers[i]);
+                let bend = finger.bend;
+                // Unbend along the shape's path from straight: the first factor that touches.
+                let touches = |k: f64| bulb.indentation(frame, bend.scaled(k)) > 0.0;
+                const SCAN: usize = 64;
+                if let Some(k) = (1..=SCAN).find(|&k| touches(k as f64 / SCAN as f64)) {
+                    let (mut lo, mut hi) = ((k - 1) as f64 / SCAN as f64, k as f64 / SCAN as f64);
+                    for _ in 0..40 {
+                        let mid = 0.5 * (lo + hi);
+                        if touches(mid) {
+                            hi = mid;
+                        } else {
+                            lo = mid;
+                        }
+                    }
+                    finger.place(bend.scaled(lo));
+                }
             }
+            self.bends[i] = self.fingers[i].bend;
         }
     }
 
@@ -156,13 +180,24 @@ impl Rig {
     /// Advance by one fixed plant step.
     pub fn step(&mut self) {
         let dt = self.dt;
-        let force_gain = self.cfg.contact.force_n_per_rad;
         for i in 0..self.fingers.len() {
             self.regulators[i].step(self.input_v[i], dt);
             let p = self.regulators[i].pressure_kpa();
-            self.fingers[i].step(p, dt, force_gain);
-            self.thetas[i] = self.fingers[i].theta;
-            self.flex[i].step(self.fingers[i].theta, dt);
+            let finger = &mut self.fingers[i];
+            let sub_dt = dt / f64::from(self.finger_substeps);
+            for _ in 0..self.finger_substeps {
+                // The contact forces of the current shape load this step's moment balance.
+                let moments = match &mut self.contacts[i] {
+                    Some(bulb) => {
+                        let frame = &self.frames[i];
+                        bulb.update(&self.contact_law, &frame.shape(finger.bend), finger.rate, sub_dt, frame.half_length())
+                    }
+                    None => [0.0; 2],
+                };
+                finger.step(p, sub_dt, moments);
+            }
+            self.bends[i] = finger.bend;
+            self.flex[i].step(finger.theta(), dt);
         }
         self.t_us += self.step_us;
         self.observe();
@@ -181,20 +216,14 @@ impl Rig {
         let origin = [self.bulb_centre[0], self.bulb_centre[1], self.bulb_centre[2] - c.bulb_radius_mm - c.stem_mm];
         let mut force = [0.0; 3];
         let mut torque = [0.0; 3];
-        for (finger, frame) in self.fingers.iter().zip(&self.frames) {
-            if finger.contact_force_n <= 0.0 {
-                continue;
+        for (bulb, frame) in self.contacts.iter().zip(&self.frames) {
+            for contact in bulb.iter().flat_map(|b| b.active.iter().flatten()) {
+                // Reaction: the finger pushes the bulb with the opposite of the bulb's force on it.
+                let f = scale(frame.vector_to_gripper(contact.force), -1.0);
+                let at = frame.to_gripper(contact.point);
+                force = add(force, f);
+                torque = add(torque, cross(scale(sub(at, origin), 1e-3), f));
             }
-            let tip = frame.tip(finger.theta);
-            let to_centre = sub(self.bulb_centre, tip);
-            let normal = scale(to_centre, 1.0 / norm(to_centre).max(1e-9));
-            // The tip's direction of travel, projected on the tangent plane: friction acts along it.
-            let travel = sub(frame.tip(finger.theta + 1e-4), tip);
-            let along = sub(travel, scale(normal, travel[0] * normal[0] + travel[1] * normal[1] + travel[2] * normal[2]));
-            let tangent = scale(along, 1.0 / norm(along).max(1e-12));
-            let f = add(scale(normal, finger.contact_force_n), scale(tangent, c.friction * finger.contact_force_n));
-            force = add(force, f);
-            torque = add(torque, cross(scale(sub(tip, origin), 1e-3), f));
         }
         (force, torque)
     }
@@ -234,12 +263,24 @@ impl Rig {
         self.regulators[ch].pressure_kpa()
     }
 
+    /// Bending angle of the whole finger (what its flex sensor integrates), rad.
     pub fn bend_rad(&self, ch: usize) -> f64 {
-        self.fingers[ch].theta
+        self.fingers[ch].theta()
     }
 
+    /// Shape of finger `ch`: each half's bend, rad.
+    pub fn bend(&self, ch: usize) -> Bend {
+        self.fingers[ch].bend
+    }
+
+    /// Magnitude of the bulb's force on finger `ch`, N (0 when it touches nothing).
     pub fn contact_force_n(&self, ch: usize) -> f64 {
-        self.fingers[ch].contact_force_n
+        self.contacts[ch].as_ref().map_or(0.0, |b| b.force_magnitude())
+    }
+
+    /// Finger `ch`'s tip in the gripper frame, mm (ground truth, no mocap noise).
+    pub fn tip_mm(&self, ch: usize) -> [f64; 3] {
+        self.frames[ch].tip(self.fingers[ch].bend)
     }
 
     pub fn flex_resistance_kohm(&self, ch: usize) -> f64 {
@@ -267,7 +308,7 @@ impl Rig {
             s.torque_nm[2] = 0.0;
         }
         s.overload = self.load_cell.overload;
-        if self.mocap.update(self.t_us, &self.frames, &self.thetas, planar, &mut self.rng_mocap) {
+        if self.mocap.update(self.t_us, &self.frames, &self.bends, planar, &mut self.rng_mocap) {
             s.markers_mm.copy_from_slice(&self.mocap.measured_mm);
             s.marker_visible.copy_from_slice(&self.mocap.visible);
         }
