@@ -1,4 +1,4 @@
-"""``psg-collect``: record episodes of the gripper, from the rig or the emulator, into a dataset.
+"""``psg-collect``: record episodes of the gripper (or the single finger, --robot psf), from the rig or the emulator, into a dataset.
 
 Exit codes:
   0    every episode recorded completely

@@ -3,7 +3,7 @@
 The sampler (``psg._psg_io.Sampler``) names its columns ``<source>.<channel>``:
 ``psoc.pressure0_kpa``, ``psoc.flex0_v``, ``psoc.cmd_duty0``, ``loadcell.fx_n``,
 ``mocap.f1_m01_x_mm``. Feature ``pressure_1`` is ``psoc.pressure0_kpa`` and so on
-(see :func:`gripper_sources`). What this module guarantees:
+(see :func:`psg.robots.sampler_sources`). What this module guarantees:
 
 - a tick with no row (skipped or dropped by the sampler) becomes a placeholder row:
   features NaN, ``FLAG_TICK_DROPPED | FLAG_MISSING``; so ``frame_index`` stays contiguous;
@@ -27,7 +27,8 @@ from psg.dataset.schema import (
     QualitySpec,
     source_stale_flag,
 )
-from psg.features import AXES, FLEX_NAMES, FORCE_NAMES, MARKER_NAMES, PRESSURE_NAMES, FeatureLayout
+from psg.features import GRIPPER, FeatureLayout
+from psg.robots import sampler_sources
 
 # Sampler row flags (crates/psg_io/src/sampler.rs, row_flags), the bits this module reads.
 SAMPLER_STALE = 1 << 0
@@ -41,17 +42,8 @@ SAMPLER_STALE_SOURCE_BASE = 16
 
 
 def gripper_sources() -> dict[str, str]:
-    """Feature name -> sampler column for the gripper rig."""
-    m: dict[str, str] = {}
-    for i, n in enumerate(PRESSURE_NAMES):
-        m[n] = f"psoc.pressure{i}_kpa"
-    for i, n in enumerate(FLEX_NAMES):
-        m[n] = f"psoc.flex{i}_v"
-    for n in MARKER_NAMES:  # marker_f1_m01_x -> mocap.f1_m01_x_mm
-        m[n] = "mocap." + n.removeprefix("marker_") + "_mm"
-    for a, n in zip(AXES, FORCE_NAMES):
-        m[n] = f"loadcell.f{a}_n"
-    return m
+    """Feature name -> sampler column for the gripper rig (any robot: :func:`psg.robots.sampler_sources`)."""
+    return sampler_sources(GRIPPER)
 
 
 @dataclass
