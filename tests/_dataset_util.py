@@ -1,6 +1,8 @@
 """Helpers shared by the dataset tests: small synthetic gripper datasets and recorders."""
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +12,11 @@ from psg.features import GRIPPER
 
 SCENARIOS = ["osc-free", "osc-tip", "rand-free", "rand-tip"]
 COLLECT_QUALITY = QualitySpec(duty_channels=3, sources=("device", "loadcell", "mocap"), device_time=True)
+
+
+def dataset_cli(*args: object, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """``python -m psg.dataset ARGS`` in its own process, output captured as text."""
+    return subprocess.run([sys.executable, "-m", "psg.dataset", *map(str, args)], capture_output=True, text=True, cwd=cwd)
 
 
 def labels_for(scenario: str) -> dict:

@@ -6,7 +6,6 @@ so that a swapped or transposed axis shows up as a wrong value, never as a pass.
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 
 import h5py
@@ -15,6 +14,7 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import scipy.io
+from _dataset_util import dataset_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 PSF_MAP = ROOT / "docs" / "examples" / "psf.toml"
@@ -155,4 +155,5 @@ def psf_csv_map() -> str:
 
 
 def cli(*args: object) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "psg.dataset", *map(str, args)], capture_output=True, text=True, cwd=ROOT)
+    """``python -m psg.dataset ARGS`` run from the repository root."""
+    return dataset_cli(*args, cwd=ROOT)

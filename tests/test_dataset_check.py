@@ -2,14 +2,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from _dataset_util import synthetic
+from _dataset_util import dataset_cli, synthetic
 
 import psg.dataset as D
 from psg.dataset import files
@@ -24,10 +22,6 @@ def ds(tmp_path):
     return root
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "psg.dataset", *map(str, args)], capture_output=True, text=True)
-
-
 def _rewrite_episode(root, rel, table):
     """Replace an episode file and fix its checksum, so only the table's content is wrong."""
     pq.write_table(table, root / rel)
@@ -39,7 +33,7 @@ def _rewrite_episode(root, rel, table):
 
 
 def test_valid_dataset_exits_zero(ds):
-    out = _cli("check", ds)
+    out = dataset_cli("check", ds)
     assert out.returncode == 0 and "ok" in out.stdout
 
 
@@ -48,7 +42,7 @@ def test_flipped_byte_fails_the_checksum(ds):
     b = bytearray(p.read_bytes())
     b[len(b) // 2] ^= 0x01
     p.write_bytes(bytes(b))
-    out = _cli("check", ds)
+    out = dataset_cli("check", ds)
     assert out.returncode == 1
     assert EP1 in out.stderr and "sha256" in out.stderr
 
@@ -58,7 +52,7 @@ def test_truncated_file_is_unreadable(ds):
     p.write_bytes(p.read_bytes()[:200])
     msgs = [str(x) for x in D.check(ds)]
     assert any(EP1 in m and "unreadable Parquet" in m for m in msgs)
-    assert _cli("check", ds).returncode == 1
+    assert dataset_cli("check", ds).returncode == 1
 
 
 def test_missing_file(ds):
@@ -108,7 +102,7 @@ def test_missing_value_without_flag_is_reported(ds):
 
 def test_info_json_that_does_not_parse_names_the_file(ds):
     (ds / "meta/info.json").write_text("{ not json")
-    out = _cli("check", ds)
+    out = dataset_cli("check", ds)
     assert out.returncode == 1 and "meta/info.json" in out.stderr and "not valid JSON" in out.stderr
     with pytest.raises(D.DatasetFormatError, match="info.json"):
         D.load(ds)
@@ -132,16 +126,16 @@ def test_index_line_that_does_not_parse(ds):
 def test_orphan_file_and_not_a_dataset(ds, tmp_path):
     (ds / "data/episode_000009.parquet").write_bytes((ds / EP1).read_bytes())
     assert any("not in meta/episodes.jsonl" in str(x) for x in D.check(ds))
-    out = _cli("check", tmp_path / "nothing")
+    out = dataset_cli("check", tmp_path / "nothing")
     assert out.returncode == 2 and "not a psg dataset" in out.stderr
 
 
 def test_info_summary(ds):
-    out = _cli("info", ds, "--json")
+    out = dataset_cli("info", ds, "--json")
     assert out.returncode == 0
     s = json.loads(out.stdout)
     assert s["episodes"] == 4 and s["samples"] == 240 and s["n_features"] == 99
     assert s["groups"]["inputs"] == 6 and s["groups"]["targets"] == {"force": 3, "markers": 90}
     assert s["per_scenario"]["osc-tip"]["samples"] == 60
-    out = _cli("info", ds)
+    out = dataset_cli("info", ds)
     assert out.returncode == 0 and "rand-tip" in out.stdout

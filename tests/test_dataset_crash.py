@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from _dataset_util import open_writer, record_rows
+from _dataset_util import dataset_cli, open_writer, record_rows
 
 import psg.dataset as D
 from psg.dataset import files
@@ -56,7 +56,7 @@ def test_kill_9_mid_recording_recovers_every_acknowledged_row(tmp_path):
     problems = D.check(root)
     assert any("unrecovered journal" in str(p) for p in problems)
 
-    out = subprocess.run([sys.executable, "-m", "psg.dataset", "recover", str(root)], capture_output=True, text=True)
+    out = dataset_cli("recover", root)
     assert out.returncode == 0, out.stderr
     assert "episode 0: journal" in out.stdout
     assert D.check(root) == []

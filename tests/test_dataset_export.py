@@ -3,18 +3,12 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pyarrow.parquet as pq
-from _dataset_util import open_writer, record_rows, synthetic
+from _dataset_util import dataset_cli, open_writer, record_rows, synthetic
 
 from psg.features import FEATURE_NAMES
-
-
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "psg.dataset", *map(str, args)], capture_output=True, text=True)
 
 
 def test_lerobot_v3_layout(tmp_path):
@@ -24,7 +18,7 @@ def test_lerobot_v3_layout(tmp_path):
             rec = w.begin_episode(scenario=s, behaviour=s[-3:].strip("-"))
             record_rows(rec, 20)
             rec.save()
-    out = _cli("export", root, "--format", "lerobot", "--out", tmp_path / "lr")
+    out = dataset_cli("export", root, "--format", "lerobot", "--out", tmp_path / "lr")
     assert out.returncode == 0, out.stderr
     lr = tmp_path / "lr"
     info = json.loads((lr / "meta/info.json").read_text())
@@ -46,13 +40,13 @@ def test_lerobot_v3_layout(tmp_path):
     assert len(stats["observation.state"]["min"]) == 99
     state = np.array(data.column("observation.state").to_pylist())
     assert state.shape == (40, 99)
-    again = _cli("export", root, "--format", "lerobot", "--out", lr)
+    again = dataset_cli("export", root, "--format", "lerobot", "--out", lr)
     assert again.returncode == 1 and "not empty" in again.stderr
 
 
 def test_csv_export(tmp_path):
     root, arrays = synthetic(tmp_path / "ds", lengths=(5, 6))
-    out = _cli("export", root, "--format", "csv", "--out", tmp_path / "csv")
+    out = dataset_cli("export", root, "--format", "csv", "--out", tmp_path / "csv")
     assert out.returncode == 0, out.stderr
     with open(tmp_path / "csv/episode_000001.csv") as f:
         rows = list(csv.reader(f))
