@@ -1,4 +1,5 @@
-//! The plant's signals in realistic ranges, Tip Contact forces, determinism
+//! The plant's signals in realistic ranges, the compliant Tip Contact (flex and
+//! force keep following pressure, net forces of unequal fingers), determinism
 //! under a seed, and the result independent of how a caller slices time.
 use firmware_sim::device::Device;
 use firmware_sim::plant::Rig;
@@ -264,4 +265,27 @@ fn a_coarse_plant_step_sub_steps_the_contact_to_the_same_grip() {
         assert!(x.force_n > 10.0 && (x.force_n - y.force_n).abs() < 0.05 * x.force_n, "{x:?} vs {y:?}");
         assert!((x.flex_v - y.flex_v).abs() < 0.02, "{x:?} vs {y:?}");
     }
+}
+
+#[test]
+fn unequal_fingers_push_the_bulb_sideways_away_from_the_strongest() {
+    let cfg = SimConfig { behaviour: Behaviour::Tip, ..SimConfig::default() };
+    let mut rig = Rig::new(&cfg, 4).unwrap();
+    // Equal commands: the radial parts nearly cancel (fabrication spread leaves a little).
+    settle(&mut rig, 0.7, 4.0);
+    let (even, _) = rig.contact_wrench();
+    assert!(even[2] > 20.0 && even[0].hypot(even[1]) < 0.25 * even[2], "{even:?}");
+    // Finger 0 (azimuth 0, pushing towards −x) much harder than the others.
+    rig.set_command_v(0, 5.0);
+    rig.set_command_v(1, 2.5);
+    rig.set_command_v(2, 2.5);
+    let until = rig.t_us() + 4_000_000;
+    rig.advance_to(until);
+    let (uneven, _) = rig.contact_wrench();
+    let radial = uneven[0].hypot(uneven[1]);
+    assert!(radial > 2.0 && radial > 2.0 * even[0].hypot(even[1]), "{even:?} -> {uneven:?}");
+    assert!(uneven[0] < -0.8 * radial, "pushed along finger 0's inward direction (−x): {uneven:?}");
+    // The load cell reads that resultant (plus its noise and drift).
+    let measured = rig.snapshot().force_n;
+    assert!((0..3).all(|a| (measured[a] - uneven[a]).abs() < 1.0), "{measured:?} vs {uneven:?}");
 }
