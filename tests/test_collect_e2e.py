@@ -214,7 +214,9 @@ def test_sigint_in_virtual_time_vents_and_saves(tmp_path):
             close_pipes(proc)
     assert proc.returncode == 130, stderr
     (entry,) = index(tmp_path / "ds")
-    assert entry["end_reason"] == "SIGINT" and entry["vented"] == "shutdown" and 1 <= entry["sample_count"] < 200000
+    assert entry["end_reason"] == "SIGINT" and 1 <= entry["sample_count"] < 200000
+    # the vent beat the duty schedule on the sampler thread: a later row shows the device vented
+    assert entry["vented"] == "confirmed"
     check_ok(tmp_path / "ds")
 
 

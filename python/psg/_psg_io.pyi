@@ -229,14 +229,20 @@ class Sampler:
     def set_duty(self, duties: Sequence[float]) -> None:
         """Queue one duty (0..1) per channel for the next tick. NaN, negative, > 1 or a
         wrong count raise SafetyError and nothing is sent; above the limit is clamped."""
-    def vent(self) -> None: ...
+    def vent(self) -> None:
+        """Vent every channel at the next tick and hold it: a duty schedule on the sampler
+        thread (``virtual_sampler``) is turned off for good, and only ``set_duty`` commands
+        duties again. A device FAULT that vented the board (watchdog, overpressure) or a
+        reconnect latches the same way (``stats()["vent_latched"]``)."""
     def read(self, timeout: float | None = None) -> SamplerBatch:
         """All rows since the last read (arrays handed over without a copy), waiting up to
         ``timeout`` s for one (None: until one arrives or the sampler stops); the GIL is
         released while waiting. Empty arrays on timeout."""
     def stats(self) -> dict[str, Any]:
         """p50_ms/p99_ms/max_ms lateness, drift_ms, ticks, overruns, dropped_rows,
-        crc_errors, malformed, seq_gaps, per-source ``sources``, ``faults``, ``events``, ``errors``."""
+        crc_errors, malformed, seq_gaps, per-source ``sources``, ``faults``, ``events``, ``errors``;
+        ``vent_latched`` (None, "requested", "watchdog", "overpressure" or "reconnected") and
+        ``controller_active`` (a duty schedule still commands)."""
     def stop(self) -> None:
         """Stop and join the thread; the device is vented and stopped. Rows stay readable."""
     @property

@@ -18,6 +18,11 @@
 //! tick, and counted as an overrun; the thread then sleeps to the next future
 //! deadline. Rows carry the tick index, so a consumer sees the hole, every
 //! row lies within one period of its deadline, and rows are never bunched.
+//!
+//! Venting is latched: `vent()`, a device FAULT that vented the board
+//! (watchdog, overpressure) or a reconnect holds every channel at 0 and turns
+//! a [`Controller`] off for good; only an explicit `set_duty` commands duties
+//! again. A schedule can therefore never re-pressurise a vented gripper.
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
 use std::sync::{Arc, Condvar, Mutex};
 use std::thread::JoinHandle;
@@ -166,6 +171,25 @@ pub struct SamplerStats {
     pub errors: Vec<String>,
     /// The thread is running.
     pub running: bool,
+    /// Why the device is held vented, if it is: set by `vent()`, by a device
+    /// FAULT that vented it (watchdog, overpressure) or by a reconnect; lifted
+    /// only by an explicit `set_duty`.
+    pub vent_latch: Option<VentReason>,
+    /// A controller is attached and still commanding (a vent turns it off).
+    pub controller_active: bool,
+}
+
+/// Why the sampler holds the device vented.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VentReason {
+    /// `SamplerHandle::vent()`.
+    Requested,
+    /// The device reported FAULT(WATCHDOG_VENTED) or flagged its watchdog.
+    DeviceWatchdog,
+    /// The device reported FAULT(OVERPRESSURE) and vented.
+    DeviceOverpressure,
+    /// The link came back; a device that reappears is vented.
+    Reconnected,
 }
 
 /// Lateness histogram: 1 µs bins up to 50 ms, above that only the maximum.
@@ -228,11 +252,33 @@ enum Command {
     Stop,
 }
 
+/// The next duty frame for the device.
+enum DutyCommand {
+    Set(Vec<f64>),
+    Vent,
+}
+
+/// Counters of the vents a device did by itself (see `PsocLink::counters`).
+#[derive(Clone, Copy, Default)]
+struct DeviceVents {
+    watchdog: u64,
+    overpressure: u64,
+    reconnects: u64,
+}
+
+impl DeviceVents {
+    fn of(c: &LinkCounters) -> Self {
+        DeviceVents { watchdog: c.faults_watchdog, overpressure: c.faults_overpressure, reconnects: c.reconnects }
+    }
+}
+
 /// A duty schedule run on the sampler thread at every tick, after the row
 /// is fused: `(tick, now_ns, row values) -> Some(duties)` to command. Its
 /// duties go through the same validation and clamp as `set_duty` (refused
 /// ones are reported in `stats().errors`). This is how virtual-time runs
 /// actuate the rig in lockstep with the ticks, where Python could not keep up.
+/// A vent (requested, or the device's own) turns it off for the rest of the
+/// run: it is never called again, even after `set_duty` lifts the latch.
 pub type Controller = Box<dyn FnMut(u64, u64, &[f64]) -> Option<Vec<f64>> + Send>;
 
 /// A sampler assembled but not started.
@@ -323,6 +369,8 @@ impl Sampler {
             .unwrap_or((2.0 * period_ns).max(50e6));
         let n_channels = self.link.as_ref().map(|l| l.n_channels());
         let atmospheric_kpa = self.link.as_ref().map(|l| l.model().atmospheric_kpa()[..l.n_channels()].to_vec());
+        // Faults before the thread starts (during start_stream) are not news to it.
+        let device_vents_seen = self.link.as_ref().map_or_else(DeviceVents::default, |l| DeviceVents::of(l.counters()));
         let worker = Worker {
             controller: self.controller,
             link: self.link,
@@ -335,6 +383,9 @@ impl Sampler {
             shared: shared.clone(),
             inbox,
             pending_duty: None,
+            vent_latch: None,
+            device_vents_seen,
+            watchdog_bit: false,
             ticks: 0,
             overruns: 0,
             dropped_rows: 0,
@@ -393,7 +444,8 @@ impl SamplerHandle {
         self.commands.send(Command::SetDuty(duties)).map_err(|_| SamplerError::NotRunning)
     }
 
-    /// Vent every channel at the next tick.
+    /// Vent every channel at the next tick and hold them vented (a
+    /// controller is turned off) until the next `set_duty`.
     pub fn vent(&self) -> Result<(), SamplerError> {
         self.n_channels.ok_or(SamplerError::NoDevice)?;
         self.commands.send(Command::Vent).map_err(|_| SamplerError::NotRunning)
@@ -471,7 +523,13 @@ struct Worker {
     n_values: usize,
     shared: Arc<Shared>,
     inbox: Receiver<Command>,
-    pending_duty: Option<Vec<f64>>,
+    pending_duty: Option<DutyCommand>,
+    /// Set while the device is held vented; only a `set_duty` clears it.
+    vent_latch: Option<VentReason>,
+    /// The link's counts of device-side vents already acted on.
+    device_vents_seen: DeviceVents,
+    /// The previous row carried the device's watchdog bit.
+    watchdog_bit: bool,
     /// Counters since start, published after every tick.
     ticks: u64,
     overruns: u64,
@@ -528,15 +586,21 @@ impl Worker {
                 skipped_before = true;
                 continue;
             }
-            let row = self.tick(tick, wake, skipped_before);
+            let (row, bits) = self.tick(tick, wake, skipped_before);
+            self.latch_device_vent(bits);
             if let Some(controller) = self.controller.as_mut() {
                 if let Some(duties) = controller(tick, wake, &row) {
                     let n = self.link.as_ref().map_or(0, |l| l.n_channels());
                     match validate_duties(&duties, n) {
-                        Ok(()) => self.pending_duty = Some(duties),
+                        Ok(()) => self.pending_duty = Some(DutyCommand::Set(duties)),
                         Err(e) => self.note_error(format!("controller at tick {tick}: {e}")),
                     }
                 }
+            }
+            // Commands that came in during the tick win over the controller's
+            // duties: a vent asked for now goes out now.
+            if self.take_commands() {
+                break 'ticks;
             }
             self.send_commands(wake);
             self.publish_stats(tick, Some(lateness));
@@ -567,16 +631,49 @@ impl Worker {
     fn take_commands(&mut self) -> bool {
         loop {
             match self.inbox.try_recv() {
-                Ok(Command::SetDuty(d)) => self.pending_duty = Some(d),
-                Ok(Command::Vent) => self.pending_duty = Some(Vec::new()),
+                Ok(Command::SetDuty(d)) => {
+                    // The user's explicit command is the only way out of a vent.
+                    self.vent_latch = None;
+                    self.pending_duty = Some(DutyCommand::Set(d));
+                }
+                Ok(Command::Vent) => self.latch_vent(VentReason::Requested),
                 Ok(Command::Stop) | Err(TryRecvError::Disconnected) => return true,
                 Err(TryRecvError::Empty) => return false,
             }
         }
     }
 
-    /// Poll every source and fuse one row; returns the row's values.
-    fn tick(&mut self, tick: u64, wake: u64, skipped_before: bool) -> Vec<f64> {
+    /// Vent at this tick, hold it, and turn the controller off for good.
+    fn latch_vent(&mut self, reason: VentReason) {
+        self.vent_latch = Some(reason);
+        self.pending_duty = Some(DutyCommand::Vent);
+        self.controller = None;
+    }
+
+    /// Latch a vent the device did by itself: a FAULT that vented it
+    /// (watchdog, overpressure), a reconnect (a board that reappears is
+    /// vented), or the rising edge of the SAMPLE watchdog bit should the FAULT
+    /// frame itself be lost. Duties queued before it are void.
+    fn latch_device_vent(&mut self, row_bits: u32) {
+        let Some(link) = self.link.as_ref() else { return };
+        let now = DeviceVents::of(link.counters());
+        let seen = std::mem::replace(&mut self.device_vents_seen, now);
+        let watchdog_bit = row_bits & row_flags::WATCHDOG != 0;
+        let rising = watchdog_bit && !std::mem::replace(&mut self.watchdog_bit, watchdog_bit);
+        let reason = if now.reconnects > seen.reconnects {
+            VentReason::Reconnected
+        } else if now.overpressure > seen.overpressure {
+            VentReason::DeviceOverpressure
+        } else if now.watchdog > seen.watchdog || rising {
+            VentReason::DeviceWatchdog
+        } else {
+            return;
+        };
+        self.latch_vent(reason);
+    }
+
+    /// Poll every source and fuse one row; returns the row's values and flags.
+    fn tick(&mut self, tick: u64, wake: u64, skipped_before: bool) -> (Vec<f64>, u32) {
         let n_sources = self.sources.len() + usize::from(self.link.is_some());
         let mut values = Vec::with_capacity(self.n_values);
         let mut ages = Vec::with_capacity(n_sources);
@@ -636,7 +733,7 @@ impl Worker {
         if buffered.batch.len() >= self.config.buffer_rows {
             drop(buffered);
             self.dropped_rows += 1;
-            return values;
+            return (values, row);
         }
         let batch = &mut buffered.batch;
         batch.tick.push(tick);
@@ -647,7 +744,7 @@ impl Worker {
         batch.flags.push(row);
         drop(buffered);
         self.shared.ready.notify_all();
-        values
+        (values, row)
     }
 
     /// The latest commanded duties, or a heartbeat when nothing else went
@@ -655,8 +752,8 @@ impl Worker {
     fn send_commands(&mut self, now: u64) {
         let Some(link) = self.link.as_mut() else { return };
         let result = match self.pending_duty.take() {
-            Some(d) if d.is_empty() => link.vent(now),
-            Some(d) => link.set_duty(&d, now),
+            Some(DutyCommand::Vent) => link.vent(now),
+            Some(DutyCommand::Set(d)) => link.set_duty(&d, now),
             None if self.config.heartbeat
                 && now.saturating_sub(link.last_sent_ns()) + self.period_ns as u64 / 2
                     >= self.config.heartbeat_interval.as_nanos() as u64 =>
@@ -690,6 +787,8 @@ impl Worker {
         shared.last_tick = tick;
         shared.timer_slack_reduced = self.timer_slack_reduced;
         shared.realtime = self.realtime;
+        shared.vent_latch = self.vent_latch;
+        shared.controller_active = self.controller.is_some();
         let mut i = 0;
         if let Some(link) = self.link.as_mut() {
             set_source_stats(&mut shared.sources, i, link.name(), link.stats());

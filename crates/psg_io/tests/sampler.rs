@@ -6,9 +6,9 @@ use std::time::{Duration, Instant};
 
 use common::TestDevice;
 use psg_io::clock::{Clock, MonotonicClock, VirtualClock};
-use psg_io::protocol::Message;
+use psg_io::protocol::{FaultCode, Message};
 use psg_io::psoc::{PsocConfig, PsocLink};
-use psg_io::sampler::{row_flags, Batch, Sampler, SamplerConfig, SamplerHandle};
+use psg_io::sampler::{row_flags, Batch, Sampler, SamplerConfig, SamplerHandle, VentReason};
 use psg_io::source::{Reading, Source, SourceError, SourceStats};
 use psg_io::transport::memory_pair;
 
@@ -289,4 +289,167 @@ fn bad_settings_are_config_errors() {
     }
     let twins: Vec<Box<dyn Source>> = vec![Box::new(TestSource::new("a")), Box::new(TestSource::new("a"))];
     assert!(Sampler::with_parts(None, twins, clock, SamplerConfig::default()).is_err());
+}
+
+/// A source that, at chosen polls (one per tick), hands control to the test
+/// thread and waits for it: the test then commands the sampler "at tick k"
+/// exactly, with no sleep and no race against a virtual clock.
+struct Gate {
+    channels: Vec<String>,
+    polls: u64,
+    at: Vec<u64>,
+    reached: std::sync::mpsc::Sender<u64>,
+    resume: std::sync::mpsc::Receiver<()>,
+    latest: Option<Reading>,
+}
+
+impl Source for Gate {
+    fn name(&self) -> &str {
+        "gate"
+    }
+    fn channels(&self) -> &[String] {
+        &self.channels
+    }
+    fn poll(&mut self, now_ns: u64) -> Result<(), SourceError> {
+        let tick = self.polls;
+        self.polls += 1;
+        self.latest = Some(Reading { host_ns: now_ns, device_us: None, values: vec![tick as f64], flags: 0 });
+        if self.at.contains(&tick) {
+            self.reached.send(tick).expect("the test thread waits for the gate");
+            // Bounded, so that a failing test cannot leave the sampler blocked here.
+            let _ = self.resume.recv_timeout(Duration::from_secs(10));
+        }
+        Ok(())
+    }
+    fn latest(&self) -> Option<&Reading> {
+        self.latest.as_ref()
+    }
+    fn stats(&self) -> SourceStats {
+        SourceStats { packets: self.polls, ..SourceStats::default() }
+    }
+}
+
+/// `(sampler, device, reached, resume)`: a device sampler with a [`Gate`] at `at`.
+#[allow(clippy::type_complexity)]
+fn gated_sampler(
+    cfg: SamplerConfig,
+    at: Vec<u64>,
+) -> (Sampler, Arc<Mutex<TestDevice>>, std::sync::mpsc::Receiver<u64>, std::sync::mpsc::Sender<()>) {
+    let (host, device) = memory_pair();
+    let device = Arc::new(Mutex::new(TestDevice::new(Box::new(device))));
+    let clock = VirtualClock::new(1_000_000_000);
+    let stepped = device.clone();
+    clock.on_advance(Box::new(move |now| stepped.lock().unwrap().step_to(now)));
+    let link = PsocLink::with_transport(Box::new(host), None, PsocConfig::default(), &*clock).unwrap();
+    let (reached_tx, reached) = std::sync::mpsc::channel();
+    let (resume, resume_rx) = std::sync::mpsc::channel();
+    let gate = Gate { channels: vec!["tick".into()], polls: 0, at, reached: reached_tx, resume: resume_rx, latest: None };
+    (Sampler::with_parts(Some(link), vec![Box::new(gate)], clock, cfg).unwrap(), device, reached, resume)
+}
+
+/// The duty vectors of every SET_DUTY, with the index of each in `received`.
+fn set_duties(received: &[Message]) -> Vec<(usize, [u16; 3])> {
+    received
+        .iter()
+        .enumerate()
+        .filter_map(|(i, m)| if let Message::SetDuty(d) = m { Some((i, [d.duty[0], d.duty[1], d.duty[2]])) } else { None })
+        .collect()
+}
+
+/// Applied duties (the device's own report) of row `row`.
+fn applied(batch: &Batch, columns: &[String], row: usize) -> [f64; 3] {
+    let k = columns.len();
+    let at = |c: usize| columns.iter().position(|n| n == &format!("psoc.duty{c}")).unwrap();
+    [0, 1, 2].map(|c| batch.values[row * k + at(c)])
+}
+
+#[test]
+fn a_vent_beats_the_duty_schedule_and_stays_latched_until_set_duty() {
+    const VENT_AT: u64 = 10;
+    const USER_AT: u64 = 30;
+    let (sampler, device, reached, resume) = gated_sampler(config(10.0, 40), vec![VENT_AT, USER_AT]);
+    // A schedule that commands 0.3 at every tick (as psg-collect's virtual time does).
+    let sampler = sampler.with_controller(Box::new(|_, _, _| Some(vec![0.3, 0.3, 0.3])));
+    let handle = sampler.start().unwrap();
+    assert_eq!(reached.recv().unwrap(), VENT_AT);
+    handle.vent().unwrap();
+    resume.send(()).unwrap();
+    assert_eq!(reached.recv().unwrap(), USER_AT);
+    let mid = handle.stats();
+    handle.set_duty(vec![0.1, 0.1, 0.1]).unwrap();
+    resume.send(()).unwrap();
+    let batch = read_all(&handle);
+    handle.stop();
+    let end = handle.stats();
+
+    let received = device.lock().unwrap().received.clone();
+    // start() vents before the stream starts; the requested vent is the first after a SET_DUTY.
+    let first_set = received.iter().position(|m| matches!(m, Message::SetDuty(_))).unwrap();
+    let first_vent = first_set + received[first_set..].iter().position(|m| matches!(m, Message::Vent)).unwrap();
+    assert!(first_vent < received.len() - 2, "the requested VENT went out before shutdown's VENT, STOP");
+    let sets = set_duties(&received);
+    let scheduled = (0.3f64 * 65535.0).round() as u16;
+    let user = (0.1f64 * 65535.0).round() as u16;
+    assert!(sets.iter().filter(|(i, _)| *i < first_vent).all(|(_, d)| *d == [scheduled; 3]));
+    assert_eq!(sets.iter().filter(|(i, _)| *i < first_vent).count() as u64, VENT_AT, "one schedule command per tick before the vent");
+    let after: Vec<_> = sets.iter().filter(|(i, _)| *i > first_vent).map(|(_, d)| *d).collect();
+    assert_eq!(after, vec![[user; 3]], "after the vent only the user's own command, never the schedule's");
+
+    // The device's applied duty: 0 from the tick after the vent until the user's command.
+    let columns = handle.columns().to_vec();
+    assert_eq!(applied(&batch, &columns, VENT_AT as usize), [0.3, 0.3, 0.3].map(|d: f64| f64::from((d * 65535.0).round() as u16) / 65535.0));
+    for row in (VENT_AT as usize + 1)..=(USER_AT as usize) {
+        assert_eq!(applied(&batch, &columns, row), [0.0; 3], "row {row} is not vented");
+        assert!(batch.flags[row] & row_flags::VENTED != 0, "row {row} lacks the device's VENTED flag");
+    }
+    for row in (USER_AT as usize + 1)..batch.len() {
+        assert!((applied(&batch, &columns, row)[0] - 0.1).abs() < 1e-4, "row {row}: the user's duty holds");
+    }
+    assert_eq!(mid.vent_latch, Some(VentReason::Requested), "the vent is latched");
+    assert!(!mid.controller_active, "the vent turned the schedule off");
+    assert_eq!(end.vent_latch, None, "set_duty lifts the latch");
+    assert!(!end.controller_active, "the schedule stays off after the latch is lifted");
+}
+
+#[test]
+fn a_device_watchdog_fault_latches_the_vent_against_the_schedule() {
+    const FAULT_AT_TICK: u64 = 8;
+    let (host, device) = memory_pair();
+    let device = Arc::new(Mutex::new(TestDevice::new(Box::new(device))));
+    let clock = VirtualClock::new(1_000_000_000);
+    let stepped = device.clone();
+    // At 1.8 s the board reports its watchdog vented, as a real one does after
+    // a 500 ms gap, and stays vented until SET_DUTY. Ticks fall at about
+    // 1.04 s + k * 0.1 s (start() first takes in the vented atmosphere), so
+    // the fault arrives between ticks 7 and 8, with margin either side.
+    let fault_at_us = 1_000_000 + FAULT_AT_TICK * 100_000;
+    let mut faulted = false;
+    clock.on_advance(Box::new(move |now| {
+        let mut dev = stepped.lock().unwrap();
+        dev.step_to(now);
+        if !faulted && now / 1000 >= fault_at_us {
+            faulted = true;
+            dev.duty = [0; 3];
+            dev.send(now / 1000, Message::Fault { code: FaultCode::WatchdogVented, channel: 0xFF, detail: 512 });
+        }
+    }));
+    let link = PsocLink::with_transport(Box::new(host), None, PsocConfig::default(), &*clock).unwrap();
+    let sampler = Sampler::with_parts(Some(link), vec![], clock, config(10.0, 30))
+        .unwrap()
+        .with_controller(Box::new(|_, _, _| Some(vec![0.3, 0.3, 0.3])));
+    let handle = sampler.start().unwrap();
+    let batch = read_all(&handle);
+    handle.stop();
+    let stats = handle.stats();
+    assert_eq!(stats.link.as_ref().unwrap().faults_watchdog, 1);
+    let received = device.lock().unwrap().received.clone();
+    let sets = set_duties(&received);
+    // The fault lands with tick 8's poll: ticks 0..=7 commanded, nothing after.
+    assert_eq!(sets.len() as u64, FAULT_AT_TICK, "{sets:?}");
+    let columns = handle.columns().to_vec();
+    for row in (FAULT_AT_TICK as usize + 1)..batch.len() {
+        assert_eq!(applied(&batch, &columns, row), [0.0; 3], "row {row} re-pressurised after the watchdog vent");
+    }
+    assert_eq!(stats.vent_latch, Some(VentReason::DeviceWatchdog));
+    assert!(!stats.controller_active);
 }

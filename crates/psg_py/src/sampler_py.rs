@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use numpy::{IntoPyArray, PyArrayMethods};
 use psg_io::clock::MonotonicClock;
 use psg_io::psoc::{LinkEvent, PsocConfig, PsocError, PsocLink};
-use psg_io::sampler::{Batch, Sampler, SamplerConfig, SamplerError, SamplerHandle, SamplerStats};
+use psg_io::sampler::{Batch, Sampler, SamplerConfig, SamplerError, SamplerHandle, SamplerStats, VentReason};
 use psg_io::sensors::Calibration;
 use psg_io::source::{open_source, Source, SourceError, SyntheticSource};
 use psg_io::transport::TransportError;
@@ -197,7 +197,9 @@ impl PySampler {
         self.handle()?.set_duty(duties).map_err(|e| sampler_err(&e))
     }
 
-    /// Vent every channel at the next tick.
+    /// Vent every channel at the next tick and hold them vented: a duty
+    /// schedule running on the sampler thread is turned off, and only an
+    /// explicit `set_duty` commands duties again.
     fn vent(&self) -> PyResult<()> {
         self.handle()?.vent().map_err(|e| sampler_err(&e))
     }
@@ -319,6 +321,14 @@ fn stats_to_dict<'py>(py: Python<'py>, s: &SamplerStats, period_ms: f64) -> PyRe
     d.set_item("timer_slack_reduced", s.timer_slack_reduced)?;
     d.set_item("realtime", s.realtime)?;
     d.set_item("running", s.running)?;
+    let latch = s.vent_latch.map(|r| match r {
+        VentReason::Requested => "requested",
+        VentReason::DeviceWatchdog => "watchdog",
+        VentReason::DeviceOverpressure => "overpressure",
+        VentReason::Reconnected => "reconnected",
+    });
+    d.set_item("vent_latched", latch)?;
+    d.set_item("controller_active", s.controller_active)?;
     let (mut crc, mut malformed, mut gaps) = (0, 0, 0);
     let per_source = PyDict::new(py);
     for (name, st) in &s.sources {

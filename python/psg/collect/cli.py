@@ -217,7 +217,7 @@ class VirtualRig:
     (it is a pure function of seed and time) and commanded on the sampler thread at
     their ticks, since nothing here may wait on wall time."""
 
-    live = False  # at its last tick the sampler vents and stops by itself ("vented": "shutdown")
+    live = False  # the sampler thread commands the schedule; at its last tick it vents and stops by itself
 
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args

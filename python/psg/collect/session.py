@@ -135,7 +135,9 @@ class EpisodeLoop:
                     rec.update_stats(counters)
                     self.display.update(self.state)
         finally:
-            vented = vent_and_confirm(self.sampler, wait=not disconnected) if self.live else stop_venting(self.sampler)
+            # The sampler latches the vent, also against the duty schedule it runs in
+            # virtual time, so both paths vent the same way and wait for the device's word.
+            vented = vent_and_confirm(self.sampler, wait=not disconnected)
             counters = self._counters(base, placeholders, rec.n_rows)
             counters["vented"] = vented
             complete = rec.n_rows >= self.target and not disconnected
@@ -177,19 +179,13 @@ class EpisodeLoop:
         self.state.samples = self.mapper.next_frame
 
 
-def stop_venting(sampler: Any) -> str:
-    """Virtual time: the sampler thread runs the duty schedule and would command the next
-    duty over a vent, so stop it instead; its shutdown sends VENT then STOP and lets the
-    emulated board take them in. Returns ``"shutdown"``."""
-    sampler.stop()
-    return "shutdown"
-
-
 def vent_and_confirm(sampler: Any, *, wait: bool = True, timeout_s: float = VENT_CONFIRM_S) -> str:
-    """Vent the gripper; how it ended: ``"confirmed"`` (a later row carries the
-    device's own VENTED flag), ``"shutdown"`` (the sampler had already stopped: its
-    shutdown sent VENT and STOP), ``"unconfirmed"`` (link lost or no answer in
-    time: the firmware watchdog vents within 500 ms of the last frame)."""
+    """Vent the gripper and hold it vented (the sampler latches the vent: a duty schedule
+    on its thread is turned off); how it ended: ``"confirmed"`` (a later row carries the
+    device's own VENTED flag), ``"shutdown"`` (the sampler had already stopped, e.g. at
+    its last tick in virtual time: its shutdown sent VENT and STOP), ``"unconfirmed"``
+    (link lost or no answer in time: the firmware watchdog vents within 500 ms of the
+    last frame)."""
     try:
         sampler.vent()
     except Exception:  # the sampler stopped by itself, venting on the way out
