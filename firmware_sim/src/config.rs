@@ -11,13 +11,20 @@ use serde::Deserialize;
 pub enum ConfigError {
     /// The file could not be read.
     #[error("cannot read config {path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
     /// TOML syntax error, unknown key or wrong type (the message names the key and line).
     #[error("config {origin}: {message}")]
     Parse { origin: String, message: String },
     /// A value is outside its valid range.
     #[error("config key `{key}` = {value}: {reason}")]
-    Invalid { key: &'static str, value: String, reason: &'static str },
+    Invalid {
+        key: &'static str,
+        value: String,
+        reason: &'static str,
+    },
 }
 
 /// The rig being emulated.
@@ -37,7 +44,11 @@ impl std::str::FromStr for Robot {
         match s {
             "psg" => Ok(Robot::Psg),
             "psf" => Ok(Robot::Psf),
-            _ => Err(ConfigError::Invalid { key: "robot", value: format!("{s:?}"), reason: "expected \"psg\" or \"psf\"" }),
+            _ => Err(ConfigError::Invalid {
+                key: "robot",
+                value: format!("{s:?}"),
+                reason: "expected \"psg\" or \"psf\"",
+            }),
         }
     }
 }
@@ -59,7 +70,11 @@ impl std::str::FromStr for Behaviour {
         match s {
             "free" => Ok(Behaviour::Free),
             "tip" => Ok(Behaviour::Tip),
-            _ => Err(ConfigError::Invalid { key: "behaviour", value: format!("{s:?}"), reason: "expected \"free\" or \"tip\"" }),
+            _ => Err(ConfigError::Invalid {
+                key: "behaviour",
+                value: format!("{s:?}"),
+                reason: "expected \"free\" or \"tip\"",
+            }),
         }
     }
 }
@@ -148,7 +163,11 @@ pub struct PlantConfig {
 
 impl Default for PlantConfig {
     fn default() -> Self {
-        PlantConfig { step_us: 1000, atmosphere_kpa: 101.325, supply_kpa: 600.0 }
+        PlantConfig {
+            step_us: 1000,
+            atmosphere_kpa: 101.325,
+            supply_kpa: 600.0,
+        }
     }
 }
 
@@ -278,7 +297,8 @@ impl SimConfig {
         let n = c.normal_exponent;
         let slope = n * c.normal_stiffness.powf(1.0 / n) * load_n.powf((n - 1.0) / n);
         let lever = 0.5 * self.finger.length_mm;
-        let k = slope.max(c.tangential_stiffness_n_per_mm) * lever * lever / self.finger.bending_stiffness_nmm_per_rad;
+        let k = slope.max(c.tangential_stiffness_n_per_mm) * lever * lever
+            / self.finger.bending_stiffness_nmm_per_rad;
         let omega = std::f64::consts::TAU * self.finger.natural_hz;
         omega * (0.5 * k).sqrt() * f64::from(self.plant.step_us) * 1e-6
     }
@@ -350,7 +370,12 @@ pub struct MocapConfig {
 
 impl Default for MocapConfig {
     fn default() -> Self {
-        MocapConfig { rate_hz: 120.0, noise_mm: 0.1, occlusion_rate_hz: 0.02, occlusion_mean_s: 0.2 }
+        MocapConfig {
+            rate_hz: 120.0,
+            noise_mm: 0.1,
+            occlusion_rate_hz: 0.02,
+            occlusion_mean_s: 0.2,
+        }
     }
 }
 
@@ -426,24 +451,36 @@ impl Default for FaultConfig {
 impl SimConfig {
     /// Parse a TOML document; `origin` names it in error messages.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<SimConfig, ConfigError> {
-        let cfg: SimConfig = toml::from_str(text).map_err(|e| ConfigError::Parse { origin: origin.to_string(), message: e.to_string() })?;
+        let cfg: SimConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        })?;
         cfg.validate()?;
         Ok(cfg)
     }
 
     /// Read and parse a TOML file.
     pub fn from_file(path: &Path) -> Result<SimConfig, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
         SimConfig::from_toml_str(&text, &path.display().to_string())
     }
 
     /// A config file (or the defaults), with `overrides` deep-merged on top:
     /// a JSON object of tables, e.g. `{"robot": "psf", "faults": {"drop_rate": 0.01}}`.
     /// A null value removes the key (back to its default).
-    pub fn load(path: Option<&Path>, overrides: &serde_json::Value) -> Result<SimConfig, ConfigError> {
+    pub fn load(
+        path: Option<&Path>,
+        overrides: &serde_json::Value,
+    ) -> Result<SimConfig, ConfigError> {
         let (text, origin) = match path {
             Some(p) => (
-                std::fs::read_to_string(p).map_err(|source| ConfigError::Io { path: p.display().to_string(), source })?,
+                std::fs::read_to_string(p).map_err(|source| ConfigError::Io {
+                    path: p.display().to_string(),
+                    source,
+                })?,
                 p.display().to_string(),
             ),
             None => (String::new(), "defaults".to_string()),
@@ -451,7 +488,10 @@ impl SimConfig {
         if overrides.as_object().is_none_or(|o| o.is_empty()) {
             return SimConfig::from_toml_str(&text, &origin);
         }
-        let parse_err = |message: String| ConfigError::Parse { origin: origin.clone(), message };
+        let parse_err = |message: String| ConfigError::Parse {
+            origin: origin.clone(),
+            message,
+        };
         let mut table: toml::Table = toml::from_str(&text).map_err(|e| parse_err(e.to_string()))?;
         merge(&mut table, overrides);
         let merged = toml::to_string(&table).map_err(|e| parse_err(e.to_string()))?;
@@ -460,7 +500,10 @@ impl SimConfig {
 
     /// The defaults for one robot (`psg` or `psf`).
     pub fn for_robot(robot: Robot) -> SimConfig {
-        SimConfig { robot, ..SimConfig::default() }
+        SimConfig {
+            robot,
+            ..SimConfig::default()
+        }
     }
 
     /// Channel count N: `board.n_channels`, or the robot's default.
@@ -476,29 +519,89 @@ impl SimConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let b = &self.board;
         let n = self.n_channels();
-        check("board.n_channels", n as f64, (1..=6).contains(&n), "must be 1 to 6")?;
-        check("board.adc_bits", b.adc_bits.into(), (8..=16).contains(&b.adc_bits), "must be 8 to 16")?;
-        check("board.adc_vref_mv", b.adc_vref_mv.into(), b.adc_vref_mv > 0, "must be > 0")?;
-        check("board.supply_divider_milli", b.supply_divider_milli.into(), b.supply_divider_milli >= 1000, "must be >= 1000 (a divider never amplifies)")?;
-        check("board.pwm_high_mv", b.pwm_high_mv.into(), b.pwm_high_mv > 0, "must be > 0")?;
-        check("board.max_rate_hz", b.max_rate_hz.into(), (1..=1000).contains(&b.max_rate_hz), "must be 1 to 1000 (one sample per plant step at most)")?;
-        check("board.watchdog_ms", b.watchdog_ms.into(), b.watchdog_ms >= 10, "must be >= 10")?;
+        check(
+            "board.n_channels",
+            n as f64,
+            (1..=6).contains(&n),
+            "must be 1 to 6",
+        )?;
+        check(
+            "board.adc_bits",
+            b.adc_bits.into(),
+            (8..=16).contains(&b.adc_bits),
+            "must be 8 to 16",
+        )?;
+        check(
+            "board.adc_vref_mv",
+            b.adc_vref_mv.into(),
+            b.adc_vref_mv > 0,
+            "must be > 0",
+        )?;
+        check(
+            "board.supply_divider_milli",
+            b.supply_divider_milli.into(),
+            b.supply_divider_milli >= 1000,
+            "must be >= 1000 (a divider never amplifies)",
+        )?;
+        check(
+            "board.pwm_high_mv",
+            b.pwm_high_mv.into(),
+            b.pwm_high_mv > 0,
+            "must be > 0",
+        )?;
+        check(
+            "board.max_rate_hz",
+            b.max_rate_hz.into(),
+            (1..=1000).contains(&b.max_rate_hz),
+            "must be 1 to 1000 (one sample per plant step at most)",
+        )?;
+        check(
+            "board.watchdog_ms",
+            b.watchdog_ms.into(),
+            b.watchdog_ms >= 10,
+            "must be >= 10",
+        )?;
         positive("board.overpressure_kpa", b.overpressure_kpa)?;
         non_negative("board.adc_noise_lsb", b.adc_noise_lsb)?;
-        check("board.supply_v", b.supply_v, b.supply_v > 0.0 && b.supply_v < 6.0, "must be in (0, 6) V")?;
+        check(
+            "board.supply_v",
+            b.supply_v,
+            b.supply_v > 0.0 && b.supply_v < 6.0,
+            "must be in (0, 6) V",
+        )?;
         non_negative("board.supply_ripple_mv", b.supply_ripple_mv)?;
         non_negative("board.supply_ripple_hz", b.supply_ripple_hz)?;
-        check("board.supply_max_v", b.supply_max_v, b.supply_max_v > b.supply_min_v, "must exceed board.supply_min_v")?;
+        check(
+            "board.supply_max_v",
+            b.supply_max_v,
+            b.supply_max_v > b.supply_min_v,
+            "must exceed board.supply_min_v",
+        )?;
         let p = &self.plant;
-        check("plant.step_us", p.step_us.into(), (100..=10_000).contains(&p.step_us), "must be 100 to 10000 µs")?;
+        check(
+            "plant.step_us",
+            p.step_us.into(),
+            (100..=10_000).contains(&p.step_us),
+            "must be 100 to 10000 µs",
+        )?;
         positive("plant.atmosphere_kpa", p.atmosphere_kpa)?;
         positive("plant.supply_kpa", p.supply_kpa)?;
         let r = &self.regulator;
         positive("regulator.tau_s", r.tau_s)?;
-        check("regulator.dead_time_s", r.dead_time_s, (0.0..=1.0).contains(&r.dead_time_s), "must be 0 to 1 s")?;
+        check(
+            "regulator.dead_time_s",
+            r.dead_time_s,
+            (0.0..=1.0).contains(&r.dead_time_s),
+            "must be 0 to 1 s",
+        )?;
         positive("regulator.full_scale_kpa", r.full_scale_kpa)?;
         positive("regulator.input_full_scale_v", r.input_full_scale_v)?;
-        check("regulator.min_kpa", r.min_kpa, r.min_kpa >= 0.0 && r.min_kpa < r.full_scale_kpa, "must be >= 0 and below regulator.full_scale_kpa")?;
+        check(
+            "regulator.min_kpa",
+            r.min_kpa,
+            r.min_kpa >= 0.0 && r.min_kpa < r.full_scale_kpa,
+            "must be >= 0 and below regulator.full_scale_kpa",
+        )?;
         non_negative("regulator.supply_margin_kpa", r.supply_margin_kpa)?;
         fraction("regulator.deadband_fs", r.deadband_fs)?;
         fraction("regulator.hysteresis_fs", r.hysteresis_fs)?;
@@ -510,20 +613,46 @@ impl SimConfig {
         positive("finger.gain_rad_per_kpa", f.gain_rad_per_kpa)?;
         non_negative("finger.stiffening", f.stiffening)?;
         let nyquist = 0.1e6 / f64::from(p.step_us);
-        check("finger.natural_hz", f.natural_hz, f.natural_hz > 0.0 && f.natural_hz < nyquist, "must be > 0 and below a tenth of the plant step rate (stability)")?;
+        check(
+            "finger.natural_hz",
+            f.natural_hz,
+            f.natural_hz > 0.0 && f.natural_hz < nyquist,
+            "must be > 0 and below a tenth of the plant step rate (stability)",
+        )?;
         positive("finger.damping_ratio", f.damping_ratio)?;
         fraction("finger.creep_fraction", f.creep_fraction)?;
         positive("finger.creep_tau_s", f.creep_tau_s)?;
-        check("finger.spread", f.spread, (0.0..0.5).contains(&f.spread), "must be 0 to 0.5")?;
-        check("finger.markers", f.markers as f64, (1..=32).contains(&f.markers), "must be 1 to 32")?;
-        positive("finger.bending_stiffness_nmm_per_rad", f.bending_stiffness_nmm_per_rad)?;
+        check(
+            "finger.spread",
+            f.spread,
+            (0.0..0.5).contains(&f.spread),
+            "must be 0 to 0.5",
+        )?;
+        check(
+            "finger.markers",
+            f.markers as f64,
+            (1..=32).contains(&f.markers),
+            "must be 1 to 32",
+        )?;
+        positive(
+            "finger.bending_stiffness_nmm_per_rad",
+            f.bending_stiffness_nmm_per_rad,
+        )?;
         let c = &self.contact;
         positive("contact.bulb_radius_mm", c.bulb_radius_mm)?;
         positive("contact.bulb_depth_mm", c.bulb_depth_mm)?;
         positive("contact.normal_stiffness", c.normal_stiffness)?;
-        check("contact.normal_exponent", c.normal_exponent, (1.0..=3.0).contains(&c.normal_exponent), "must be 1 to 3")?;
+        check(
+            "contact.normal_exponent",
+            c.normal_exponent,
+            (1.0..=3.0).contains(&c.normal_exponent),
+            "must be 1 to 3",
+        )?;
         non_negative("contact.normal_damping_s_per_mm", c.normal_damping_s_per_mm)?;
-        positive("contact.tangential_stiffness_n_per_mm", c.tangential_stiffness_n_per_mm)?;
+        positive(
+            "contact.tangential_stiffness_n_per_mm",
+            c.tangential_stiffness_n_per_mm,
+        )?;
         non_negative("contact.friction", c.friction)?;
         // The fingers sub-step a stiff contact (plant::rig); beyond that many sub-steps, refuse.
         let substeps = self.contact_substeps();
@@ -531,7 +660,12 @@ impl SimConfig {
         non_negative("contact.stem_mm", c.stem_mm)?;
         let x = &self.flex;
         positive("flex.r_flat_kohm", x.r_flat_kohm)?;
-        check("flex.unit_spread", x.unit_spread, (0.0..0.9).contains(&x.unit_spread), "must be 0 to 0.9")?;
+        check(
+            "flex.unit_spread",
+            x.unit_spread,
+            (0.0..0.9).contains(&x.unit_spread),
+            "must be 0 to 0.9",
+        )?;
         non_negative("flex.k_per_rad", x.k_per_rad)?;
         positive("flex.r_divider_kohm", x.r_divider_kohm)?;
         fraction("flex.relax_fraction", x.relax_fraction)?;
@@ -539,26 +673,56 @@ impl SimConfig {
         non_negative("flex.noise_mv", x.noise_mv)?;
         let s = &self.pressure_sensor;
         positive("pressure_sensor.sensitivity", s.sensitivity)?;
-        check("pressure_sensor.clip_high_v", s.clip_high_v, s.clip_high_v > s.clip_low_v, "must exceed pressure_sensor.clip_low_v")?;
+        check(
+            "pressure_sensor.clip_high_v",
+            s.clip_high_v,
+            s.clip_high_v > s.clip_low_v,
+            "must exceed pressure_sensor.clip_low_v",
+        )?;
         fraction("pressure_sensor.noise_fs", s.noise_fs)?;
         fraction("pressure_sensor.offset_spread_fs", s.offset_spread_fs)?;
         positive("pressure_sensor.full_span_v", s.full_span_v)?;
         let m = &self.mocap;
-        check("mocap.rate_hz", m.rate_hz, m.rate_hz > 0.0 && m.rate_hz <= 1e6 / f64::from(p.step_us), "must be > 0 and at most the plant step rate")?;
+        check(
+            "mocap.rate_hz",
+            m.rate_hz,
+            m.rate_hz > 0.0 && m.rate_hz <= 1e6 / f64::from(p.step_us),
+            "must be > 0 and at most the plant step rate",
+        )?;
         non_negative("mocap.noise_mm", m.noise_mm)?;
         non_negative("mocap.occlusion_rate_hz", m.occlusion_rate_hz)?;
         positive("mocap.occlusion_mean_s", m.occlusion_mean_s)?;
         let l = &self.load_cell;
         non_negative("load_cell.noise_n", l.noise_n)?;
         non_negative("load_cell.noise_nm", l.noise_nm)?;
-        non_negative("load_cell.bias_drift_n_per_sqrt_s", l.bias_drift_n_per_sqrt_s)?;
-        non_negative("load_cell.bias_drift_nm_per_sqrt_s", l.bias_drift_nm_per_sqrt_s)?;
-        check("load_cell.range_n", l.range_n[0], l.range_n.iter().all(|v| *v > 0.0), "every range must be > 0")?;
-        check("load_cell.range_nm", l.range_nm[0], l.range_nm.iter().all(|v| *v > 0.0), "every range must be > 0")?;
+        non_negative(
+            "load_cell.bias_drift_n_per_sqrt_s",
+            l.bias_drift_n_per_sqrt_s,
+        )?;
+        non_negative(
+            "load_cell.bias_drift_nm_per_sqrt_s",
+            l.bias_drift_nm_per_sqrt_s,
+        )?;
+        check(
+            "load_cell.range_n",
+            l.range_n[0],
+            l.range_n.iter().all(|v| *v > 0.0),
+            "every range must be > 0",
+        )?;
+        check(
+            "load_cell.range_nm",
+            l.range_nm[0],
+            l.range_nm.iter().all(|v| *v > 0.0),
+            "every range must be > 0",
+        )?;
         let q = &self.faults;
         fraction("faults.corrupt_rate", q.corrupt_rate)?;
         fraction("faults.drop_rate", q.drop_rate)?;
-        for (key, at) in [("faults.stall_at_s", q.stall_at_s), ("faults.disconnect_at_s", q.disconnect_at_s), ("faults.saturate_at_s", q.saturate_at_s)] {
+        for (key, at) in [
+            ("faults.stall_at_s", q.stall_at_s),
+            ("faults.disconnect_at_s", q.disconnect_at_s),
+            ("faults.saturate_at_s", q.saturate_at_s),
+        ] {
             if let Some(t) = at {
                 non_negative(key, t)?;
             }
@@ -566,21 +730,30 @@ impl SimConfig {
         non_negative("faults.stall_s", q.stall_s)?;
         non_negative("faults.reconnect_after_s", q.reconnect_after_s)?;
         non_negative("faults.saturate_s", q.saturate_s)?;
-        check("faults.saturate_channel", q.saturate_channel.into(), usize::from(q.saturate_channel) < n, "must be below the channel count")?;
+        check(
+            "faults.saturate_channel",
+            q.saturate_channel.into(),
+            usize::from(q.saturate_channel) < n,
+            "must be below the channel count",
+        )?;
         Ok(())
     }
 }
 
 /// Deep-merge a JSON object into a TOML table (objects merge, other values replace, null removes).
 fn merge(table: &mut toml::Table, overrides: &serde_json::Value) {
-    let Some(obj) = overrides.as_object() else { return };
+    let Some(obj) = overrides.as_object() else {
+        return;
+    };
     for (key, value) in obj {
         match value {
             serde_json::Value::Null => {
                 table.remove(key);
             }
             serde_json::Value::Object(_) => {
-                let entry = table.entry(key.clone()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+                let entry = table
+                    .entry(key.clone())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()));
                 if let toml::Value::Table(inner) = entry {
                     merge(inner, value);
                 } else {
@@ -598,7 +771,10 @@ fn json_to_toml(v: &serde_json::Value) -> toml::Value {
     use serde_json::Value as J;
     match v {
         J::Bool(b) => toml::Value::Boolean(*b),
-        J::Number(n) => n.as_i64().map(toml::Value::Integer).unwrap_or_else(|| toml::Value::Float(n.as_f64().unwrap_or(f64::NAN))),
+        J::Number(n) => n
+            .as_i64()
+            .map(toml::Value::Integer)
+            .unwrap_or_else(|| toml::Value::Float(n.as_f64().unwrap_or(f64::NAN))),
         J::String(s) => toml::Value::String(s.clone()),
         J::Array(a) => toml::Value::Array(a.iter().map(json_to_toml).collect()),
         J::Object(_) => {
@@ -614,7 +790,11 @@ fn check(key: &'static str, value: f64, ok: bool, reason: &'static str) -> Resul
     if ok && value.is_finite() {
         Ok(())
     } else {
-        Err(ConfigError::Invalid { key, value: value.to_string(), reason })
+        Err(ConfigError::Invalid {
+            key,
+            value: value.to_string(),
+            reason,
+        })
     }
 }
 

@@ -22,7 +22,9 @@ pub struct Device {
 /// ADC counts of `volts` for this board.
 fn counts(cfg: &SimConfig, volts: f64) -> u16 {
     let full = f64::from((1u32 << cfg.board.adc_bits) - 1);
-    (volts / (f64::from(cfg.board.adc_vref_mv) / 1000.0) * full).round().clamp(0.0, full) as u16
+    (volts / (f64::from(cfg.board.adc_vref_mv) / 1000.0) * full)
+        .round()
+        .clamp(0.0, full) as u16
 }
 
 /// What the firmware is flashed with for this configuration.
@@ -30,7 +32,8 @@ pub fn board_info(cfg: &SimConfig) -> BoardInfo {
     let b = &cfg.board;
     let ps = &cfg.pressure_sensor;
     // The overpressure limit is calibrated at the nominal supply.
-    let limit_v = b.supply_v * (ps.sensitivity * (cfg.plant.atmosphere_kpa + b.overpressure_kpa) - ps.offset);
+    let limit_v =
+        b.supply_v * (ps.sensitivity * (cfg.plant.atmosphere_kpa + b.overpressure_kpa) - ps.offset);
     let divider = f64::from(b.supply_divider_milli) / 1000.0;
     BoardInfo {
         info: Info {
@@ -47,7 +50,10 @@ pub fn board_info(cfg: &SimConfig) -> BoardInfo {
             overpressure_counts: counts(cfg, limit_v),
             serial: b.serial,
         },
-        supply_counts_range: (counts(cfg, b.supply_min_v / divider), counts(cfg, b.supply_max_v / divider)),
+        supply_counts_range: (
+            counts(cfg, b.supply_min_v / divider),
+            counts(cfg, b.supply_max_v / divider),
+        ),
     }
 }
 
@@ -68,7 +74,14 @@ impl Device {
             };
             (input, at, f.saturate_s)
         });
-        Ok(Device { firmware, hal, board, first_start_us: None, saturate: None, saturate_spec })
+        Ok(Device {
+            firmware,
+            hal,
+            board,
+            first_start_us: None,
+            saturate: None,
+            saturate_spec,
+        })
     }
 
     pub fn info(&self) -> Info {
@@ -99,7 +112,8 @@ impl Device {
     fn poll(&mut self) {
         self.update_saturation();
         self.firmware.poll(&mut self.hal);
-        if self.first_start_us.is_none() && matches!(self.firmware.state(), State::Streaming { .. }) {
+        if self.first_start_us.is_none() && matches!(self.firmware.state(), State::Streaming { .. })
+        {
             let t = self.now_us();
             self.first_start_us = Some(t);
             if let Some((input, at, len)) = self.saturate_spec {

@@ -35,7 +35,10 @@ pub enum EmulatorError {
     #[error(transparent)]
     Config(#[from] ConfigError),
     #[error("cannot start the {what}: {source}")]
-    Io { what: &'static str, source: std::io::Error },
+    Io {
+        what: &'static str,
+        source: std::io::Error,
+    },
 }
 
 /// Where each emulated device can be reached.
@@ -78,12 +81,27 @@ impl Emulator {
         // Real time: the servers pace themselves.
         rdt_cfg.paced = true;
         natnet_cfg.paced = true;
-        let rdt = RdtServer::start(rdt_cfg, snapshot.clone()).map_err(io("RDT load-cell server"))?;
-        let can = NetFtCanServer::start(can_cfg.clone(), snapshot.clone()).map_err(io("socketcand load-cell server"))?;
-        let natnet = NatNetServer::start(natnet_cfg, snapshot.clone()).map_err(io("NatNet mocap server"))?;
-        let link = PsocLinkOptions { symlink: options.symlink.clone(), tcp_port: options.tcp_port };
-        let psoc = PsocRunner::start(device, options.seed, link, snapshot.clone()).map_err(io("PSoC link"))?;
-        Ok(Emulator { psoc, rdt: Some(rdt), can: Some(can), natnet: Some(natnet), snapshot, can_bus: can_cfg.bus, can_base_id: can_cfg.base_id })
+        let rdt =
+            RdtServer::start(rdt_cfg, snapshot.clone()).map_err(io("RDT load-cell server"))?;
+        let can = NetFtCanServer::start(can_cfg.clone(), snapshot.clone())
+            .map_err(io("socketcand load-cell server"))?;
+        let natnet =
+            NatNetServer::start(natnet_cfg, snapshot.clone()).map_err(io("NatNet mocap server"))?;
+        let link = PsocLinkOptions {
+            symlink: options.symlink.clone(),
+            tcp_port: options.tcp_port,
+        };
+        let psoc = PsocRunner::start(device, options.seed, link, snapshot.clone())
+            .map_err(io("PSoC link"))?;
+        Ok(Emulator {
+            psoc,
+            rdt: Some(rdt),
+            can: Some(can),
+            natnet: Some(natnet),
+            snapshot,
+            can_bus: can_cfg.bus,
+            can_base_id: can_cfg.base_id,
+        })
     }
 
     pub fn endpoints(&self) -> Endpoints {

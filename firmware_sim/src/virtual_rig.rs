@@ -47,10 +47,23 @@ impl VirtualRig {
         let (host, transport) = memory_pair();
         let clock = VirtualClock::new(0);
         let snapshot: SharedSnapshot = Arc::new(Mutex::new(device.snapshot().clone()));
-        let state = Arc::new(Mutex::new(State { device, transport, hooks: Vec::new(), epoch_ns: 0, buf: Vec::new() }));
+        let state = Arc::new(Mutex::new(State {
+            device,
+            transport,
+            hooks: Vec::new(),
+            epoch_ns: 0,
+            buf: Vec::new(),
+        }));
         let (hook_state, hook_snapshot) = (state.clone(), snapshot.clone());
-        clock.on_advance(Box::new(move |now_ns| step_to(&hook_state, &hook_snapshot, now_ns)));
-        Ok(VirtualRig { state, clock, snapshot, host: Some(host) })
+        clock.on_advance(Box::new(move |now_ns| {
+            step_to(&hook_state, &hook_snapshot, now_ns)
+        }));
+        Ok(VirtualRig {
+            state,
+            clock,
+            snapshot,
+            host: Some(host),
+        })
     }
 
     /// The clock to give the host's sampler (and its sources).
@@ -71,7 +84,10 @@ impl VirtualRig {
     /// Open the host's device session over the in-memory byte path (the
     /// handshake runs in virtual time).
     pub fn connect(&mut self, config: PsocConfig) -> Result<PsocLink, PsocError> {
-        let host = self.host.take().ok_or_else(|| PsocError::Protocol { port: "memory".into(), detail: "the virtual rig's host end is already taken".into() })?;
+        let host = self.host.take().ok_or_else(|| PsocError::Protocol {
+            port: "memory".into(),
+            detail: "the virtual rig's host end is already taken".into(),
+        })?;
         let clock = self.clock.clone();
         PsocLink::with_transport(Box::new(host), None, config, clock.as_ref())
     }
@@ -108,7 +124,10 @@ fn step_to(state: &Mutex<State>, snapshot: &SharedSnapshot, now_ns: u64) {
         let _ = s.transport.write_all(&s.buf);
     }
     let snap = s.device.snapshot();
-    snapshot.lock().unwrap_or_else(|p| p.into_inner()).clone_from(snap);
+    snapshot
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .clone_from(snap);
     for hook in s.hooks.iter_mut() {
         hook(snap);
     }
@@ -147,7 +166,13 @@ impl VirtualRig {
     ) -> Result<VirtualRun, VirtualRunError> {
         use psg_io::sampler::{Batch, Sampler, SamplerConfig};
         let link = self.connect(PsocConfig::default())?;
-        let config = SamplerConfig { rate_hz, max_ticks: Some(ticks), buffer_rows: ticks as usize + 16, reduce_timer_slack: false, ..SamplerConfig::default() };
+        let config = SamplerConfig {
+            rate_hz,
+            max_ticks: Some(ticks),
+            buffer_rows: ticks as usize + 16,
+            reduce_timer_slack: false,
+            ..SamplerConfig::default()
+        };
         let clock: Arc<dyn psg_io::clock::Clock> = self.clock.clone();
         let mut sampler = Sampler::with_parts(Some(link), sources, clock, config)?;
         if let Some(c) = controller {
@@ -166,7 +191,11 @@ impl VirtualRig {
         handle.stop();
         append(&mut batch, handle.read(Some(Duration::ZERO)));
         let stats = handle.stats();
-        Ok(VirtualRun { columns, batch, stats })
+        Ok(VirtualRun {
+            columns,
+            batch,
+            stats,
+        })
     }
 }
 

@@ -13,7 +13,8 @@ fn shipped_file_equals_the_defaults() {
 
 #[test]
 fn partial_file_keeps_other_defaults() {
-    let cfg = SimConfig::from_toml_str("behaviour = \"tip\"\n[regulator]\ntau_s = 0.5\n", "x").unwrap();
+    let cfg =
+        SimConfig::from_toml_str("behaviour = \"tip\"\n[regulator]\ntau_s = 0.5\n", "x").unwrap();
     assert_eq!(cfg.behaviour, Behaviour::Tip);
     assert_eq!(cfg.regulator.tau_s, 0.5);
     assert_eq!(cfg.regulator.dead_time_s, 0.03);
@@ -22,13 +23,18 @@ fn partial_file_keeps_other_defaults() {
 }
 
 fn error_of(text: &str) -> String {
-    SimConfig::from_toml_str(text, "test.toml").unwrap_err().to_string()
+    SimConfig::from_toml_str(text, "test.toml")
+        .unwrap_err()
+        .to_string()
 }
 
 #[test]
 fn unknown_keys_are_named() {
     let e = error_of("[regulator]\ntau = 0.2\n");
-    assert!(e.contains("unknown field `tau`") && e.contains("tau_s"), "{e}");
+    assert!(
+        e.contains("unknown field `tau`") && e.contains("tau_s"),
+        "{e}"
+    );
     let e = error_of("[regulatr]\n");
     assert!(e.contains("unknown field `regulatr`"), "{e}");
 }
@@ -44,7 +50,10 @@ fn wrong_types_and_values_are_named() {
         other => panic!("{other:?}"),
     }
     let e = error_of("[faults]\ndrop_rate = 1.5\n");
-    assert!(e.contains("faults.drop_rate") && e.contains("0 to 1"), "{e}");
+    assert!(
+        e.contains("faults.drop_rate") && e.contains("0 to 1"),
+        "{e}"
+    );
     let e = error_of("[board]\nn_channels = 9\n");
     assert!(e.contains("board.n_channels"), "{e}");
     let e = error_of("[faults]\nsaturate_channel = 3\n");
@@ -52,12 +61,18 @@ fn wrong_types_and_values_are_named() {
     let e = error_of("[finger]\nnatural_hz = 200.0\n");
     assert!(e.contains("finger.natural_hz"), "{e}");
     let e = error_of("[contact]\nnormal_exponent = 5.0\n");
-    assert!(e.contains("contact.normal_exponent") && e.contains("1 to 3"), "{e}");
+    assert!(
+        e.contains("contact.normal_exponent") && e.contains("1 to 3"),
+        "{e}"
+    );
     // A coarse plant step sub-steps the fingers; a contact needing over 100 sub-steps is refused.
     let coarse = SimConfig::from_toml_str("[plant]\nstep_us = 5000\n", "t").unwrap();
     assert!(coarse.contact_substeps() > 1 && SimConfig::default().contact_substeps() == 1);
     let e = error_of("[plant]\nstep_us = 5000\n[contact]\nnormal_stiffness = 1e6\n");
-    assert!(e.contains("contact.normal_stiffness") && e.contains("step"), "{e}");
+    assert!(
+        e.contains("contact.normal_stiffness") && e.contains("step"),
+        "{e}"
+    );
     // The rigid stop's gain is gone: its key is named as unknown.
     let e = error_of("[contact]\nforce_n_per_rad = 15.0\n");
     assert!(e.contains("unknown field `force_n_per_rad`"), "{e}");
@@ -79,8 +94,12 @@ fn overrides_merge_over_the_file_and_are_validated() {
     assert_eq!(cfg.faults.stall_at_s, Some(1.5));
     assert_eq!(cfg.regulator.tau_s, 0.3);
     assert_eq!(cfg.regulator.dead_time_s, 0.03);
-    let e = SimConfig::load(None, &serde_json::json!({"faults": {"drop": 0.1}})).unwrap_err().to_string();
+    let e = SimConfig::load(None, &serde_json::json!({"faults": {"drop": 0.1}}))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("unknown field `drop`"), "{e}");
-    let e = SimConfig::load(None, &serde_json::json!({"faults": {"corrupt_rate": 2}})).unwrap_err().to_string();
+    let e = SimConfig::load(None, &serde_json::json!({"faults": {"corrupt_rate": 2}}))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("faults.corrupt_rate"), "{e}");
 }

@@ -2,7 +2,10 @@
 //! watchdog, overpressure, sampling rate, NACK codes.
 use firmware_sim::firmware::{AdcInput, BoardInfo, Firmware, Hal, State};
 use psg_io::codec::StreamDecoder;
-use psg_io::protocol::{crc16, sample_flags, Duties, FaultCode, Frame, Info, Message, MsgType, NackCode, FAULT_ALL_CHANNELS};
+use psg_io::protocol::{
+    crc16, sample_flags, Duties, FaultCode, Frame, Info, Message, MsgType, NackCode,
+    FAULT_ALL_CHANNELS,
+};
 
 /// A board whose ADC returns what the test sets and whose USB is two byte queues.
 struct TestHal {
@@ -69,9 +72,20 @@ struct Bench {
 
 impl Bench {
     fn new() -> Bench {
-        let mut hal = TestHal { t_us: 1_000, pressure: [1000; 3], pwm: [7; 3], rx: vec![], tx: vec![] };
+        let mut hal = TestHal {
+            t_us: 1_000,
+            pressure: [1000; 3],
+            pwm: [7; 3],
+            rx: vec![],
+            tx: vec![],
+        };
         let fw = Firmware::new(board(), &mut hal);
-        Bench { fw, hal, decoder: StreamDecoder::new(), host_seq: 0 }
+        Bench {
+            fw,
+            hal,
+            decoder: StreamDecoder::new(),
+            host_seq: 0,
+        }
     }
 
     fn send(&mut self, msg: Message) -> u16 {
@@ -122,12 +136,29 @@ fn start_streams_at_its_own_rate_with_sample_clock_stamps() {
         b.send(Message::Heartbeat);
         frames.extend(b.run_until(1_000 + 100_000 * (k + 1), 100));
     }
-    assert_eq!(frames[0].msg, Message::Ack { seq, msg_type: MsgType::Start as u8 });
-    let samples: Vec<_> = frames.iter().filter(|f| matches!(f.msg, Message::Sample(_))).collect();
+    assert_eq!(
+        frames[0].msg,
+        Message::Ack {
+            seq,
+            msg_type: MsgType::Start as u8
+        }
+    );
+    let samples: Vec<_> = frames
+        .iter()
+        .filter(|f| matches!(f.msg, Message::Sample(_)))
+        .collect();
     // 1 s at 100 Hz, the first tick at START: 100 or 101 samples.
-    assert!((100..=101).contains(&samples.len()), "{} samples", samples.len());
+    assert!(
+        (100..=101).contains(&samples.len()),
+        "{} samples",
+        samples.len()
+    );
     for w in samples.windows(2) {
-        assert_eq!(w[1].t_us - w[0].t_us, 10_000, "ticks 10 ms apart on the device clock");
+        assert_eq!(
+            w[1].t_us - w[0].t_us,
+            10_000,
+            "ticks 10 ms apart on the device clock"
+        );
     }
     // seq counts every frame the device sends, without gaps.
     for w in frames.windows(2) {
@@ -141,7 +172,13 @@ fn start_streams_at_its_own_rate_with_sample_clock_stamps() {
     }
     let seq = b.send(Message::Stop);
     let frames = b.run_until(1_200_000, 100);
-    assert_eq!(frames.last().unwrap().msg, Message::Ack { seq, msg_type: MsgType::Stop as u8 });
+    assert_eq!(
+        frames.last().unwrap().msg,
+        Message::Ack {
+            seq,
+            msg_type: MsgType::Stop as u8
+        }
+    );
     assert_eq!(b.fw.state(), State::Idle);
 }
 
@@ -150,12 +187,24 @@ fn set_duty_applies_and_vent_zeroes() {
     let mut b = Bench::new();
     let seq = b.send(Message::SetDuty(Duties::new(&[100, 200, 300]).unwrap()));
     let frames = b.run_until(2_000, 100);
-    assert_eq!(frames[0].msg, Message::Ack { seq, msg_type: MsgType::SetDuty as u8 });
+    assert_eq!(
+        frames[0].msg,
+        Message::Ack {
+            seq,
+            msg_type: MsgType::SetDuty as u8
+        }
+    );
     assert_eq!(b.hal.pwm, [100, 200, 300]);
     assert!(!b.fw.is_vented());
     let seq = b.send(Message::Vent);
     let frames = b.run_until(3_000, 100);
-    assert_eq!(frames[0].msg, Message::Ack { seq, msg_type: MsgType::Vent as u8 });
+    assert_eq!(
+        frames[0].msg,
+        Message::Ack {
+            seq,
+            msg_type: MsgType::Vent as u8
+        }
+    );
     assert_eq!(b.hal.pwm, [0; 3]);
     assert!(b.fw.is_vented());
 }
@@ -169,7 +218,10 @@ fn nack_codes() {
     let s2 = b.send(Message::Start { rate_hz: 0 });
     let s3 = b.send(Message::Start { rate_hz: 1001 });
     // A device-to-host type sent by the host.
-    let s4 = b.send(Message::Ack { seq: 0, msg_type: 1 });
+    let s4 = b.send(Message::Ack {
+        seq: 0,
+        msg_type: 1,
+    });
     // Hand-built frames: unknown type 0x42, bad version 2, bad payload length for STOP.
     let raw = |version: u8, ty: u8, seq: u16, payload: &[u8]| {
         let mut r = vec![version, ty];
@@ -195,13 +247,41 @@ fn nack_codes() {
     assert_eq!(
         nacks,
         vec![
-            Message::Nack { seq: s1, msg_type: 0x04, code: NackCode::BadLength },
-            Message::Nack { seq: s2, msg_type: 0x02, code: NackCode::BadArgument },
-            Message::Nack { seq: s3, msg_type: 0x02, code: NackCode::BadArgument },
-            Message::Nack { seq: s4, msg_type: 0x83, code: NackCode::UnknownType },
-            Message::Nack { seq: 500, msg_type: 0x42, code: NackCode::UnknownType },
-            Message::Nack { seq: 501, msg_type: 0x01, code: NackCode::BadVersion },
-            Message::Nack { seq: 502, msg_type: 0x03, code: NackCode::BadLength },
+            Message::Nack {
+                seq: s1,
+                msg_type: 0x04,
+                code: NackCode::BadLength
+            },
+            Message::Nack {
+                seq: s2,
+                msg_type: 0x02,
+                code: NackCode::BadArgument
+            },
+            Message::Nack {
+                seq: s3,
+                msg_type: 0x02,
+                code: NackCode::BadArgument
+            },
+            Message::Nack {
+                seq: s4,
+                msg_type: 0x83,
+                code: NackCode::UnknownType
+            },
+            Message::Nack {
+                seq: 500,
+                msg_type: 0x42,
+                code: NackCode::UnknownType
+            },
+            Message::Nack {
+                seq: 501,
+                msg_type: 0x01,
+                code: NackCode::BadVersion
+            },
+            Message::Nack {
+                seq: 502,
+                msg_type: 0x03,
+                code: NackCode::BadLength
+            },
         ]
     );
     assert_eq!(b.fw.state(), State::Idle);
@@ -211,22 +291,56 @@ fn nack_codes() {
 #[test]
 fn watchdog_vents_at_500_ms_and_faults_once() {
     let mut b = Bench::new();
-    b.send(Message::SetDuty(Duties::new(&[30000, 30000, 30000]).unwrap()));
+    b.send(Message::SetDuty(
+        Duties::new(&[30000, 30000, 30000]).unwrap(),
+    ));
     b.send(Message::Start { rate_hz: 10 });
     let frames = b.run_until(1_000 + 499_000, 1000);
-    assert!(frames.iter().all(|f| !matches!(f.msg, Message::Fault { .. })), "no fault before 500 ms");
+    assert!(
+        frames
+            .iter()
+            .all(|f| !matches!(f.msg, Message::Fault { .. })),
+        "no fault before 500 ms"
+    );
     assert_eq!(b.hal.pwm, [30000; 3]);
     let frames = b.run_until(1_000 + 2_000_000, 1000);
-    let faults: Vec<_> = frames.iter().filter(|f| matches!(f.msg, Message::Fault { .. })).collect();
+    let faults: Vec<_> = frames
+        .iter()
+        .filter(|f| matches!(f.msg, Message::Fault { .. }))
+        .collect();
     assert_eq!(faults.len(), 1, "FAULT exactly once per silence");
-    assert_eq!(faults[0].msg, Message::Fault { code: FaultCode::WatchdogVented, channel: FAULT_ALL_CHANNELS, detail: 500 });
+    assert_eq!(
+        faults[0].msg,
+        Message::Fault {
+            code: FaultCode::WatchdogVented,
+            channel: FAULT_ALL_CHANNELS,
+            detail: 500
+        }
+    );
     assert_eq!(faults[0].t_us, 501_000);
     assert_eq!(b.hal.pwm, [0; 3]);
     // Streaming continued: the host sees the vent, with the watchdog bit once.
-    let samples: Vec<_> = frames.iter().filter_map(|f| if let Message::Sample(s) = f.msg { Some(s) } else { None }).collect();
+    let samples: Vec<_> = frames
+        .iter()
+        .filter_map(|f| {
+            if let Message::Sample(s) = f.msg {
+                Some(s)
+            } else {
+                None
+            }
+        })
+        .collect();
     assert!(samples.len() >= 14);
-    assert!(samples.iter().all(|s| s.flags & sample_flags::VENTED != 0 && s.duty[..3] == [0; 3]));
-    assert_eq!(samples.iter().filter(|s| s.flags & sample_flags::WATCHDOG != 0).count(), 1);
+    assert!(samples
+        .iter()
+        .all(|s| s.flags & sample_flags::VENTED != 0 && s.duty[..3] == [0; 3]));
+    assert_eq!(
+        samples
+            .iter()
+            .filter(|s| s.flags & sample_flags::WATCHDOG != 0)
+            .count(),
+        1
+    );
     // Stays vented until SET_DUTY.
     b.send(Message::SetDuty(Duties::new(&[5, 6, 7]).unwrap()));
     b.run_until(2_100_000, 1000);
@@ -237,20 +351,42 @@ fn watchdog_vents_at_500_ms_and_faults_once() {
 #[test]
 fn overpressure_vents_and_faults_then_accepts_new_duties() {
     let mut b = Bench::new();
-    b.send(Message::SetDuty(Duties::new(&[60000, 60000, 60000]).unwrap()));
+    b.send(Message::SetDuty(
+        Duties::new(&[60000, 60000, 60000]).unwrap(),
+    ));
     b.run_until(5_000, 1000);
     b.hal.pressure = [1000, 3990, 1000];
     // Idle: the safety scan still catches it within its 10 ms period.
     let frames = b.run_until(20_000, 1000);
-    assert_eq!(frames.iter().filter(|f| matches!(f.msg, Message::Fault { .. })).count(), 1);
-    let fault = frames.iter().find(|f| matches!(f.msg, Message::Fault { .. })).unwrap();
-    assert_eq!(fault.msg, Message::Fault { code: FaultCode::Overpressure, channel: 1, detail: 3990 });
+    assert_eq!(
+        frames
+            .iter()
+            .filter(|f| matches!(f.msg, Message::Fault { .. }))
+            .count(),
+        1
+    );
+    let fault = frames
+        .iter()
+        .find(|f| matches!(f.msg, Message::Fault { .. }))
+        .unwrap();
+    assert_eq!(
+        fault.msg,
+        Message::Fault {
+            code: FaultCode::Overpressure,
+            channel: 1,
+            detail: 3990
+        }
+    );
     assert_eq!(b.hal.pwm, [0; 3]);
     // Still high: no second FAULT (latched); samples carry the flag.
     b.send(Message::Start { rate_hz: 100 });
     let frames = b.run_until(60_000, 1000);
-    assert!(frames.iter().all(|f| !matches!(f.msg, Message::Fault { .. })));
-    assert!(frames.iter().any(|f| matches!(f.msg, Message::Sample(s) if s.flags & sample_flags::OVERPRESSURE != 0)));
+    assert!(frames
+        .iter()
+        .all(|f| !matches!(f.msg, Message::Fault { .. })));
+    assert!(frames
+        .iter()
+        .any(|f| matches!(f.msg, Message::Sample(s) if s.flags & sample_flags::OVERPRESSURE != 0)));
     b.hal.pressure = [1000; 3];
     b.send(Message::SetDuty(Duties::new(&[100, 100, 100]).unwrap()));
     b.run_until(80_000, 1000);
@@ -273,7 +409,11 @@ fn timer_wrap_does_not_disturb_sampling() {
         b.fw.poll(&mut b.hal);
     }
     all.extend(b.frames());
-    let stamps: Vec<u32> = all.iter().filter(|f| matches!(f.msg, Message::Sample(_))).map(|f| f.t_us).collect();
+    let stamps: Vec<u32> = all
+        .iter()
+        .filter(|f| matches!(f.msg, Message::Sample(_)))
+        .map(|f| f.t_us)
+        .collect();
     assert!(stamps.len() >= 10);
     for w in stamps.windows(2) {
         assert_eq!(w[1].wrapping_sub(w[0]), 10_000);

@@ -34,12 +34,18 @@ fn pressure_flex_and_force_ranges_in_free_bending() {
         settle(&mut rig, 1.0, 5.0);
         for ch in 0..3 {
             let p = rig.pressure_kpa(ch);
-            assert!((240.0..=260.0).contains(&p), "100 % duty ≈ 250 kPa, got {p}");
+            assert!(
+                (240.0..=260.0).contains(&p),
+                "100 % duty ≈ 250 kPa, got {p}"
+            );
             let v = divider_volts(&rig, ch);
             assert!((1.2..=2.2).contains(&v), "fully bent flex {v} V");
         }
         let f = rig.snapshot().force_n;
-        assert!(f.iter().all(|c| c.abs() < 0.5), "free bending force ≈ 0: {f:?}");
+        assert!(
+            f.iter().all(|c| c.abs() < 0.5),
+            "free bending force ≈ 0: {f:?}"
+        );
     }
 }
 
@@ -53,21 +59,33 @@ fn nominal_unit_spans_the_flex_range_of_the_brief() {
     let flat = divider_volts(&rig, 0);
     settle(&mut rig, 1.0, 5.0);
     let bent = divider_volts(&rig, 0);
-    assert!((4.0..4.2).contains(&flat) && (1.4..1.65).contains(&bent), "flat {flat} bent {bent}");
+    assert!(
+        (4.0..4.2).contains(&flat) && (1.4..1.65).contains(&bent),
+        "flat {flat} bent {bent}"
+    );
 }
 
 #[test]
 fn tip_contact_stops_the_tips_and_builds_tens_of_newtons() {
-    let cfg = SimConfig { behaviour: Behaviour::Tip, ..SimConfig::default() };
+    let cfg = SimConfig {
+        behaviour: Behaviour::Tip,
+        ..SimConfig::default()
+    };
     let mut rig = Rig::new(&cfg, 3).unwrap();
     settle(&mut rig, 0.3, 3.0);
     let low = rig.snapshot().force_n;
     settle(&mut rig, 1.0, 5.0);
     let high = rig.snapshot().force_n;
     let magnitude = |f: [f64; 3]| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
-    assert!(magnitude(high) > 15.0 && magnitude(high) < 100.0, "force {high:?}");
+    assert!(
+        magnitude(high) > 15.0 && magnitude(high) < 100.0,
+        "force {high:?}"
+    );
     eprintln!("tip contact: 30 % duty {low:?} N, 100 % duty {high:?} N");
-    assert!(magnitude(high) > magnitude(low) + 5.0, "force grows with pressure: {low:?} -> {high:?}");
+    assert!(
+        magnitude(high) > magnitude(low) + 5.0,
+        "force grows with pressure: {low:?} -> {high:?}"
+    );
     // Radial parts nearly cancel: the resultant is mostly vertical.
     assert!(high[2].abs() > high[0].abs().max(high[1].abs()));
     // The tips sit on the bulb, bent less than in free bending.
@@ -95,17 +113,28 @@ fn markers_follow_the_fingers_with_occlusions() {
     for f in 0..3 {
         let tip = s.markers_mm[f * 10 + 9];
         if s.marker_visible[f * 10 + 9] {
-            assert!((tip[2] + 100.0).abs() < 1.0 && ((tip[0].hypot(tip[1])) - 60.0).abs() < 1.0, "{tip:?}");
+            assert!(
+                (tip[2] + 100.0).abs() < 1.0 && ((tip[0].hypot(tip[1])) - 60.0).abs() < 1.0,
+                "{tip:?}"
+            );
         }
     }
     let mut hidden = 0;
     for _ in 0..100 {
         settle(&mut rig, 0.8, 0.05);
-        hidden += rig.snapshot().marker_visible.iter().filter(|v| !**v).count();
+        hidden += rig
+            .snapshot()
+            .marker_visible
+            .iter()
+            .filter(|v| !**v)
+            .count();
     }
     assert!(hidden > 0, "some occlusions at 2 Hz per marker");
     let tip = rig.snapshot().markers_mm[9];
-    assert!(tip[2] > -95.0 && tip[0] < 40.0, "bent tip moves up and in: {tip:?}");
+    assert!(
+        tip[2] > -95.0 && tip[0] < 40.0,
+        "bent tip moves up and in: {tip:?}"
+    );
 }
 
 /// Drive a device through its byte interface; return the decoded samples.
@@ -113,7 +142,12 @@ fn run_device(cfg: &SimConfig, seed: u64, slice_us: u64) -> Vec<RawSample> {
     let mut dev = Device::new(cfg, seed).unwrap();
     let mut wire = vec![];
     Frame::new(0, 0, Message::Start { rate_hz: 100 }).encode(&mut wire);
-    Frame::new(1, 0, Message::SetDuty(Duties::new(&[40000, 45000, 50000]).unwrap())).encode(&mut wire);
+    Frame::new(
+        1,
+        0,
+        Message::SetDuty(Duties::new(&[40000, 45000, 50000]).unwrap()),
+    )
+    .encode(&mut wire);
     dev.receive(&wire);
     let mut decoder = StreamDecoder::new();
     let mut samples = vec![];
@@ -181,7 +215,10 @@ fn overpressure_trips_with_a_gain_stage() {
         }
     });
     assert_eq!(faults, vec![(psg_io::protocol::FaultCode::Overpressure, 0)]);
-    assert!(dev.rig().pressure_kpa(0) < 300.0, "vented before 300 kPa is exceeded for long");
+    assert!(
+        dev.rig().pressure_kpa(0) < 300.0,
+        "vented before 300 kPa is exceeded for long"
+    );
     assert!(dev.firmware().is_vented());
 }
 
@@ -201,7 +238,12 @@ fn sweep(cfg: &SimConfig, seed: u64, duties: &[f64]) -> Vec<Vec<Level>> {
     for &d in duties {
         settle(&mut rig, d, 4.0);
         for (ch, levels) in per_channel.iter_mut().enumerate() {
-            levels.push(Level { p_kpa: rig.pressure_kpa(ch), flex_v: divider_volts(&rig, ch), tip_mm: rig.tip_mm(ch), force_n: rig.contact_force_n(ch) });
+            levels.push(Level {
+                p_kpa: rig.pressure_kpa(ch),
+                flex_v: divider_volts(&rig, ch),
+                tip_mm: rig.tip_mm(ch),
+                force_n: rig.contact_force_n(ch),
+            });
         }
     }
     per_channel
@@ -213,28 +255,60 @@ fn in_tip_contact_the_finger_still_bends_with_pressure_and_pushes_harder() {
     // slides, so flex and tip keep following pressure (less than free), and the
     // contact force rises with every pressure step.
     let duties = [0.45, 0.55, 0.65, 0.75, 0.85, 1.0]; // ≈110 to 250 kPa, all past first touch
-    let tip_cfg = SimConfig { behaviour: Behaviour::Tip, ..SimConfig::default() };
+    let tip_cfg = SimConfig {
+        behaviour: Behaviour::Tip,
+        ..SimConfig::default()
+    };
     for seed in [0, 3] {
         let free = sweep(&SimConfig::default(), seed, &duties);
         let tip = sweep(&tip_cfg, seed, &duties);
         for (ch, (free, tip)) in free.iter().zip(&tip).enumerate() {
             let span = |l: &[Level]| l[0].flex_v - l[l.len() - 1].flex_v;
             let ratio = span(tip) / span(free);
-            assert!(span(tip) > 0.1 && (0.15..0.8).contains(&ratio), "seed {seed} ch {ch}: flex span in contact {:.3} V vs free {:.3} V", span(tip), span(free));
+            assert!(
+                span(tip) > 0.1 && (0.15..0.8).contains(&ratio),
+                "seed {seed} ch {ch}: flex span in contact {:.3} V vs free {:.3} V",
+                span(tip),
+                span(free)
+            );
             for w in tip.windows(2) {
-                assert!(w[1].p_kpa > w[0].p_kpa + 10.0, "the sweep raises the pressure");
-                assert!(w[1].flex_v < w[0].flex_v - 0.01, "seed {seed} ch {ch}: flex keeps falling in contact: {:.3} -> {:.3} V", w[0].flex_v, w[1].flex_v);
-                assert!(w[1].force_n > w[0].force_n + 1.0, "seed {seed} ch {ch}: force rises with pressure: {:.2} -> {:.2} N", w[0].force_n, w[1].force_n);
+                assert!(
+                    w[1].p_kpa > w[0].p_kpa + 10.0,
+                    "the sweep raises the pressure"
+                );
+                assert!(
+                    w[1].flex_v < w[0].flex_v - 0.01,
+                    "seed {seed} ch {ch}: flex keeps falling in contact: {:.3} -> {:.3} V",
+                    w[0].flex_v,
+                    w[1].flex_v
+                );
+                assert!(
+                    w[1].force_n > w[0].force_n + 1.0,
+                    "seed {seed} ch {ch}: force rises with pressure: {:.2} -> {:.2} N",
+                    w[0].force_n,
+                    w[1].force_n
+                );
             }
             let last = tip[tip.len() - 1].force_n;
-            assert!(tip[0].force_n > 1.0 && last > 15.0 && last < 60.0, "seed {seed} ch {ch}: contact force {tip:?}");
+            assert!(
+                tip[0].force_n > 1.0 && last > 15.0 && last < 60.0,
+                "seed {seed} ch {ch}: contact force {tip:?}"
+            );
             // The tip moves on the bulb (indents, slides) but far less than in free bending.
             let travel = |l: &[Level]| {
                 let (a, b) = (l[0].tip_mm, l[l.len() - 1].tip_mm);
                 ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
             };
-            assert!(travel(tip) > 1.0 && travel(tip) < 0.3 * travel(free), "seed {seed} ch {ch}: tip travel {:.1} mm vs free {:.1} mm", travel(tip), travel(free));
-            assert!(free.iter().all(|l| l.force_n == 0.0), "free bending touches nothing");
+            assert!(
+                travel(tip) > 1.0 && travel(tip) < 0.3 * travel(free),
+                "seed {seed} ch {ch}: tip travel {:.1} mm vs free {:.1} mm",
+                travel(tip),
+                travel(free)
+            );
+            assert!(
+                free.iter().all(|l| l.force_n == 0.0),
+                "free bending touches nothing"
+            );
         }
     }
 }
@@ -246,7 +320,11 @@ fn a_bulb_placed_over_a_bent_finger_pushes_it_out_without_a_jolt() {
     rig.set_behaviour(Behaviour::Tip);
     // Just touching, not buried: the first step's force stays moderate.
     rig.step();
-    assert!(rig.snapshot().force_n.iter().all(|f| f.abs() < 100.0), "{:?}", rig.snapshot().force_n);
+    assert!(
+        rig.snapshot().force_n.iter().all(|f| f.abs() < 100.0),
+        "{:?}",
+        rig.snapshot().force_n
+    );
     settle(&mut rig, 1.0, 4.0);
     for ch in 0..3 {
         assert!(rig.contact_force_n(ch) > 10.0);
@@ -255,26 +333,38 @@ fn a_bulb_placed_over_a_bent_finger_pushes_it_out_without_a_jolt() {
 
 #[test]
 fn a_coarse_plant_step_sub_steps_the_contact_to_the_same_grip() {
-    let fine = SimConfig { behaviour: Behaviour::Tip, ..SimConfig::default() };
+    let fine = SimConfig {
+        behaviour: Behaviour::Tip,
+        ..SimConfig::default()
+    };
     let mut coarse = fine.clone();
     coarse.plant.step_us = 5000;
     assert!(coarse.contact_substeps() > 1);
     let (a, b) = (sweep(&fine, 1, &[0.8]), sweep(&coarse, 1, &[0.8]));
     for (x, y) in a.iter().zip(&b) {
         let (x, y) = (x[0], y[0]);
-        assert!(x.force_n > 10.0 && (x.force_n - y.force_n).abs() < 0.05 * x.force_n, "{x:?} vs {y:?}");
+        assert!(
+            x.force_n > 10.0 && (x.force_n - y.force_n).abs() < 0.05 * x.force_n,
+            "{x:?} vs {y:?}"
+        );
         assert!((x.flex_v - y.flex_v).abs() < 0.02, "{x:?} vs {y:?}");
     }
 }
 
 #[test]
 fn unequal_fingers_push_the_bulb_sideways_away_from_the_strongest() {
-    let cfg = SimConfig { behaviour: Behaviour::Tip, ..SimConfig::default() };
+    let cfg = SimConfig {
+        behaviour: Behaviour::Tip,
+        ..SimConfig::default()
+    };
     let mut rig = Rig::new(&cfg, 4).unwrap();
     // Equal commands: the radial parts nearly cancel (fabrication spread leaves a little).
     settle(&mut rig, 0.7, 4.0);
     let (even, _) = rig.contact_wrench();
-    assert!(even[2] > 20.0 && even[0].hypot(even[1]) < 0.25 * even[2], "{even:?}");
+    assert!(
+        even[2] > 20.0 && even[0].hypot(even[1]) < 0.25 * even[2],
+        "{even:?}"
+    );
     // Finger 0 (azimuth 0, pushing towards −x) much harder than the others.
     rig.set_command_v(0, 5.0);
     rig.set_command_v(1, 2.5);
@@ -283,9 +373,18 @@ fn unequal_fingers_push_the_bulb_sideways_away_from_the_strongest() {
     rig.advance_to(until);
     let (uneven, _) = rig.contact_wrench();
     let radial = uneven[0].hypot(uneven[1]);
-    assert!(radial > 2.0 && radial > 2.0 * even[0].hypot(even[1]), "{even:?} -> {uneven:?}");
-    assert!(uneven[0] < -0.8 * radial, "pushed along finger 0's inward direction (−x): {uneven:?}");
+    assert!(
+        radial > 2.0 && radial > 2.0 * even[0].hypot(even[1]),
+        "{even:?} -> {uneven:?}"
+    );
+    assert!(
+        uneven[0] < -0.8 * radial,
+        "pushed along finger 0's inward direction (−x): {uneven:?}"
+    );
     // The load cell reads that resultant (plus its noise and drift).
     let measured = rig.snapshot().force_n;
-    assert!((0..3).all(|a| (measured[a] - uneven[a]).abs() < 1.0), "{measured:?} vs {uneven:?}");
+    assert!(
+        (0..3).all(|a| (measured[a] - uneven[a]).abs() < 1.0),
+        "{measured:?} vs {uneven:?}"
+    );
 }

@@ -17,12 +17,22 @@ fn staircase() -> psg_io::sampler::Controller {
 }
 
 fn run(seed: u64, behaviour: Behaviour, ticks: u64) -> firmware_sim::virtual_rig::VirtualRun {
-    let cfg = SimConfig { behaviour, ..SimConfig::default() };
-    VirtualRig::new(&cfg, seed).unwrap().run(10.0, ticks, Some(staircase()), vec![]).unwrap()
+    let cfg = SimConfig {
+        behaviour,
+        ..SimConfig::default()
+    };
+    VirtualRig::new(&cfg, seed)
+        .unwrap()
+        .run(10.0, ticks, Some(staircase()), vec![])
+        .unwrap()
 }
 
 fn column(run: &firmware_sim::virtual_rig::VirtualRun, name: &str) -> Vec<f64> {
-    let k = run.columns.iter().position(|c| c == name).unwrap_or_else(|| panic!("no column {name} in {:?}", run.columns));
+    let k = run
+        .columns
+        .iter()
+        .position(|c| c == name)
+        .unwrap_or_else(|| panic!("no column {name} in {:?}", run.columns));
     let width = run.columns.len();
     run.batch.values.chunks(width).map(|row| row[k]).collect()
 }
@@ -34,11 +44,19 @@ fn rows_cross_the_byte_path_in_lockstep() {
     assert_eq!(r.stats.overruns, 0, "virtual time never overruns");
     let link = r.stats.link.clone().expect("device attached");
     eprintln!("columns {:?}\nlink {link:?}", r.columns);
-    let p = r.columns.iter().find(|c| c.contains("pressure")).cloned().unwrap();
+    let p = r
+        .columns
+        .iter()
+        .find(|c| c.contains("pressure"))
+        .cloned()
+        .unwrap();
     let pressure = column(&r, &p);
     // The staircase starts at 50 % duty ≈ 125 kPa; the rig follows with its lag.
     let late = pressure[15];
-    assert!((110.0..140.0).contains(&late), "pressure after 1.5 s: {late} kPa ({p})");
+    assert!(
+        (110.0..140.0).contains(&late),
+        "pressure after 1.5 s: {late} kPa ({p})"
+    );
     for w in r.batch.tick.windows(2) {
         assert_eq!(w[1], w[0] + 1);
     }

@@ -99,7 +99,10 @@ impl VirtualClock {
 
     /// Register a hook called with the new `now_ns` after every advance.
     pub fn on_advance(&self, hook: AdvanceHook) {
-        self.hooks.lock().unwrap_or_else(|p| p.into_inner()).push(hook);
+        self.hooks
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .push(hook);
     }
 
     /// Move time forward to `ns` (never backwards) and run the hooks.
@@ -141,7 +144,9 @@ pub fn reduce_timer_slack() -> bool {
 /// busy processes cannot delay its wake-ups. Needs CAP_SYS_NICE or an
 /// rtprio limit; returns false (and changes nothing) where refused.
 pub fn request_realtime(priority: i32) -> bool {
-    let param = libc::sched_param { sched_priority: priority.clamp(1, 99) };
+    let param = libc::sched_param {
+        sched_priority: priority.clamp(1, 99),
+    };
     // SAFETY: pid 0 = the calling thread; param is a valid sched_param.
     unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 }
 }

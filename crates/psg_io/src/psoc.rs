@@ -18,7 +18,9 @@ use std::time::Duration;
 use crate::clock::Clock;
 use crate::codec::{DecodeEvent, DecoderStats, StreamDecoder};
 use crate::error::CalibrationError;
-use crate::protocol::{sample_flags, Duties, FaultCode, Frame, Info, Message, MsgType, NackCode, RawSample};
+use crate::protocol::{
+    sample_flags, Duties, FaultCode, Frame, Info, Message, MsgType, NackCode, RawSample,
+};
 use crate::sensors::{Calibration, SensorModel};
 use crate::source::{flags, Reading, Source, SourceError, SourceStats};
 use crate::transport::{self, Transport, TransportError};
@@ -63,10 +65,17 @@ pub enum PsocError {
     Transport(#[from] TransportError),
     /// The device did not answer in time.
     #[error("device {port} did not answer {what} within {after:?}")]
-    Timeout { port: String, what: &'static str, after: Duration },
+    Timeout {
+        port: String,
+        what: &'static str,
+        after: Duration,
+    },
     /// The device refused a command.
     #[error("device refused {msg_type}: NACK {code:?}")]
-    Nack { msg_type: &'static str, code: NackCode },
+    Nack {
+        msg_type: &'static str,
+        code: NackCode,
+    },
     /// The device said something protocol v1 does not allow here.
     #[error("protocol error from {port}: {detail}")]
     Protocol { port: String, detail: String },
@@ -84,9 +93,18 @@ pub enum PsocError {
 #[derive(Clone, Debug, PartialEq)]
 pub enum LinkEvent {
     /// A FAULT frame.
-    Fault { host_ns: u64, code: FaultCode, channel: u8, detail: u16 },
+    Fault {
+        host_ns: u64,
+        code: FaultCode,
+        channel: u8,
+        detail: u16,
+    },
     /// A NACK for one of our commands.
-    Nack { host_ns: u64, msg_type: u8, code: NackCode },
+    Nack {
+        host_ns: u64,
+        msg_type: u8,
+        code: NackCode,
+    },
     /// The transport was lost.
     Disconnected { host_ns: u64 },
     /// The transport came back; duties were reset to 0.
@@ -131,7 +149,9 @@ pub fn validate_duties(duties: &[f64], n_channels: usize) -> Result<(), PsocErro
             return Err(PsocError::Safety(format!("duty[{c}] is NaN")));
         }
         if !(0.0..=1.0).contains(&d) {
-            return Err(PsocError::Safety(format!("duty[{c}] = {d} is outside 0..1")));
+            return Err(PsocError::Safety(format!(
+                "duty[{c}] = {d} is outside 0..1"
+            )));
         }
     }
     Ok(())
@@ -195,10 +215,18 @@ impl PsocLink {
         clock: &dyn Clock,
     ) -> Result<PsocLink, PsocError> {
         let port = transport.describe();
-        let mut session = Handshake { port: port.clone(), transport, decoder: StreamDecoder::new(), tx_seq: 0 };
+        let mut session = Handshake {
+            port: port.clone(),
+            transport,
+            decoder: StreamDecoder::new(),
+            tx_seq: 0,
+        };
         let info = session.get_info(clock, config.handshake_timeout)?;
         let n = usize::from(info.n_channels);
-        let mut calibration = config.calibration.clone().unwrap_or_else(|| Calibration::default_gripper(n));
+        let mut calibration = config
+            .calibration
+            .clone()
+            .unwrap_or_else(|| Calibration::default_gripper(n));
         if let Some(limit) = config.max_pressure_kpa {
             calibration.max_pressure_kpa = limit;
         }
@@ -278,7 +306,9 @@ impl PsocLink {
         if rate_hz == 0 || rate_hz > max {
             return Err(PsocError::Protocol {
                 port: self.port.clone(),
-                detail: format!("stream rate {rate_hz} Hz is outside 1..={max} Hz that the board accepts"),
+                detail: format!(
+                    "stream rate {rate_hz} Hz is outside 1..={max} Hz that the board accepts"
+                ),
             });
         }
         let now = clock.now_ns();
@@ -340,7 +370,8 @@ impl PsocLink {
             counts[c] = (d * 65535.0).round().min(ceiling).max(0.0) as u16;
             applied[c] = f64::from(counts[c]) / 65535.0;
         }
-        let duties = Duties::new(&counts[..self.n]).map_err(|e| PsocError::Safety(e.to_string()))?;
+        let duties =
+            Duties::new(&counts[..self.n]).map_err(|e| PsocError::Safety(e.to_string()))?;
         self.send(Message::SetDuty(duties), now_ns)?;
         self.commanded = applied;
         Ok(())
@@ -367,7 +398,9 @@ impl PsocLink {
 
     fn send(&mut self, msg: Message, now_ns: u64) -> Result<(), PsocError> {
         let Some(transport) = self.transport.as_mut() else {
-            return Err(PsocError::Disconnected { port: self.port.clone() });
+            return Err(PsocError::Disconnected {
+                port: self.port.clone(),
+            });
         };
         let seq = self.tx_seq;
         let wire = Frame::new(seq, (now_ns / 1000) as u32, msg).to_wire();
@@ -375,7 +408,9 @@ impl PsocLink {
             Ok(()) => {}
             Err(TransportError::Disconnected) => {
                 self.lost(now_ns);
-                return Err(PsocError::Disconnected { port: self.port.clone() });
+                return Err(PsocError::Disconnected {
+                    port: self.port.clone(),
+                });
             }
             Err(e) => return Err(e.into()),
         }
@@ -410,7 +445,9 @@ impl PsocLink {
             }
         }
         self.last_reconnect_try_ns = Some(now_ns);
-        let Some(reopen) = self.reopen.as_mut() else { return };
+        let Some(reopen) = self.reopen.as_mut() else {
+            return;
+        };
         let Ok(transport) = reopen() else { return };
         self.transport = Some(transport);
         self.counters.reconnects += 1;
@@ -438,7 +475,9 @@ impl PsocLink {
             self.try_reconnect(now_ns);
         }
         let Some(transport) = self.transport.as_mut() else {
-            return Err(PsocError::Disconnected { port: self.port.clone() });
+            return Err(PsocError::Disconnected {
+                port: self.port.clone(),
+            });
         };
         let mut buf = [0u8; 4096];
         let mut frames = Vec::new();
@@ -468,7 +507,9 @@ impl PsocLink {
         self.expire_acks(now_ns);
         if lost {
             self.lost(now_ns);
-            return Err(PsocError::Disconnected { port: self.port.clone() });
+            return Err(PsocError::Disconnected {
+                port: self.port.clone(),
+            });
         }
         Ok(())
     }
@@ -490,12 +531,24 @@ impl PsocLink {
                 self.counters.acks += 1;
                 self.awaiting_ack.retain(|&(s, _, _)| s != seq);
             }
-            Message::Nack { seq, msg_type, code } => {
+            Message::Nack {
+                seq,
+                msg_type,
+                code,
+            } => {
                 self.counters.nacks += 1;
                 self.awaiting_ack.retain(|&(s, _, _)| s != seq);
-                self.push_event(LinkEvent::Nack { host_ns: now_ns, msg_type, code });
+                self.push_event(LinkEvent::Nack {
+                    host_ns: now_ns,
+                    msg_type,
+                    code,
+                });
             }
-            Message::Fault { code, channel, detail } => {
+            Message::Fault {
+                code,
+                channel,
+                detail,
+            } => {
                 match code {
                     FaultCode::WatchdogVented => self.counters.faults_watchdog += 1,
                     FaultCode::Overpressure => self.counters.faults_overpressure += 1,
@@ -507,7 +560,12 @@ impl PsocLink {
                     self.commanded.iter_mut().for_each(|d| *d = 0.0);
                 }
                 self.fault_pending = true;
-                self.push_event(LinkEvent::Fault { host_ns: now_ns, code, channel, detail });
+                self.push_event(LinkEvent::Fault {
+                    host_ns: now_ns,
+                    code,
+                    channel,
+                    detail,
+                });
             }
             Message::Info(info) => {
                 // Only expected after a reconnect; a different board is a fault.
@@ -566,7 +624,12 @@ impl PsocLink {
         if values.iter().any(|v| v.is_nan()) {
             bits |= flags::MISSING;
         }
-        Reading { host_ns, device_us, values, flags: bits }
+        Reading {
+            host_ns,
+            device_us,
+            values,
+            flags: bits,
+        }
     }
 }
 
@@ -604,11 +667,17 @@ impl Source for PsocLink {
         &self.channels
     }
     fn poll(&mut self, now_ns: u64) -> Result<(), SourceError> {
-        self.poll_inner(now_ns, Duration::ZERO).map_err(|e| match e {
-            PsocError::Disconnected { .. } => SourceError::Disconnected { name: "psoc".into() },
-            PsocError::Transport(t) => SourceError::Transport(t),
-            other => SourceError::Protocol { name: "psoc".into(), detail: other.to_string() },
-        })
+        self.poll_inner(now_ns, Duration::ZERO)
+            .map_err(|e| match e {
+                PsocError::Disconnected { .. } => SourceError::Disconnected {
+                    name: "psoc".into(),
+                },
+                PsocError::Transport(t) => SourceError::Transport(t),
+                other => SourceError::Protocol {
+                    name: "psoc".into(),
+                    detail: other.to_string(),
+                },
+            })
     }
     fn latest(&self) -> Option<&Reading> {
         self.latest.as_ref()
@@ -644,7 +713,11 @@ impl Handshake {
         loop {
             let now = clock.now_ns();
             if now >= deadline {
-                return Err(PsocError::Timeout { port: self.port.clone(), what: "GET_INFO", after: timeout });
+                return Err(PsocError::Timeout {
+                    port: self.port.clone(),
+                    what: "GET_INFO",
+                    after: timeout,
+                });
             }
             let slice = if clock.is_virtual() {
                 Duration::ZERO
@@ -662,7 +735,10 @@ impl Handshake {
                 if info.protocol_version != crate::protocol::VERSION {
                     return Err(PsocError::Protocol {
                         port: self.port.clone(),
-                        detail: format!("board speaks protocol v{}, this host v1", info.protocol_version),
+                        detail: format!(
+                            "board speaks protocol v{}, this host v1",
+                            info.protocol_version
+                        ),
                     });
                 }
                 return Ok(info);

@@ -105,7 +105,10 @@ pub trait Source: Send {
 pub enum SourceError {
     /// The URL's scheme has no source behind it.
     #[error("unsupported source URL {url:?}: expected one of {supported}")]
-    UnsupportedScheme { url: String, supported: &'static str },
+    UnsupportedScheme {
+        url: String,
+        supported: &'static str,
+    },
     /// The URL has the right scheme but cannot be parsed.
     #[error("bad source URL {url:?}: {reason}")]
     BadUrl { url: String, reason: String },
@@ -135,8 +138,12 @@ pub const SUPPORTED_SCHEMES: &str = "rdt://HOST[:PORT], natnet://HOST[:PORT]";
 pub fn open_source(url: &str) -> Result<Box<dyn Source>, SourceError> {
     match url.split_once("://").map(|(scheme, _)| scheme) {
         // Source kinds add their arm here.
-        Some("rdt") => Ok(Box::new(crate::sources::RdtSource::open(crate::sources::RdtSourceConfig::from_url(url)?)?)),
-        Some("natnet") => Ok(Box::new(crate::sources::NatNetSource::open(crate::sources::NatNetSourceConfig::from_url(url)?)?)),
+        Some("rdt") => Ok(Box::new(crate::sources::RdtSource::open(
+            crate::sources::RdtSourceConfig::from_url(url)?,
+        )?)),
+        Some("natnet") => Ok(Box::new(crate::sources::NatNetSource::open(
+            crate::sources::NatNetSourceConfig::from_url(url)?,
+        )?)),
         _ => Err(SourceError::UnsupportedScheme {
             url: url.to_string(),
             supported: SUPPORTED_SCHEMES,
@@ -178,20 +185,32 @@ impl Source for SyntheticSource {
             .map(|c| (std::f64::consts::TAU * (c + 1) as f64 * t).sin())
             .collect();
         self.polls += 1;
-        self.latest = Some(Reading { host_ns: now_ns, device_us: Some(now_ns / 1000), values, flags: 0 });
+        self.latest = Some(Reading {
+            host_ns: now_ns,
+            device_us: Some(now_ns / 1000),
+            values,
+            flags: 0,
+        });
         Ok(())
     }
     fn latest(&self) -> Option<&Reading> {
         self.latest.as_ref()
     }
     fn stats(&self) -> SourceStats {
-        SourceStats { packets: self.polls, ..SourceStats::default() }
+        SourceStats {
+            packets: self.polls,
+            ..SourceStats::default()
+        }
     }
 }
 
 impl fmt::Display for Reading {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "@{} ns {:?} flags {:#x}", self.host_ns, self.values, self.flags)
+        write!(
+            f,
+            "@{} ns {:?} flags {:#x}",
+            self.host_ns, self.values, self.flags
+        )
     }
 }
 
@@ -201,7 +220,9 @@ mod tests {
 
     #[test]
     fn unknown_scheme_is_a_typed_error_naming_the_url() {
-        let err = open_source("carrier-pigeon://coop").err().expect("must fail");
+        let err = open_source("carrier-pigeon://coop")
+            .err()
+            .expect("must fail");
         assert!(matches!(err, SourceError::UnsupportedScheme { .. }));
         assert!(err.to_string().contains("carrier-pigeon://coop"));
     }

@@ -47,9 +47,23 @@ fn handshake_reads_info_and_builds_the_safe_limit() {
 fn a_silent_device_is_a_typed_timeout() {
     let (host, device) = memory_pair();
     let (stop, thread) = spawn_device(Box::new(device), |d| d.mute = true);
-    let config = PsocConfig { handshake_timeout: Duration::from_millis(150), ..PsocConfig::default() };
-    let Err(err) = PsocLink::with_transport(Box::new(host), None, config, &MonotonicClock) else { panic!("must time out") };
-    assert!(matches!(err, PsocError::Timeout { what: "GET_INFO", .. }), "{err}");
+    let config = PsocConfig {
+        handshake_timeout: Duration::from_millis(150),
+        ..PsocConfig::default()
+    };
+    let Err(err) = PsocLink::with_transport(Box::new(host), None, config, &MonotonicClock) else {
+        panic!("must time out")
+    };
+    assert!(
+        matches!(
+            err,
+            PsocError::Timeout {
+                what: "GET_INFO",
+                ..
+            }
+        ),
+        "{err}"
+    );
     assert!(err.to_string().contains("GET_INFO"));
     stop.send(()).unwrap();
     thread.join().unwrap();
@@ -58,12 +72,23 @@ fn a_silent_device_is_a_typed_timeout() {
 #[test]
 fn invalid_duties_are_refused_and_nothing_is_sent() {
     let (mut link, device, clock) = virtual_link(PsocConfig::default());
-    for bad in [vec![f64::NAN, 0.0, 0.0], vec![-0.01, 0.0, 0.0], vec![0.0, 1.0001, 0.0], vec![0.1, 0.1]] {
-        let err = link.set_duty(&bad, clock.now_ns()).expect_err("must refuse");
+    for bad in [
+        vec![f64::NAN, 0.0, 0.0],
+        vec![-0.01, 0.0, 0.0],
+        vec![0.0, 1.0001, 0.0],
+        vec![0.1, 0.1],
+    ] {
+        let err = link
+            .set_duty(&bad, clock.now_ns())
+            .expect_err("must refuse");
         assert!(matches!(err, PsocError::Safety(_)), "{bad:?}: {err}");
     }
     settle(&clock, &mut link, 5);
-    assert_eq!(device.lock().unwrap().received, vec![Message::GetInfo], "a refused duty reached the device");
+    assert_eq!(
+        device.lock().unwrap().received,
+        vec![Message::GetInfo],
+        "a refused duty reached the device"
+    );
     assert_eq!(link.counters().frames_sent, 0);
 }
 
@@ -73,23 +98,46 @@ fn duties_are_clamped_to_the_pressure_limit() {
     link.set_duty(&[1.0, 0.5, 0.0], clock.now_ns()).unwrap();
     settle(&clock, &mut link, 5);
     let sent = device.lock().unwrap().duty;
-    assert_eq!(sent, [(0.58f64 * 65535.0).floor() as u16, (0.5f64 * 65535.0).round() as u16, 0]);
+    assert_eq!(
+        sent,
+        [
+            (0.58f64 * 65535.0).floor() as u16,
+            (0.5f64 * 65535.0).round() as u16,
+            0
+        ]
+    );
     assert_eq!(link.counters().clamped, 1);
     assert_eq!(link.counters().acks, 1);
     // A lower configured limit lowers the clamp.
-    let (mut low, device, clock) = virtual_link(PsocConfig { max_pressure_kpa: Some(100.0), ..PsocConfig::default() });
+    let (mut low, device, clock) = virtual_link(PsocConfig {
+        max_pressure_kpa: Some(100.0),
+        ..PsocConfig::default()
+    });
     low.set_duty(&[1.0, 1.0, 1.0], clock.now_ns()).unwrap();
     settle(&clock, &mut low, 5);
-    assert!(device.lock().unwrap().duty.iter().all(|&d| f64::from(d) / 65535.0 <= 0.2));
+    assert!(device
+        .lock()
+        .unwrap()
+        .duty
+        .iter()
+        .all(|&d| f64::from(d) / 65535.0 <= 0.2));
 }
 
 #[test]
 fn streaming_converts_to_gauge_pressure_against_the_captured_atmosphere() {
     let (mut link, device, clock) = virtual_link(PsocConfig::default());
     link.start_stream(100, &*clock).unwrap();
-    assert!(device.lock().unwrap().received.starts_with(&[Message::GetInfo, Message::Vent, Message::Start { rate_hz: 100 }]));
+    assert!(device.lock().unwrap().received.starts_with(&[
+        Message::GetInfo,
+        Message::Vent,
+        Message::Start { rate_hz: 100 }
+    ]));
     let vented = link.latest().expect("samples after start").clone();
-    assert!(vented.values[0].abs() < 1.0, "vented gauge pressure {}", vented.values[0]);
+    assert!(
+        vented.values[0].abs() < 1.0,
+        "vented gauge pressure {}",
+        vented.values[0]
+    );
     assert!(vented.flags & flags::VENTED != 0);
     link.set_duty(&[0.4, 0.2, 0.0], clock.now_ns()).unwrap();
     settle(&clock, &mut link, 50);
@@ -101,7 +149,11 @@ fn streaming_converts_to_gauge_pressure_against_the_captured_atmosphere() {
     assert!(r.flags & flags::VENTED == 0);
     // Applied and commanded duties are columns.
     let duty0 = link.channels().iter().position(|c| c == "duty0").unwrap();
-    let cmd0 = link.channels().iter().position(|c| c == "cmd_duty0").unwrap();
+    let cmd0 = link
+        .channels()
+        .iter()
+        .position(|c| c == "cmd_duty0")
+        .unwrap();
     assert!((r.values[duty0] - 0.4).abs() < 1e-4 && (r.values[cmd0] - 0.4).abs() < 1e-4);
     let device_us = r.device_us.unwrap();
     assert!(device_us > 0);
@@ -114,14 +166,38 @@ fn streaming_converts_to_gauge_pressure_against_the_captured_atmosphere() {
 fn fault_frames_become_events_counters_and_flags() {
     let (mut link, device, clock) = virtual_link(PsocConfig::default());
     link.start_stream(100, &*clock).unwrap();
-    device.lock().unwrap().send(0, Message::Fault { code: FaultCode::WatchdogVented, channel: 0xFF, detail: 512 });
+    device.lock().unwrap().send(
+        0,
+        Message::Fault {
+            code: FaultCode::WatchdogVented,
+            channel: 0xFF,
+            detail: 512,
+        },
+    );
     settle(&clock, &mut link, 30);
     assert_eq!(link.counters().faults_watchdog, 1);
     let events = link.drain_events();
-    assert!(events.iter().any(|e| matches!(e, LinkEvent::Fault { code: FaultCode::WatchdogVented, detail: 512, .. })), "{events:?}");
+    assert!(
+        events.iter().any(|e| matches!(
+            e,
+            LinkEvent::Fault {
+                code: FaultCode::WatchdogVented,
+                detail: 512,
+                ..
+            }
+        )),
+        "{events:?}"
+    );
     // A wrong-length SET_DUTY cannot be built through the API; NACKs still
     // surface when the device refuses something.
-    device.lock().unwrap().send(0, Message::Nack { seq: 1, msg_type: 4, code: psg_io::protocol::NackCode::Busy });
+    device.lock().unwrap().send(
+        0,
+        Message::Nack {
+            seq: 1,
+            msg_type: 4,
+            code: psg_io::protocol::NackCode::Busy,
+        },
+    );
     settle(&clock, &mut link, 2);
     assert_eq!(link.counters().nacks, 1);
 }
@@ -134,13 +210,18 @@ fn unplug_is_a_state_and_the_link_reconnects() {
     let mut spare = Some(next_host);
     let reopen: psg_io::psoc::Reopen = Box::new(move || match spare.take() {
         Some(t) => Ok(Box::new(t) as Box<dyn Transport>),
-        None => Err(psg_io::transport::TransportError::NotFound { path: "memory".into() }),
+        None => Err(psg_io::transport::TransportError::NotFound {
+            path: "memory".into(),
+        }),
     });
     let device = Arc::new(Mutex::new(TestDevice::new(Box::new(device))));
     let clock = VirtualClock::new(0);
     let stepped = device.clone();
     clock.on_advance(Box::new(move |now| stepped.lock().unwrap().step_to(now)));
-    let config = PsocConfig { reconnect_interval: Duration::from_millis(10), ..PsocConfig::default() };
+    let config = PsocConfig {
+        reconnect_interval: Duration::from_millis(10),
+        ..PsocConfig::default()
+    };
     let mut link = PsocLink::with_transport(Box::new(host), Some(reopen), config, &*clock).unwrap();
     link.start_stream(100, &*clock).unwrap();
     link.set_duty(&[0.3, 0.3, 0.3], clock.now_ns()).unwrap();
@@ -151,7 +232,9 @@ fn unplug_is_a_state_and_the_link_reconnects() {
     let old = std::mem::replace(&mut *device.lock().unwrap(), replacement);
     drop(old);
     clock.sleep_until(clock.now_ns() + 1_000_000);
-    let Err(err) = link.poll(clock.now_ns()) else { panic!("disconnect must surface") };
+    let Err(err) = link.poll(clock.now_ns()) else {
+        panic!("disconnect must surface")
+    };
     assert!(matches!(err, SourceError::Disconnected { .. }), "{err}");
     assert!(!link.is_connected());
     assert_eq!(link.stats().disconnects, 1);
@@ -163,11 +246,25 @@ fn unplug_is_a_state_and_the_link_reconnects() {
     assert_eq!(link.counters().reconnects, 1);
     assert_eq!(link.commanded(), &[0.0, 0.0, 0.0]);
     let received = device.lock().unwrap().received.clone();
-    assert!(received.starts_with(&[Message::GetInfo, Message::Vent, Message::Start { rate_hz: 100 }]), "{received:?}");
-    assert!(link.latest().unwrap().host_ns + 20_000_000 > clock.now_ns(), "samples must resume");
+    assert!(
+        received.starts_with(&[
+            Message::GetInfo,
+            Message::Vent,
+            Message::Start { rate_hz: 100 }
+        ]),
+        "{received:?}"
+    );
+    assert!(
+        link.latest().unwrap().host_ns + 20_000_000 > clock.now_ns(),
+        "samples must resume"
+    );
     let events = link.drain_events();
-    assert!(events.iter().any(|e| matches!(e, LinkEvent::Disconnected { .. })));
-    assert!(events.iter().any(|e| matches!(e, LinkEvent::Reconnected { .. })));
+    assert!(events
+        .iter()
+        .any(|e| matches!(e, LinkEvent::Disconnected { .. })));
+    assert!(events
+        .iter()
+        .any(|e| matches!(e, LinkEvent::Reconnected { .. })));
 }
 
 #[test]
@@ -175,7 +272,8 @@ fn real_time_link_streams_from_a_device_thread() {
     let (host, device) = memory_pair();
     let (stop, thread) = spawn_device(Box::new(device), |_| {});
     let clock = MonotonicClock;
-    let mut link = PsocLink::with_transport(Box::new(host), None, PsocConfig::default(), &clock).unwrap();
+    let mut link =
+        PsocLink::with_transport(Box::new(host), None, PsocConfig::default(), &clock).unwrap();
     link.start_stream(200, &clock).unwrap();
     link.set_duty(&[0.2, 0.0, 0.0], clock.now_ns()).unwrap();
     // Wait (bounded) until the applied duty shows up in the stream.
@@ -192,5 +290,9 @@ fn real_time_link_streams_from_a_device_thread() {
     stop.send(()).unwrap();
     let device = thread.join().unwrap();
     let tail: Vec<_> = device.received.iter().rev().take(2).cloned().collect();
-    assert_eq!(tail, vec![Message::Stop, Message::Vent], "shutdown must VENT then STOP");
+    assert_eq!(
+        tail,
+        vec![Message::Stop, Message::Vent],
+        "shutdown must VENT then STOP"
+    );
 }

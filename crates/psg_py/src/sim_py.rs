@@ -20,11 +20,18 @@ fn cfg_err(e: ConfigError) -> PyErr {
 }
 
 /// Load the config file (or defaults) with robot, behaviour and faults merged on top.
-fn load_config(py: Python<'_>, config: Option<PathBuf>, robot: &str, behaviour: &str, faults: Option<&Bound<'_, PyDict>>) -> PyResult<SimConfig> {
+fn load_config(
+    py: Python<'_>,
+    config: Option<PathBuf>,
+    robot: &str,
+    behaviour: &str,
+    faults: Option<&Bound<'_, PyDict>>,
+) -> PyResult<SimConfig> {
     let mut overrides = serde_json::json!({ "robot": robot, "behaviour": behaviour });
     if let Some(f) = faults {
         let text: String = py.import("json")?.call_method1("dumps", (f,))?.extract()?;
-        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| config_error(format!("faults: {e}")))?;
+        let value: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| config_error(format!("faults: {e}")))?;
         overrides["faults"] = value;
     }
     // Validate the names here so the error says which argument is wrong.
@@ -58,13 +65,23 @@ impl PyEmulator {
         standard_ports: bool,
     ) -> PyResult<Self> {
         let config = load_config(py, config, robot, behaviour, faults)?;
-        Ok(PyEmulator { options: EmulatorOptions { config, seed, tcp_port, symlink, standard_ports }, running: None })
+        Ok(PyEmulator {
+            options: EmulatorOptions {
+                config,
+                seed,
+                tcp_port,
+                symlink,
+                standard_ports,
+            },
+            running: None,
+        })
     }
 
     /// Open the links and start the board and servers (idempotent).
     fn start(&mut self) -> PyResult<()> {
         if self.running.is_none() {
-            let emulator = Emulator::start(self.options.clone()).map_err(|e| new_err(ErrorKind::Base, e.to_string()))?;
+            let emulator = Emulator::start(self.options.clone())
+                .map_err(|e| new_err(ErrorKind::Base, e.to_string()))?;
             self.running = Some(emulator);
         }
         Ok(())
@@ -73,7 +90,10 @@ impl PyEmulator {
     /// Where each device is reached: psoc (pty path), psoc_link, psoc_tcp, rdt,
     /// socketcand, can_bus, can_base_id, natnet, robot, n_channels.
     fn endpoints<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let emu = self.running.as_ref().ok_or_else(|| new_err(ErrorKind::Base, "the emulator is not started"))?;
+        let emu = self
+            .running
+            .as_ref()
+            .ok_or_else(|| new_err(ErrorKind::Base, "the emulator is not started"))?;
         let e = emu.endpoints();
         let d = PyDict::new(py);
         d.set_item("psoc", e.psoc.pty)?;
@@ -84,14 +104,20 @@ impl PyEmulator {
         d.set_item("can_bus", e.can_bus)?;
         d.set_item("can_base_id", e.can_base_id)?;
         d.set_item("natnet", e.natnet)?;
-        d.set_item("robot", format!("{:?}", self.options.config.robot).to_lowercase())?;
+        d.set_item(
+            "robot",
+            format!("{:?}", self.options.config.robot).to_lowercase(),
+        )?;
         d.set_item("n_channels", self.options.config.n_channels())?;
         Ok(d)
     }
 
     /// Counters of the PSoC link: disconnects, overflowed_bytes and the injected faults.
     fn link_stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let emu = self.running.as_ref().ok_or_else(|| new_err(ErrorKind::Base, "the emulator is not started"))?;
+        let emu = self
+            .running
+            .as_ref()
+            .ok_or_else(|| new_err(ErrorKind::Base, "the emulator is not started"))?;
         let s = emu.psoc().status();
         let d = PyDict::new(py);
         d.set_item("disconnects", s.disconnects)?;
@@ -153,21 +179,33 @@ fn run_virtual<'py>(
     let n = cfg.n_channels();
     let shape = duties.shape();
     if shape[1] != n || shape[0] == 0 {
-        return Err(config_error(format!("duties has shape {shape:?}, expected (m >= 1, {n}) for {n} channels")));
+        return Err(config_error(format!(
+            "duties has shape {shape:?}, expected (m >= 1, {n}) for {n} channels"
+        )));
     }
     if hold_ticks == 0 {
         return Err(config_error("hold_ticks must be >= 1"));
     }
-    let schedule: Vec<Vec<f64>> = duties.as_array().rows().into_iter().map(|r| r.to_vec()).collect();
+    let schedule: Vec<Vec<f64>> = duties
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| r.to_vec())
+        .collect();
     for (i, row) in schedule.iter().enumerate() {
-        psg_io::psoc::validate_duties(row, n).map_err(|e| new_err(ErrorKind::Safety, format!("duties[{i}]: {e}")))?;
+        psg_io::psoc::validate_duties(row, n)
+            .map_err(|e| new_err(ErrorKind::Safety, format!("duties[{i}]: {e}")))?;
     }
     let ticks = schedule.len() as u64 * hold_ticks;
     let rig = VirtualRig::new(&cfg, seed).map_err(cfg_err)?;
     let controller: psg_io::sampler::Controller = Box::new(move |tick, _now, _row| {
-        (tick % hold_ticks == 0).then(|| schedule.get((tick / hold_ticks) as usize).cloned()).flatten()
+        (tick % hold_ticks == 0)
+            .then(|| schedule.get((tick / hold_ticks) as usize).cloned())
+            .flatten()
     });
-    let run = py.detach(move || rig.run(rate_hz, ticks, Some(controller), vec![])).map_err(|e| new_err(ErrorKind::Base, e.to_string()))?;
+    let run = py
+        .detach(move || rig.run(rate_hz, ticks, Some(controller), vec![]))
+        .map_err(|e| new_err(ErrorKind::Base, e.to_string()))?;
     let k = run.columns.len();
     let rows = run.batch.len();
     let d = PyDict::new(py);
@@ -211,27 +249,43 @@ fn virtual_sampler<'py>(
     let n = cfg.n_channels();
     let shape = duties.shape();
     if shape[1] != n || shape[0] == 0 {
-        return Err(config_error(format!("duties has shape {shape:?}, expected (m >= 1, {n}) for {n} channels")));
+        return Err(config_error(format!(
+            "duties has shape {shape:?}, expected (m >= 1, {n}) for {n} channels"
+        )));
     }
     if hold_ticks == 0 {
         return Err(config_error("hold_ticks must be >= 1"));
     }
     if !(max_pressure_kpa.is_finite() && max_pressure_kpa > 0.0) {
-        return Err(config_error(format!("max_pressure_kpa = {max_pressure_kpa} must be a positive number of kPa")));
+        return Err(config_error(format!(
+            "max_pressure_kpa = {max_pressure_kpa} must be a positive number of kPa"
+        )));
     }
-    let schedule: Vec<Vec<f64>> = duties.as_array().rows().into_iter().map(|r| r.to_vec()).collect();
+    let schedule: Vec<Vec<f64>> = duties
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| r.to_vec())
+        .collect();
     for (i, row) in schedule.iter().enumerate() {
-        psg_io::psoc::validate_duties(row, n).map_err(|e| new_err(ErrorKind::Safety, format!("duties[{i}]: {e}")))?;
+        psg_io::psoc::validate_duties(row, n)
+            .map_err(|e| new_err(ErrorKind::Safety, format!("duties[{i}]: {e}")))?;
     }
     let ticks = ticks.unwrap_or(schedule.len() as u64 * hold_ticks);
     if ticks == 0 {
         return Err(config_error("ticks must be >= 1"));
     }
     let calibration = match calibration {
-        Some(path) => Some(psg_io::sensors::Calibration::from_path(&path).map_err(|e| calibration_error(&e))?),
+        Some(path) => Some(
+            psg_io::sensors::Calibration::from_path(&path).map_err(|e| calibration_error(&e))?,
+        ),
         None => None,
     };
-    let psoc = psg_io::psoc::PsocConfig { calibration, max_pressure_kpa: Some(max_pressure_kpa), ..psg_io::psoc::PsocConfig::default() };
+    let psoc = psg_io::psoc::PsocConfig {
+        calibration,
+        max_pressure_kpa: Some(max_pressure_kpa),
+        ..psg_io::psoc::PsocConfig::default()
+    };
     // Row i is in effect from tick i * hold_ticks: it is commanded at the tick
     // before (after that tick's row is fused). Tick 0's row is read vented.
     let controller: psg_io::sampler::Controller = Box::new(move |tick, _now, _row| {
@@ -241,9 +295,17 @@ fn virtual_sampler<'py>(
         }
         schedule.get((next / hold_ticks) as usize).cloned()
     });
-    let options = firmware_sim::virtual_session::VirtualSessionOptions { rate_hz, ticks, loadcell, mocap, psoc };
+    let options = firmware_sim::virtual_session::VirtualSessionOptions {
+        rate_hz,
+        ticks,
+        loadcell,
+        mocap,
+        psoc,
+    };
     let sampler = py
-        .detach(move || firmware_sim::virtual_session::virtual_sampler(&cfg, seed, options, Some(controller)))
+        .detach(move || {
+            firmware_sim::virtual_session::virtual_sampler(&cfg, seed, options, Some(controller))
+        })
         .map_err(|e| new_err(ErrorKind::Base, e.to_string()))?;
     PySampler::from_sampler(py, sampler, rate_hz)
 }
@@ -252,7 +314,15 @@ fn virtual_sampler<'py>(
 /// `duty` (0..1 of 5 V); returns the plant time simulated, seconds (benchmark).
 #[pyfunction]
 #[pyo3(signature = (steps, *, config=None, seed=0, robot="psg", behaviour="free", duty=0.6))]
-fn plant_run(py: Python<'_>, steps: u64, config: Option<PathBuf>, seed: u64, robot: &str, behaviour: &str, duty: f64) -> PyResult<f64> {
+fn plant_run(
+    py: Python<'_>,
+    steps: u64,
+    config: Option<PathBuf>,
+    seed: u64,
+    robot: &str,
+    behaviour: &str,
+    duty: f64,
+) -> PyResult<f64> {
     let cfg = load_config(py, config, robot, behaviour, None)?;
     let mut rig = Rig::new(&cfg, seed).map_err(cfg_err)?;
     let volts = duty.clamp(0.0, 1.0) * f64::from(cfg.board.pwm_high_mv) / 1000.0;

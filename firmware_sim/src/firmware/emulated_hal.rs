@@ -72,12 +72,14 @@ impl Hal for EmulatedHal {
         if input == AdcInput::Supply {
             volts /= self.supply_divider;
         }
-        let counts = volts / self.vref_v * self.adc_full_scale + gauss(&mut self.adc_rng, self.adc_noise_lsb);
+        let counts = volts / self.vref_v * self.adc_full_scale
+            + gauss(&mut self.adc_rng, self.adc_noise_lsb);
         counts.round().clamp(0.0, self.adc_full_scale) as u16
     }
 
     fn pwm_write(&mut self, ch: u8, duty: u16) {
-        self.rig.set_command_v(ch.into(), f64::from(duty) / 65535.0 * self.pwm_high_v);
+        self.rig
+            .set_command_v(ch.into(), f64::from(duty) / 65535.0 * self.pwm_high_v);
     }
 
     fn usb_read(&mut self, buf: &mut [u8]) -> usize {

@@ -3,7 +3,10 @@
 //! control path, so it ports to the PSoC's main loop as it is: call
 //! [`Firmware::poll`] as often as possible.
 use psg_io::codec::{DecodeEvent, StreamDecoder};
-use psg_io::protocol::{sample_flags, Duties, FaultCode, Frame, Info, Message, NackCode, RawSample, FAULT_ALL_CHANNELS, MAX_CHANNELS, MAX_WIRE};
+use psg_io::protocol::{
+    sample_flags, Duties, FaultCode, Frame, Info, Message, NackCode, RawSample, FAULT_ALL_CHANNELS,
+    MAX_CHANNELS, MAX_WIRE,
+};
 
 use super::hal::{AdcInput, Hal};
 
@@ -23,7 +26,11 @@ pub struct BoardInfo {
 pub enum State {
     Idle,
     /// Streaming at `rate_hz`; tick k is due at `start_us + k·10^6/rate_hz`.
-    Streaming { rate_hz: u16, start_us: u64, tick: u64 },
+    Streaming {
+        rate_hz: u16,
+        start_us: u64,
+        tick: u64,
+    },
 }
 
 /// Counters a debugger (or the emulator's tests) can read.
@@ -162,7 +169,11 @@ impl Firmware {
                     return self.nack(seq, ty, NackCode::BadArgument, hal);
                 }
                 // The first tick is now: the host sees a sample at once.
-                self.state = State::Streaming { rate_hz, start_us: self.now_us, tick: 0 };
+                self.state = State::Streaming {
+                    rate_hz,
+                    start_us: self.now_us,
+                    tick: 0,
+                };
                 self.ack(seq, ty, hal);
             }
             Message::Stop => {
@@ -183,9 +194,11 @@ impl Firmware {
                 self.ack(seq, ty, hal);
             }
             // Device-to-host types are not commands.
-            Message::Info(_) | Message::Sample(_) | Message::Ack { .. } | Message::Nack { .. } | Message::Fault { .. } => {
-                self.nack(seq, ty, NackCode::UnknownType, hal)
-            }
+            Message::Info(_)
+            | Message::Sample(_)
+            | Message::Ack { .. }
+            | Message::Nack { .. }
+            | Message::Fault { .. } => self.nack(seq, ty, NackCode::UnknownType, hal),
         }
     }
 
@@ -206,7 +219,9 @@ impl Firmware {
     }
 
     fn run_watchdog<H: Hal>(&mut self, hal: &mut H) {
-        let Some(last) = self.last_host_us else { return };
+        let Some(last) = self.last_host_us else {
+            return;
+        };
         let silent_us = self.now_us - last;
         if silent_us >= u64::from(self.board.info.watchdog_ms) * 1000 {
             self.vent(hal);
@@ -214,12 +229,24 @@ impl Firmware {
             // Once per silence: re-armed by the next valid host frame.
             self.last_host_us = None;
             let detail = (silent_us / 1000).min(u64::from(u16::MAX)) as u16;
-            self.send(Message::Fault { code: FaultCode::WatchdogVented, channel: FAULT_ALL_CHANNELS, detail }, hal);
+            self.send(
+                Message::Fault {
+                    code: FaultCode::WatchdogVented,
+                    channel: FAULT_ALL_CHANNELS,
+                    detail,
+                },
+                hal,
+            );
         }
     }
 
     fn run_sampling<H: Hal>(&mut self, hal: &mut H) {
-        if let State::Streaming { rate_hz, start_us, tick } = self.state {
+        if let State::Streaming {
+            rate_hz,
+            start_us,
+            tick,
+        } = self.state
+        {
             let due = |k: u64| start_us + k * 1_000_000 / u64::from(rate_hz);
             if self.now_us < due(tick) {
                 return;
@@ -230,7 +257,11 @@ impl Firmware {
                 next += 1;
                 self.stats.ticks_missed += 1;
             }
-            self.state = State::Streaming { rate_hz, start_us, tick: next };
+            self.state = State::Streaming {
+                rate_hz,
+                start_us,
+                tick: next,
+            };
             let sample = self.read_sample(hal);
             self.send(Message::Sample(sample), hal);
             self.watchdog_flag = false; // reported: the flag means "since the last sample"
@@ -244,7 +275,10 @@ impl Firmware {
 
     /// Convert every input once, then run the safety checks on the readings.
     fn read_sample<H: Hal>(&mut self, hal: &mut H) -> RawSample {
-        let mut s = RawSample { n_channels: self.n as u8, ..RawSample::default() };
+        let mut s = RawSample {
+            n_channels: self.n as u8,
+            ..RawSample::default()
+        };
         s.supply = hal.adc_read(AdcInput::Supply);
         for ch in 0..self.n {
             let c = ch as u8;
@@ -275,7 +309,14 @@ impl Firmware {
                 // Vent first, report second: the finger must not wait for the USB.
                 self.overpressure_latched = true;
                 self.vent(hal);
-                self.send(Message::Fault { code: FaultCode::Overpressure, channel: worst as u8, detail: s.pressure[worst] }, hal);
+                self.send(
+                    Message::Fault {
+                        code: FaultCode::Overpressure,
+                        channel: worst as u8,
+                        detail: s.pressure[worst],
+                    },
+                    hal,
+                );
             }
         } else {
             self.overpressure_latched = false;
@@ -286,7 +327,14 @@ impl Firmware {
         let (lo, hi) = self.board.supply_counts_range;
         let bad = counts < lo || counts > hi;
         if bad && !self.supply_latched {
-            self.send(Message::Fault { code: FaultCode::SupplyOutOfRange, channel: FAULT_ALL_CHANNELS, detail: counts }, hal);
+            self.send(
+                Message::Fault {
+                    code: FaultCode::SupplyOutOfRange,
+                    channel: FAULT_ALL_CHANNELS,
+                    detail: counts,
+                },
+                hal,
+            );
         }
         self.supply_latched = bad;
     }
@@ -297,7 +345,14 @@ impl Firmware {
 
     fn nack<H: Hal>(&mut self, seq: u16, msg_type: u8, code: NackCode, hal: &mut H) {
         self.stats.nacks_sent += 1;
-        self.send(Message::Nack { seq, msg_type, code }, hal);
+        self.send(
+            Message::Nack {
+                seq,
+                msg_type,
+                code,
+            },
+            hal,
+        );
     }
 
     /// Frame, stamp (the sample clock) and queue one message; every frame takes a seq.

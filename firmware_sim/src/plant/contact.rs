@@ -38,7 +38,11 @@ impl ContactLaw {
 
     /// Normal force for indentation `delta` (mm) growing at `delta_rate` (mm/s), N (never pulls).
     pub fn normal_force(&self, delta: f64, delta_rate: f64) -> f64 {
-        let elastic = if self.exponent == 1.5 { self.stiffness * delta * delta.sqrt() } else { self.stiffness * delta.powf(self.exponent) };
+        let elastic = if self.exponent == 1.5 {
+            self.stiffness * delta * delta.sqrt()
+        } else {
+            self.stiffness * delta.powf(self.exponent)
+        };
         (elastic * (1.0 + self.damping_s_per_mm * delta_rate)).max(0.0)
     }
 }
@@ -71,7 +75,12 @@ pub struct BulbContact {
 
 impl BulbContact {
     pub fn new(frame: &FingerFrame, centre: [f64; 3], radius: f64) -> BulbContact {
-        BulbContact { centre: frame.to_plane(centre), radius, slip_mm: [0.0; 2], active: [None; 2] }
+        BulbContact {
+            centre: frame.to_plane(centre),
+            radius,
+            slip_mm: [0.0; 2],
+            active: [None; 2],
+        }
     }
 
     /// Deepest indentation of the finger into the bulb now, mm (≤ 0: no contact).
@@ -88,13 +97,28 @@ impl BulbContact {
 
     /// Evaluate both halves' contacts for the shape `bend` moving at `rate`,
     /// advance their slip by `dt`; returns the total generalised force, N·mm.
-    pub fn update(&mut self, law: &ContactLaw, shape: &Shape, rate: Bend, dt: f64, half_len: f64) -> [f64; 2] {
+    pub fn update(
+        &mut self,
+        law: &ContactLaw,
+        shape: &Shape,
+        rate: Bend,
+        dt: f64,
+        half_len: f64,
+    ) -> [f64; 2] {
         let mut moments = [0.0; 2];
         for (k, half) in [Half::Proximal, Half::Distal].into_iter().enumerate() {
             self.active[k] = None;
             // Cheap reject: the half cannot reach the bulb from where it starts.
-            let start = if half == Half::Proximal { [0.0, 0.0] } else { shape.middle() };
-            let (du, dw, reach) = (start[0] - self.centre[0], start[1] - self.centre[1], self.radius + half_len);
+            let start = if half == Half::Proximal {
+                [0.0, 0.0]
+            } else {
+                shape.middle()
+            };
+            let (du, dw, reach) = (
+                start[0] - self.centre[0],
+                start[1] - self.centre[1],
+                self.radius + half_len,
+            );
             if du * du + dw * dw > reach * reach {
                 self.slip_mm[k] = 0.0;
                 continue;
@@ -112,7 +136,14 @@ impl BulbContact {
         moments
     }
 
-    fn force_at(&mut self, law: &ContactLaw, point: &PlanarPoint, rate: Bend, dt: f64, k: usize) -> Option<ContactForce> {
+    fn force_at(
+        &mut self,
+        law: &ContactLaw,
+        point: &PlanarPoint,
+        rate: Bend,
+        dt: f64,
+        k: usize,
+    ) -> Option<ContactForce> {
         let rel = [point.pos[0] - self.centre[0], point.pos[1] - self.centre[1]];
         let dist = (rel[0] * rel[0] + rel[1] * rel[1]).sqrt(); // not hypot: slow, and mm never overflow
         let delta = self.radius - dist;
@@ -131,8 +162,16 @@ impl BulbContact {
             tangential = limit.copysign(tangential);
             self.slip_mm[k] = -tangential / law.tangential_n_per_mm;
         }
-        let force = [normal_n * normal[0] + tangential * tangent[0], normal_n * normal[1] + tangential * tangent[1]];
-        Some(ContactForce { point: point.pos, force, normal_n, moments: point.moments(force) })
+        let force = [
+            normal_n * normal[0] + tangential * tangent[0],
+            normal_n * normal[1] + tangential * tangent[1],
+        ];
+        Some(ContactForce {
+            point: point.pos,
+            force,
+            normal_n,
+            moments: point.moments(force),
+        })
     }
 
     /// Magnitude of the bulb's total force on the finger, N.
@@ -165,10 +204,15 @@ mod tests {
         let l = law();
         let (f1, f2) = (l.normal_force(1.0, 0.0), l.normal_force(2.0, 0.0));
         assert!((f2 / f1 - 2f64.powf(1.5)).abs() < 1e-9, "F ∝ δ^1.5");
-        assert!(l.normal_force(1.0, 10.0) > f1, "pressing in adds damping force");
+        assert!(
+            l.normal_force(1.0, 10.0) > f1,
+            "pressing in adds damping force"
+        );
         assert_eq!(l.normal_force(1.0, -1e6), 0.0, "a fast release never pulls");
         let linear = ContactLaw { exponent: 1.0, ..l };
-        assert!((linear.normal_force(2.0, 0.0) - 2.0 * linear.normal_force(1.0, 0.0)).abs() < 1e-12);
+        assert!(
+            (linear.normal_force(2.0, 0.0) - 2.0 * linear.normal_force(1.0, 0.0)).abs() < 1e-12
+        );
     }
 
     #[test]
@@ -180,10 +224,16 @@ mod tests {
         assert!(bulb.indentation(&frame, bent) > 0.0);
         let m = bulb.update(&law(), &frame.shape(bent), Bend::default(), 1e-3, 50.0);
         let c = bulb.active[1].expect("the distal half touches");
-        assert!(bulb.active[0].is_none(), "the proximal half is far from the bulb");
+        assert!(
+            bulb.active[0].is_none(),
+            "the proximal half is far from the bulb"
+        );
         // The bulb pushes the finger back: it opposes further bending of both halves.
         assert!(m[0] < 0.0 && m[1] < 0.0, "{m:?}");
-        assert!(c.normal_n > 0.0 && (bulb.force_magnitude() - c.force[0].hypot(c.force[1])).abs() < 1e-12);
+        assert!(
+            c.normal_n > 0.0
+                && (bulb.force_magnitude() - c.force[0].hypot(c.force[1])).abs() < 1e-12
+        );
     }
 
     #[test]
@@ -193,7 +243,16 @@ mod tests {
         let mut bulb = BulbContact::new(&frame, [0.0, 0.0, -75.0], 20.0);
         let bent = Bend::uniform(1.2);
         // A slow slip: the stick spring carries a tangential force below μ·F_n.
-        bulb.update(&l, &frame.shape(bent), Bend { proximal: 0.0, distal: 0.01 }, 1e-3, 50.0);
+        bulb.update(
+            &l,
+            &frame.shape(bent),
+            Bend {
+                proximal: 0.0,
+                distal: 0.01,
+            },
+            1e-3,
+            50.0,
+        );
         let c = bulb.active[1].unwrap();
         let tangential = |c: &ContactForce| {
             let n = c.normal_n;
@@ -203,9 +262,22 @@ mod tests {
         assert!(tangential(&c) > 0.0 && tangential(&c) < l.friction * c.normal_n);
         // A long slip saturates at Coulomb friction.
         for _ in 0..10_000 {
-            bulb.update(&l, &frame.shape(bent), Bend { proximal: 0.0, distal: 1.0 }, 1e-3, 50.0);
+            bulb.update(
+                &l,
+                &frame.shape(bent),
+                Bend {
+                    proximal: 0.0,
+                    distal: 1.0,
+                },
+                1e-3,
+                50.0,
+            );
         }
         let c = bulb.active[1].unwrap();
-        assert!((tangential(&c) - l.friction * c.normal_n).abs() < 1e-6 * c.normal_n.max(1.0), "{c:?} t {}", tangential(&c));
+        assert!(
+            (tangential(&c) - l.friction * c.normal_n).abs() < 1e-6 * c.normal_n.max(1.0),
+            "{c:?} t {}",
+            tangential(&c)
+        );
     }
 }

@@ -49,7 +49,12 @@ pub struct Finger {
 
 impl Finger {
     pub fn new(params: FingerParams) -> Finger {
-        Finger { params, bend: Bend::default(), rate: Bend::default(), creep_kpa: 0.0 }
+        Finger {
+            params,
+            bend: Bend::default(),
+            rate: Bend::default(),
+            creep_kpa: 0.0,
+        }
     }
 
     /// Bending angle of the whole finger, rad.
@@ -86,8 +91,12 @@ impl Finger {
         // moment K(2θᵢ) (the half's curvature as a whole-finger angle).
         let (w2, c) = (0.5 * p.omega * p.omega, 2.0 * p.damping_ratio * p.omega);
         let inv_k = 1.0 / p.bending_stiffness_nmm;
-        let accel_prox = w2 * (drive - self.stiffness(2.0 * self.bend.proximal) + contact_nmm[0] * inv_k) - c * self.rate.proximal;
-        let accel_dist = w2 * (drive - self.stiffness(2.0 * self.bend.distal) + contact_nmm[1] * inv_k) - c * self.rate.distal;
+        let accel_prox = w2
+            * (drive - self.stiffness(2.0 * self.bend.proximal) + contact_nmm[0] * inv_k)
+            - c * self.rate.proximal;
+        let accel_dist = w2
+            * (drive - self.stiffness(2.0 * self.bend.distal) + contact_nmm[1] * inv_k)
+            - c * self.rate.distal;
         // Semi-implicit Euler: velocity first, then position (stable for ω·dt ≪ 1).
         self.rate.proximal += accel_prox * dt;
         self.rate.distal += accel_dist * dt;
@@ -107,7 +116,10 @@ mod tests {
     use super::*;
 
     fn finger() -> Finger {
-        Finger::new(FingerParams::from_config(&FingerConfig::default(), [1.0; 4]))
+        Finger::new(FingerParams::from_config(
+            &FingerConfig::default(),
+            [1.0; 4],
+        ))
     }
 
     #[test]
@@ -117,7 +129,10 @@ mod tests {
             f.step(200.0, 0.001, [0.0; 2]);
         }
         assert!((f.theta() - f.static_angle(200.0)).abs() < 1e-3);
-        assert!((f.bend.proximal - f.bend.distal).abs() < 1e-9, "free: both halves alike");
+        assert!(
+            (f.bend.proximal - f.bend.distal).abs() < 1e-9,
+            "free: both halves alike"
+        );
     }
 
     #[test]

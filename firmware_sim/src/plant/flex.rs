@@ -18,12 +18,18 @@ pub struct FlexSensor {
 
 impl FlexSensor {
     pub fn new(cfg: &FlexConfig, r_flat_kohm: f64) -> FlexSensor {
-        FlexSensor { cfg: cfg.clone(), r_flat_kohm, lagged_theta: 0.0, sensed_theta: 0.0 }
+        FlexSensor {
+            cfg: cfg.clone(),
+            r_flat_kohm,
+            lagged_theta: 0.0,
+            sensed_theta: 0.0,
+        }
     }
 
     /// Follow the finger's bending angle for one plant step.
     pub fn step(&mut self, theta: f64, dt: f64) {
-        self.lagged_theta += (theta - self.lagged_theta) * (1.0 - (-dt / self.cfg.relax_tau_s).exp());
+        self.lagged_theta +=
+            (theta - self.lagged_theta) * (1.0 - (-dt / self.cfg.relax_tau_s).exp());
         let rho = self.cfg.relax_fraction;
         self.sensed_theta = (1.0 - rho) * theta + rho * self.lagged_theta;
     }

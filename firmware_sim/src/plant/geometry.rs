@@ -22,7 +22,11 @@ pub fn norm(a: [f64; 3]) -> f64 {
 }
 
 pub fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 /// Dot product in the bending plane.
@@ -41,7 +45,10 @@ pub struct Bend {
 impl Bend {
     /// Constant curvature: the whole finger bent by `theta`.
     pub fn uniform(theta: f64) -> Bend {
-        Bend { proximal: 0.5 * theta, distal: 0.5 * theta }
+        Bend {
+            proximal: 0.5 * theta,
+            distal: 0.5 * theta,
+        }
     }
 
     /// Bending angle of the whole finger (tip orientation), rad: what a flex
@@ -51,7 +58,10 @@ impl Bend {
     }
 
     pub fn scaled(&self, k: f64) -> Bend {
-        Bend { proximal: k * self.proximal, distal: k * self.distal }
+        Bend {
+            proximal: k * self.proximal,
+            distal: k * self.distal,
+        }
     }
 }
 
@@ -76,7 +86,12 @@ fn arc(angle: f64, len: f64) -> Arc {
 /// Series to O(angle⁴): no 0/0 at a straight finger.
 fn arc_series(angle: f64, len: f64) -> Arc {
     let a2 = angle * angle;
-    Arc { across: len * angle * (0.5 - a2 / 24.0), along: len * (1.0 - a2 / 6.0), d_across: len * (0.5 - a2 / 8.0), d_along: -len * angle / 3.0 }
+    Arc {
+        across: len * angle * (0.5 - a2 / 24.0),
+        along: len * (1.0 - a2 / 6.0),
+        d_across: len * (0.5 - a2 / 8.0),
+        d_along: -len * angle / 3.0,
+    }
 }
 
 /// [`arc`] with the angle's sine and cosine already known.
@@ -149,7 +164,11 @@ impl FingerFrame {
     pub fn new(i: usize, n: usize, mount_radius: f64, length: f64) -> FingerFrame {
         let phi = std::f64::consts::TAU * i as f64 / n as f64;
         let (s, c) = phi.sin_cos();
-        FingerFrame { base: [mount_radius * c, mount_radius * s, 0.0], inward: [-c, -s, 0.0], length }
+        FingerFrame {
+            base: [mount_radius * c, mount_radius * s, 0.0],
+            inward: [-c, -s, 0.0],
+            length,
+        }
     }
 
     /// Length of each half, mm.
@@ -162,7 +181,12 @@ impl FingerFrame {
         let half = self.half_length();
         let (s, c) = bend.proximal.sin_cos();
         let p = arc_with(bend.proximal, half, s, c);
-        let distal = DistalStart { pos: [p.across, p.along], d_pos: [p.d_across, p.d_along], heading: [s, c], normal: [c, -s] };
+        let distal = DistalStart {
+            pos: [p.across, p.along],
+            d_pos: [p.d_across, p.d_along],
+            heading: [s, c],
+            normal: [c, -s],
+        };
         Shape { bend, half, distal }
     }
 
@@ -173,7 +197,11 @@ impl FingerFrame {
 
     /// A plane point (u, w) in the gripper frame, mm.
     pub fn to_gripper(&self, p: [f64; 2]) -> [f64; 3] {
-        [self.base[0] + p[0] * self.inward[0], self.base[1] + p[0] * self.inward[1], self.base[2] - p[1]]
+        [
+            self.base[0] + p[0] * self.inward[0],
+            self.base[1] + p[0] * self.inward[1],
+            self.base[2] - p[1],
+        ]
     }
 
     /// A plane vector (u, w) as a gripper-frame vector.
@@ -218,7 +246,11 @@ impl Shape {
         if s <= half {
             let r = s / half;
             let a = arc(bend.proximal * r, s);
-            return PlanarPoint { pos: [a.across, a.along], d_proximal: [r * a.d_across, r * a.d_along], d_distal: [0.0, 0.0] };
+            return PlanarPoint {
+                pos: [a.across, a.along],
+                d_proximal: [r * a.d_across, r * a.d_along],
+                d_distal: [0.0, 0.0],
+            };
         }
         let st = &self.distal;
         let (d, n) = (st.heading, st.normal);
@@ -226,10 +258,19 @@ impl Shape {
         let r = s2 / half;
         let a = arc(bend.distal * r, s2);
         PlanarPoint {
-            pos: [st.pos[0] + a.along * d[0] + a.across * n[0], st.pos[1] + a.along * d[1] + a.across * n[1]],
+            pos: [
+                st.pos[0] + a.along * d[0] + a.across * n[0],
+                st.pos[1] + a.along * d[1] + a.across * n[1],
+            ],
             // d(heading)/dθ₁ = normal, d(normal)/dθ₁ = −heading: the distal half turns with the proximal end.
-            d_proximal: [st.d_pos[0] + a.along * n[0] - a.across * d[0], st.d_pos[1] + a.along * n[1] - a.across * d[1]],
-            d_distal: [r * (a.d_along * d[0] + a.d_across * n[0]), r * (a.d_along * d[1] + a.d_across * n[1])],
+            d_proximal: [
+                st.d_pos[0] + a.along * n[0] - a.across * d[0],
+                st.d_pos[1] + a.along * n[1] - a.across * d[1],
+            ],
+            d_distal: [
+                r * (a.d_along * d[0] + a.d_across * n[0]),
+                r * (a.d_along * d[1] + a.d_across * n[1]),
+            ],
         }
     }
 
@@ -239,7 +280,13 @@ impl Shape {
         let len = self.half;
         let (start, heading, normal, angle, s0) = match half {
             Half::Proximal => ([0.0, 0.0], [0.0, 1.0], [1.0, 0.0], self.bend.proximal, 0.0),
-            Half::Distal => (self.distal.pos, self.distal.heading, self.distal.normal, self.bend.distal, len),
+            Half::Distal => (
+                self.distal.pos,
+                self.distal.heading,
+                self.distal.normal,
+                self.bend.distal,
+                len,
+            ),
         };
         let rel = [target[0] - start[0], target[1] - start[1]];
         let kappa = angle / len;
@@ -281,8 +328,20 @@ mod tests {
         let t = f.tip(Bend::uniform(std::f64::consts::FRAC_PI_2));
         assert!((t[0] - (30.0 - r)).abs() < 1e-9 && (t[2] + r).abs() < 1e-9);
         // Inextensible, also when the halves differ: the polyline length stays L.
-        for bend in [Bend::uniform(2.0), Bend { proximal: 0.3, distal: 1.4 }, Bend { proximal: 0.9, distal: -0.2 }] {
-            let pts: Vec<_> = (0..=1000).map(|k| f.point(bend, 100.0 * k as f64 / 1000.0)).collect();
+        for bend in [
+            Bend::uniform(2.0),
+            Bend {
+                proximal: 0.3,
+                distal: 1.4,
+            },
+            Bend {
+                proximal: 0.9,
+                distal: -0.2,
+            },
+        ] {
+            let pts: Vec<_> = (0..=1000)
+                .map(|k| f.point(bend, 100.0 * k as f64 / 1000.0))
+                .collect();
             let len: f64 = pts.windows(2).map(|w| norm(sub(w[1], w[0]))).sum();
             assert!((len - 100.0).abs() < 1e-3, "{bend:?}: {len}");
         }
@@ -292,14 +351,46 @@ mod tests {
     fn jacobian_matches_finite_differences() {
         let f = FingerFrame::new(1, 3, 60.0, 100.0);
         let h = 1e-6;
-        for bend in [Bend::default(), Bend { proximal: 0.4, distal: 0.9 }, Bend { proximal: 1.2, distal: -0.3 }] {
+        for bend in [
+            Bend::default(),
+            Bend {
+                proximal: 0.4,
+                distal: 0.9,
+            },
+            Bend {
+                proximal: 1.2,
+                distal: -0.3,
+            },
+        ] {
             for s in [20.0, 50.0, 75.0, 100.0] {
                 let p = f.planar(bend, s);
-                let dp = f.planar(Bend { proximal: bend.proximal + h, ..bend }, s).pos;
-                let dd = f.planar(Bend { distal: bend.distal + h, ..bend }, s).pos;
+                let dp = f
+                    .planar(
+                        Bend {
+                            proximal: bend.proximal + h,
+                            ..bend
+                        },
+                        s,
+                    )
+                    .pos;
+                let dd = f
+                    .planar(
+                        Bend {
+                            distal: bend.distal + h,
+                            ..bend
+                        },
+                        s,
+                    )
+                    .pos;
                 for k in 0..2 {
-                    assert!(((dp[k] - p.pos[k]) / h - p.d_proximal[k]).abs() < 1e-4, "{bend:?} s {s}");
-                    assert!(((dd[k] - p.pos[k]) / h - p.d_distal[k]).abs() < 1e-4, "{bend:?} s {s}");
+                    assert!(
+                        ((dp[k] - p.pos[k]) / h - p.d_proximal[k]).abs() < 1e-4,
+                        "{bend:?} s {s}"
+                    );
+                    assert!(
+                        ((dd[k] - p.pos[k]) / h - p.d_distal[k]).abs() < 1e-4,
+                        "{bend:?} s {s}"
+                    );
                 }
             }
         }
@@ -309,7 +400,18 @@ mod tests {
     fn nearest_point_agrees_with_a_search() {
         let f = FingerFrame::new(0, 3, 60.0, 100.0);
         let targets = [[60.0, 75.0], [20.0, 95.0], [-10.0, 30.0], [80.0, 120.0]];
-        for bend in [Bend::default(), Bend { proximal: 0.4, distal: 1.1 }, Bend { proximal: 0.8, distal: -0.4 }, Bend::uniform(4.0)] {
+        for bend in [
+            Bend::default(),
+            Bend {
+                proximal: 0.4,
+                distal: 1.1,
+            },
+            Bend {
+                proximal: 0.8,
+                distal: -0.4,
+            },
+            Bend::uniform(4.0),
+        ] {
             for half in [Half::Proximal, Half::Distal] {
                 for t in targets {
                     let dist = |s: f64| {
@@ -317,10 +419,16 @@ mod tests {
                         (p[0] - t[0]).hypot(p[1] - t[1])
                     };
                     let s0 = if half == Half::Proximal { 0.0 } else { 50.0 };
-                    let best = (0..=5000).map(|k| dist(s0 + 50.0 * k as f64 / 5000.0)).fold(f64::INFINITY, f64::min);
+                    let best = (0..=5000)
+                        .map(|k| dist(s0 + 50.0 * k as f64 / 5000.0))
+                        .fold(f64::INFINITY, f64::min);
                     let s = f.shape(bend).nearest_on(half, t);
                     assert!((s0..=s0 + 50.0).contains(&s));
-                    assert!(dist(s) <= best + 1e-6, "{bend:?} {half:?} {t:?}: {} vs {best}", dist(s));
+                    assert!(
+                        dist(s) <= best + 1e-6,
+                        "{bend:?} {half:?} {t:?}: {} vs {best}",
+                        dist(s)
+                    );
                 }
             }
         }

@@ -16,7 +16,14 @@ pub struct LoadCell {
 
 impl LoadCell {
     pub fn new(cfg: &LoadCellConfig) -> LoadCell {
-        LoadCell { cfg: cfg.clone(), bias_n: [0.0; 3], bias_nm: [0.0; 3], force_n: [0.0; 3], torque_nm: [0.0; 3], overload: false }
+        LoadCell {
+            cfg: cfg.clone(),
+            bias_n: [0.0; 3],
+            bias_nm: [0.0; 3],
+            force_n: [0.0; 3],
+            torque_nm: [0.0; 3],
+            overload: false,
+        }
     }
 
     /// Measure the true wrench (force N, torque N·m) for one plant step of `dt` s.
@@ -30,6 +37,9 @@ impl LoadCell {
             self.torque_nm[a] = torque[a] + self.bias_nm[a] + gauss(rng, self.cfg.noise_nm);
         }
         // Axia80: bit 30 when a component exceeds 105 % of its range.
-        self.overload = (0..3).any(|a| force[a].abs() > 1.05 * self.cfg.range_n[a] || torque[a].abs() > 1.05 * self.cfg.range_nm[a]);
+        self.overload = (0..3).any(|a| {
+            force[a].abs() > 1.05 * self.cfg.range_n[a]
+                || torque[a].abs() > 1.05 * self.cfg.range_nm[a]
+        });
     }
 }

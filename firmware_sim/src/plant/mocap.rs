@@ -40,7 +40,14 @@ impl Mocap {
     }
 
     /// Take a new mocap frame if plant time `t_us` has entered one; returns true if it did.
-    pub fn update(&mut self, t_us: u64, frames: &[FingerFrame], bends: &[Bend], planar: bool, rng: &mut ChaCha8Rng) -> bool {
+    pub fn update(
+        &mut self,
+        t_us: u64,
+        frames: &[FingerFrame],
+        bends: &[Bend],
+        planar: bool,
+        rng: &mut ChaCha8Rng,
+    ) -> bool {
         let frame = (t_us as f64 * self.cfg.rate_hz / 1e6).floor() as u64;
         if self.frame == Some(frame) {
             return false;
@@ -66,8 +73,16 @@ impl Mocap {
                 }
                 let truth = geom.to_gripper(shape.planar(self.arc_length(j, geom.length)).pos);
                 let sigma = self.cfg.noise_mm;
-                let y = if planar { truth[1] } else { truth[1] + gauss(rng, sigma) };
-                self.measured_mm[k] = [truth[0] + gauss(rng, sigma), y, truth[2] + gauss(rng, sigma)];
+                let y = if planar {
+                    truth[1]
+                } else {
+                    truth[1] + gauss(rng, sigma)
+                };
+                self.measured_mm[k] = [
+                    truth[0] + gauss(rng, sigma),
+                    y,
+                    truth[2] + gauss(rng, sigma),
+                ];
                 self.visible[k] = true;
             }
         }

@@ -14,7 +14,10 @@ pub struct PressureSensor {
 
 impl PressureSensor {
     pub fn new(cfg: &PressureSensorConfig, offset_v: f64) -> PressureSensor {
-        PressureSensor { cfg: cfg.clone(), offset_v }
+        PressureSensor {
+            cfg: cfg.clone(),
+            offset_v,
+        }
     }
 
     /// Noise-free output at absolute pressure `p_abs_kpa` on supply `vs`, volts.

@@ -24,7 +24,10 @@ impl Regulator {
         let delay_steps = (cfg.dead_time_s / step_s).round() as usize;
         Regulator {
             cfg: cfg.clone(),
-            max_kpa: cfg.full_scale_kpa.min(supply_kpa - cfg.supply_margin_kpa).max(0.0),
+            max_kpa: cfg
+                .full_scale_kpa
+                .min(supply_kpa - cfg.supply_margin_kpa)
+                .max(0.0),
             gain,
             delay: std::iter::repeat_n(0.0, delay_steps.max(1)).collect(),
             played: 0.0,

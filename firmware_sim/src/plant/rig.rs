@@ -76,15 +76,34 @@ impl Rig {
         let mut pressure = Vec::new();
         let dt = f64::from(cfg.plant.step_us) * 1e-6;
         for i in 0..n {
-            frames.push(FingerFrame::new(i, n, cfg.finger.mount_radius_mm, cfg.finger.length_mm));
+            frames.push(FingerFrame::new(
+                i,
+                n,
+                cfg.finger.mount_radius_mm,
+                cfg.finger.length_mm,
+            ));
             let gain = 1.0 + cfg.regulator.gain_error_fs * fab.gen_range(-1.0..=1.0);
-            regulators.push(Regulator::new(&cfg.regulator, cfg.plant.supply_kpa, gain, dt));
-            let factors = [factor(&mut fab, spread), factor(&mut fab, spread), factor(&mut fab, spread), factor(&mut fab, spread)];
+            regulators.push(Regulator::new(
+                &cfg.regulator,
+                cfg.plant.supply_kpa,
+                gain,
+                dt,
+            ));
+            let factors = [
+                factor(&mut fab, spread),
+                factor(&mut fab, spread),
+                factor(&mut fab, spread),
+                factor(&mut fab, spread),
+            ];
             fingers.push(Finger::new(FingerParams::from_config(&cfg.finger, factors)));
-            let r_flat = cfg.flex.r_flat_kohm * (1.0 + cfg.flex.unit_spread * fab.gen_range(-1.0..=1.0));
+            let r_flat =
+                cfg.flex.r_flat_kohm * (1.0 + cfg.flex.unit_spread * fab.gen_range(-1.0..=1.0));
             flex.push(FlexSensor::new(&cfg.flex, r_flat));
             let ps = &cfg.pressure_sensor;
-            pressure.push(PressureSensor::new(ps, ps.offset_spread_fs * ps.full_span_v * fab.gen_range(-1.0..=1.0)));
+            pressure.push(PressureSensor::new(
+                ps,
+                ps.offset_spread_fs * ps.full_span_v * fab.gen_range(-1.0..=1.0),
+            ));
         }
         let markers = cfg.finger.markers;
         let mut rig = Rig {
@@ -108,7 +127,11 @@ impl Rig {
             rng_load_cell: stream(seed, Stream::LoadCell),
             rng_mocap: stream(seed, Stream::Mocap),
             bends: vec![Bend::default(); n],
-            snapshot: RigSnapshot { markers_mm: vec![[0.0; 3]; n * markers], marker_visible: vec![true; n * markers], ..RigSnapshot::default() },
+            snapshot: RigSnapshot {
+                markers_mm: vec![[0.0; 3]; n * markers],
+                marker_visible: vec![true; n * markers],
+                ..RigSnapshot::default()
+            },
         };
         rig.set_behaviour(cfg.behaviour);
         rig.observe();
@@ -190,7 +213,13 @@ impl Rig {
                 let moments = match &mut self.contacts[i] {
                     Some(bulb) => {
                         let frame = &self.frames[i];
-                        bulb.update(&self.contact_law, &frame.shape(finger.bend), finger.rate, sub_dt, frame.half_length())
+                        bulb.update(
+                            &self.contact_law,
+                            &frame.shape(finger.bend),
+                            finger.rate,
+                            sub_dt,
+                            frame.half_length(),
+                        )
                     }
                     None => [0.0; 2],
                 };
@@ -213,7 +242,11 @@ impl Rig {
     /// The true wrench on the bulb: (force N, torque N·m about the load cell).
     pub fn contact_wrench(&self) -> ([f64; 3], [f64; 3]) {
         let c = &self.cfg.contact;
-        let origin = [self.bulb_centre[0], self.bulb_centre[1], self.bulb_centre[2] - c.bulb_radius_mm - c.stem_mm];
+        let origin = [
+            self.bulb_centre[0],
+            self.bulb_centre[1],
+            self.bulb_centre[2] - c.bulb_radius_mm - c.stem_mm,
+        ];
         let mut force = [0.0; 3];
         let mut torque = [0.0; 3];
         for (bulb, frame) in self.contacts.iter().zip(&self.frames) {
@@ -232,7 +265,8 @@ impl Rig {
     pub fn supply_v(&self) -> f64 {
         let b = &self.cfg.board;
         let t = self.t_us as f64 * 1e-6;
-        b.supply_v + b.supply_ripple_mv * 1e-3 * (std::f64::consts::TAU * b.supply_ripple_hz * t).sin()
+        b.supply_v
+            + b.supply_ripple_mv * 1e-3 * (std::f64::consts::TAU * b.supply_ripple_hz * t).sin()
     }
 
     /// One analog signal now, volts, with its sensor's read noise from `rng`.
@@ -245,7 +279,10 @@ impl Rig {
                 self.pressure[i].volts(p_abs, vs, rng)
             }
             Analog::Flex(i) => self.flex[i].volts(vs, rng),
-            Analog::Monitor(i) => self.regulators[i].monitor_v() + gauss(rng, self.cfg.regulator.monitor_noise_mv * 1e-3),
+            Analog::Monitor(i) => {
+                self.regulators[i].monitor_v()
+                    + gauss(rng, self.cfg.regulator.monitor_noise_mv * 1e-3)
+            }
         }
     }
 
@@ -275,7 +312,9 @@ impl Rig {
 
     /// Magnitude of the bulb's force on finger `ch`, N (0 when it touches nothing).
     pub fn contact_force_n(&self, ch: usize) -> f64 {
-        self.contacts[ch].as_ref().map_or(0.0, |b| b.force_magnitude())
+        self.contacts[ch]
+            .as_ref()
+            .map_or(0.0, |b| b.force_magnitude())
     }
 
     /// Finger `ch`'s tip in the gripper frame, mm (ground truth, no mocap noise).
@@ -295,7 +334,8 @@ impl Rig {
     /// Update the instruments' measurements (load cell every step, mocap at its rate).
     fn observe(&mut self) {
         let (force, torque) = self.contact_wrench();
-        self.load_cell.measure(force, torque, self.dt, &mut self.rng_load_cell);
+        self.load_cell
+            .measure(force, torque, self.dt, &mut self.rng_load_cell);
         let planar = self.cfg.robot == Robot::Psf;
         let s = &mut self.snapshot;
         s.t_s = self.t_us as f64 * 1e-6;
@@ -308,7 +348,13 @@ impl Rig {
             s.torque_nm[2] = 0.0;
         }
         s.overload = self.load_cell.overload;
-        if self.mocap.update(self.t_us, &self.frames, &self.bends, planar, &mut self.rng_mocap) {
+        if self.mocap.update(
+            self.t_us,
+            &self.frames,
+            &self.bends,
+            planar,
+            &mut self.rng_mocap,
+        ) {
             s.markers_mm.copy_from_slice(&self.mocap.measured_mm);
             s.marker_visible.copy_from_slice(&self.mocap.visible);
         }

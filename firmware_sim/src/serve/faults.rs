@@ -89,7 +89,11 @@ mod tests {
 
     #[test]
     fn rates_and_replay() {
-        let cfg = FaultConfig { corrupt_rate: 0.01, drop_rate: 0.02, ..FaultConfig::default() };
+        let cfg = FaultConfig {
+            corrupt_rate: 0.01,
+            drop_rate: 0.02,
+            ..FaultConfig::default()
+        };
         let bytes: Vec<u8> = (0..100_000u32).map(|i| (i % 251) as u8 + 1).collect();
         let run = || {
             let mut f = StreamFaults::new(&cfg, 5);
@@ -107,11 +111,20 @@ mod tests {
 
     #[test]
     fn stall_window_counts_from_the_first_start() {
-        let cfg = FaultConfig { stall_at_s: Some(1.0), stall_s: 0.5, ..FaultConfig::default() };
+        let cfg = FaultConfig {
+            stall_at_s: Some(1.0),
+            stall_s: 0.5,
+            ..FaultConfig::default()
+        };
         let mut f = StreamFaults::new(&cfg, 0);
         assert!(!f.stalled(1_500_000), "not armed before START");
         f.arm(2_000_000);
-        assert!(!f.stalled(2_999_999) && f.stalled(3_000_000) && f.stalled(3_499_999) && !f.stalled(3_500_000));
+        assert!(
+            !f.stalled(2_999_999)
+                && f.stalled(3_000_000)
+                && f.stalled(3_499_999)
+                && !f.stalled(3_500_000)
+        );
         let mut out = vec![];
         f.apply(3_100_000, b"lost", &mut out);
         f.apply(3_600_000, b"kept", &mut out);

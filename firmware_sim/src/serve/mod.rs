@@ -6,12 +6,12 @@
 //!   Net F/T CAN) and the mocap (NatNet 4.1), reading [`crate::plant::SharedSnapshot`];
 //!   `udp_server` and `packet_loss` are their shared skeleton and fault injection.
 pub mod faults;
-pub mod psoc_runner;
-pub mod pty;
-pub mod tcp;
 pub mod natnet;
 pub mod netft_can;
 pub mod packet_loss;
+pub mod psoc_runner;
+pub mod pty;
 pub mod rdt;
 pub mod socketcand;
+pub mod tcp;
 pub mod udp_server;

@@ -64,20 +64,46 @@ pub struct PsocRunner {
 
 impl PsocRunner {
     /// Open the pty (and the TCP listener) and start the board's thread.
-    pub fn start(device: Device, seed: u64, options: PsocLinkOptions, snapshot: SharedSnapshot) -> io::Result<PsocRunner> {
+    pub fn start(
+        device: Device,
+        seed: u64,
+        options: PsocLinkOptions,
+        snapshot: SharedSnapshot,
+    ) -> io::Result<PsocRunner> {
         let pty = PtyLink::open(options.symlink.as_deref())?;
         let tcp = options.tcp_port.map(TcpLink::bind).transpose()?;
         let faults = StreamFaults::new(&device.rig().config().faults, seed);
         let status = LinkStatus {
             pty: Some(pty.path().display().to_string()),
             symlink: options.symlink.as_ref().map(|p| p.display().to_string()),
-            tcp: tcp.as_ref().map(|t| t.addr()).transpose()?.map(|a| a.to_string()),
+            tcp: tcp
+                .as_ref()
+                .map(|t| t.addr())
+                .transpose()?
+                .map(|a| a.to_string()),
             ..LinkStatus::default()
         };
-        let shared = Arc::new(Shared { device: Mutex::new(device), status: Mutex::new(status), stop: AtomicBool::new(false) });
-        let worker = Worker { shared: shared.clone(), pty: Some(pty), tcp, faults, snapshot, symlink: options.symlink, pending: Vec::new() };
-        let thread = std::thread::Builder::new().name("psoc-emulator".into()).spawn(move || worker.run())?;
-        Ok(PsocRunner { shared, thread: Some(thread) })
+        let shared = Arc::new(Shared {
+            device: Mutex::new(device),
+            status: Mutex::new(status),
+            stop: AtomicBool::new(false),
+        });
+        let worker = Worker {
+            shared: shared.clone(),
+            pty: Some(pty),
+            tcp,
+            faults,
+            snapshot,
+            symlink: options.symlink,
+            pending: Vec::new(),
+        };
+        let thread = std::thread::Builder::new()
+            .name("psoc-emulator".into())
+            .spawn(move || worker.run())?;
+        Ok(PsocRunner {
+            shared,
+            thread: Some(thread),
+        })
     }
 
     pub fn status(&self) -> LinkStatus {

@@ -30,8 +30,14 @@ impl PtyLink {
         let mut tio = tcgetattr(&pty.slave).map_err(to_io)?;
         cfmakeraw(&mut tio);
         tcsetattr(&pty.slave, SetArg::TCSANOW, &tio).map_err(to_io)?;
-        let flags = OFlag::from_bits_truncate(fcntl(pty.master.as_raw_fd(), FcntlArg::F_GETFL).map_err(to_io)?);
-        fcntl(pty.master.as_raw_fd(), FcntlArg::F_SETFL(flags | OFlag::O_NONBLOCK)).map_err(to_io)?;
+        let flags = OFlag::from_bits_truncate(
+            fcntl(pty.master.as_raw_fd(), FcntlArg::F_GETFL).map_err(to_io)?,
+        );
+        fcntl(
+            pty.master.as_raw_fd(),
+            FcntlArg::F_SETFL(flags | OFlag::O_NONBLOCK),
+        )
+        .map_err(to_io)?;
         let path = std::fs::read_link(format!("/proc/self/fd/{}", pty.slave.as_raw_fd()))?;
         if let Some(link) = symlink {
             // Atomic replace: a host polling the path never sees it missing.
@@ -40,7 +46,12 @@ impl PtyLink {
             std::os::unix::fs::symlink(&path, &tmp)?;
             std::fs::rename(&tmp, link)?;
         }
-        Ok(PtyLink { master: pty.master, _slave: pty.slave, path, symlink: symlink.map(Path::to_path_buf) })
+        Ok(PtyLink {
+            master: pty.master,
+            _slave: pty.slave,
+            path,
+            symlink: symlink.map(Path::to_path_buf),
+        })
     }
 
     /// The slave's device path (`/dev/pts/N`).

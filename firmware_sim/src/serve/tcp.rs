@@ -13,7 +13,10 @@ impl TcpLink {
     pub fn bind(port: u16) -> io::Result<TcpLink> {
         let listener = TcpListener::bind((Ipv4Addr::LOCALHOST, port))?;
         listener.set_nonblocking(true)?;
-        Ok(TcpLink { listener, client: None })
+        Ok(TcpLink {
+            listener,
+            client: None,
+        })
     }
 
     pub fn addr(&self) -> io::Result<SocketAddr> {
@@ -36,7 +39,9 @@ impl TcpLink {
 
     /// Bytes from the client; 0 when none. A closed client is forgotten.
     pub fn read(&mut self, buf: &mut [u8]) -> usize {
-        let Some(stream) = self.client.as_mut() else { return 0 };
+        let Some(stream) = self.client.as_mut() else {
+            return 0;
+        };
         match stream.read(buf) {
             Ok(0) => {
                 self.client = None;
@@ -54,7 +59,9 @@ impl TcpLink {
     /// Send to the client as much as the socket takes now; the rest is lost
     /// (a stalled host loses samples, it does not stall the firmware).
     pub fn write(&mut self, bytes: &[u8]) -> usize {
-        let Some(stream) = self.client.as_mut() else { return 0 };
+        let Some(stream) = self.client.as_mut() else {
+            return 0;
+        };
         match stream.write(bytes) {
             Ok(n) => n,
             Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => 0,

@@ -8,7 +8,11 @@ use std::time::{Duration, Instant};
 use super::{is_disconnect, TransportError};
 
 /// Wait until `fd` has `events` or `timeout` passes. Ok(None) = timeout.
-fn wait(fd: RawFd, events: libc::c_short, timeout: Duration) -> Result<Option<libc::c_short>, TransportError> {
+fn wait(
+    fd: RawFd,
+    events: libc::c_short,
+    timeout: Duration,
+) -> Result<Option<libc::c_short>, TransportError> {
     let deadline = Instant::now() + timeout;
     loop {
         let left = deadline.saturating_duration_since(Instant::now());
@@ -16,7 +20,11 @@ fn wait(fd: RawFd, events: libc::c_short, timeout: Duration) -> Result<Option<li
             tv_sec: left.as_secs().min(i32::MAX as u64) as libc::time_t,
             tv_nsec: left.subsec_nanos() as libc::c_long,
         };
-        let mut pfd = libc::pollfd { fd, events, revents: 0 };
+        let mut pfd = libc::pollfd {
+            fd,
+            events,
+            revents: 0,
+        };
         // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
         let ready = unsafe { libc::ppoll(&mut pfd, 1, &spec, std::ptr::null()) };
         if ready < 0 {
@@ -40,7 +48,11 @@ fn map_io(err: io::Error) -> TransportError {
 
 /// Read what is available, waiting up to `timeout` for the first byte.
 /// Ok(0) = timeout; a hang-up or end of file = `Disconnected`.
-pub(super) fn read_timeout(fd: RawFd, buf: &mut [u8], timeout: Duration) -> Result<usize, TransportError> {
+pub(super) fn read_timeout(
+    fd: RawFd,
+    buf: &mut [u8],
+    timeout: Duration,
+) -> Result<usize, TransportError> {
     if buf.is_empty() {
         return Ok(0);
     }
@@ -98,7 +110,9 @@ pub(super) fn write_all_timeout(
         let n = unsafe {
             match kind {
                 WriteKind::File => libc::write(fd, bytes.as_ptr().cast(), bytes.len()),
-                WriteKind::Socket => libc::send(fd, bytes.as_ptr().cast(), bytes.len(), libc::MSG_NOSIGNAL),
+                WriteKind::Socket => {
+                    libc::send(fd, bytes.as_ptr().cast(), bytes.len(), libc::MSG_NOSIGNAL)
+                }
             }
         };
         if n < 0 {
@@ -124,12 +138,20 @@ pub struct FdTransport {
 impl FdTransport {
     /// Wrap a tty or pipe end (`write(2)`).
     pub fn new(fd: std::os::fd::OwnedFd, name: impl Into<String>) -> Self {
-        FdTransport { fd, name: name.into(), kind: WriteKind::File }
+        FdTransport {
+            fd,
+            name: name.into(),
+            kind: WriteKind::File,
+        }
     }
 
     /// Wrap a connected socket (`send(2)` without SIGPIPE).
     pub fn socket(fd: std::os::fd::OwnedFd, name: impl Into<String>) -> Self {
-        FdTransport { fd, name: name.into(), kind: WriteKind::Socket }
+        FdTransport {
+            fd,
+            name: name.into(),
+            kind: WriteKind::Socket,
+        }
     }
 }
 

@@ -34,8 +34,16 @@ pub fn memory_pair() -> (MemoryTransport, MemoryTransport) {
     let a = Arc::new(Channel::default());
     let b = Arc::new(Channel::default());
     (
-        MemoryTransport { incoming: a.clone(), outgoing: b.clone(), name: "memory:host" },
-        MemoryTransport { incoming: b, outgoing: a, name: "memory:device" },
+        MemoryTransport {
+            incoming: a.clone(),
+            outgoing: b.clone(),
+            name: "memory:host",
+        },
+        MemoryTransport {
+            incoming: b,
+            outgoing: a,
+            name: "memory:device",
+        },
     )
 }
 
@@ -138,8 +146,14 @@ mod tests {
         drop(device);
         let mut buf = [0u8; 8];
         assert_eq!(host.read(&mut buf, Duration::ZERO).unwrap(), 4);
-        assert!(matches!(host.read(&mut buf, Duration::from_secs(5)), Err(TransportError::Disconnected)));
-        assert!(matches!(host.write_all(b"x"), Err(TransportError::Disconnected)));
+        assert!(matches!(
+            host.read(&mut buf, Duration::from_secs(5)),
+            Err(TransportError::Disconnected)
+        ));
+        assert!(matches!(
+            host.write_all(b"x"),
+            Err(TransportError::Disconnected)
+        ));
     }
 
     #[test]
@@ -150,6 +164,9 @@ mod tests {
             host.read(&mut buf, Duration::from_secs(30))
         });
         drop(device);
-        assert!(matches!(reader.join().unwrap(), Err(TransportError::Disconnected)));
+        assert!(matches!(
+            reader.join().unwrap(),
+            Err(TransportError::Disconnected)
+        ));
     }
 }

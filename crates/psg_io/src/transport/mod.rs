@@ -98,6 +98,13 @@ fn is_disconnect(err: &std::io::Error) -> bool {
     use std::io::ErrorKind as K;
     matches!(
         err.kind(),
-        K::BrokenPipe | K::ConnectionReset | K::ConnectionAborted | K::NotConnected | K::UnexpectedEof
-    ) || matches!(err.raw_os_error(), Some(libc::EIO) | Some(libc::ENXIO) | Some(libc::ENODEV))
+        K::BrokenPipe
+            | K::ConnectionReset
+            | K::ConnectionAborted
+            | K::NotConnected
+            | K::UnexpectedEof
+    ) || matches!(
+        err.raw_os_error(),
+        Some(libc::EIO) | Some(libc::ENXIO) | Some(libc::ENODEV)
+    )
 }

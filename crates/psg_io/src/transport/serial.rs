@@ -23,7 +23,10 @@ impl SerialTransport {
             .map_err(|e| map_open_error(path, e))?;
         // Drop whatever a previous session left in the kernel buffers.
         let _ = port.clear(serialport::ClearBuffer::All);
-        Ok(SerialTransport { port, path: path.to_string() })
+        Ok(SerialTransport {
+            port,
+            path: path.to_string(),
+        })
     }
 }
 
@@ -31,9 +34,14 @@ fn map_open_error(path: &str, err: serialport::Error) -> TransportError {
     let path = path.to_string();
     match err.kind {
         ErrorKind::Io(std::io::ErrorKind::NotFound) => TransportError::NotFound { path },
-        ErrorKind::Io(std::io::ErrorKind::PermissionDenied) => TransportError::PermissionDenied { path },
+        ErrorKind::Io(std::io::ErrorKind::PermissionDenied) => {
+            TransportError::PermissionDenied { path }
+        }
         // serialport reports EBUSY (TIOCEXCL) and a held flock as NoDevice.
-        ErrorKind::NoDevice => TransportError::Busy { path, hint: MODEM_MANAGER_HINT },
+        ErrorKind::NoDevice => TransportError::Busy {
+            path,
+            hint: MODEM_MANAGER_HINT,
+        },
         _ => TransportError::Io(std::io::Error::other(format!(
             "cannot open {path:?} as a serial port: {}",
             err.description
@@ -47,7 +55,12 @@ impl Transport for SerialTransport {
     }
 
     fn write_all(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
-        fd::write_all_timeout(self.port.as_raw_fd(), bytes, WRITE_TIMEOUT, fd::WriteKind::File)
+        fd::write_all_timeout(
+            self.port.as_raw_fd(),
+            bytes,
+            WRITE_TIMEOUT,
+            fd::WriteKind::File,
+        )
     }
 
     fn describe(&self) -> String {

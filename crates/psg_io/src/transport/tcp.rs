@@ -24,13 +24,19 @@ impl TcpTransport {
         let target = candidates
             .next()
             .ok_or_else(|| TransportError::BadUrl(format!("socket://{address}: no address")))?;
-        let stream = TcpStream::connect_timeout(&target, CONNECT_TIMEOUT).map_err(|e| match e.kind() {
-            std::io::ErrorKind::ConnectionRefused => TransportError::NotFound { path: format!("socket://{address}") },
-            _ => TransportError::Io(e),
-        })?;
+        let stream =
+            TcpStream::connect_timeout(&target, CONNECT_TIMEOUT).map_err(|e| match e.kind() {
+                std::io::ErrorKind::ConnectionRefused => TransportError::NotFound {
+                    path: format!("socket://{address}"),
+                },
+                _ => TransportError::Io(e),
+            })?;
         // Frames are small and latency matters more than packing.
         stream.set_nodelay(true)?;
-        Ok(TcpTransport { stream, address: address.to_string() })
+        Ok(TcpTransport {
+            stream,
+            address: address.to_string(),
+        })
     }
 }
 
@@ -40,7 +46,12 @@ impl Transport for TcpTransport {
     }
 
     fn write_all(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
-        fd::write_all_timeout(self.stream.as_raw_fd(), bytes, WRITE_TIMEOUT, fd::WriteKind::Socket)
+        fd::write_all_timeout(
+            self.stream.as_raw_fd(),
+            bytes,
+            WRITE_TIMEOUT,
+            fd::WriteKind::Socket,
+        )
     }
 
     fn describe(&self) -> String {

@@ -99,7 +99,10 @@ impl TestDevice {
 
     fn answer(&mut self, frame: Frame, t_us: u64) {
         self.received.push(frame.msg);
-        let ack = Message::Ack { seq: frame.seq, msg_type: frame.msg.msg_type() as u8 };
+        let ack = Message::Ack {
+            seq: frame.seq,
+            msg_type: frame.msg.msg_type() as u8,
+        };
         match frame.msg {
             Message::GetInfo if !self.mute => self.send(t_us, Message::Info(self.info)),
             Message::Start { rate_hz } => {
@@ -116,7 +119,11 @@ impl TestDevice {
                 self.send(t_us, ack);
             }
             Message::SetDuty(_) => {
-                let nack = Message::Nack { seq: frame.seq, msg_type: frame.msg.msg_type() as u8, code: NackCode::BadLength };
+                let nack = Message::Nack {
+                    seq: frame.seq,
+                    msg_type: frame.msg.msg_type() as u8,
+                    code: NackCode::BadLength,
+                };
                 self.send(t_us, nack)
             }
             Message::Vent => {
@@ -133,11 +140,20 @@ impl TestDevice {
         let cal = Calibration::default_gripper(3);
         let vs = 5.0;
         let to_counts = |v: f64| ((v / 5.0) * 4095.0).round().clamp(0.0, 4095.0) as u16;
-        let mut s = RawSample { n_channels: 3, flags: 0, supply: to_counts(vs / 2.0), ..RawSample::default() };
+        let mut s = RawSample {
+            n_channels: 3,
+            flags: 0,
+            supply: to_counts(vs / 2.0),
+            ..RawSample::default()
+        };
         for c in 0..3 {
             let ch = &cal.channels[c];
             let duty = f64::from(self.duty[c]) / 65535.0;
-            let gauge = if self.duty[c] == 0 { 0.0 } else { ch.regulator.set_kpa(duty, 10.0) };
+            let gauge = if self.duty[c] == 0 {
+                0.0
+            } else {
+                ch.regulator.set_kpa(duty, 10.0)
+            };
             s.pressure[c] = to_counts(ch.pressure.vout(self.atmosphere_kpa + gauge, vs));
             s.flex[c] = to_counts(2.5);
             s.monitor[c] = to_counts(ch.regulator.monitor_volts(gauge));
