@@ -205,7 +205,12 @@ const JITTER_BINS: usize = 50_000;
 
 impl Jitter {
     fn new() -> Self {
-        Jitter { bins: vec![0; JITTER_BINS], over: 0, count: 0, max_ns: 0 }
+        Jitter {
+            bins: vec![0; JITTER_BINS],
+            over: 0,
+            count: 0,
+            max_ns: 0,
+        }
     }
     fn record(&mut self, lateness_ns: u64) {
         let bin = (lateness_ns / JITTER_BIN_NS) as usize;
@@ -268,7 +273,11 @@ struct DeviceVents {
 
 impl DeviceVents {
     fn of(c: &LinkCounters) -> Self {
-        DeviceVents { watchdog: c.faults_watchdog, overpressure: c.faults_overpressure, reconnects: c.reconnects }
+        DeviceVents {
+            watchdog: c.faults_watchdog,
+            overpressure: c.faults_overpressure,
+            reconnects: c.reconnects,
+        }
     }
 }
 
@@ -303,16 +312,26 @@ impl Sampler {
         config: SamplerConfig,
     ) -> Result<Sampler, SamplerError> {
         if !(1.0..=1000.0).contains(&config.rate_hz) {
-            return Err(SamplerError::Config(format!("rate_hz = {} is outside 1..=1000", config.rate_hz)));
+            return Err(SamplerError::Config(format!(
+                "rate_hz = {} is outside 1..=1000",
+                config.rate_hz
+            )));
         }
         if config.buffer_rows == 0 {
-            return Err(SamplerError::Config("buffer_rows must be at least 1".into()));
+            return Err(SamplerError::Config(
+                "buffer_rows must be at least 1".into(),
+            ));
         }
         let mut columns = Vec::new();
         let mut source_names = Vec::new();
         let mut add = |source: &dyn Source| {
             source_names.push(source.name().to_string());
-            columns.extend(source.channels().iter().map(|c| format!("{}.{}", source.name(), c)));
+            columns.extend(
+                source
+                    .channels()
+                    .iter()
+                    .map(|c| format!("{}.{}", source.name(), c)),
+            );
         };
         if let Some(link) = &link {
             add(link);
@@ -324,9 +343,19 @@ impl Sampler {
         unique.sort();
         unique.dedup();
         if unique.len() != source_names.len() {
-            return Err(SamplerError::Config(format!("source names must be unique: {source_names:?}")));
+            return Err(SamplerError::Config(format!(
+                "source names must be unique: {source_names:?}"
+            )));
         }
-        Ok(Sampler { controller: None, link, sources, clock, config, columns, source_names })
+        Ok(Sampler {
+            controller: None,
+            link,
+            sources,
+            clock,
+            config,
+            columns,
+            source_names,
+        })
     }
 
     /// Run `controller` on the sampler thread at every tick (see [`Controller`]).
@@ -350,16 +379,28 @@ impl Sampler {
         let period_ns = 1e9 / self.config.rate_hz;
         if let Some(link) = self.link.as_mut() {
             let board_max = link.info().max_rate_hz.max(1);
-            let rate = self
-                .config
-                .device_rate_hz
-                .unwrap_or_else(|| self.config.rate_hz.ceil().max(100.0).min(f64::from(board_max)) as u16);
+            let rate = self.config.device_rate_hz.unwrap_or_else(|| {
+                self.config
+                    .rate_hz
+                    .ceil()
+                    .max(100.0)
+                    .min(f64::from(board_max)) as u16
+            });
             link.start_stream(rate, &*self.clock)?;
         }
         let shared = Arc::new(Shared {
-            buffer: Mutex::new(Buffered { batch: Batch::default(), running: true }),
+            buffer: Mutex::new(Buffered {
+                batch: Batch::default(),
+                running: true,
+            }),
             ready: Condvar::new(),
-            stats: Mutex::new((SamplerStats { running: true, ..SamplerStats::default() }, Jitter::new())),
+            stats: Mutex::new((
+                SamplerStats {
+                    running: true,
+                    ..SamplerStats::default()
+                },
+                Jitter::new(),
+            )),
         });
         let (commands, inbox) = mpsc::channel();
         let stale_after_ns = self
@@ -368,9 +409,15 @@ impl Sampler {
             .map(|d| d.as_nanos() as f64)
             .unwrap_or((2.0 * period_ns).max(50e6));
         let n_channels = self.link.as_ref().map(|l| l.n_channels());
-        let atmospheric_kpa = self.link.as_ref().map(|l| l.model().atmospheric_kpa()[..l.n_channels()].to_vec());
+        let atmospheric_kpa = self
+            .link
+            .as_ref()
+            .map(|l| l.model().atmospheric_kpa()[..l.n_channels()].to_vec());
         // Faults before the thread starts (during start_stream) are not news to it.
-        let device_vents_seen = self.link.as_ref().map_or_else(DeviceVents::default, |l| DeviceVents::of(l.counters()));
+        let device_vents_seen = self
+            .link
+            .as_ref()
+            .map_or_else(DeviceVents::default, |l| DeviceVents::of(l.counters()));
         let worker = Worker {
             controller: self.controller,
             link: self.link,
@@ -441,14 +488,18 @@ impl SamplerHandle {
     pub fn set_duty(&self, duties: Vec<f64>) -> Result<(), SamplerError> {
         let n = self.n_channels.ok_or(SamplerError::NoDevice)?;
         validate_duties(&duties, n)?;
-        self.commands.send(Command::SetDuty(duties)).map_err(|_| SamplerError::NotRunning)
+        self.commands
+            .send(Command::SetDuty(duties))
+            .map_err(|_| SamplerError::NotRunning)
     }
 
     /// Vent every channel at the next tick and hold them vented (a
     /// controller is turned off) until the next `set_duty`.
     pub fn vent(&self) -> Result<(), SamplerError> {
         self.n_channels.ok_or(SamplerError::NoDevice)?;
-        self.commands.send(Command::Vent).map_err(|_| SamplerError::NotRunning)
+        self.commands
+            .send(Command::Vent)
+            .map_err(|_| SamplerError::NotRunning)
     }
 
     /// Take every buffered row, waiting up to `timeout` for at least one
@@ -459,13 +510,21 @@ impl SamplerHandle {
         let deadline = timeout.map(|t| std::time::Instant::now() + t);
         while buffered.batch.is_empty() && buffered.running {
             buffered = match deadline {
-                None => self.shared.ready.wait(buffered).unwrap_or_else(|p| p.into_inner()),
+                None => self
+                    .shared
+                    .ready
+                    .wait(buffered)
+                    .unwrap_or_else(|p| p.into_inner()),
                 Some(d) => {
                     let now = std::time::Instant::now();
                     if now >= d {
                         break;
                     }
-                    self.shared.ready.wait_timeout(buffered, d - now).unwrap_or_else(|p| p.into_inner()).0
+                    self.shared
+                        .ready
+                        .wait_timeout(buffered, d - now)
+                        .unwrap_or_else(|p| p.into_inner())
+                        .0
                 }
             };
         }
@@ -479,7 +538,11 @@ impl SamplerHandle {
         let mut out = stats.clone();
         out.p50_ms = jitter.quantile_ms(0.50);
         out.p99_ms = jitter.quantile_ms(0.99);
-        out.max_ms = if jitter.count == 0 { f64::NAN } else { jitter.max_ns as f64 / 1e6 };
+        out.max_ms = if jitter.count == 0 {
+            f64::NAN
+        } else {
+            jitter.max_ns as f64 / 1e6
+        };
         out
     }
 
@@ -567,7 +630,11 @@ impl Worker {
                 if now >= due {
                     break;
                 }
-                let until = if self.clock.is_virtual() { due } else { due.min(now + SLEEP_SLICE_NS) };
+                let until = if self.clock.is_virtual() {
+                    due
+                } else {
+                    due.min(now + SLEEP_SLICE_NS)
+                };
                 self.clock.sleep_until(until);
             }
             let wake = self.clock.now_ns();
@@ -620,7 +687,12 @@ impl Worker {
             }
         }
         self.publish_stats(tick.saturating_sub(1), None);
-        self.shared.stats.lock().unwrap_or_else(|p| p.into_inner()).0.running = false;
+        self.shared
+            .stats
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .0
+            .running = false;
         let mut buffered = self.shared.buffer.lock().unwrap_or_else(|p| p.into_inner());
         buffered.running = false;
         drop(buffered);
@@ -655,7 +727,9 @@ impl Worker {
     /// vented), or the rising edge of the SAMPLE watchdog bit should the FAULT
     /// frame itself be lost. Duties queued before it are void.
     fn latch_device_vent(&mut self, row_bits: u32) {
-        let Some(link) = self.link.as_ref() else { return };
+        let Some(link) = self.link.as_ref() else {
+            return;
+        };
         let now = DeviceVents::of(link.counters());
         let seen = std::mem::replace(&mut self.device_vents_seen, now);
         let watchdog_bit = row_bits & row_flags::WATCHDOG != 0;
@@ -677,7 +751,11 @@ impl Worker {
         let n_sources = self.sources.len() + usize::from(self.link.is_some());
         let mut values = Vec::with_capacity(self.n_values);
         let mut ages = Vec::with_capacity(n_sources);
-        let mut row = if skipped_before { row_flags::AFTER_OVERRUN } else { 0 };
+        let mut row = if skipped_before {
+            row_flags::AFTER_OVERRUN
+        } else {
+            0
+        };
         let mut device_us = f64::NAN;
         let mut index = 0;
         let mut errors = Vec::new();
@@ -718,7 +796,11 @@ impl Worker {
         }
         for source in self.sources.iter_mut() {
             // Without a device, the first source's own timestamp is the row's.
-            let slot = if index == 0 { Some(&mut device_us) } else { None };
+            let slot = if index == 0 {
+                Some(&mut device_us)
+            } else {
+                None
+            };
             fuse(source.as_mut(), index, slot);
             index += 1;
         }
@@ -750,7 +832,9 @@ impl Worker {
     /// The latest commanded duties, or a heartbeat when nothing else went
     /// out for `heartbeat_interval`.
     fn send_commands(&mut self, now: u64) {
-        let Some(link) = self.link.as_mut() else { return };
+        let Some(link) = self.link.as_mut() else {
+            return;
+        };
         let result = match self.pending_duty.take() {
             Some(DutyCommand::Vent) => link.vent(now),
             Some(DutyCommand::Set(d)) => link.set_duty(&d, now),
@@ -808,7 +892,12 @@ impl Worker {
     }
 }
 
-fn set_source_stats(all: &mut Vec<(String, SourceStats)>, i: usize, name: &str, stats: SourceStats) {
+fn set_source_stats(
+    all: &mut Vec<(String, SourceStats)>,
+    i: usize,
+    name: &str,
+    stats: SourceStats,
+) {
     match all.get_mut(i) {
         Some(slot) => slot.1 = stats,
         None => all.push((name.to_string(), stats)),

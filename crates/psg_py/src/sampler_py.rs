@@ -11,19 +11,26 @@ use std::time::{Duration, Instant};
 use numpy::{IntoPyArray, PyArrayMethods};
 use psg_io::clock::MonotonicClock;
 use psg_io::psoc::{LinkEvent, PsocConfig, PsocError, PsocLink};
-use psg_io::sampler::{Batch, Sampler, SamplerConfig, SamplerError, SamplerHandle, SamplerStats, VentReason};
+use psg_io::sampler::{
+    Batch, Sampler, SamplerConfig, SamplerError, SamplerHandle, SamplerStats, VentReason,
+};
 use psg_io::sensors::Calibration;
 use psg_io::source::{open_source, Source, SourceError, SyntheticSource};
 use psg_io::transport::TransportError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use crate::errors::{calibration_error, config_error, disconnected_error, new_err, protocol_error, safety_error, timeout_error, ErrorKind};
+use crate::errors::{
+    calibration_error, config_error, disconnected_error, new_err, protocol_error, safety_error,
+    timeout_error, ErrorKind,
+};
 use crate::protocol_py::info_to_dict;
 
 pub fn transport_err(e: &TransportError) -> PyErr {
     match e {
-        TransportError::NotFound { .. } | TransportError::Busy { .. } | TransportError::Disconnected => disconnected_error(e.to_string()),
+        TransportError::NotFound { .. }
+        | TransportError::Busy { .. }
+        | TransportError::Disconnected => disconnected_error(e.to_string()),
         TransportError::BadUrl(_) => config_error(e.to_string()),
         TransportError::WriteTimeout(_) => timeout_error(e.to_string()),
         _ => new_err(ErrorKind::Base, e.to_string()),
@@ -44,7 +51,9 @@ pub fn psoc_err(e: &PsocError) -> PyErr {
 
 pub fn source_err(e: &SourceError) -> PyErr {
     match e {
-        SourceError::UnsupportedScheme { .. } | SourceError::BadUrl { .. } => config_error(e.to_string()),
+        SourceError::UnsupportedScheme { .. } | SourceError::BadUrl { .. } => {
+            config_error(e.to_string())
+        }
         SourceError::Disconnected { .. } => disconnected_error(e.to_string()),
         SourceError::Timeout { .. } => timeout_error(e.to_string()),
         SourceError::Protocol { .. } => protocol_error(e.to_string()),
@@ -103,7 +112,10 @@ impl PySampler {
     fn handle(&self) -> PyResult<Arc<SamplerHandle>> {
         match &*self.lock() {
             State::Started(h) => Ok(h.clone()),
-            State::Ready(_) => Err(new_err(ErrorKind::Base, "the sampler is not started: call start() first")),
+            State::Ready(_) => Err(new_err(
+                ErrorKind::Base,
+                "the sampler is not started: call start() first",
+            )),
             State::Failed => Err(new_err(ErrorKind::Base, "the sampler failed to start")),
         }
     }
@@ -117,9 +129,15 @@ fn link_info<'py>(py: Python<'py>, link: &PsocLink) -> PyResult<Bound<'py, PyDic
     let d = info_to_dict(py, link.info())?;
     d.set_item("port", link.port())?;
     d.set_item("max_duty", link.max_duty().to_vec())?;
-    d.set_item("max_pressure_kpa", link.model().calibration().max_pressure_kpa)?;
+    d.set_item(
+        "max_pressure_kpa",
+        link.model().calibration().max_pressure_kpa,
+    )?;
     d.set_item("calibration_hash", link.model().calibration().hash())?;
-    d.set_item("calibration_board", link.model().calibration().board.clone())?;
+    d.set_item(
+        "calibration_board",
+        link.model().calibration().board.clone(),
+    )?;
     Ok(d)
 }
 
@@ -141,21 +159,34 @@ impl PySampler {
         realtime_priority: Option<i32>,
     ) -> PyResult<PySampler> {
         if !(max_pressure_kpa.is_finite() && max_pressure_kpa > 0.0) {
-            return Err(config_error(format!("max_pressure_kpa = {max_pressure_kpa} must be a positive number of kPa")));
+            return Err(config_error(format!(
+                "max_pressure_kpa = {max_pressure_kpa} must be a positive number of kPa"
+            )));
         }
         let calibration = match calibration {
             Some(path) => Some(Calibration::from_path(&path).map_err(|e| calibration_error(&e))?),
             None => None,
         };
-        let config = SamplerConfig { rate_hz, buffer_rows, heartbeat, realtime_priority, ..SamplerConfig::default() };
-        let psoc = PsocConfig { calibration, max_pressure_kpa: Some(max_pressure_kpa), ..PsocConfig::default() };
+        let config = SamplerConfig {
+            rate_hz,
+            buffer_rows,
+            heartbeat,
+            realtime_priority,
+            ..SamplerConfig::default()
+        };
+        let psoc = PsocConfig {
+            calibration,
+            max_pressure_kpa: Some(max_pressure_kpa),
+            ..PsocConfig::default()
+        };
         let sampler = py.detach(|| -> Result<Sampler, PyErr> {
             let link = PsocLink::open(&port, psoc, &MonotonicClock).map_err(|e| psoc_err(&e))?;
             let mut sources: Vec<Box<dyn Source>> = Vec::new();
             for url in [loadcell, mocap].into_iter().flatten() {
                 sources.push(open_source(&url).map_err(|e| source_err(&e))?);
             }
-            Sampler::with_parts(Some(link), sources, MonotonicClock::new(), config).map_err(|e| sampler_err(&e))
+            Sampler::with_parts(Some(link), sources, MonotonicClock::new(), config)
+                .map_err(|e| sampler_err(&e))
         })?;
         PySampler::from_sampler(py, sampler, rate_hz)
     }
@@ -164,10 +195,22 @@ impl PySampler {
     /// monotonic clock: for benchmarks and self-checks.
     #[staticmethod]
     #[pyo3(signature = (*, rate_hz = 10.0, channels = 8, buffer_rows = 100_000, realtime_priority = None))]
-    fn synthetic(py: Python<'_>, rate_hz: f64, channels: usize, buffer_rows: usize, realtime_priority: Option<i32>) -> PyResult<PySampler> {
-        let config = SamplerConfig { rate_hz, buffer_rows, realtime_priority, ..SamplerConfig::default() };
+    fn synthetic(
+        py: Python<'_>,
+        rate_hz: f64,
+        channels: usize,
+        buffer_rows: usize,
+        realtime_priority: Option<i32>,
+    ) -> PyResult<PySampler> {
+        let config = SamplerConfig {
+            rate_hz,
+            buffer_rows,
+            realtime_priority,
+            ..SamplerConfig::default()
+        };
         let source: Box<dyn Source> = Box::new(SyntheticSource::new("synthetic", channels));
-        let sampler = Sampler::with_parts(None, vec![source], MonotonicClock::new(), config).map_err(|e| sampler_err(&e))?;
+        let sampler = Sampler::with_parts(None, vec![source], MonotonicClock::new(), config)
+            .map_err(|e| sampler_err(&e))?;
         PySampler::from_sampler(py, sampler, rate_hz)
     }
 
@@ -211,7 +254,9 @@ impl PySampler {
     fn read<'py>(&self, py: Python<'py>, timeout: Option<f64>) -> PyResult<Bound<'py, PyDict>> {
         if let Some(t) = timeout {
             if t.is_nan() || t < 0.0 {
-                return Err(config_error(format!("timeout = {t} must be >= 0 seconds or None")));
+                return Err(config_error(format!(
+                    "timeout = {t} must be >= 0 seconds or None"
+                )));
             }
         }
         let handle = self.handle()?;
@@ -295,19 +340,31 @@ impl PySampler {
 }
 
 /// Hand the row buffers to numpy: each Vec becomes an array without a copy.
-fn batch_to_dict(py: Python<'_>, batch: Batch, k: usize, n_sources: usize) -> PyResult<Bound<'_, PyDict>> {
+fn batch_to_dict(
+    py: Python<'_>,
+    batch: Batch,
+    k: usize,
+    n_sources: usize,
+) -> PyResult<Bound<'_, PyDict>> {
     let n = batch.len();
     let d = PyDict::new(py);
     d.set_item("tick", batch.tick.into_pyarray(py))?;
     d.set_item("host_time_s", batch.host_time_s.into_pyarray(py))?;
     d.set_item("device_time_us", batch.device_time_us.into_pyarray(py))?;
     d.set_item("values", batch.values.into_pyarray(py).reshape([n, k])?)?;
-    d.set_item("ages_ms", batch.ages_ms.into_pyarray(py).reshape([n, n_sources])?)?;
+    d.set_item(
+        "ages_ms",
+        batch.ages_ms.into_pyarray(py).reshape([n, n_sources])?,
+    )?;
     d.set_item("flags", batch.flags.into_pyarray(py))?;
     Ok(d)
 }
 
-fn stats_to_dict<'py>(py: Python<'py>, s: &SamplerStats, period_ms: f64) -> PyResult<Bound<'py, PyDict>> {
+fn stats_to_dict<'py>(
+    py: Python<'py>,
+    s: &SamplerStats,
+    period_ms: f64,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("ticks", s.ticks)?;
     d.set_item("overruns", s.overruns)?;
@@ -374,14 +431,23 @@ fn stats_to_dict<'py>(py: Python<'py>, s: &SamplerStats, period_ms: f64) -> PyRe
 fn event_to_dict<'py>(py: Python<'py>, e: &LinkEvent) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     match e {
-        LinkEvent::Fault { host_ns, code, channel, detail } => {
+        LinkEvent::Fault {
+            host_ns,
+            code,
+            channel,
+            detail,
+        } => {
             d.set_item("kind", "fault")?;
             d.set_item("host_time_s", *host_ns as f64 / 1e9)?;
             d.set_item("code", format!("{code:?}"))?;
             d.set_item("channel", *channel)?;
             d.set_item("detail", *detail)?;
         }
-        LinkEvent::Nack { host_ns, msg_type, code } => {
+        LinkEvent::Nack {
+            host_ns,
+            msg_type,
+            code,
+        } => {
             d.set_item("kind", "nack")?;
             d.set_item("host_time_s", *host_ns as f64 / 1e9)?;
             d.set_item("msg_type", *msg_type)?;
