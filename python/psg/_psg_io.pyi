@@ -4,6 +4,10 @@ Each area keeps its own section headed ``# --- <area> ---``; edit only yours.
 """
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
+from typing import Any, TypedDict, final
+
 import numpy as np
 import numpy.typing as npt
 
@@ -74,8 +78,6 @@ class SafetyError(PsgError, ValueError):
 #   SAMPLE: n_channels, flags, supply, pressure, flex, monitor, duty (lists of n_channels) ·
 #   ACK: acked_seq, acked_type · NACK: nacked_seq, nacked_type, error (+ error_name) ·
 #   FAULT: code (+ code_name), channel (255 = all), detail.
-import os
-from typing import Any
 
 PROTOCOL_VERSION: int  # 1
 MAX_CHANNELS: int  # 6
@@ -98,11 +100,12 @@ def decode_frame(wire: bytes) -> dict[str, Any]:
 def crc16(data: bytes) -> int:
     """CRC-16/IBM-3740 (poly 0x1021, init 0xFFFF, no reflection, xorout 0)."""
 
+@final
 class StreamDecoder:
     """Chunk-fed decoder: bytes may be split anywhere, garbage is skipped up to the next
     0x00 and counted. Never raises on bad input."""
 
-    def __init__(self) -> None: ...
+    def __new__(cls) -> StreamDecoder: ...
     def feed(self, data: bytes) -> list[dict[str, Any]]:
         """Feeds bytes; returns the frames they complete."""
     def decode_samples(self, data: bytes) -> dict[str, Any]:
@@ -124,6 +127,7 @@ class StreamDecoder:
 
 # --- sensors ---
 
+@final
 class Calibration:
     """A board calibration: per-channel MPXH6400A, flex sensor and ITV1030 units,
     the gauge reference and the safety limit. See crates/psg_io/calibration/default.toml."""
@@ -188,9 +192,6 @@ class Calibration:
 # 1 missing, 2 saturated, 3 vented, 4 fault, 5 watchdog, 6 partial (some NaN),
 # 7 disconnected, 8 after overrun; bit 16+i: source i stale or missing.
 
-from collections.abc import Sequence
-from typing import Any, TypedDict
-
 class SamplerBatch(TypedDict):
     tick: npt.NDArray[np.uint64]  # (n,) tick index
     host_time_s: npt.NDArray[np.float64]  # (n,) host monotonic time at the tick's wake-up
@@ -199,6 +200,7 @@ class SamplerBatch(TypedDict):
     ages_ms: npt.NDArray[np.float64]  # (n, len(sources)) age of each source's value, NaN if none
     flags: npt.NDArray[np.uint32]  # (n,) quality bits, see above
 
+@final
 class Sampler:
     """Fixed-rate sampler over the PSoC (a tty path such as ``/dev/ttyACM0`` or
     ``socket://host:port``) and optional load-cell / mocap URLs (``rdt://``, ``natnet://``).
@@ -207,8 +209,8 @@ class Sampler:
     the stream, captures the atmosphere and starts the thread. As a context manager it
     starts on entry and stops (venting) on exit."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         port: str,
         *,
         rate_hz: float = 10.0,  # 1..1000
@@ -219,7 +221,7 @@ class Sampler:
         buffer_rows: int = 100_000,  # rows kept for read(); beyond, new rows are dropped and counted
         heartbeat: bool = True,
         realtime_priority: int | None = None,  # opt-in SCHED_FIFO 1-99 for the sampler thread; refused quietly without privilege
-    ) -> None: ...
+    ) -> Sampler: ...
     @staticmethod
     def synthetic(
         *, rate_hz: float = 10.0, channels: int = 8, buffer_rows: int = 100_000, realtime_priority: int | None = None
@@ -262,6 +264,7 @@ class Sampler:
 # The emulated rig (firmware_sim): the PSoC firmware over an emulated HAL on a
 # physical model of the gripper, serving its real protocols on 127.0.0.1.
 
+@final
 class Emulator:
     """The rig in real time. ``config`` is a TOML file (``default_config_toml()``
     documents every key); ``robot`` "psg" (3 fingers) or "psf" (1 finger);
@@ -271,8 +274,8 @@ class Emulator:
     saturate_sensor; times count from the first START). Bad keys or values raise
     ConfigError naming the key. Ports are free ones unless ``standard_ports``."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         config: str | os.PathLike[str] | None = None,
         *,
         seed: int = 0,
@@ -282,7 +285,7 @@ class Emulator:
         tcp_port: int | None = None,  # also serve the PSoC link on 127.0.0.1:PORT (0 = free)
         symlink: str | os.PathLike[str] | None = None,  # stable path to the current pty
         standard_ports: bool = False,
-    ) -> None: ...
+    ) -> Emulator: ...
     def start(self) -> None: ...
     def endpoints(self) -> dict[str, Any]:
         """psoc (pty path), psoc_link, psoc_tcp, rdt, socketcand, can_bus, can_base_id,
@@ -353,11 +356,12 @@ def rdt_decode(
     ``ft_sequence``, ``status``, ``overload`` (bit 30), ``counts`` (6 ints) and
     ``wrench`` (Fx, Fy, Fz in N; Tx, Ty, Tz in N·m)."""
 
+@final
 class NetFtCanDecoder:
     """Pairs the Net F/T CAN short answer frames (base+5: Fx Tx Fy Ty; base+6:
     Fz Tz status sample#, int16 LE) into samples, counting bad frames and gaps."""
 
-    def __init__(self, base_id: int, *, counts_per_force: float = 32.0, counts_per_torque: float = 1000.0) -> None: ...
+    def __new__(cls, base_id: int, *, counts_per_force: float = 32.0, counts_per_torque: float = 1000.0) -> NetFtCanDecoder: ...
     @property
     def base_id(self) -> int: ...
     def request(self) -> tuple[int, bytes]:
@@ -387,13 +391,14 @@ def natnet_decode(packet: bytes, *, version: tuple[int, int] = (4, 1)) -> dict[s
     ``marker_sets_mm``, ``labeled_markers_mm`` as ``(model_id, marker_id,
     (x, y, z), occluded)``, ``rigid_bodies``); other ids carry ``payload``."""
 
+@final
 class PeripheralSim:
     """The emulated load cell (RDT/UDP, Net F/T CAN over socketcand/TCP) and
     mocap (NatNet/UDP, 30 markers) on 127.0.0.1, streaming from Rust threads
     whatever ``set_state`` last set. Ports 0 pick free ones (see ``endpoints``)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         *,
         rdt_port: int = 0,
         socketcand_port: int = 0,
@@ -405,7 +410,7 @@ class PeripheralSim:
         counts_per_torque: float = 1e6,
         loss_rate: float = 0.0,
         seed: int = 0,
-    ) -> None: ...
+    ) -> PeripheralSim: ...
     def set_state(
         self,
         *,

@@ -266,7 +266,11 @@ fn frame_dict<'py>(py: Python<'py>, d: &Bound<'py, PyDict>, f: &FrameOfData) -> 
 /// labelled markers as `(model_id, marker_id, (x, y, z), occluded)`).
 /// Raises ProtocolError on a malformed or truncated packet.
 #[pyfunction]
-#[pyo3(signature = (packet, *, version = (4, 1)))]
+// text_signature: PyO3 renders a tuple default as `...`.
+#[pyo3(
+    signature = (packet, *, version = (4, 1)),
+    text_signature = "(packet, *, version=(4, 1))"
+)]
 fn natnet_decode<'py>(
     py: Python<'py>,
     packet: &[u8],
@@ -381,7 +385,11 @@ impl PyPeripheralSim {
     }
 
     /// Set what the instruments measure from now on. `markers_mm` is (30, 3)-like, `marker_visible` 30 bools.
-    #[pyo3(signature = (*, t_s, force_n = (0.0, 0.0, 0.0), torque_nm = (0.0, 0.0, 0.0), overload = false, markers_mm = None, marker_visible = None))]
+    // text_signature: PyO3 renders a tuple default as `...`.
+    #[pyo3(
+        signature = (*, t_s, force_n = (0.0, 0.0, 0.0), torque_nm = (0.0, 0.0, 0.0), overload = false, markers_mm = None, marker_visible = None),
+        text_signature = "($self, *, t_s, force_n=(0.0, 0.0, 0.0), torque_nm=(0.0, 0.0, 0.0), overload=False, markers_mm=None, marker_visible=None)"
+    )]
     fn set_state(
         &self,
         t_s: f64,

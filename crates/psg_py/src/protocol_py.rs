@@ -211,7 +211,11 @@ pub fn stats_to_dict<'py>(py: Python<'py>, s: &DecoderStats) -> PyResult<Bound<'
 /// Wire bytes (COBS + 0x00) of a frame built from raw parts; the payload is not
 /// checked against the type, so invalid frames can be made on purpose.
 #[pyfunction]
-#[pyo3(signature = (seq, t_us, msg_type, payload, *, version = VERSION))]
+// text_signature: PyO3 renders a const default as `...`; help() and the stub show 1.
+#[pyo3(
+    signature = (seq, t_us, msg_type, payload, *, version = VERSION),
+    text_signature = "(seq, t_us, msg_type, payload, *, version=1)"
+)]
 fn encode_frame<'py>(
     py: Python<'py>,
     seq: u16,

@@ -1,0 +1,128 @@
+"""``python/psg/_psg_io.pyi`` against the built native module: the same public names,
+and for every function, method and constructor the same parameters (name, kind,
+default). A binding changed without its stub fails here.
+
+Stubtest-like but self-contained (no mypy): the stub is read with ``ast``, the module
+with ``inspect`` (PyO3's ``__text_signature__``).
+"""
+from __future__ import annotations
+
+import ast
+import inspect
+from pathlib import Path
+
+import pytest
+
+from psg import _psg_io as native
+
+STUB = Path(native.__file__).with_name("_psg_io.pyi")
+TREE = ast.parse(STUB.read_text())
+# Names that exist only for type checkers (a TypedDict describing a returned dict).
+TYPING_ONLY = {node.name for node in TREE.body if isinstance(node, ast.ClassDef)
+               and any(isinstance(b, ast.Name) and b.id == "TypedDict" for b in node.bases)}
+
+
+def _public(names) -> set[str]:
+    return {n for n in names if not n.startswith("_")}
+
+
+def _stub_defs(body) -> dict[str, ast.AST]:
+    out: dict[str, ast.AST] = {}
+    for node in body:
+        if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            out[node.name] = node
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            out[node.target.id] = node
+    return out
+
+
+STUB_TOP = _stub_defs(TREE.body)
+
+
+def _stub_params(fn: ast.FunctionDef, drop_first: bool) -> list[tuple[str, str, object]]:
+    """(name, kind, default) of each parameter; default is a literal, ``inspect.Parameter.empty``
+    when there is none, or ``...`` when the stub writes one that is not a literal."""
+    a = fn.args
+
+    def default(node):
+        if node is None:
+            return inspect.Parameter.empty
+        try:
+            return ast.literal_eval(node)
+        except ValueError:
+            return ...
+
+    positional = a.posonlyargs + a.args
+    pos_defaults = [None] * (len(positional) - len(a.defaults)) + list(a.defaults)
+    params = [(p.arg, "positional", default(d)) for p, d in zip(positional, pos_defaults)]
+    if a.vararg:
+        params.append((a.vararg.arg, "var_positional", inspect.Parameter.empty))
+    params += [(p.arg, "keyword_only", default(d)) for p, d in zip(a.kwonlyargs, a.kw_defaults)]
+    if a.kwarg:
+        params.append((a.kwarg.arg, "var_keyword", inspect.Parameter.empty))
+    return params[1:] if drop_first else params
+
+
+def _runtime_params(obj, drop_self: bool = False) -> list[tuple[str, str, object]]:
+    kinds = {inspect.Parameter.POSITIONAL_ONLY: "positional", inspect.Parameter.POSITIONAL_OR_KEYWORD: "positional",
+             inspect.Parameter.VAR_POSITIONAL: "var_positional", inspect.Parameter.KEYWORD_ONLY: "keyword_only",
+             inspect.Parameter.VAR_KEYWORD: "var_keyword"}
+    sig = inspect.signature(obj)
+    params = [(p.name, kinds[p.kind], p.default) for p in sig.parameters.values()]
+    return params[1:] if drop_self else params
+
+
+def _same(stub: list, runtime: list) -> bool:
+    if [(n, k) for n, k, _ in stub] != [(n, k) for n, k, _ in runtime]:
+        return False
+    for (_, _, s), (_, _, r) in zip(stub, runtime):
+        if (s is inspect.Parameter.empty) != (r is inspect.Parameter.empty):
+            return False
+        # The stub may spell a non-literal default as `...`; a literal must equal the runtime's.
+        if s is not ... and s is not inspect.Parameter.empty and s != r:
+            return False
+    return True
+
+
+def _signatures():
+    """(qualified name, stub params, runtime params) for every callable in the stub."""
+    for name, node in STUB_TOP.items():
+        if isinstance(node, ast.FunctionDef):
+            yield name, _stub_params(node, drop_first=False), _runtime_params(getattr(native, name))
+        elif isinstance(node, ast.ClassDef) and name not in TYPING_ONLY:
+            cls = getattr(native, name)
+            for member in node.body:
+                if not isinstance(member, ast.FunctionDef) or member.name.startswith("__") and member.name != "__new__":
+                    continue
+                if any(isinstance(d, ast.Name) and d.id == "property" for d in member.decorator_list):
+                    continue
+                if member.name == "__new__":
+                    yield f"{name}()", _stub_params(member, drop_first=True), _runtime_params(cls)
+                    continue
+                static = any(isinstance(d, ast.Name) and d.id == "staticmethod" for d in member.decorator_list)
+                method = getattr(cls, member.name)
+                yield f"{name}.{member.name}", _stub_params(member, drop_first=not static), _runtime_params(method, not static)
+
+
+def test_the_stub_names_exactly_the_public_names_of_the_module() -> None:
+    runtime = _public(dir(native))
+    stub = _public(STUB_TOP) - TYPING_ONLY
+    assert runtime - stub == set(), "in the module but not in _psg_io.pyi"
+    assert stub - runtime == set(), "in _psg_io.pyi but not in the module"
+
+
+def test_stub_classes_have_the_public_members_of_the_native_classes() -> None:
+    problems = []
+    for name, node in STUB_TOP.items():
+        if not isinstance(node, ast.ClassDef) or name in TYPING_ONLY or issubclass(getattr(native, name), BaseException):
+            continue
+        runtime = _public(vars(getattr(native, name)))
+        stub = _public(_stub_defs(node.body))
+        if runtime != stub:
+            problems.append(f"{name}: missing in stub {sorted(runtime - stub)}, not at runtime {sorted(stub - runtime)}")
+    assert problems == []
+
+
+@pytest.mark.parametrize(("name", "stub", "runtime"), list(_signatures()), ids=lambda v: v if isinstance(v, str) else "")
+def test_signatures_match(name: str, stub: list, runtime: list) -> None:
+    assert _same(stub, runtime), f"stub {stub}\nruntime {runtime}"
