@@ -28,6 +28,7 @@ class FakePsoc:
         self.path = os.ttyname(self.slave)
         self.mute = mute
         self.received: list[tuple[int, bytes]] = []
+        self._received_more = threading.Condition()  # notified after each frame taken in
         self.duty = [0, 0, 0]
         self.rate = 0
         self.seq = 0
@@ -44,7 +45,9 @@ class FakePsoc:
         version, msg_type, seq, _t = struct.unpack_from("<BBHI", raw)
         assert version == 1 and CRC.checksum(raw[:-2]) == struct.unpack("<H", raw[-2:])[0]
         payload = raw[8:-2]
-        self.received.append((msg_type, payload))
+        with self._received_more:
+            self.received.append((msg_type, payload))
+            self._received_more.notify_all()
         if msg_type == GET_INFO and not self.mute:
             info = struct.pack("<3BBBBBBHHHHHHI", 1, 0, 0, 1, 12, 16, 3, 0, 5000, 2000, 10000, 1000, 500, 3900, 777)
             self._send(INFO, info)
@@ -86,6 +89,11 @@ class FakePsoc:
     def types(self) -> list[int]:
         return [t for t, _ in self.received]
 
+    def wait_for(self, predicate, timeout: float = 3.0) -> None:
+        """Block until ``predicate()`` holds, re-checked each time a frame arrives."""
+        with self._received_more:
+            assert self._received_more.wait_for(predicate, timeout), "condition not reached in time"
+
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=5)
@@ -93,15 +101,12 @@ class FakePsoc:
         os.close(self.slave)
 
 
-def wait_until(predicate, timeout: float = 3.0, step=None) -> None:
-    """Poll ``predicate`` (bounded): the fake device runs on its own thread."""
+def wait_until(predicate, step, timeout: float = 3.0) -> None:
+    """Run ``step`` (a bounded blocking read of the sampler) until ``predicate()`` holds."""
     deadline = time.monotonic() + timeout
     while not predicate():
         assert time.monotonic() < deadline, "condition not reached in time"
-        if step is not None:
-            step()
-        else:
-            select.select([], [], [], 0.005)
+        step()
 
 
 @pytest.fixture
@@ -182,7 +187,7 @@ def test_rows_shapes_dtypes_and_commands(psoc):
     assert stats["clamped"] == 1 and stats["crc_errors"] == 0
     s.stop()
     assert not s.running
-    wait_until(lambda: psoc.types()[-2:] == [VENT, STOP])
+    psoc.wait_for(lambda: psoc.types()[-2:] == [VENT, STOP])
     s.stop()  # idempotent
     t0 = time.monotonic()
     rest = s.read()  # stopped: returns at once with what is left
@@ -195,7 +200,7 @@ def test_context_manager_starts_and_stops(psoc):
         assert s.running
         assert len(s.read(timeout=2.0)["tick"]) >= 1
     assert not s.running
-    wait_until(lambda: psoc.types()[-2:] == [VENT, STOP])
+    psoc.wait_for(lambda: psoc.types()[-2:] == [VENT, STOP])
 
 
 def test_synthetic_sampler_and_empty_reads():

@@ -12,7 +12,7 @@ import struct
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
@@ -66,11 +66,23 @@ def sim(*args: str) -> Iterator[dict[str, Any]]:
 
 
 def read_for(port: serial.Serial, seconds: float) -> bytes:
+    """Everything the device sends in a window of ``seconds`` (for rates and timeouts)."""
     deadline = time.monotonic() + seconds
     out = bytearray()
     while time.monotonic() < deadline:
         out += port.read(4096)
     return bytes(out)
+
+
+def read_until(port: serial.Serial, done: Callable[[list[tuple[int, int, bytes]]], bool],
+               timeout: float = 10.0) -> list[tuple[int, int, bytes]]:
+    """The valid frames read until ``done(frames)`` holds; fails after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    wire = bytearray()
+    while not done(frames := parse(bytes(wire[: wire.rfind(0) + 1]))):  # complete frames only
+        assert time.monotonic() < deadline, f"expected frames not seen within {timeout} s: {frames}"
+        wire += port.read(4096)
+    return frames
 
 
 def test_endpoints_and_raw_protocol_over_the_pty() -> None:
@@ -81,7 +93,7 @@ def test_endpoints_and_raw_protocol_over_the_pty() -> None:
         assert all(ep[k].startswith("127.0.0.1:") for k in ("rdt", "socketcand", "natnet"))
         with serial.Serial(ep["psoc"], timeout=0.05) as port:
             port.write(oracle_frame(GET_INFO, 0) + oracle_frame(0x42, 1) + oracle_frame(START, 2, payload=struct.pack("<H", 0)))
-            frames = parse(read_for(port, 0.3))
+            frames = read_until(port, lambda f: len(f) >= 3)
             types = [f[0] for f in frames]
             assert types == [INFO, NACK, NACK], frames
             info = frames[0][2]
@@ -186,7 +198,7 @@ def rest_flex_counts(seed: int, n: int = 20) -> list[float]:
     with sim("--seed", str(seed)) as ep:
         with serial.Serial(ep["psoc"], timeout=0.05) as port:
             port.write(oracle_frame(START, 0, payload=struct.pack("<H", 100)))
-            frames = parse(read_for(port, 0.35))
+            frames = read_until(port, lambda f: sum(t == SAMPLE for t, _, _ in f) >= n)
     samples = [f[2] for f in frames if f[0] == SAMPLE][:n]
     assert len(samples) == n
     flex = [struct.unpack_from("<3H", s, 4 + 6) for s in samples]
@@ -208,7 +220,7 @@ def test_single_finger_robot_reports_one_channel() -> None:
         assert ep["n_channels"] == 1 and ep["robot"] == "psf"
         with serial.Serial(ep["psoc"], timeout=0.05) as port:
             port.write(oracle_frame(GET_INFO, 0) + oracle_frame(START, 1, payload=struct.pack("<H", 100)))
-            frames = parse(read_for(port, 0.2))
+            frames = read_until(port, lambda f: any(t == SAMPLE for t, _, _ in f))
     assert frames[0][0] == INFO and frames[0][2][6] == 1
     sample = next(f[2] for f in frames if f[0] == SAMPLE)
     assert len(sample) == 4 + 8 and sample[0] == 1
