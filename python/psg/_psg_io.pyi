@@ -216,8 +216,8 @@ class Sampler:
         rate_hz: float = 10.0,  # 1..1000
         calibration: str | None = None,  # TOML/JSON calibration file; None = nominal parts
         max_pressure_kpa: float = 290.0,  # duties are clamped to this set point (kPa gauge)
-        loadcell: str | None = None,
-        mocap: str | None = None,
+        loadcell: str | ExternalFeed | None = None,  # rdt://HOST[:PORT], or a feed pushed from Python (CAN)
+        mocap: str | ExternalFeed | None = None,  # natnet://HOST[:PORT], or a feed
         buffer_rows: int = 100_000,  # rows kept for read(); beyond, new rows are dropped and counted
         heartbeat: bool = True,
         realtime_priority: int | None = None,  # opt-in SCHED_FIFO 1-99 for the sampler thread; refused quietly without privilege
@@ -257,6 +257,32 @@ class Sampler:
     def info(self) -> dict[str, Any] | None: ...
     def __enter__(self) -> Sampler: ...
     def __exit__(self, *args: object) -> bool: ...
+
+class ExternalFeed:
+    """A sampler source whose readings are pushed from Python (any thread), e.g. the Net
+    F/T CAN load cell read through python-can (``psg.peripherals.CanLoadCellFeeder``).
+    Pass it as ``Sampler(port, loadcell=feed)``; every sampler given it reads the newest
+    push. Pushes are stamped on CLOCK_MONOTONIC as they arrive, so the sampler's age is
+    the reading's own: a reader that stops pushing shows as a growing age and the value
+    is flagged stale. Dropping or closing the feed reads as a disconnected source."""
+
+    def __init__(self, name: str, channels: Sequence[str]) -> None:
+        """``name`` is the column prefix (``loadcell``); ConfigError on a bad or repeated name."""
+    def push(self, values: Sequence[float], *, saturated: bool = False, fault: bool = False) -> None:
+        """One value per channel (NaN = missing). ConfigError (nothing stored) on a wrong
+        count or an infinite value; DeviceDisconnected after ``close()``."""
+    def count(self, *, malformed: int = 0, gaps: int = 0, crc_errors: int = 0) -> None:
+        """Add to the reader's error counters (shown in the sampler's per-source stats)."""
+    def disconnected(self) -> None:
+        """The reader lost its link: rows are flagged disconnected until the next push."""
+    def close(self) -> None:
+        """No more pushes; the sampler sees the source disconnected from now on."""
+    def stats(self) -> dict[str, int]:
+        """packets (pushes), malformed, gaps, crc_errors, disconnects."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def channels(self) -> list[str]: ...
 
 # --- end sampler ---
 

@@ -11,6 +11,7 @@
 
 pub mod codec;
 pub mod error;
+pub mod external_source;
 pub mod protocol;
 pub mod sensors;
 pub mod clock;

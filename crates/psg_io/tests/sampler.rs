@@ -453,3 +453,46 @@ fn a_device_watchdog_fault_latches_the_vent_against_the_schedule() {
     assert_eq!(stats.vent_latch, Some(VentReason::DeviceWatchdog));
     assert!(!stats.controller_active);
 }
+
+#[test]
+fn an_external_feed_is_fused_fresh_then_stale_never_carried_forward() {
+    use psg_io::external_source::ExternalFeed;
+    let clock = VirtualClock::new(0);
+    let feed = ExternalFeed::new("loadcell", &["fx_n"], clock.clone()).unwrap();
+    let (reached_tx, reached) = std::sync::mpsc::channel();
+    let (resume, resume_rx) = std::sync::mpsc::channel();
+    let gate = Gate { channels: vec!["tick".into()], polls: 0, at: vec![3, 4, 8], reached: reached_tx, resume: resume_rx, latest: None };
+    let cfg = SamplerConfig { stale_after: Some(Duration::from_millis(150)), ..config(10.0, 12) };
+    let sources: Vec<Box<dyn Source>> = vec![Box::new(gate), Box::new(feed.source())];
+    let handle = Sampler::with_parts(None, sources, clock, cfg).unwrap().start().unwrap();
+    assert_eq!(handle.columns(), &["gate.tick", "loadcell.fx_n"]);
+    // The reader pushes at ticks 3 and 4 (the gate is polled first), then goes silent.
+    for (tick, value) in [(3, 10.0), (4, 20.0)] {
+        assert_eq!(reached.recv().unwrap(), tick);
+        feed.push(&[value], 0).unwrap();
+        resume.send(()).unwrap();
+    }
+    assert_eq!(reached.recv().unwrap(), 8);
+    feed.disconnected(); // the reader lost its bus
+    resume.send(()).unwrap();
+    let batch = read_all(&handle);
+    handle.stop();
+    let stale_bit = 1 << (row_flags::STALE_SOURCE_BASE + 1);
+    for row in 0..12 {
+        let (f, value, age) = (batch.flags[row], batch.values[2 * row + 1], batch.ages_ms[2 * row + 1]);
+        match row {
+            0..=2 => assert!(f & row_flags::MISSING != 0 && f & stale_bit != 0 && value.is_nan() && age.is_nan(), "row {row}"),
+            3 | 4 => assert!(f & stale_bit == 0 && age == 0.0 && value == [10.0, 20.0][row - 3], "row {row}: fresh, age {age}"),
+            5 => assert!(f & stale_bit == 0 && (age - 100.0).abs() < 1e-9, "row {row}: 100 ms old, still fresh"),
+            _ => {
+                // Its age keeps growing from the push, and the row says it is stale.
+                assert!(f & row_flags::STALE != 0 && f & stale_bit != 0, "row {row} not flagged stale");
+                assert!((age - 100.0 * (row - 4) as f64).abs() < 1e-9, "row {row}: age {age}");
+                assert_eq!(f & row_flags::DISCONNECTED != 0, row >= 8, "row {row}");
+            }
+        }
+    }
+    let stats = handle.stats();
+    assert_eq!(stats.sources[1].0, "loadcell");
+    assert_eq!((stats.sources[1].1.packets, stats.sources[1].1.disconnects), (2, 1));
+}

@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 
 mod dtw_py;
 pub mod errors;
+mod external_py;
 mod peripherals_py;
 mod protocol_py;
 mod sampler_py;
@@ -17,6 +18,7 @@ fn _psg_io(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     dtw_py::register(m)?;
     errors::register(m)?;
+    external_py::register(m)?;
     peripherals_py::register(m)?;
     protocol_py::register(m)?;
     sampler_py::register(m)?;

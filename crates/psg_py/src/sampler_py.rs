@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use numpy::{IntoPyArray, PyArrayMethods};
 use psg_io::clock::MonotonicClock;
+use psg_io::external_source::ExternalSource;
 use psg_io::psoc::{LinkEvent, PsocConfig, PsocError, PsocLink};
 use psg_io::sampler::{
     Batch, Sampler, SamplerConfig, SamplerError, SamplerHandle, SamplerStats, VentReason,
@@ -24,6 +25,7 @@ use crate::errors::{
     calibration_error, config_error, disconnected_error, new_err, protocol_error, safety_error,
     timeout_error, ErrorKind,
 };
+use crate::external_py::PyExternalFeed;
 use crate::protocol_py::info_to_dict;
 
 pub fn transport_err(e: &TransportError) -> PyErr {
@@ -68,6 +70,24 @@ pub fn sampler_err(e: &SamplerError) -> PyErr {
         SamplerError::Device(d) => psoc_err(d),
         SamplerError::Source(s) => source_err(s),
         _ => new_err(ErrorKind::Base, e.to_string()),
+    }
+}
+
+/// A load cell / mocap argument: a source URL, or a feed pushed from Python.
+enum SourceSpec {
+    Url(String),
+    Feed(ExternalSource),
+}
+
+impl SourceSpec {
+    fn extract(arg: &Bound<'_, PyAny>) -> PyResult<SourceSpec> {
+        if let Ok(feed) = arg.cast::<PyExternalFeed>() {
+            return Ok(SourceSpec::Feed(feed.get().source()));
+        }
+        match arg.extract::<String>() {
+            Ok(url) => Ok(SourceSpec::Url(url)),
+            Err(_) => Err(config_error(format!("a source is a URL (rdt://..., natnet://...) or an ExternalFeed, not {}", arg.get_type().name()?))),
+        }
     }
 }
 
@@ -152,8 +172,8 @@ impl PySampler {
         rate_hz: f64,
         calibration: Option<String>,
         max_pressure_kpa: f64,
-        loadcell: Option<String>,
-        mocap: Option<String>,
+        loadcell: Option<&Bound<'_, PyAny>>,
+        mocap: Option<&Bound<'_, PyAny>>,
         buffer_rows: usize,
         heartbeat: bool,
         realtime_priority: Option<i32>,
@@ -179,11 +199,15 @@ impl PySampler {
             max_pressure_kpa: Some(max_pressure_kpa),
             ..PsocConfig::default()
         };
+        let specs = [loadcell, mocap].into_iter().flatten().map(SourceSpec::extract).collect::<PyResult<Vec<_>>>()?;
         let sampler = py.detach(|| -> Result<Sampler, PyErr> {
             let link = PsocLink::open(&port, psoc, &MonotonicClock).map_err(|e| psoc_err(&e))?;
             let mut sources: Vec<Box<dyn Source>> = Vec::new();
-            for url in [loadcell, mocap].into_iter().flatten() {
-                sources.push(open_source(&url).map_err(|e| source_err(&e))?);
+            for spec in specs {
+                sources.push(match spec {
+                    SourceSpec::Url(url) => open_source(&url).map_err(|e| source_err(&e))?,
+                    SourceSpec::Feed(source) => Box::new(source),
+                });
             }
             Sampler::with_parts(Some(link), sources, MonotonicClock::new(), config)
                 .map_err(|e| sampler_err(&e))

@@ -9,7 +9,20 @@ Exit codes:
        resume, locked by another process, does not parse)
   5    the link was lost mid-episode: the episode is saved up to the disconnect and marked
   130  stopped by SIGINT, 143 stopped by SIGTERM: the episode is vented and saved
-"""
+
+Load cell (--loadcell):
+  rdt://HOST[:PORT]                 ATI RDT over UDP, read by the bridge (Rust)
+  can:INTERFACE:CHANNEL[@HOST[:PORT]][?base_id=ID&cpf=N&cpt=N&timeout=S&rate=HZ]
+                                    ATI Net F/T CAN layout through python-can; a thread
+                                    requests samples at rate HZ (default max(50, 2 x --rate))
+                                    and pushes them into the bridge's sampler
+    can:socketcand:can0@127.0.0.1:29536   python-can's socketcand client (needs HOST[:PORT])
+    can:socketcand:can0                    with --emulate: the emulator's socketcand server
+    can:socketcan:can0                     a Linux SocketCAN interface
+  none                              no load cell: the forces are missing (NaN) and flagged
+  base_id is the box's base CAN ID (default 0x100, the emulator's with --emulate); cpf/cpt
+  are its counts per N / N·m (32 / 1000). A box that stops answering leaves the forces
+  missing and flagged stale, never interpolated. Real time only (not --virtual-time)."""
 from __future__ import annotations
 
 import argparse
@@ -61,7 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the actuation pattern (and the emulator)")
     p.add_argument("--resume", action="store_true", help="add episodes to an existing dataset (fps, features, calibration must match)")
     p.add_argument("--max-pressure", type=float, default=290.0, metavar="KPA", help="pressure limit the bridge enforces, kPa gauge (default 290)")
-    p.add_argument("--loadcell", help="rdt://HOST[:PORT] | can:INTERFACE:CHANNEL | none (default with --emulate: the emulator's)")
+    p.add_argument("--loadcell", help="rdt://HOST[:PORT] | can:INTERFACE:CHANNEL[@HOST[:PORT]][?...] | none "
+                   "(default with --emulate: the emulator's RDT; see 'Load cell' below)")
     p.add_argument("--mocap", help="natnet://HOST | none (default with --emulate: the emulator's)")
     p.add_argument("--calibration", type=Path, help="calibration TOML for the bridge; its hash is stored and checked on --resume")
     p.add_argument("--virtual-time", action="store_true", help="with --emulate: run in virtual time (as fast as the CPU allows)")
@@ -101,14 +115,35 @@ def _check_port(port: str) -> None:
         raise PortError(f"port {port}: permission denied (add yourself to the 'dialout' group)")
 
 
-def _check_source_url(url: str | None, flag: str, schemes: tuple[str, ...]) -> None:
-    if url is None:
+def _check_source_url(url: str | None, flag: str, schemes: tuple[str, ...], *, can_ok: bool = False) -> None:
+    if url is None or (can_ok and url.startswith("can:")):
         return
-    if url.startswith("can:"):
-        raise PortError(f"{flag} {url}: the Net F/T CAN load cell is read through python-can (psg.peripherals), "
-                        "which the sampler does not fuse yet; use rdt://HOST[:PORT] or none")
     if not url.startswith(tuple(f"{s}://" for s in schemes)):
-        raise PortError(f"{flag} {url}: expected " + " or ".join(f"{s}://HOST[:PORT]" for s in schemes) + " or none")
+        raise PortError(f"{flag} {url}: expected " + " or ".join(f"{s}://HOST[:PORT]" for s in schemes)
+                        + (" or can:INTERFACE:CHANNEL[@HOST[:PORT]]" if can_ok else "") + " or none")
+
+
+def _start_can_loadcell(io: Any, url: str, sampler_rate_hz: float, emulator: dict[str, Any] | None) -> Any:
+    """Open the Net F/T CAN load cell through python-can and start the thread that pushes
+    its readings into an ExternalFeed for the sampler; PortError if it cannot be reached."""
+    from psg.peripherals import LOADCELL_CHANNELS, CanLoadCellConfig, CanLoadCellFeeder
+
+    defaults: dict[str, Any] = {}
+    if emulator is not None:  # with --emulate, what the URL leaves out is the emulator's
+        defaults = {"endpoint": emulator["socketcand"], "channel": emulator["can_bus"], "base_id": emulator["can_base_id"]}
+    try:
+        config = CanLoadCellConfig.from_url(url, **defaults)
+    except ValueError as e:
+        raise PortError(f"--loadcell: {e}") from None
+    feed = io.ExternalFeed("loadcell", list(LOADCELL_CHANNELS))
+    feeder = CanLoadCellFeeder(config, feed, rate_hz=config.request_rate_hz or min(500.0, max(50.0, 2 * sampler_rate_hz)))
+    try:
+        feeder.start()
+    except Exception as e:  # python-can raises its own errors, OSError or ValueError for a bad interface
+        where = f" at {config.host}:{config.port}" if config.interface == "socketcand" else ""
+        raise PortError(f"--loadcell {url}: cannot open the python-can bus (interface {config.interface!r}, "
+                        f"channel {config.channel!r}{where}): {type(e).__name__}: {e}") from None
+    return feeder
 
 
 def calibration_hash(path: Path | None) -> str:
@@ -140,10 +175,13 @@ class Rig:
         self.port, self.loadcell, self.mocap = args.port, _none(args.loadcell), _none(args.mocap)
         if not args.emulate:
             _check_port(args.port)
-        _check_source_url(self.loadcell, "--loadcell", ("rdt",))
+        _check_source_url(self.loadcell, "--loadcell", ("rdt",), can_ok=True)
         _check_source_url(self.mocap, "--mocap", ("natnet",))
         self.io = _bridge()
         self.emulator = None
+        self.sampler: Any = None
+        self.can_feeder: Any = None  # the python-can thread behind a can: load cell
+        ep: dict[str, Any] | None = None
         if args.emulate:
             try:
                 self.emulator = self.io.Emulator(seed=args.seed, robot=args.robot or DEFAULT_ROBOT, behaviour="free")
@@ -154,7 +192,13 @@ class Rig:
             self.port = ep["psoc"]
             self.loadcell = f"rdt://{ep['rdt']}" if args.loadcell is None else self.loadcell
             self.mocap = f"natnet://{ep['natnet']}" if args.mocap is None else self.mocap
-        self.sampler = self.open_sampler()
+        try:
+            if self.loadcell is not None and self.loadcell.startswith("can:"):
+                self.can_feeder = _start_can_loadcell(self.io, self.loadcell, args.rate, ep)
+            self.sampler = self.open_sampler()
+        except BaseException:
+            self.close()
+            raise
         try:  # the layout follows the board: INFO's channel count, checked against --robot
             name = args.robot or (DEFAULT_ROBOT if args.emulate else None)
             self.robot: Robot = robot_for_device(int(_firmware(self.sampler).get("n_channels", 0)), name)
@@ -168,7 +212,9 @@ class Rig:
 
     def open_sampler(self) -> Any:
         a = self.args
-        kw: dict[str, Any] = {"rate_hz": a.rate, "max_pressure_kpa": a.max_pressure, "loadcell": self.loadcell, "mocap": self.mocap}
+        # a can: load cell is the feed its python-can thread pushes into (each sampler reads it afresh)
+        loadcell = self.can_feeder.feed if self.can_feeder is not None else self.loadcell
+        kw: dict[str, Any] = {"rate_hz": a.rate, "max_pressure_kpa": a.max_pressure, "loadcell": loadcell, "mocap": self.mocap}
         if a.calibration is not None:
             kw["calibration"] = str(a.calibration)
         try:
@@ -201,7 +247,7 @@ class Rig:
         return False
 
     def close(self) -> None:
-        for part in (self.sampler, self.emulator):
+        for part in (self.sampler, self.can_feeder, self.emulator):  # vent first, the emulator last
             if part is not None:
                 try:
                     part.stop()
@@ -223,7 +269,8 @@ class VirtualRig:
         self.args = args
         for flag, url in (("--loadcell", args.loadcell), ("--mocap", args.mocap)):
             if _none(url) is not None:
-                raise PortError(f"{flag} {url}: with --virtual-time only the emulator's own (default) or none")
+                raise PortError(f"{flag} {url}: with --virtual-time only the emulator's own (default) or none"
+                                + (" (python-can cannot be stepped in virtual time)" if url.startswith("can:") else ""))
         self.loadcell = args.loadcell != "none"
         self.mocap = args.mocap != "none"
         self.robot: Robot = robot_named(args.robot or DEFAULT_ROBOT)

@@ -5,11 +5,21 @@ emulator's socketcand server with ``interface="socketcand"``); the frames are
 decoded in Rust (:class:`psg._psg_io.NetFtCanDecoder`). One :meth:`read`
 sends the 1-byte short request on the base ID and waits for the two answer
 frames (base+5, base+6).
+
+Where the box is, as psg-collect's ``--loadcell`` spells it
+(:meth:`CanLoadCellConfig.from_url`)::
+
+    can:INTERFACE:CHANNEL[@HOST[:PORT]][?base_id=ID&cpf=N&cpt=N&timeout=S&rate=HZ]
+
+    can:socketcand:can0@127.0.0.1:29536   python-can's socketcand client (host and port needed)
+    can:socketcand:can0                   the same, at a default endpoint (the emulator's)
+    can:socketcan:can0                    a Linux SocketCAN interface (no host)
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from urllib.parse import parse_qsl
 
 import can
 
@@ -22,11 +32,66 @@ class CanLoadCellConfig:
 
     host: str = "127.0.0.1"  # socketcand server (the emulator binds 127.0.0.1 only)
     port: int = 29536  # socketcand's TCP port
-    channel: str = "can0"  # bus name served by socketcand
+    channel: str = "can0"  # bus name served by socketcand (or the interface's channel)
     base_id: int = 0x100  # the box's base CAN ID (DIP switches)
     counts_per_force: float = 32.0  # counts per N of the CAN values
     counts_per_torque: float = 1000.0  # counts per N·m of the CAN values
     timeout_s: float = 1.0  # longest wait for one answer
+    interface: str = "socketcand"  # python-can interface; host/port only apply to socketcand
+    request_rate_hz: float | None = None  # requests per second of a CanLoadCellFeeder; None = its default
+
+    @classmethod
+    def from_url(cls, url: str, *, endpoint: str | None = None, channel: str | None = None,
+                 base_id: int | None = None) -> CanLoadCellConfig:
+        """Parse ``can:INTERFACE:CHANNEL[@HOST[:PORT]][?key=value&...]`` (keys ``base_id``,
+        ``cpf``, ``cpt``, ``timeout``, ``rate``). ``endpoint`` (``HOST:PORT``), ``channel``
+        and ``base_id`` fill what the URL leaves out (psg-collect passes the emulator's).
+        Raises ValueError naming the URL and what is wrong."""
+
+        def bad(why: str) -> ValueError:
+            return ValueError(f"bad CAN load-cell URL {url!r}: {why} "
+                              "(expected can:INTERFACE:CHANNEL[@HOST[:PORT]][?base_id=ID&cpf=N&cpt=N&timeout=S&rate=HZ])")
+
+        if not url.startswith("can:"):
+            raise bad("it must start with 'can:'")
+        rest, _, query = url[len("can:"):].partition("?")
+        rest, at, where = rest.partition("@")
+        interface, _, chan = rest.partition(":")
+        if not interface or ":" in chan:
+            raise bad("INTERFACE and CHANNEL are separated by one ':'")
+        chan = chan or channel or ""
+        if not chan:
+            raise bad("no CHANNEL (e.g. can0)")
+        kw: dict = {"interface": interface, "channel": chan, "timeout_s": 0.25}
+        if interface == "socketcand":
+            where = where if at else (endpoint or "")
+            if not where:
+                raise bad("socketcand needs the server: can:socketcand:CHANNEL@HOST[:PORT]")
+            host, colon, port = where.rpartition(":") if ":" in where else (where, "", "")
+            if not colon:
+                host, port = where, str(cls.port)
+            if not host or not port.isdigit() or not 0 < int(port) < 65536:
+                raise bad(f"{where!r} is not HOST[:PORT]")
+            kw.update(host=host, port=int(port))
+        elif at:
+            raise bad(f"@HOST applies to socketcand only, not to the {interface!r} interface")
+        if base_id is not None:
+            kw["base_id"] = base_id
+        keys = {"base_id": ("base_id", lambda v: int(v, 0)), "cpf": ("counts_per_force", float),
+                "cpt": ("counts_per_torque", float), "timeout": ("timeout_s", float), "rate": ("request_rate_hz", float)}
+        for key, value in parse_qsl(query, keep_blank_values=True, strict_parsing=bool(query)) if query else []:
+            if key not in keys:
+                raise bad(f"unknown parameter {key!r} (known: {', '.join(keys)})")
+            field, conv = keys[key]
+            try:
+                kw[field] = conv(value)
+            except ValueError:
+                raise bad(f"{key}={value!r} is not a number") from None
+            if key != "base_id" and not kw[field] > 0:
+                raise bad(f"{key}={value!r} must be positive")
+        if not 0 <= kw.get("base_id", cls.base_id) <= 0x7FF - 6:
+            raise bad(f"base_id {kw['base_id']:#x}: base+6 must be a standard 11-bit id")
+        return replace(cls(), **kw)
 
 
 @dataclass(frozen=True)
@@ -49,6 +114,7 @@ class CanLoadCellStats:
     gaps: int = 0  # samples skipped per the box's counter
     timeouts: int = 0  # reads that got no complete answer in time
     foreign_frames: int = 0  # frames for other IDs (ignored)
+    late_frames: int = 0  # frames that arrived after their read timed out (discarded by drain)
 
 
 class CanLoadCell:
@@ -67,9 +133,11 @@ class CanLoadCell:
             counts_per_torque=self.config.counts_per_torque,
         )
         self._own_bus = bus is None
-        self.bus = bus or can.Bus(
-            interface="socketcand", host=self.config.host, port=self.config.port, channel=self.config.channel
-        )
+        if bus is None:
+            c = self.config
+            where = {"host": c.host, "port": c.port} if c.interface == "socketcand" else {}
+            bus = can.Bus(interface=c.interface, channel=c.channel, **where)
+        self.bus = bus
         self.stats = CanLoadCellStats()
 
     def _send(self, request: tuple[int, bytes]) -> None:
@@ -109,6 +177,15 @@ class CanLoadCell:
             )
         self.stats.timeouts += 1
         raise DeviceTimeout(f"no Net F/T CAN answer from base id {self.config.base_id:#x} within {timeout} s")
+
+    def drain(self) -> int:
+        """Discard frames already received (answers to a request that timed out: reading
+        them later would pass an old sample off as new); returns how many."""
+        n = 0
+        while self.bus.recv(timeout=0) is not None:
+            n += 1
+        self.stats.late_frames += n
+        return n
 
     def close(self) -> None:
         """Shut the bus down if this reader opened it."""
