@@ -7,7 +7,7 @@ those features and the matching flag bit set. Nothing is ever interpolated.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -117,19 +117,6 @@ def rows_to_table(rows: np.ndarray, layout: FeatureLayout, quality: QualitySpec,
 def missing_flags(features: np.ndarray) -> np.ndarray:
     """``FLAG_MISSING`` where a row has any NaN feature, else 0 (uint32)."""
     return np.where(np.isnan(features).any(axis=1), FLAG_MISSING, 0).astype(np.uint32)
-
-
-@dataclass
-class EpisodeStats:
-    """Counters of one episode, written into its index line."""
-
-    drops: int = 0  # ticks with no device sample (placeholder rows) plus frames lost on the link
-    overruns: int = 0  # sampler ticks that woke late
-    crc_errors: int = 0  # frames rejected for a bad CRC
-    extra: dict[str, Any] = field(default_factory=dict)  # other counters from the bridge
-
-    def to_json(self) -> dict[str, Any]:
-        return {"drops": int(self.drops), "overruns": int(self.overruns), "crc_errors": int(self.crc_errors), **self.extra}
 
 
 def column_names(layout: FeatureLayout, quality: QualitySpec) -> Sequence[str]:
