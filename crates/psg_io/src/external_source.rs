@@ -29,10 +29,18 @@ use crate::source::{flags, Reading, Source, SourceError, SourceStats};
 pub enum ExternalFeedError {
     /// The feed was built with other channels.
     #[error("feed {name:?} has {expected} channels, the push has {got} values")]
-    WrongLength { name: String, expected: usize, got: usize },
+    WrongLength {
+        name: String,
+        expected: usize,
+        got: usize,
+    },
     /// Only finite values or NaN (missing) are readings.
     #[error("feed {name:?}: value {index} = {value} is infinite (use NaN for a missing value)")]
-    Infinite { name: String, index: usize, value: f64 },
+    Infinite {
+        name: String,
+        index: usize,
+        value: f64,
+    },
     /// `close()` was called.
     #[error("feed {name:?} is closed")]
     Closed { name: String },
@@ -84,27 +92,51 @@ pub struct ExternalFeed {
 impl ExternalFeed {
     /// A feed named `name` (the column prefix, e.g. `"loadcell"`) with
     /// `channels`, stamping pushes with `clock`.
-    pub fn new(name: &str, channels: &[&str], clock: Arc<dyn Clock>) -> Result<ExternalFeed, ExternalFeedError> {
+    pub fn new(
+        name: &str,
+        channels: &[&str],
+        clock: Arc<dyn Clock>,
+    ) -> Result<ExternalFeed, ExternalFeedError> {
         let bad = |why: String| Err(ExternalFeedError::Config(why));
-        let plain = |s: &str| !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+        let plain =
+            |s: &str| !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
         if !plain(name) {
-            return bad(format!("name {name:?} must be non-empty letters, digits or '_'"));
+            return bad(format!(
+                "name {name:?} must be non-empty letters, digits or '_'"
+            ));
         }
         if channels.is_empty() {
             return bad(format!("feed {name:?} needs at least one channel"));
         }
         if let Some(c) = channels.iter().find(|c| !plain(c)) {
-            return bad(format!("channel {c:?} of feed {name:?} must be non-empty letters, digits or '_'"));
+            return bad(format!(
+                "channel {c:?} of feed {name:?} must be non-empty letters, digits or '_'"
+            ));
         }
         let mut unique = channels.to_vec();
         unique.sort_unstable();
         unique.dedup();
         if unique.len() != channels.len() {
-            return bad(format!("channels of feed {name:?} must be unique: {channels:?}"));
+            return bad(format!(
+                "channels of feed {name:?} must be unique: {channels:?}"
+            ));
         }
-        let slot = Slot { latest: None, pushes: 0, stats: SourceStats::default(), down: false, closed: false };
-        let shared = Shared { name: name.into(), channels: channels.iter().map(|c| c.to_string()).collect(), slot: Mutex::new(slot) };
-        Ok(ExternalFeed { shared: Arc::new(shared), clock })
+        let slot = Slot {
+            latest: None,
+            pushes: 0,
+            stats: SourceStats::default(),
+            down: false,
+            closed: false,
+        };
+        let shared = Shared {
+            name: name.into(),
+            channels: channels.iter().map(|c| c.to_string()).collect(),
+            slot: Mutex::new(slot),
+        };
+        Ok(ExternalFeed {
+            shared: Arc::new(shared),
+            clock,
+        })
     }
 
     pub fn name(&self) -> &str {
@@ -117,7 +149,11 @@ impl ExternalFeed {
     /// A sampler-side reader of this feed. Any number may exist (a sampler
     /// reopened after a reconnect gets a fresh one); each sees the newest push.
     pub fn source(&self) -> ExternalSource {
-        ExternalSource { shared: self.shared.clone(), latest: None, seen: 0 }
+        ExternalSource {
+            shared: self.shared.clone(),
+            latest: None,
+            seen: 0,
+        }
     }
 
     /// Store one reading, stamped now. `values` has one entry per channel;
@@ -126,10 +162,18 @@ impl ExternalFeed {
     pub fn push(&self, values: &[f64], bits: u32) -> Result<(), ExternalFeedError> {
         let name = || self.shared.name.clone();
         if values.len() != self.shared.channels.len() {
-            return Err(ExternalFeedError::WrongLength { name: name(), expected: self.shared.channels.len(), got: values.len() });
+            return Err(ExternalFeedError::WrongLength {
+                name: name(),
+                expected: self.shared.channels.len(),
+                got: values.len(),
+            });
         }
         if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| v.is_infinite()) {
-            return Err(ExternalFeedError::Infinite { name: name(), index, value });
+            return Err(ExternalFeedError::Infinite {
+                name: name(),
+                index,
+                value,
+            });
         }
         let mut bits = bits;
         if values.iter().any(|v| v.is_nan()) {
@@ -144,7 +188,15 @@ impl ExternalFeed {
         slot.stats.packets += 1;
         slot.down = false;
         let n = slot.pushes;
-        slot.latest = Some((n, Reading { host_ns, device_us: None, values: values.to_vec(), flags: bits }));
+        slot.latest = Some((
+            n,
+            Reading {
+                host_ns,
+                device_us: None,
+                values: values.to_vec(),
+                flags: bits,
+            },
+        ));
         Ok(())
     }
 
@@ -219,7 +271,9 @@ impl Source for ExternalSource {
             }
         }
         if slot.down || slot.closed {
-            return Err(SourceError::Disconnected { name: self.shared.name.clone() });
+            return Err(SourceError::Disconnected {
+                name: self.shared.name.clone(),
+            });
         }
         Ok(())
     }
@@ -251,7 +305,11 @@ mod tests {
         clock.advance_to(5_000);
         source.poll(5_000).unwrap();
         let r = source.latest().unwrap();
-        assert_eq!((r.host_ns, r.values[0]), (1_000, 1.0), "stamped at the push, not at the poll");
+        assert_eq!(
+            (r.host_ns, r.values[0]),
+            (1_000, 1.0),
+            "stamped at the push, not at the poll"
+        );
         assert_eq!(r.flags, flags::SATURATED | flags::MISSING);
         // Nothing new: the same reading, its age keeps growing.
         source.poll(9_000).unwrap();
@@ -268,13 +326,32 @@ mod tests {
         let clock = VirtualClock::new(0);
         let feed = feed(clock);
         let mut source = feed.source();
-        assert!(matches!(feed.push(&[1.0], 0), Err(ExternalFeedError::WrongLength { expected: 2, got: 1, .. })));
-        assert!(matches!(feed.push(&[f64::INFINITY, 0.0], 0), Err(ExternalFeedError::Infinite { index: 0, .. })));
+        assert!(matches!(
+            feed.push(&[1.0], 0),
+            Err(ExternalFeedError::WrongLength {
+                expected: 2,
+                got: 1,
+                ..
+            })
+        ));
+        assert!(matches!(
+            feed.push(&[f64::INFINITY, 0.0], 0),
+            Err(ExternalFeedError::Infinite { index: 0, .. })
+        ));
         source.poll(10).unwrap();
         assert!(source.latest().is_none());
         assert_eq!(feed.pushes(), 0);
-        for (name, channels) in [("", vec!["a"]), ("load cell", vec!["a"]), ("x", vec![]), ("x", vec!["a", "a"]), ("x", vec!["a.b"])] {
-            assert!(ExternalFeed::new(name, &channels, VirtualClock::new(0)).is_err(), "{name:?} {channels:?}");
+        for (name, channels) in [
+            ("", vec!["a"]),
+            ("load cell", vec!["a"]),
+            ("x", vec![]),
+            ("x", vec!["a", "a"]),
+            ("x", vec!["a.b"]),
+        ] {
+            assert!(
+                ExternalFeed::new(name, &channels, VirtualClock::new(0)).is_err(),
+                "{name:?} {channels:?}"
+            );
         }
     }
 
@@ -286,15 +363,37 @@ mod tests {
         feed.push(&[1.0, 2.0], 0).unwrap();
         feed.disconnected();
         feed.disconnected();
-        assert!(matches!(source.poll(10), Err(SourceError::Disconnected { .. })));
-        assert_eq!(source.latest().unwrap().values, vec![1.0, 2.0], "the last value stays, flagged by the sampler");
+        assert!(matches!(
+            source.poll(10),
+            Err(SourceError::Disconnected { .. })
+        ));
+        assert_eq!(
+            source.latest().unwrap().values,
+            vec![1.0, 2.0],
+            "the last value stays, flagged by the sampler"
+        );
         feed.push(&[3.0, 4.0], 0).unwrap();
         source.poll(20).unwrap();
-        feed.count(ExternalCounts { malformed: 2, gaps: 3, crc_errors: 0 });
+        feed.count(ExternalCounts {
+            malformed: 2,
+            gaps: 3,
+            crc_errors: 0,
+        });
         let stats = source.stats();
-        assert_eq!((stats.packets, stats.malformed, stats.gaps, stats.disconnects), (2, 2, 3, 1));
+        assert_eq!(
+            (
+                stats.packets,
+                stats.malformed,
+                stats.gaps,
+                stats.disconnects
+            ),
+            (2, 2, 3, 1)
+        );
         drop(feed);
-        assert!(matches!(source.poll(30), Err(SourceError::Disconnected { .. })), "a dropped feed is a lost link");
+        assert!(
+            matches!(source.poll(30), Err(SourceError::Disconnected { .. })),
+            "a dropped feed is a lost link"
+        );
         assert_eq!(source.stats().disconnects, 2);
     }
 }

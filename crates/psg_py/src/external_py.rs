@@ -41,7 +41,12 @@ impl PyExternalFeed {
     #[new]
     fn new(name: &str, channels: Vec<String>) -> PyResult<Self> {
         let channels: Vec<&str> = channels.iter().map(String::as_str).collect();
-        let inner = ExternalFeed::new(name, &channels, MonotonicClock::new() as Arc<dyn psg_io::clock::Clock>).map_err(feed_err)?;
+        let inner = ExternalFeed::new(
+            name,
+            &channels,
+            MonotonicClock::new() as Arc<dyn psg_io::clock::Clock>,
+        )
+        .map_err(feed_err)?;
         Ok(PyExternalFeed { inner })
     }
 
@@ -63,7 +68,11 @@ impl PyExternalFeed {
     /// Add to the reader's error counters (they show in the sampler's stats).
     #[pyo3(signature = (*, malformed = 0, gaps = 0, crc_errors = 0))]
     fn count(&self, malformed: u64, gaps: u64, crc_errors: u64) {
-        self.inner.count(ExternalCounts { malformed, gaps, crc_errors });
+        self.inner.count(ExternalCounts {
+            malformed,
+            gaps,
+            crc_errors,
+        });
     }
 
     /// The reader lost its link: rows are flagged disconnected until the next push.
