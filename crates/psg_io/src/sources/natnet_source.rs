@@ -89,7 +89,6 @@ pub struct NatNetSource {
     latest: Option<Reading>,
     stats: SourceStats,
     last_error: Option<NatNetError>,
-    last_heard_ns: Option<u64>,
     last_keepalive_ns: Option<u64>,
     last_connect_ns: Option<u64>,
 }
@@ -117,7 +116,6 @@ impl NatNetSource {
             latest: None,
             stats: SourceStats::default(),
             last_error: None,
-            last_heard_ns: None,
             last_keepalive_ns: None,
             last_connect_ns: None,
         };
@@ -202,8 +200,7 @@ impl NatNetSource {
     fn take_frame(&mut self, frame: &FrameOfData, now_ns: u64) {
         self.stats.packets += 1;
         self.stats.gaps += self.frames.observe(frame.frame_number);
-        self.last_heard_ns = Some(now_ns);
-        self.link.heard();
+        self.link.heard(now_ns);
         let per_model = usize::from(self.cfg.markers_per_model);
         let mut values = vec![f64::NAN; 3 * self.cfg.marker_count()];
         for m in &frame.labeled_markers {
@@ -256,9 +253,8 @@ impl Source for NatNetSource {
         let drained = self.drain(&mut buf, now_ns);
         self.buf = buf;
         let refused = drained?;
-        let heard = *self.last_heard_ns.get_or_insert(now_ns);
+        let silence = self.link.silence_ns(now_ns);
         let last_connect = *self.last_connect_ns.get_or_insert(now_ns);
-        let silence = now_ns.saturating_sub(heard);
         if silence >= self.cfg.reconnect_after_ns
             && now_ns.saturating_sub(last_connect) >= self.cfg.reconnect_after_ns
         {

@@ -74,8 +74,6 @@ pub struct RdtSource {
     latest: Option<Reading>,
     stats: SourceStats,
     last_error: Option<RdtError>,
-    /// Sampler time of the last record, or of the last request when none came since.
-    last_heard_ns: Option<u64>,
     last_request_ns: Option<u64>,
 }
 
@@ -92,7 +90,6 @@ impl RdtSource {
             latest: None,
             stats: SourceStats::default(),
             last_error: None,
-            last_heard_ns: None,
             last_request_ns: None,
         };
         source.send(RdtCommand::RealTime)?;
@@ -171,8 +168,7 @@ impl Source for RdtSource {
                 Received::Datagram(n) => match decode_records(&buf[..n]) {
                     Ok(records) => {
                         records.iter().for_each(|r| self.take_record(r, now_ns));
-                        self.last_heard_ns = Some(now_ns);
-                        self.link.heard();
+                        self.link.heard(now_ns);
                     }
                     Err(e) => {
                         self.stats.malformed += 1;
@@ -183,8 +179,7 @@ impl Source for RdtSource {
                 Received::Refused => break true,
             }
         };
-        let heard = *self.last_heard_ns.get_or_insert(now_ns);
-        let silence = now_ns.saturating_sub(heard);
+        let silence = self.link.silence_ns(now_ns);
         let since_request = now_ns.saturating_sub(*self.last_request_ns.get_or_insert(now_ns));
         if silence >= self.cfg.rerequest_after_ns && since_request >= self.cfg.rerequest_after_ns {
             self.last_request_ns = Some(now_ns);

@@ -1,6 +1,7 @@
 //! The client side that the RDT and NatNet sources share: a connected,
-//! non-blocking UDP socket (a sampler tick never waits on it), and the latch
-//! that counts each loss of the device once in `SourceStats::disconnects`.
+//! non-blocking UDP socket (a sampler tick never waits on it), how long the
+//! device has been silent, and the latch that counts each loss of the device
+//! once in `SourceStats::disconnects`.
 use std::io::{self, ErrorKind};
 use std::net::{SocketAddr, UdpSocket};
 use std::time::Duration;
@@ -22,6 +23,8 @@ pub(crate) struct UdpClient {
     socket: UdpSocket,
     /// The source's name, reported in `SourceError::Disconnected`.
     name: &'static str,
+    /// Sampler time the device was last heard from (the first poll's, before that).
+    last_heard_ns: Option<u64>,
     /// Set when the device is reported lost, cleared when it is heard again.
     silent: bool,
 }
@@ -41,6 +44,7 @@ impl UdpClient {
         Ok(UdpClient {
             socket,
             name,
+            last_heard_ns: None,
             silent: false,
         })
     }
@@ -93,9 +97,15 @@ impl UdpClient {
         }
     }
 
-    /// The device was heard from: its next loss counts again.
-    pub(crate) fn heard(&mut self) {
+    /// The device was heard from at `now_ns`: its next loss counts again.
+    pub(crate) fn heard(&mut self, now_ns: u64) {
+        self.last_heard_ns = Some(now_ns);
         self.silent = false;
+    }
+
+    /// How long the device has been silent at `now_ns` (the first call starts the count).
+    pub(crate) fn silence_ns(&mut self, now_ns: u64) -> u64 {
+        now_ns.saturating_sub(*self.last_heard_ns.get_or_insert(now_ns))
     }
 
     /// The error for a lost device, counted in `stats` once per loss.
