@@ -47,15 +47,17 @@ PRESETS: dict[str, dict[str, Any]] = {
     # The paper's sizes and full training; meant for a GPU.
     "paper": dict(threads=0),
     # The paper's split (first 9000 / last 3000 samples per scenario) with CPU-sized models: the whole of
-    # experiment A in about 15 minutes on a 2-core CPU. The inference model gets 25 mini-batches per epoch
-    # whatever the set's size, at most 40 epochs (1000 Adam steps; its validation loss is near its plateau
-    # there) and is trained on Overall only; per-scenario rows score those models on each scenario's test
-    # windows. The GANs' recurrent nets cost about 0.1 s per step on one core, so 150 iterations per phase
-    # (24-step windows, TimeGAN's length) is what fits: far too few for good synthetic data.
+    # experiment A in about 15 minutes on a 2-core CPU. The inference model is trained on Overall only
+    # (per-scenario rows score those models on each scenario's test windows) with 50 mini-batches of 32 per
+    # epoch whatever the set's size, at most 45 epochs: on emulator data its validation loss reaches its
+    # plateau after about 2000 Adam steps at lr 6e-3 (1000 steps at 3e-3 left some seeds stuck at 3x the
+    # loss). The GANs' recurrent nets cost about 0.1 s (TTGAN) / 0.2 s (TimeGAN) per step on one core, so
+    # 120 iterations per phase (24-step windows, TimeGAN's length) is what fits: far too few for good
+    # synthetic data.
     "quick": dict(
         window=24, train_samples=9000, test_samples=3000, stride=2, test_stride=4, runs=3, per_scenario=False,
-        inference_preset="quick", max_epochs=40, batches_per_epoch=25, patience=6, batch_size=64, lr=3e-3,
-        gan_preset="tiny", timegan_preset="tiny", gan_iterations=150,
+        inference_preset="quick", max_epochs=45, batches_per_epoch=50, patience=8, batch_size=32, lr=6e-3,
+        gan_preset="tiny", timegan_preset="tiny", gan_iterations=120,
         gan_args=dict(batch_size=64, log_every=50, checkpoint_every=0,
                       model_args=dict(hidden=24, d_model=32, n_blocks=1, n_heads=2, d_ff=64)),
         predictive_epochs=10, predictive_iterations=300, tsne_points=300,
