@@ -9,15 +9,15 @@
 //!
 //! Nothing here links Python: `cargo test -p psg_io` runs without libpython.
 
+pub mod clock;
 pub mod codec;
+pub mod dtw;
 pub mod error;
 pub mod external_source;
 pub mod protocol;
+pub mod psoc;
+pub mod sampler;
 pub mod sensors;
-pub mod clock;
 pub mod source;
 pub mod sources;
 pub mod transport;
-pub mod psoc;
-pub mod sampler;
-pub mod dtw;
