@@ -24,7 +24,13 @@ struct TestSource {
 
 impl TestSource {
     fn new(name: &str) -> Self {
-        TestSource { name: name.into(), channels: vec!["count".into(), "half".into()], polls: 0, latest: None, slow: None }
+        TestSource {
+            name: name.into(),
+            channels: vec!["count".into(), "half".into()],
+            polls: 0,
+            latest: None,
+            slow: None,
+        }
     }
 }
 
@@ -37,7 +43,12 @@ impl Source for TestSource {
     }
     fn poll(&mut self, now_ns: u64) -> Result<(), SourceError> {
         self.polls += 1;
-        self.latest = Some(Reading { host_ns: now_ns, device_us: Some(now_ns / 1000), values: vec![self.polls as f64, self.polls as f64 / 2.0], flags: 0 });
+        self.latest = Some(Reading {
+            host_ns: now_ns,
+            device_us: Some(now_ns / 1000),
+            values: vec![self.polls as f64, self.polls as f64 / 2.0],
+            flags: 0,
+        });
         if let Some((clock, every, ns)) = &self.slow {
             if self.polls % every == 0 {
                 clock.sleep_until(clock.now_ns() + ns);
@@ -49,7 +60,10 @@ impl Source for TestSource {
         self.latest.as_ref()
     }
     fn stats(&self) -> SourceStats {
-        SourceStats { packets: self.polls, ..SourceStats::default() }
+        SourceStats {
+            packets: self.polls,
+            ..SourceStats::default()
+        }
     }
 }
 
@@ -82,15 +96,25 @@ fn append(all: &mut Batch, b: Batch) {
 }
 
 fn config(rate_hz: f64, max_ticks: u64) -> SamplerConfig {
-    SamplerConfig { rate_hz, max_ticks: Some(max_ticks), ..SamplerConfig::default() }
+    SamplerConfig {
+        rate_hz,
+        max_ticks: Some(max_ticks),
+        ..SamplerConfig::default()
+    }
 }
 
 #[test]
 fn virtual_time_gives_exact_ticks_without_overruns() {
     let clock = VirtualClock::new(5_000_000_000);
-    let sources: Vec<Box<dyn Source>> = vec![Box::new(TestSource::new("a")), Box::new(TestSource::new("b"))];
+    let sources: Vec<Box<dyn Source>> = vec![
+        Box::new(TestSource::new("a")),
+        Box::new(TestSource::new("b")),
+    ];
     let sampler = Sampler::with_parts(None, sources, clock.clone(), config(10.0, 1000)).unwrap();
-    assert_eq!(sampler.columns(), &["a.count", "a.half", "b.count", "b.half"]);
+    assert_eq!(
+        sampler.columns(),
+        &["a.count", "a.half", "b.count", "b.half"]
+    );
     let handle = sampler.start().unwrap();
     let batch = read_all(&handle);
     handle.stop();
@@ -102,9 +126,15 @@ fn virtual_time_gives_exact_ticks_without_overruns() {
     assert_eq!(batch.values.len(), 4000);
     assert_eq!(&batch.values[4 * 999..], &[1000.0, 500.0, 1000.0, 500.0]);
     assert!(batch.ages_ms.iter().all(|&a| a == 0.0));
-    assert!(batch.flags.iter().all(|&f| f == 0), "clean rows carry no flags");
+    assert!(
+        batch.flags.iter().all(|&f| f == 0),
+        "clean rows carry no flags"
+    );
     let stats = handle.stats();
-    assert_eq!((stats.ticks, stats.overruns, stats.dropped_rows), (1000, 0, 0));
+    assert_eq!(
+        (stats.ticks, stats.overruns, stats.dropped_rows),
+        (1000, 0, 0)
+    );
     assert_eq!((stats.p50_ms, stats.p99_ms, stats.max_ms), (0.0, 0.0, 0.0));
     assert_eq!(stats.sources.len(), 2);
     assert_eq!(stats.sources[0].1.packets, 1000);
@@ -115,8 +145,14 @@ fn virtual_time_gives_exact_ticks_without_overruns() {
 #[test]
 fn a_full_buffer_drops_new_rows_and_counts_them() {
     let clock = VirtualClock::new(0);
-    let cfg = SamplerConfig { buffer_rows: 10, ..config(100.0, 25) };
-    let handle = Sampler::with_parts(None, vec![Box::new(TestSource::new("a"))], clock, cfg).unwrap().start().unwrap();
+    let cfg = SamplerConfig {
+        buffer_rows: 10,
+        ..config(100.0, 25)
+    };
+    let handle = Sampler::with_parts(None, vec![Box::new(TestSource::new("a"))], clock, cfg)
+        .unwrap()
+        .start()
+        .unwrap();
     let deadline = Instant::now() + Duration::from_secs(10);
     while handle.is_running() {
         assert!(Instant::now() < deadline);
@@ -125,7 +161,11 @@ fn a_full_buffer_drops_new_rows_and_counts_them() {
     let stats = handle.stats();
     assert_eq!(stats.dropped_rows, 15);
     let batch = handle.read(Some(Duration::ZERO));
-    assert_eq!(batch.tick, (0..10).collect::<Vec<u64>>(), "the buffered rows are kept");
+    assert_eq!(
+        batch.tick,
+        (0..10).collect::<Vec<u64>>(),
+        "the buffered rows are kept"
+    );
     handle.stop();
 }
 
@@ -135,7 +175,10 @@ fn missed_ticks_are_skipped_and_counted_never_bunched() {
     let mut slow = TestSource::new("slow");
     // Every 7th poll takes 2.5 periods: the next tick is missed.
     slow.slow = Some((clock.clone(), 7, 250_000_000));
-    let handle = Sampler::with_parts(None, vec![Box::new(slow)], clock, config(10.0, 70)).unwrap().start().unwrap();
+    let handle = Sampler::with_parts(None, vec![Box::new(slow)], clock, config(10.0, 70))
+        .unwrap()
+        .start()
+        .unwrap();
     let batch = read_all(&handle);
     handle.stop();
     let stats = handle.stats();
@@ -148,14 +191,29 @@ fn missed_ticks_are_skipped_and_counted_never_bunched() {
         assert!(w[1] > w[0]);
     }
     for (i, (&t, &k)) in batch.host_time_s.iter().zip(&batch.tick).enumerate() {
-        assert!((t - k as f64 * 0.1).abs() < 1e-9, "row {i} (tick {k}) at {t}: off its deadline");
+        assert!(
+            (t - k as f64 * 0.1).abs() < 1e-9,
+            "row {i} (tick {k}) at {t}: off its deadline"
+        );
     }
     for (i, w) in batch.host_time_s.windows(2).enumerate() {
-        assert!(w[1] - w[0] >= 0.1 - 1e-9, "rows {i},{} bunched: {w:?}", i + 1);
+        assert!(
+            w[1] - w[0] >= 0.1 - 1e-9,
+            "rows {i},{} bunched: {w:?}",
+            i + 1
+        );
     }
-    let flagged = batch.flags.iter().filter(|&&f| f & row_flags::AFTER_OVERRUN != 0).count();
+    let flagged = batch
+        .flags
+        .iter()
+        .filter(|&&f| f & row_flags::AFTER_OVERRUN != 0)
+        .count();
     assert_eq!(flagged, 9);
-    assert!(stats.max_ms >= 150.0 - 1e-6, "lateness of the late ticks is recorded: {}", stats.max_ms);
+    assert!(
+        stats.max_ms >= 150.0 - 1e-6,
+        "lateness of the late ticks is recorded: {}",
+        stats.max_ms
+    );
 }
 
 #[test]
@@ -179,13 +237,22 @@ fn stale_and_missing_sources_are_flagged() {
         }
     }
     let clock = VirtualClock::new(0);
-    let sources: Vec<Box<dyn Source>> = vec![Box::new(TestSource::new("ok")), Box::new(Silent(vec!["x".into()]))];
-    let handle = Sampler::with_parts(None, sources, clock, config(10.0, 3)).unwrap().start().unwrap();
+    let sources: Vec<Box<dyn Source>> = vec![
+        Box::new(TestSource::new("ok")),
+        Box::new(Silent(vec!["x".into()])),
+    ];
+    let handle = Sampler::with_parts(None, sources, clock, config(10.0, 3))
+        .unwrap()
+        .start()
+        .unwrap();
     let batch = read_all(&handle);
     handle.stop();
     for (i, &f) in batch.flags.iter().enumerate() {
         assert!(f & row_flags::MISSING != 0 && f & row_flags::PARTIAL != 0);
-        assert!(f & (1 << (row_flags::STALE_SOURCE_BASE + 1)) != 0, "source 1 is the stale one");
+        assert!(
+            f & (1 << (row_flags::STALE_SOURCE_BASE + 1)) != 0,
+            "source 1 is the stale one"
+        );
         assert!(f & (1 << row_flags::STALE_SOURCE_BASE) == 0);
         assert!(batch.values[i * 3 + 2].is_nan());
         assert!(batch.ages_ms[i * 2 + 1].is_nan());
@@ -200,8 +267,12 @@ fn device_sampler(cfg: SamplerConfig) -> (Sampler, Arc<Mutex<TestDevice>>) {
     let clock = VirtualClock::new(1_000_000_000);
     let stepped = device.clone();
     clock.on_advance(Box::new(move |now| stepped.lock().unwrap().step_to(now)));
-    let link = PsocLink::with_transport(Box::new(host), None, PsocConfig::default(), &*clock).unwrap();
-    (Sampler::with_parts(Some(link), vec![], clock, cfg).unwrap(), device)
+    let link =
+        PsocLink::with_transport(Box::new(host), None, PsocConfig::default(), &*clock).unwrap();
+    (
+        Sampler::with_parts(Some(link), vec![], clock, cfg).unwrap(),
+        device,
+    )
 }
 
 #[test]
@@ -221,73 +292,149 @@ fn device_rows_heartbeat_controller_and_vent_on_stop() {
     assert_eq!(stats.overruns, 0);
     let link = stats.link.clone().unwrap();
     assert_eq!(link.clamped, 1);
-    assert!(stats.errors.iter().any(|e| e.contains("tick 10")), "{:?}", stats.errors);
+    assert!(
+        stats.errors.iter().any(|e| e.contains("tick 10")),
+        "{:?}",
+        stats.errors
+    );
     let received = device.lock().unwrap().received.clone();
-    let heartbeats = received.iter().filter(|m| matches!(m, Message::Heartbeat)).count();
-    assert!(heartbeats >= 45, "one heartbeat per 10 Hz tick, got {heartbeats}");
-    assert_eq!(&received[received.len() - 2..], &[Message::Vent, Message::Stop]);
-    let duties: Vec<_> = received.iter().filter_map(|m| if let Message::SetDuty(d) = m { Some(d.duty) } else { None }).collect();
+    let heartbeats = received
+        .iter()
+        .filter(|m| matches!(m, Message::Heartbeat))
+        .count();
+    assert!(
+        heartbeats >= 45,
+        "one heartbeat per 10 Hz tick, got {heartbeats}"
+    );
+    assert_eq!(
+        &received[received.len() - 2..],
+        &[Message::Vent, Message::Stop]
+    );
+    let duties: Vec<_> = received
+        .iter()
+        .filter_map(|m| {
+            if let Message::SetDuty(d) = m {
+                Some(d.duty)
+            } else {
+                None
+            }
+        })
+        .collect();
     assert_eq!(duties.len(), 1);
     assert_eq!(duties[0][2], (0.58f64 * 65535.0).floor() as u16);
     // Rows: device time present, pressure follows the duty (instant regulator).
     let k = handle.columns().len();
     assert!(batch.device_time_us.iter().all(|t| t.is_finite()));
     let row = 40;
-    assert!((batch.values[row * k] - 100.0).abs() < 2.0, "p0 {}", batch.values[row * k]);
+    assert!(
+        (batch.values[row * k] - 100.0).abs() < 2.0,
+        "p0 {}",
+        batch.values[row * k]
+    );
     assert!((batch.values[row * k + 1] - 200.0).abs() < 2.0);
     assert!(batch.flags[5] & row_flags::VENTED != 0 && batch.flags[row] & row_flags::VENTED == 0);
-    assert!(batch.ages_ms.iter().all(|&a| (0.0..=15.0).contains(&a)), "device stream at 100 Hz stays fresh");
+    assert!(
+        batch.ages_ms.iter().all(|&a| (0.0..=15.0).contains(&a)),
+        "device stream at 100 Hz stays fresh"
+    );
 }
 
 #[test]
 fn commands_are_refused_synchronously() {
     let (sampler, device) = device_sampler(config(10.0, 5));
     let handle = sampler.start().unwrap();
-    for bad in [vec![f64::NAN, 0.0, 0.0], vec![-1.0, 0.0, 0.0], vec![1.5, 0.0, 0.0], vec![0.1]] {
+    for bad in [
+        vec![f64::NAN, 0.0, 0.0],
+        vec![-1.0, 0.0, 0.0],
+        vec![1.5, 0.0, 0.0],
+        vec![0.1],
+    ] {
         assert!(handle.set_duty(bad).is_err());
     }
     let _ = read_all(&handle);
     handle.stop();
-    assert!(!device.lock().unwrap().received.iter().any(|m| matches!(m, Message::SetDuty(_))));
+    assert!(!device
+        .lock()
+        .unwrap()
+        .received
+        .iter()
+        .any(|m| matches!(m, Message::SetDuty(_))));
 }
 
 #[test]
 fn real_clock_ticks_on_absolute_deadlines() {
-    let handle = Sampler::with_parts(None, vec![Box::new(TestSource::new("a"))], MonotonicClock::new(), config(200.0, 60))
-        .unwrap()
-        .start()
-        .unwrap();
+    let handle = Sampler::with_parts(
+        None,
+        vec![Box::new(TestSource::new("a"))],
+        MonotonicClock::new(),
+        config(200.0, 60),
+    )
+    .unwrap()
+    .start()
+    .unwrap();
     let batch = read_all(&handle);
     handle.stop();
     let stats = handle.stats();
-    assert_eq!(batch.len() as u64 + stats.overruns, batch.tick.last().unwrap() + 1);
+    assert_eq!(
+        batch.len() as u64 + stats.overruns,
+        batch.tick.last().unwrap() + 1
+    );
     let span = batch.host_time_s.last().unwrap() - batch.host_time_s[0];
     let ideal = (batch.tick.last().unwrap() - batch.tick[0]) as f64 * 0.005;
     assert!((span - ideal).abs() < 0.004, "drifted: {span} vs {ideal}");
-    assert!(stats.p50_ms.is_finite() && stats.max_ms >= stats.p99_ms && stats.p99_ms >= stats.p50_ms);
+    assert!(
+        stats.p50_ms.is_finite() && stats.max_ms >= stats.p99_ms && stats.p99_ms >= stats.p50_ms
+    );
 }
 
 #[test]
 fn stop_is_prompt_even_at_one_hertz() {
-    let cfg = SamplerConfig { rate_hz: 1.0, ..SamplerConfig::default() };
-    let handle = Sampler::with_parts(None, vec![Box::new(TestSource::new("a"))], MonotonicClock::new(), cfg).unwrap().start().unwrap();
+    let cfg = SamplerConfig {
+        rate_hz: 1.0,
+        ..SamplerConfig::default()
+    };
+    let handle = Sampler::with_parts(
+        None,
+        vec![Box::new(TestSource::new("a"))],
+        MonotonicClock::new(),
+        cfg,
+    )
+    .unwrap()
+    .start()
+    .unwrap();
     let first = handle.read(Some(Duration::from_secs(5)));
     assert_eq!(first.tick, vec![0]);
     let started = Instant::now();
     handle.stop();
-    assert!(started.elapsed() < Duration::from_millis(500), "stop took {:?}", started.elapsed());
+    assert!(
+        started.elapsed() < Duration::from_millis(500),
+        "stop took {:?}",
+        started.elapsed()
+    );
     assert!(!handle.is_running());
-    assert!(handle.read(None).is_empty(), "read on a stopped sampler returns at once");
+    assert!(
+        handle.read(None).is_empty(),
+        "read on a stopped sampler returns at once"
+    );
 }
 
 #[test]
 fn bad_settings_are_config_errors() {
     let clock = VirtualClock::new(0);
     for rate in [0.0, 0.5, 1001.0, f64::NAN] {
-        let cfg = SamplerConfig { rate_hz: rate, ..SamplerConfig::default() };
-        assert!(Sampler::with_parts(None, vec![], clock.clone(), cfg).is_err(), "rate {rate}");
+        let cfg = SamplerConfig {
+            rate_hz: rate,
+            ..SamplerConfig::default()
+        };
+        assert!(
+            Sampler::with_parts(None, vec![], clock.clone(), cfg).is_err(),
+            "rate {rate}"
+        );
     }
-    let twins: Vec<Box<dyn Source>> = vec![Box::new(TestSource::new("a")), Box::new(TestSource::new("a"))];
+    let twins: Vec<Box<dyn Source>> = vec![
+        Box::new(TestSource::new("a")),
+        Box::new(TestSource::new("a")),
+    ];
     assert!(Sampler::with_parts(None, twins, clock, SamplerConfig::default()).is_err());
 }
 
@@ -313,9 +460,16 @@ impl Source for Gate {
     fn poll(&mut self, now_ns: u64) -> Result<(), SourceError> {
         let tick = self.polls;
         self.polls += 1;
-        self.latest = Some(Reading { host_ns: now_ns, device_us: None, values: vec![tick as f64], flags: 0 });
+        self.latest = Some(Reading {
+            host_ns: now_ns,
+            device_us: None,
+            values: vec![tick as f64],
+            flags: 0,
+        });
         if self.at.contains(&tick) {
-            self.reached.send(tick).expect("the test thread waits for the gate");
+            self.reached
+                .send(tick)
+                .expect("the test thread waits for the gate");
             // Bounded, so that a failing test cannot leave the sampler blocked here.
             let _ = self.resume.recv_timeout(Duration::from_secs(10));
         }
@@ -325,7 +479,10 @@ impl Source for Gate {
         self.latest.as_ref()
     }
     fn stats(&self) -> SourceStats {
-        SourceStats { packets: self.polls, ..SourceStats::default() }
+        SourceStats {
+            packets: self.polls,
+            ..SourceStats::default()
+        }
     }
 }
 
@@ -334,17 +491,35 @@ impl Source for Gate {
 fn gated_sampler(
     cfg: SamplerConfig,
     at: Vec<u64>,
-) -> (Sampler, Arc<Mutex<TestDevice>>, std::sync::mpsc::Receiver<u64>, std::sync::mpsc::Sender<()>) {
+) -> (
+    Sampler,
+    Arc<Mutex<TestDevice>>,
+    std::sync::mpsc::Receiver<u64>,
+    std::sync::mpsc::Sender<()>,
+) {
     let (host, device) = memory_pair();
     let device = Arc::new(Mutex::new(TestDevice::new(Box::new(device))));
     let clock = VirtualClock::new(1_000_000_000);
     let stepped = device.clone();
     clock.on_advance(Box::new(move |now| stepped.lock().unwrap().step_to(now)));
-    let link = PsocLink::with_transport(Box::new(host), None, PsocConfig::default(), &*clock).unwrap();
+    let link =
+        PsocLink::with_transport(Box::new(host), None, PsocConfig::default(), &*clock).unwrap();
     let (reached_tx, reached) = std::sync::mpsc::channel();
     let (resume, resume_rx) = std::sync::mpsc::channel();
-    let gate = Gate { channels: vec!["tick".into()], polls: 0, at, reached: reached_tx, resume: resume_rx, latest: None };
-    (Sampler::with_parts(Some(link), vec![Box::new(gate)], clock, cfg).unwrap(), device, reached, resume)
+    let gate = Gate {
+        channels: vec!["tick".into()],
+        polls: 0,
+        at,
+        reached: reached_tx,
+        resume: resume_rx,
+        latest: None,
+    };
+    (
+        Sampler::with_parts(Some(link), vec![Box::new(gate)], clock, cfg).unwrap(),
+        device,
+        reached,
+        resume,
+    )
 }
 
 /// The duty vectors of every SET_DUTY, with the index of each in `received`.
@@ -352,14 +527,25 @@ fn set_duties(received: &[Message]) -> Vec<(usize, [u16; 3])> {
     received
         .iter()
         .enumerate()
-        .filter_map(|(i, m)| if let Message::SetDuty(d) = m { Some((i, [d.duty[0], d.duty[1], d.duty[2]])) } else { None })
+        .filter_map(|(i, m)| {
+            if let Message::SetDuty(d) = m {
+                Some((i, [d.duty[0], d.duty[1], d.duty[2]]))
+            } else {
+                None
+            }
+        })
         .collect()
 }
 
 /// Applied duties (the device's own report) of row `row`.
 fn applied(batch: &Batch, columns: &[String], row: usize) -> [f64; 3] {
     let k = columns.len();
-    let at = |c: usize| columns.iter().position(|n| n == &format!("psoc.duty{c}")).unwrap();
+    let at = |c: usize| {
+        columns
+            .iter()
+            .position(|n| n == &format!("psoc.duty{c}"))
+            .unwrap()
+    };
     [0, 1, 2].map(|c| batch.values[row * k + at(c)])
 }
 
@@ -367,7 +553,8 @@ fn applied(batch: &Batch, columns: &[String], row: usize) -> [f64; 3] {
 fn a_vent_beats_the_duty_schedule_and_stays_latched_until_set_duty() {
     const VENT_AT: u64 = 10;
     const USER_AT: u64 = 30;
-    let (sampler, device, reached, resume) = gated_sampler(config(10.0, 40), vec![VENT_AT, USER_AT]);
+    let (sampler, device, reached, resume) =
+        gated_sampler(config(10.0, 40), vec![VENT_AT, USER_AT]);
     // A schedule that commands 0.3 at every tick (as psg-collect's virtual time does).
     let sampler = sampler.with_controller(Box::new(|_, _, _| Some(vec![0.3, 0.3, 0.3])));
     let handle = sampler.start().unwrap();
@@ -384,31 +571,76 @@ fn a_vent_beats_the_duty_schedule_and_stays_latched_until_set_duty() {
 
     let received = device.lock().unwrap().received.clone();
     // start() vents before the stream starts; the requested vent is the first after a SET_DUTY.
-    let first_set = received.iter().position(|m| matches!(m, Message::SetDuty(_))).unwrap();
-    let first_vent = first_set + received[first_set..].iter().position(|m| matches!(m, Message::Vent)).unwrap();
-    assert!(first_vent < received.len() - 2, "the requested VENT went out before shutdown's VENT, STOP");
+    let first_set = received
+        .iter()
+        .position(|m| matches!(m, Message::SetDuty(_)))
+        .unwrap();
+    let first_vent = first_set
+        + received[first_set..]
+            .iter()
+            .position(|m| matches!(m, Message::Vent))
+            .unwrap();
+    assert!(
+        first_vent < received.len() - 2,
+        "the requested VENT went out before shutdown's VENT, STOP"
+    );
     let sets = set_duties(&received);
     let scheduled = (0.3f64 * 65535.0).round() as u16;
     let user = (0.1f64 * 65535.0).round() as u16;
-    assert!(sets.iter().filter(|(i, _)| *i < first_vent).all(|(_, d)| *d == [scheduled; 3]));
-    assert_eq!(sets.iter().filter(|(i, _)| *i < first_vent).count() as u64, VENT_AT, "one schedule command per tick before the vent");
-    let after: Vec<_> = sets.iter().filter(|(i, _)| *i > first_vent).map(|(_, d)| *d).collect();
-    assert_eq!(after, vec![[user; 3]], "after the vent only the user's own command, never the schedule's");
+    assert!(sets
+        .iter()
+        .filter(|(i, _)| *i < first_vent)
+        .all(|(_, d)| *d == [scheduled; 3]));
+    assert_eq!(
+        sets.iter().filter(|(i, _)| *i < first_vent).count() as u64,
+        VENT_AT,
+        "one schedule command per tick before the vent"
+    );
+    let after: Vec<_> = sets
+        .iter()
+        .filter(|(i, _)| *i > first_vent)
+        .map(|(_, d)| *d)
+        .collect();
+    assert_eq!(
+        after,
+        vec![[user; 3]],
+        "after the vent only the user's own command, never the schedule's"
+    );
 
     // The device's applied duty: 0 from the tick after the vent until the user's command.
     let columns = handle.columns().to_vec();
-    assert_eq!(applied(&batch, &columns, VENT_AT as usize), [0.3, 0.3, 0.3].map(|d: f64| f64::from((d * 65535.0).round() as u16) / 65535.0));
+    assert_eq!(
+        applied(&batch, &columns, VENT_AT as usize),
+        [0.3, 0.3, 0.3].map(|d: f64| f64::from((d * 65535.0).round() as u16) / 65535.0)
+    );
     for row in (VENT_AT as usize + 1)..=(USER_AT as usize) {
-        assert_eq!(applied(&batch, &columns, row), [0.0; 3], "row {row} is not vented");
-        assert!(batch.flags[row] & row_flags::VENTED != 0, "row {row} lacks the device's VENTED flag");
+        assert_eq!(
+            applied(&batch, &columns, row),
+            [0.0; 3],
+            "row {row} is not vented"
+        );
+        assert!(
+            batch.flags[row] & row_flags::VENTED != 0,
+            "row {row} lacks the device's VENTED flag"
+        );
     }
     for row in (USER_AT as usize + 1)..batch.len() {
-        assert!((applied(&batch, &columns, row)[0] - 0.1).abs() < 1e-4, "row {row}: the user's duty holds");
+        assert!(
+            (applied(&batch, &columns, row)[0] - 0.1).abs() < 1e-4,
+            "row {row}: the user's duty holds"
+        );
     }
-    assert_eq!(mid.vent_latch, Some(VentReason::Requested), "the vent is latched");
+    assert_eq!(
+        mid.vent_latch,
+        Some(VentReason::Requested),
+        "the vent is latched"
+    );
     assert!(!mid.controller_active, "the vent turned the schedule off");
     assert_eq!(end.vent_latch, None, "set_duty lifts the latch");
-    assert!(!end.controller_active, "the schedule stays off after the latch is lifted");
+    assert!(
+        !end.controller_active,
+        "the schedule stays off after the latch is lifted"
+    );
 }
 
 #[test]
@@ -430,10 +662,18 @@ fn a_device_watchdog_fault_latches_the_vent_against_the_schedule() {
         if !faulted && now / 1000 >= fault_at_us {
             faulted = true;
             dev.duty = [0; 3];
-            dev.send(now / 1000, Message::Fault { code: FaultCode::WatchdogVented, channel: 0xFF, detail: 512 });
+            dev.send(
+                now / 1000,
+                Message::Fault {
+                    code: FaultCode::WatchdogVented,
+                    channel: 0xFF,
+                    detail: 512,
+                },
+            );
         }
     }));
-    let link = PsocLink::with_transport(Box::new(host), None, PsocConfig::default(), &*clock).unwrap();
+    let link =
+        PsocLink::with_transport(Box::new(host), None, PsocConfig::default(), &*clock).unwrap();
     let sampler = Sampler::with_parts(Some(link), vec![], clock, config(10.0, 30))
         .unwrap()
         .with_controller(Box::new(|_, _, _| Some(vec![0.3, 0.3, 0.3])));
@@ -448,7 +688,11 @@ fn a_device_watchdog_fault_latches_the_vent_against_the_schedule() {
     assert_eq!(sets.len() as u64, FAULT_AT_TICK, "{sets:?}");
     let columns = handle.columns().to_vec();
     for row in (FAULT_AT_TICK as usize + 1)..batch.len() {
-        assert_eq!(applied(&batch, &columns, row), [0.0; 3], "row {row} re-pressurised after the watchdog vent");
+        assert_eq!(
+            applied(&batch, &columns, row),
+            [0.0; 3],
+            "row {row} re-pressurised after the watchdog vent"
+        );
     }
     assert_eq!(stats.vent_latch, Some(VentReason::DeviceWatchdog));
     assert!(!stats.controller_active);
@@ -461,10 +705,23 @@ fn an_external_feed_is_fused_fresh_then_stale_never_carried_forward() {
     let feed = ExternalFeed::new("loadcell", &["fx_n"], clock.clone()).unwrap();
     let (reached_tx, reached) = std::sync::mpsc::channel();
     let (resume, resume_rx) = std::sync::mpsc::channel();
-    let gate = Gate { channels: vec!["tick".into()], polls: 0, at: vec![3, 4, 8], reached: reached_tx, resume: resume_rx, latest: None };
-    let cfg = SamplerConfig { stale_after: Some(Duration::from_millis(150)), ..config(10.0, 12) };
+    let gate = Gate {
+        channels: vec!["tick".into()],
+        polls: 0,
+        at: vec![3, 4, 8],
+        reached: reached_tx,
+        resume: resume_rx,
+        latest: None,
+    };
+    let cfg = SamplerConfig {
+        stale_after: Some(Duration::from_millis(150)),
+        ..config(10.0, 12)
+    };
     let sources: Vec<Box<dyn Source>> = vec![Box::new(gate), Box::new(feed.source())];
-    let handle = Sampler::with_parts(None, sources, clock, cfg).unwrap().start().unwrap();
+    let handle = Sampler::with_parts(None, sources, clock, cfg)
+        .unwrap()
+        .start()
+        .unwrap();
     assert_eq!(handle.columns(), &["gate.tick", "loadcell.fx_n"]);
     // The reader pushes at ticks 3 and 4 (the gate is polled first), then goes silent.
     for (tick, value) in [(3, 10.0), (4, 20.0)] {
@@ -479,20 +736,42 @@ fn an_external_feed_is_fused_fresh_then_stale_never_carried_forward() {
     handle.stop();
     let stale_bit = 1 << (row_flags::STALE_SOURCE_BASE + 1);
     for row in 0..12 {
-        let (f, value, age) = (batch.flags[row], batch.values[2 * row + 1], batch.ages_ms[2 * row + 1]);
+        let (f, value, age) = (
+            batch.flags[row],
+            batch.values[2 * row + 1],
+            batch.ages_ms[2 * row + 1],
+        );
         match row {
-            0..=2 => assert!(f & row_flags::MISSING != 0 && f & stale_bit != 0 && value.is_nan() && age.is_nan(), "row {row}"),
-            3 | 4 => assert!(f & stale_bit == 0 && age == 0.0 && value == [10.0, 20.0][row - 3], "row {row}: fresh, age {age}"),
-            5 => assert!(f & stale_bit == 0 && (age - 100.0).abs() < 1e-9, "row {row}: 100 ms old, still fresh"),
+            0..=2 => assert!(
+                f & row_flags::MISSING != 0 && f & stale_bit != 0 && value.is_nan() && age.is_nan(),
+                "row {row}"
+            ),
+            3 | 4 => assert!(
+                f & stale_bit == 0 && age == 0.0 && value == [10.0, 20.0][row - 3],
+                "row {row}: fresh, age {age}"
+            ),
+            5 => assert!(
+                f & stale_bit == 0 && (age - 100.0).abs() < 1e-9,
+                "row {row}: 100 ms old, still fresh"
+            ),
             _ => {
                 // Its age keeps growing from the push, and the row says it is stale.
-                assert!(f & row_flags::STALE != 0 && f & stale_bit != 0, "row {row} not flagged stale");
-                assert!((age - 100.0 * (row - 4) as f64).abs() < 1e-9, "row {row}: age {age}");
+                assert!(
+                    f & row_flags::STALE != 0 && f & stale_bit != 0,
+                    "row {row} not flagged stale"
+                );
+                assert!(
+                    (age - 100.0 * (row - 4) as f64).abs() < 1e-9,
+                    "row {row}: age {age}"
+                );
                 assert_eq!(f & row_flags::DISCONNECTED != 0, row >= 8, "row {row}");
             }
         }
     }
     let stats = handle.stats();
     assert_eq!(stats.sources[1].0, "loadcell");
-    assert_eq!((stats.sources[1].1.packets, stats.sources[1].1.disconnects), (2, 1));
+    assert_eq!(
+        (stats.sources[1].1.packets, stats.sources[1].1.disconnects),
+        (2, 1)
+    );
 }

@@ -86,7 +86,10 @@ impl SourceSpec {
         }
         match arg.extract::<String>() {
             Ok(url) => Ok(SourceSpec::Url(url)),
-            Err(_) => Err(config_error(format!("a source is a URL (rdt://..., natnet://...) or an ExternalFeed, not {}", arg.get_type().name()?))),
+            Err(_) => Err(config_error(format!(
+                "a source is a URL (rdt://..., natnet://...) or an ExternalFeed, not {}",
+                arg.get_type().name()?
+            ))),
         }
     }
 }
@@ -199,7 +202,11 @@ impl PySampler {
             max_pressure_kpa: Some(max_pressure_kpa),
             ..PsocConfig::default()
         };
-        let specs = [loadcell, mocap].into_iter().flatten().map(SourceSpec::extract).collect::<PyResult<Vec<_>>>()?;
+        let specs = [loadcell, mocap]
+            .into_iter()
+            .flatten()
+            .map(SourceSpec::extract)
+            .collect::<PyResult<Vec<_>>>()?;
         let sampler = py.detach(|| -> Result<Sampler, PyErr> {
             let link = PsocLink::open(&port, psoc, &MonotonicClock).map_err(|e| psoc_err(&e))?;
             let mut sources: Vec<Box<dyn Source>> = Vec::new();
