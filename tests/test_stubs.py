@@ -92,11 +92,14 @@ def _signatures():
         elif isinstance(node, ast.ClassDef) and name not in TYPING_ONLY:
             cls = getattr(native, name)
             for member in node.body:
-                if not isinstance(member, ast.FunctionDef) or member.name.startswith("__") and member.name != "__new__":
+                if not isinstance(member, ast.FunctionDef):
+                    continue
+                constructor = member.name in ("__new__", "__init__")
+                if member.name.startswith("__") and not constructor:
                     continue
                 if any(isinstance(d, ast.Name) and d.id == "property" for d in member.decorator_list):
                     continue
-                if member.name == "__new__":
+                if constructor:
                     yield f"{name}()", _stub_params(member, drop_first=True), _runtime_params(cls)
                     continue
                 static = any(isinstance(d, ast.Name) and d.id == "staticmethod" for d in member.decorator_list)
@@ -121,6 +124,21 @@ def test_stub_classes_have_the_public_members_of_the_native_classes() -> None:
         if runtime != stub:
             problems.append(f"{name}: missing in stub {sorted(runtime - stub)}, not at runtime {sorted(stub - runtime)}")
     assert problems == []
+
+
+def _native_classes() -> list[ast.ClassDef]:
+    return [node for name, node in STUB_TOP.items() if isinstance(node, ast.ClassDef) and name not in TYPING_ONLY
+            and not issubclass(getattr(native, name), BaseException)]
+
+
+@pytest.mark.parametrize("node", _native_classes(), ids=lambda n: n.name)
+def test_native_classes_are_final_and_built_by_new(node: ast.ClassDef) -> None:
+    """PyO3 classes cannot be subclassed and are constructed by ``__new__``: the stub says so."""
+    with pytest.raises(TypeError):
+        type("Sub", (getattr(native, node.name),), {})
+    assert any(isinstance(d, ast.Name) and d.id == "final" for d in node.decorator_list), "mark it @final"
+    methods = {m.name for m in node.body if isinstance(m, ast.FunctionDef)}
+    assert "__init__" not in methods, "write the constructor as __new__(cls, ...)"
 
 
 @pytest.mark.parametrize(("name", "stub", "runtime"), list(_signatures()), ids=lambda v: v if isinstance(v, str) else "")

@@ -258,6 +258,7 @@ class Sampler:
     def __enter__(self) -> Sampler: ...
     def __exit__(self, *args: object) -> bool: ...
 
+@final
 class ExternalFeed:
     """A sampler source whose readings are pushed from Python (any thread), e.g. the Net
     F/T CAN load cell read through python-can (``psg.peripherals.CanLoadCellFeeder``).
@@ -266,7 +267,7 @@ class ExternalFeed:
     the reading's own: a reader that stops pushing shows as a growing age and the value
     is flagged stale. Dropping or closing the feed reads as a disconnected source."""
 
-    def __init__(self, name: str, channels: Sequence[str]) -> None:
+    def __new__(cls, name: str, channels: Sequence[str]) -> ExternalFeed:
         """``name`` is the column prefix (``loadcell``); ConfigError on a bad or repeated name."""
     def push(self, values: Sequence[float], *, saturated: bool = False, fault: bool = False) -> None:
         """One value per channel (NaN = missing). ConfigError (nothing stored) on a wrong
