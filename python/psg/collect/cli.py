@@ -8,6 +8,7 @@ Exit codes:
   4    the dataset directory cannot be used (exists without --resume, mismatch on
        resume, locked by another process, does not parse)
   5    the link was lost mid-episode: the episode is saved up to the disconnect and marked
+  6    the board vented by itself (watchdog or overpressure FAULT): saved, marked, nothing re-commanded
   130  stopped by SIGINT, 143 stopped by SIGTERM: the episode is vented and saved
 
 Load cell (--loadcell):
@@ -46,7 +47,7 @@ from .display import LiveDisplay
 from .mapping import RowMapper
 from .session import EpisodeLoop, EpisodeResult, Stopper
 
-EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_PORT, EXIT_DATASET, EXIT_DISCONNECT = 0, 1, 2, 3, 4, 5
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_PORT, EXIT_DATASET, EXIT_DISCONNECT, EXIT_DEVICE_VENT = 0, 1, 2, 3, 4, 5, 6
 SCENARIOS = ("osc-free", "osc-tip", "rand-free", "rand-tip")
 MODEMMANAGER_HINT = (
     "hint: on Linux, ModemManager probes new ttyACM ports with AT commands and can hold them for about 10 s. "
@@ -353,6 +354,8 @@ def record(args: argparse.Namespace, rig: Rig | VirtualRig, writer: DatasetWrite
                 rig.end_episode(sampler)
             results.append(res)
             remaining -= res.entry["sample_count"]
+            if res.device_vent:  # the board vented itself: stop recording, never re-pressurise
+                return results, EXIT_DEVICE_VENT
             if not res.disconnected:
                 break
             if args.on_disconnect == "exit" or not rig.reconnect(args.reconnect_timeout, stopper):

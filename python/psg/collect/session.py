@@ -31,6 +31,7 @@ class EpisodeResult:
     entry: dict[str, Any]  # the index line of the saved episode
     disconnected: bool = False
     stopped: str | None = None  # the signal name when a stop request ended it
+    device_vent: str | None = None  # "watchdog" or "overpressure" when the board vented by itself
 
     def summary(self) -> dict[str, Any]:
         keys = ("episode_index", "scenario", "behaviour", "sample_count", "complete", "end_reason", "vented", "drops", "overruns", "crc_errors", "rate_hz_achieved", "jitter_p99_ms")
@@ -61,6 +62,15 @@ def sampler_counters(stats: Mapping[str, Any]) -> dict[str, float]:
         "disconnects": float(sum(s.get("disconnects", 0) for s in per)),
         "p99_ms": float(stats.get("p99_ms", float("nan"))),
     }
+
+
+DEVICE_VENTS = ("watchdog", "overpressure")  # vents the board decided itself (a FAULT), not the host
+
+
+def device_vent(stats: Mapping[str, Any]) -> str | None:
+    """Why the board vented by itself, if it did: the sampler latches such a vent (see sampler.rs)."""
+    latched = stats.get("vent_latched")
+    return latched if latched in DEVICE_VENTS else None
 
 
 def psoc_disconnects(stats: Mapping[str, Any]) -> int:
@@ -94,6 +104,7 @@ class EpisodeLoop:
         self._last_ts = 0.0
         disconnected = False
         stopped_itself = False
+        vented_by_device: str | None = None
         self.state = LiveState(episode=f"episode {rec.episode_index} ({self.meta.get('scenario')})", target=self.target)
         commanded = self.pattern.duty_at(0.0)
         if self.live:
@@ -119,6 +130,11 @@ class EpisodeLoop:
                     self._last_ts = float(seen[-1]) if len(seen) else self._last_ts
                     placeholders += int(np.isnan(q["timestamp"]).sum())
                     self._latest(feats, q)
+                # A board that vented itself (watchdog, overpressure) is never re-pressurised by the
+                # pattern: commanding again would lift the sampler's vent latch. End the episode.
+                vented_by_device = device_vent(self.sampler.stats())
+                if vented_by_device:
+                    break
                 if self.live:
                     commanded = self.pattern.duty_at(self.mapper.next_frame / self.rate_hz)
                     self.sampler.set_duty(commanded)
@@ -140,12 +156,12 @@ class EpisodeLoop:
             vented = vent_and_confirm(self.sampler, wait=not disconnected)
             counters = self._counters(base, placeholders, rec.n_rows)
             counters["vented"] = vented
-            complete = rec.n_rows >= self.target and not disconnected
-            reason = "disconnect" if disconnected else (self.stopper.reason or ("sampler stopped" if stopped_itself and not complete else "completed"))
+            complete = rec.n_rows >= self.target and not disconnected and not vented_by_device
+            reason = "disconnect" if disconnected else f"device vented ({vented_by_device})" if vented_by_device else (self.stopper.reason or ("sampler stopped" if stopped_itself and not complete else "completed"))
             self.state.note = {"disconnect": "link lost: episode saved up to the disconnect", "completed": ""}.get(reason, f"stopped by {reason}: saving")
             self.display.update(self.state)
             entry = rec.save(complete=complete, end_reason=reason, stats=counters)
-        return EpisodeResult(entry, disconnected=disconnected, stopped=self.stopper.reason)
+        return EpisodeResult(entry, disconnected=disconnected, stopped=self.stopper.reason, device_vent=vented_by_device)
 
     def _counters(self, base: Mapping[str, float], placeholders: int, rows: int) -> dict[str, Any]:
         try:
