@@ -115,11 +115,32 @@ def _trace(p: Prepared, cols: list[int]) -> np.ndarray:
     return idx[np.argsort(p.test.start[idx])]
 
 
-def _broken(t: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
-    """``t`` and ``ys`` with a NaN after each gap (windows dropped for missing values), so lines do not
-    bridge a gap."""
-    dt = np.diff(t)
-    gaps = np.flatnonzero(dt > 1.5 * np.median(dt)) + 1 if len(dt) else np.array([], dtype=int)
+def _per_step(p: Prepared, idx: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Episode steps covered by the windows ``idx`` and, per step, ``values`` (n_test, T, F) taken from the
+    earliest window covering it (the one with the most context before it). Returns (steps, (len, F))."""
+    T = p.test.x.shape[1]
+    first, last = int(p.test.start[idx].min()), int(p.test.start[idx].max()) + T
+    out = np.full((last - first, values.shape[2]), np.nan)
+    for i in idx[::-1]:  # later windows first, so an earlier one overwrites the steps they share
+        k = int(p.test.start[i]) - first
+        out[k:k + T] = values[i]
+    covered = ~np.isnan(out).any(axis=1)
+    return np.arange(first, last)[covered], out[covered]
+
+
+def _stretch(steps: np.ndarray, span: int) -> np.ndarray:
+    """Mask of the ``span``-step stretch holding the most covered steps (a readable zoom)."""
+    if len(steps) == 0 or steps[-1] - steps[0] < span:
+        return np.ones(len(steps), dtype=bool)
+    counts = np.searchsorted(steps, steps + span) - np.arange(len(steps))
+    s0 = steps[int(np.argmax(counts))]
+    return (steps >= s0) & (steps < s0 + span)
+
+
+def _broken(t: np.ndarray, *ys: np.ndarray, step: float) -> tuple[np.ndarray, ...]:
+    """``t`` and ``ys`` with a NaN at each gap longer than one ``step`` (no window covers it: a value was
+    missing), so lines do not bridge a gap."""
+    gaps = np.flatnonzero(np.diff(t) > 1.5 * step) + 1
     return tuple(np.insert(np.asarray(v, dtype=np.float64), gaps, np.nan, axis=0) for v in (t, *ys))
 
 
@@ -127,26 +148,32 @@ def _where(p: Prepared, idx: np.ndarray) -> str:
     return f"test windows of `{p.test.scenario[idx[0]]}` (episode {p.test.episode[idx[0]]}), Overall models, run 1"
 
 
+ZOOM_S = 120.0  # seconds shown of the estimation and error traces
+
+
 def figures_a(p: Prepared, examples: dict[str, np.ndarray], fig_dir: Path) -> dict[str, str]:
     """Force vs ground truth over time, marker trajectory, error over time with the worst points.
-    Each point is the last step of one test window."""
+    Each step's value comes from the test window that covers it with the most context."""
     plt = _plt()
     fig_dir.mkdir(parents=True, exist_ok=True)
     names = list(p.target_cols)
     out: dict[str, str] = {}
+    dt = 1.0 / p.fps
     first = p.target_cols[names[0]]
     idx = _trace(p, first)
-    t = (p.test.start[idx] + p.test.x.shape[1] - 1) / p.fps  # time of each window's last step, s
-    truth = p.test.x[idx, -1]  # (n, F)
+    steps, truth = _per_step(p, idx, p.test.x)
+    preds = {cond: _per_step(p, idx, pred)[1] for cond, pred in examples.items()}
+    zoom = _stretch(steps, int(round(ZOOM_S * p.fps)))
+    t = steps[zoom] * dt
     fig, axes = plt.subplots(len(first), 1, figsize=(10, 2.2 * len(first) + 0.6), sharex=True, squeeze=False)
     for k, col in enumerate(first):
         ax = axes[k, 0]
-        ax.plot(*_broken(t, truth[:, col]), "k-", lw=2, label="ground truth")
-        for cond, pred in examples.items():
-            ax.plot(*_broken(t, pred[idx, -1, col]), lw=1, label=cond)
+        ax.plot(*_broken(t, truth[zoom, col], step=dt), "k-", lw=2.5, label="ground truth")
+        for cond, pred in preds.items():
+            ax.plot(*_broken(t, pred[zoom, col], step=dt), lw=1, label=cond)
         ax.set_ylabel(f"{p.feature_names[col]} [{p.units[p.feature_names[col]]}]")
     axes[0, 0].legend(fontsize=8, ncol=4, loc="upper right")
-    axes[-1, 0].set_xlabel("time in the episode [s]")
+    axes[-1, 0].set_xlabel("time in the episode [s] (gaps: no complete window, a value was missing)")
     fig.suptitle(f"{names[0]}: estimation against ground truth\n{_where(p, idx)}", fontsize=10)
     fig.tight_layout()
     fig.savefig(fig_dir / "estimation_over_time.png", dpi=110)
@@ -157,7 +184,7 @@ def figures_a(p: Prepared, examples: dict[str, np.ndarray], fig_dir: Path) -> di
     mcols = p.target_cols[marker_group]
     if len(mcols) >= 2:
         midx = _trace(p, mcols)
-        mtruth = p.test.x[midx, -1]
+        msteps, mtruth = _per_step(p, midx, p.test.x)
         # The point (columns sharing a name prefix, e.g. marker_f1_m05_x/_y/_z) that moves most; its two
         # most-moving coordinates.
         points: dict[str, list[int]] = {}
@@ -167,9 +194,11 @@ def figures_a(p: Prepared, examples: dict[str, np.ndarray], fig_dir: Path) -> di
         best = max(points.values(), key=lambda cs: var[cs].sum())
         cols = sorted(sorted(best, key=lambda c: -var[c])[:2]) if len(best) >= 2 else mcols[:2]
         fig, ax = plt.subplots(figsize=(6, 6))
-        ax.plot(mtruth[:, cols[0]], mtruth[:, cols[1]], "k-", lw=2, label="ground truth")
+        ax.plot(*_broken(msteps * dt, mtruth[:, cols[0]], mtruth[:, cols[1]], step=dt)[1:], "k-", lw=2.5,
+                label="ground truth")
         for cond, pred in examples.items():
-            ax.plot(pred[midx, -1, cols[0]], pred[midx, -1, cols[1]], lw=1, label=cond)
+            mp = _per_step(p, midx, pred)[1]
+            ax.plot(*_broken(msteps * dt, mp[:, cols[0]], mp[:, cols[1]], step=dt)[1:], lw=1, label=cond)
         ax.set_xlabel(f"{p.feature_names[cols[0]]} [{p.units[p.feature_names[cols[0]]]}]")
         ax.set_ylabel(f"{p.feature_names[cols[1]]} [{p.units[p.feature_names[cols[1]]]}]")
         ax.set_title(f"{marker_group}: trajectory of the most-moving point\n{_where(p, midx)}", fontsize=9)
@@ -180,17 +209,17 @@ def figures_a(p: Prepared, examples: dict[str, np.ndarray], fig_dir: Path) -> di
         out["trajectory"] = "figures/trajectory.png"
 
     unit = p.units[p.feature_names[first[0]]]
-    fig, ax = plt.subplots(figsize=(10, 3.2))
-    shown = [c for c in ("Complete", "Mixed") if c in examples] or [next(iter(examples))]
+    fig, ax = plt.subplots(figsize=(10, 3.4))
+    shown = [c for c in ("Complete", "Mixed") if c in preds] or [next(iter(preds))]
     for cond in shown:
-        err = np.linalg.norm(examples[cond][idx, -1][:, first] - truth[:, first], axis=1)
-        (line,) = ax.plot(*_broken(t, err), lw=1, label=cond)
+        err = np.linalg.norm(preds[cond][zoom][:, first] - truth[zoom][:, first], axis=1)
+        (line,) = ax.plot(*_broken(t, err, step=dt), lw=1, label=cond)
         worst = np.argsort(err)[-5:]
         ax.plot(t[worst], err[worst], "v", color=line.get_color(), ms=8, label=f"{cond}: 5 worst points")
     ax.set_xlabel("time in the episode [s]")
     ax.set_ylabel(f"|error| of {names[0]} [{unit}]")
     ax.set_title(f"error over time; {_where(p, idx)}", fontsize=9)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, ncol=2, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
     fig.savefig(fig_dir / "error_over_time.png", dpi=110)
     plt.close(fig)
