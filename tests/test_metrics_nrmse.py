@@ -66,5 +66,12 @@ def test_truth_quality_tells_noise_from_signal():
     assert q["signal_std"] == pytest.approx(5.0 / np.sqrt(2), rel=0.1) and q["meaningful"]
     assert q["constant_nrmse"] == pytest.approx(100 * loaded.std(axis=(0, 1)).mean() / q["range"], rel=0.05)
     assert truth_quality(np.ones((3, 4, 2)))["signal_to_noise"] == 0.0
+    # Two recordings of noise whose sensor offsets differ: across them the offset looks like signal,
+    # within each episode it is not.
+    offset = noise + np.where(np.arange(200) < 100, -0.2, 0.2)[:, None, None]
+    episode = (np.arange(200) >= 100).astype(int)
+    assert truth_quality(offset)["meaningful"] and not truth_quality(offset, episode)["meaningful"]
+    with pytest.raises(ValueError, match="one id per window"):
+        truth_quality(offset, episode[:10])
     with pytest.raises(ValueError, match="T >= 3"):
         truth_quality(np.zeros((3, 2, 2)))

@@ -31,7 +31,8 @@ def _table(records: list[dict[str, Any]], groups: list[str]) -> dict[str, dict[s
 
 def _truth(p: Prepared, mask: np.ndarray | None = None) -> dict[str, dict[str, Any]]:
     """Signal-to-noise etc. of each target group's test ground truth (or of the masked windows)."""
-    return truth_quality_by_group(p.test.x if mask is None else p.test.x[mask], p.target_cols)
+    mask = np.ones(len(p.test), dtype=bool) if mask is None else mask
+    return truth_quality_by_group(p.test.x[mask], p.target_cols, episodes=p.test.episode[mask])
 
 
 def _by_scenario(p: Prepared, prediction: np.ndarray) -> dict[str, dict[str, float]]:

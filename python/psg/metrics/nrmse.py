@@ -56,7 +56,7 @@ def nrmse_by_group(
 MIN_SIGNAL_TO_NOISE = 3.0
 
 
-def truth_quality(truth: np.ndarray) -> dict[str, float | bool]:
+def truth_quality(truth: np.ndarray, episodes: np.ndarray | None = None) -> dict[str, float | bool]:
     """How much of one group's ground truth (N, T, F) windows, time on axis 1, is signal.
 
     The white-noise std is estimated per feature from second differences along time (robustly, by
@@ -66,7 +66,9 @@ def truth_quality(truth: np.ndarray) -> dict[str, float | bool]:
     (noise_std / range), the best any model can score; ``constant_nrmse`` that of the best constant
     (each feature's mean), what a model that learnt nothing scores. The range is pooled over the
     group's features, as NRMSE's is, so for markers it is mostly the spread between their positions,
-    not their motion. ``meaningful`` is False below :data:`MIN_SIGNAL_TO_NOISE`: NRMSE then measures
+    not their motion. With ``episodes`` (N,), one id per window, the signal variance is taken within
+    each episode: a sensor offset that differs between recordings (a load cell's bias drift) is not
+    signal a model could predict. ``meaningful`` is False below :data:`MIN_SIGNAL_TO_NOISE`: NRMSE then measures
     the sensor's noise and drift more than the model.
     """
     true = np.asarray(truth, dtype=np.float64)
@@ -80,7 +82,14 @@ def truth_quality(truth: np.ndarray) -> dict[str, float | bool]:
     mad = np.median(np.abs(diff - np.median(diff, axis=0)), axis=0)
     noise_var = float(np.mean((1.4826 * mad) ** 2 / 6.0))
     total_var = float(np.mean(true.reshape(-1, true.shape[2]).var(axis=0)))
-    signal_var = max(total_var - noise_var, 0.0)
+    within_var = total_var
+    if episodes is not None:
+        ep = np.asarray(episodes)
+        if ep.shape != (len(true),):
+            raise ValueError(f"episodes must hold one id per window ({len(true)}), got shape {ep.shape}")
+        within_var = float(sum((ep == e).sum() * np.mean(true[ep == e].reshape(-1, true.shape[2]).var(axis=0))
+                               for e in np.unique(ep)) / len(ep))
+    signal_var = max(within_var - noise_var, 0.0)
     span = float(true.max() - true.min())
     noise_std = float(np.sqrt(noise_var))
     if noise_var > 0:
@@ -96,7 +105,8 @@ def truth_quality(truth: np.ndarray) -> dict[str, float | bool]:
             "meaningful": bool(snr >= MIN_SIGNAL_TO_NOISE)}
 
 
-def truth_quality_by_group(truth: np.ndarray, groups: Mapping[str, Sequence[int]]) -> dict[str, dict[str, float | bool]]:
+def truth_quality_by_group(truth: np.ndarray, groups: Mapping[str, Sequence[int]],
+                           episodes: np.ndarray | None = None) -> dict[str, dict[str, float | bool]]:
     """:func:`truth_quality` per target sub-group (name -> column indices along the last axis)."""
     true = np.asarray(truth)
-    return {name: truth_quality(true[..., list(cols)]) for name, cols in groups.items()}
+    return {name: truth_quality(true[..., list(cols)], episodes) for name, cols in groups.items()}
