@@ -158,25 +158,13 @@ impl PyEmulator {
     }
 }
 
-/// Run the rig and the host sampler in lockstep in virtual time through the
-/// full byte path. `duties` (m, N) are commanded in turn, each held for
-/// `hold_ticks` ticks; returns the rows as numpy arrays.
-#[pyfunction]
-#[pyo3(signature = (duties, *, config=None, seed=0, robot="psg", behaviour="free", faults=None, rate_hz=10.0, hold_ticks=1))]
-#[allow(clippy::too_many_arguments)]
-fn run_virtual<'py>(
-    py: Python<'py>,
-    duties: PyReadonlyArray2<'py, f64>,
-    config: Option<PathBuf>,
-    seed: u64,
-    robot: &str,
-    behaviour: &str,
-    faults: Option<&Bound<'py, PyDict>>,
-    rate_hz: f64,
+/// The (m, N) duty rows of a virtual-time schedule, each checked as `set_duty`
+/// checks a command (NaN, negative, > 1 refused with SafetyError).
+fn duty_schedule(
+    duties: &PyReadonlyArray2<'_, f64>,
+    n: usize,
     hold_ticks: u64,
-) -> PyResult<Bound<'py, PyDict>> {
-    let cfg = load_config(py, config, robot, behaviour, faults)?;
-    let n = cfg.n_channels();
+) -> PyResult<Vec<Vec<f64>>> {
     let shape = duties.shape();
     if shape[1] != n || shape[0] == 0 {
         return Err(config_error(format!(
@@ -196,6 +184,28 @@ fn run_virtual<'py>(
         psg_io::psoc::validate_duties(row, n)
             .map_err(|e| new_err(ErrorKind::Safety, format!("duties[{i}]: {e}")))?;
     }
+    Ok(schedule)
+}
+
+/// Run the rig and the host sampler in lockstep in virtual time through the
+/// full byte path. `duties` (m, N) are commanded in turn, each held for
+/// `hold_ticks` ticks; returns the rows as numpy arrays.
+#[pyfunction]
+#[pyo3(signature = (duties, *, config=None, seed=0, robot="psg", behaviour="free", faults=None, rate_hz=10.0, hold_ticks=1))]
+#[allow(clippy::too_many_arguments)]
+fn run_virtual<'py>(
+    py: Python<'py>,
+    duties: PyReadonlyArray2<'py, f64>,
+    config: Option<PathBuf>,
+    seed: u64,
+    robot: &str,
+    behaviour: &str,
+    faults: Option<&Bound<'py, PyDict>>,
+    rate_hz: f64,
+    hold_ticks: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let cfg = load_config(py, config, robot, behaviour, faults)?;
+    let schedule = duty_schedule(&duties, cfg.n_channels(), hold_ticks)?;
     let ticks = schedule.len() as u64 * hold_ticks;
     let rig = VirtualRig::new(&cfg, seed).map_err(cfg_err)?;
     let controller: psg_io::sampler::Controller = Box::new(move |tick, _now, _row| {
@@ -246,30 +256,11 @@ fn virtual_sampler<'py>(
     calibration: Option<PathBuf>,
 ) -> PyResult<PySampler> {
     let cfg = load_config(py, config, robot, behaviour, None)?;
-    let n = cfg.n_channels();
-    let shape = duties.shape();
-    if shape[1] != n || shape[0] == 0 {
-        return Err(config_error(format!(
-            "duties has shape {shape:?}, expected (m >= 1, {n}) for {n} channels"
-        )));
-    }
-    if hold_ticks == 0 {
-        return Err(config_error("hold_ticks must be >= 1"));
-    }
+    let schedule = duty_schedule(&duties, cfg.n_channels(), hold_ticks)?;
     if !(max_pressure_kpa.is_finite() && max_pressure_kpa > 0.0) {
         return Err(config_error(format!(
             "max_pressure_kpa = {max_pressure_kpa} must be a positive number of kPa"
         )));
-    }
-    let schedule: Vec<Vec<f64>> = duties
-        .as_array()
-        .rows()
-        .into_iter()
-        .map(|r| r.to_vec())
-        .collect();
-    for (i, row) in schedule.iter().enumerate() {
-        psg_io::psoc::validate_duties(row, n)
-            .map_err(|e| new_err(ErrorKind::Safety, format!("duties[{i}]: {e}")))?;
     }
     let ticks = ticks.unwrap_or(schedule.len() as u64 * hold_ticks);
     if ticks == 0 {
