@@ -115,15 +115,16 @@ def _trace(p: Prepared, cols: list[int]) -> np.ndarray:
     return idx[np.argsort(p.test.start[idx])]
 
 
-def _per_step(p: Prepared, idx: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _per_step(p: Prepared, idx: np.ndarray, values: np.ndarray, skip: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Episode steps covered by the windows ``idx`` and, per step, ``values`` (n_test, T, F) taken from the
-    earliest window covering it (the one with the most context before it). Returns (steps, (len, F))."""
+    earliest window covering it (the one with the most context before it), leaving out the first ``skip``
+    steps of every window. Returns (steps, (len, F))."""
     T = p.test.x.shape[1]
     first, last = int(p.test.start[idx].min()), int(p.test.start[idx].max()) + T
     out = np.full((last - first, values.shape[2]), np.nan)
     for i in idx[::-1]:  # later windows first, so an earlier one overwrites the steps they share
         k = int(p.test.start[i]) - first
-        out[k:k + T] = values[i]
+        out[k + skip:k + T] = values[i, skip:]
     covered = ~np.isnan(out).any(axis=1)
     return np.arange(first, last)[covered], out[covered]
 
@@ -184,7 +185,8 @@ def figures_a(p: Prepared, examples: dict[str, np.ndarray], fig_dir: Path) -> di
     mcols = p.target_cols[marker_group]
     if len(mcols) >= 2:
         midx = _trace(p, mcols)
-        msteps, mtruth = _per_step(p, midx, p.test.x)
+        warmup = p.test.x.shape[1] // 4  # a window's first steps have no context: their jumps hide the path
+        msteps, mtruth = _per_step(p, midx, p.test.x, warmup)
         # The point (columns sharing a name prefix, e.g. marker_f1_m05_x/_y/_z) that moves most; its two
         # most-moving coordinates.
         points: dict[str, list[int]] = {}
@@ -197,11 +199,12 @@ def figures_a(p: Prepared, examples: dict[str, np.ndarray], fig_dir: Path) -> di
         ax.plot(*_broken(msteps * dt, mtruth[:, cols[0]], mtruth[:, cols[1]], step=dt)[1:], "k-", lw=2.5,
                 label="ground truth")
         for cond, pred in examples.items():
-            mp = _per_step(p, midx, pred)[1]
+            mp = _per_step(p, midx, pred, warmup)[1]
             ax.plot(*_broken(msteps * dt, mp[:, cols[0]], mp[:, cols[1]], step=dt)[1:], lw=1, label=cond)
         ax.set_xlabel(f"{p.feature_names[cols[0]]} [{p.units[p.feature_names[cols[0]]]}]")
         ax.set_ylabel(f"{p.feature_names[cols[1]]} [{p.units[p.feature_names[cols[1]]]}]")
-        ax.set_title(f"{marker_group}: trajectory of the most-moving point\n{_where(p, midx)}", fontsize=9)
+        ax.set_title(f"{marker_group}: trajectory of the most-moving point\n{_where(p, midx)};\n"
+                     f"without the first {warmup} steps of each window (no context yet)", fontsize=9)
         ax.legend(fontsize=8)
         fig.tight_layout()
         fig.savefig(fig_dir / "trajectory.png", dpi=110)
