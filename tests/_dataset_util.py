@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from psg.dataset import DatasetWriter, QualitySpec, write_dataset
-from psg.features import GRIPPER
+from psg.dataset.features import GRIPPER
 
 SCENARIOS = ["osc-free", "osc-tip", "rand-free", "rand-tip"]
 COLLECT_QUALITY = QualitySpec(duty_channels=3, sources=("device", "loadcell", "mocap"), device_time=True)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from psg.benchmarks_data import WindowSet
+from psg.gan.data import WindowSet
 
 
 def labelled_levels(n: int = 200, seq_len: int = 6, seed: int = 0) -> WindowSet:

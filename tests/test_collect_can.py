@@ -15,7 +15,7 @@ from test_collect_e2e import assert_contact_matches, check_ok, collect, collect_
 
 import psg.dataset as D
 from psg.dataset.schema import FLAG_MISSING, source_stale_flag
-from psg.features import FEATURE_NAMES, FORCE_NAMES
+from psg.dataset.features import FEATURE_NAMES, FORCE_NAMES
 
 EXIT_PORT = 3
 FORCES = [FEATURE_NAMES.index(n) for n in FORCE_NAMES]

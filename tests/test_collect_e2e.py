@@ -20,7 +20,7 @@ import pytest
 
 import psg.dataset as D
 from psg.dataset.schema import FLAG_DEVICE_FAULT, FLAG_MISSING, FLAG_VENTED
-from psg.features import FEATURE_NAMES, FLEX_NAMES, FORCE_NAMES, MARKER_NAMES, PRESSURE_NAMES
+from psg.dataset.features import FEATURE_NAMES, FLEX_NAMES, FORCE_NAMES, MARKER_NAMES, PRESSURE_NAMES
 
 SCENARIOS = ("osc-free", "osc-tip", "rand-free", "rand-tip")
 EXIT_PORT, EXIT_DATASET, EXIT_DISCONNECT = 3, 4, 5

@@ -11,7 +11,7 @@ import pytest
 from psg.collect.actuation import OscillatoryPattern, RandomPattern, make_pattern
 from psg.collect.mapping import SAMPLER_AFTER_OVERRUN, SAMPLER_STALE_SOURCE_BASE, RowMapper, gripper_sources
 from psg.dataset.schema import FLAG_MISSING, FLAG_OVERRUN, FLAG_TICK_DROPPED, source_stale_flag
-from psg.features import FEATURE_NAMES, GRIPPER
+from psg.dataset.features import FEATURE_NAMES, GRIPPER
 
 
 def test_random_pattern_is_seeded_bounded_held_and_independent_per_finger():

@@ -8,7 +8,7 @@ import numpy as np
 import pyarrow.parquet as pq
 from _dataset_util import dataset_cli, open_writer, record_rows, synthetic
 
-from psg.features import FEATURE_NAMES
+from psg.dataset.features import FEATURE_NAMES
 
 
 def test_lerobot_v3_layout(tmp_path):

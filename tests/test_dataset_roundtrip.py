@@ -9,7 +9,7 @@ from _dataset_util import COLLECT_QUALITY, SCENARIOS, open_writer, record_rows, 
 
 import psg.dataset as D
 from psg.dataset.schema import FLAG_MISSING
-from psg.features import FEATURE_NAMES, GRIPPER, GROUPS, LayoutError, FeatureLayout
+from psg.dataset.features import FEATURE_NAMES, GRIPPER, GROUPS, LayoutError, FeatureLayout
 
 
 def test_gripper_layout_is_99_named_features_in_fixed_order():

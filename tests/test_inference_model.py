@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from psg.models.inference import PRESETS, InferenceConfig, InferenceModel
-from psg.train_inference import InferenceTrainConfig, predict, train_inference
+from psg.experiment.inference import InferenceTrainConfig, predict, train_inference
 
 GROUPS = {"inputs": ["p", "f"], "targets": {"force": ["F1", "F2"], "markers": ["mx", "my", "mz"]}}
 
@@ -79,7 +79,7 @@ def test_bad_training_data_is_rejected():
 def test_batches_per_epoch_gives_every_set_the_same_steps():
     import torch
 
-    from psg.train_inference import _epoch_batches
+    from psg.experiment.inference import _epoch_batches
 
     gen = torch.Generator().manual_seed(0)
     small, large = np.arange(50), np.arange(1000)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from psg import checkpoint
-from psg.generate import main as generate_main
+from psg.gan import checkpoint
+from psg.gan.generate import main as generate_main
 
 
 class _Payload:

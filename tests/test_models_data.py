@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from _dataset_util import synthetic
-from psg import train as T
-from psg.benchmarks_data import DataError, load_windows, stocks_csv
-from psg.generate import load_run
+from psg.gan import train as T
+from psg.gan.data import DataError, load_windows, stocks_csv
+from psg.gan.generate import load_run
 
 
 def test_sines_follow_timegan() -> None:

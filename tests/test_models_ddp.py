@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from psg.generate import load_run
+from psg.gan.generate import load_run
 
 
 def test_torchrun_two_processes_on_gloo(tmp_path: Path) -> None:

@@ -8,8 +8,8 @@ import pytest
 import torch
 
 import psg.dataset as psgds
-from psg import train as T
-from psg.generate import LabelError, load_run, main, sample
+from psg.gan import train as T
+from psg.gan.generate import LabelError, load_run, main, sample
 from _models_util import labelled_levels
 
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from psg import metrics
-from psg.benchmarks_data import sine_windows
-from psg.evaluate import main as evaluate_main
+from psg.gan.data import sine_windows
+from psg.gan.evaluate import main as evaluate_main
 
 
 @pytest.fixture(scope="module")

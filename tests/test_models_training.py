@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from _models_util import labelled_levels
-from psg import train as T
-from psg.generate import load_run
+from psg.gan import train as T
+from psg.gan.generate import load_run
 
 
 def _cfg(model: str, out: Path, **kw) -> T.TrainConfig:
@@ -57,7 +57,7 @@ def test_a_finished_run_is_not_overwritten(tmp_path: Path) -> None:
 def test_discriminator_is_stepped_only_above_the_threshold(tmp_path: Path) -> None:
     for threshold, should_move in [(1e9, False), (-1.0, True)]:
         cfg = _cfg("timegan", tmp_path / f"t{threshold}", iterations=2, d_threshold=threshold)
-        from psg.benchmarks_data import load_windows
+        from psg.gan.data import load_windows
 
         tr = T.Trainer(cfg, load_windows("sines", cfg.seq_len))
         before = [p.clone() for p in tr.model.discriminator.parameters()]

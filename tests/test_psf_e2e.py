@@ -13,8 +13,8 @@ import pytest
 from test_collect_e2e import check_ok, collect, port_args, sim
 
 import psg.dataset as D
-from psg.features import SINGLE_FINGER
-from psg.robots import RobotError, robot_for_device, sampler_sources
+from psg.dataset.features import SINGLE_FINGER
+from psg.collect.robots import RobotError, robot_for_device, sampler_sources
 
 SCENARIOS = ("osc-free", "osc-tip", "rand-free", "rand-tip")
 FORCE = ["force_x", "force_z"]  # the finger bends in the x-z plane: Fx and Fz, no Fy

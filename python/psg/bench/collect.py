@@ -30,7 +30,7 @@ N_SAMPLES = 12_000  # the paper's per-scenario length
 
 def bench_write_read(tmp: Path, n: int = N_SAMPLES) -> tuple[float, float]:
     from psg.dataset import DatasetWriter, QualitySpec, load
-    from psg.features import GRIPPER
+    from psg.dataset.features import GRIPPER
 
     quality = QualitySpec(duty_channels=3, sources=("psoc", "loadcell", "mocap"), device_time=True)
     feats = np.random.default_rng(0).normal(size=(n, GRIPPER.n_features))

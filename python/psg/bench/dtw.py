@@ -71,7 +71,7 @@ def bench_dtw_python(pairs: int) -> tuple[dict[str, Any], str | None]:
 
 def bench_augment(n_windows: int) -> dict[str, float]:
     import psg.augment as A
-    from psg.features import GRIPPER
+    from psg.dataset.features import GRIPPER
 
     rng = np.random.default_rng(1)
     x = rng.uniform(0, 1, size=(n_windows, LENGTH, GRIPPER.n_features))

@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from psg.benchmarks_data import WindowSet
-from psg.train import DEFAULT_PRESET, PHASES, Trainer, make_config
+from psg.gan.data import WindowSet
+from psg.gan.train import DEFAULT_PRESET, PHASES, Trainer, make_config
 
 MODELS = ("timegan", "ttgan", "cttgan")
 

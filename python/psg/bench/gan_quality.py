@@ -21,10 +21,10 @@ from typing import Any
 
 import torch
 
-from psg.benchmarks_data import WindowSet, load_windows
-from psg.evaluate import evaluate, prepare
-from psg.generate import load_run
-from psg.train import make_config, train
+from psg.gan.data import WindowSet, load_windows
+from psg.gan.evaluate import evaluate, prepare
+from psg.gan.generate import load_run
+from psg.gan.train import make_config, train
 
 # (discriminative, predictive), lower is better; TimeGAN paper (NeurIPS 2019, Table 2) and Diffusion-TS (ICLR 2024).
 PUBLISHED = {

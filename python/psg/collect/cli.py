@@ -39,8 +39,8 @@ from typing import Any
 import numpy as np
 
 from psg.dataset import DatasetError, DatasetWriter, QualitySpec
-from psg.robots import DEFAULT_ROBOT, ROBOTS, Robot, robot_for_device, sampler_sources
-from psg.robots import robot as robot_named
+from psg.collect.robots import DEFAULT_ROBOT, ROBOTS, Robot, robot_for_device, sampler_sources
+from psg.collect.robots import robot as robot_named
 
 from .actuation import make_pattern
 from .display import LiveDisplay

@@ -3,7 +3,7 @@
 The sampler (``psg._psg_io.Sampler``) names its columns ``<source>.<channel>``:
 ``psoc.pressure0_kpa``, ``psoc.flex0_v``, ``psoc.cmd_duty0``, ``loadcell.fx_n``,
 ``mocap.f1_m01_x_mm``. Feature ``pressure_1`` is ``psoc.pressure0_kpa`` and so on
-(see :func:`psg.robots.sampler_sources`). What this module guarantees:
+(see :func:`psg.collect.robots.sampler_sources`). What this module guarantees:
 
 - a tick with no row (skipped or dropped by the sampler) becomes a placeholder row:
   features NaN, ``FLAG_TICK_DROPPED | FLAG_MISSING``; so ``frame_index`` stays contiguous;
@@ -27,8 +27,8 @@ from psg.dataset.schema import (
     QualitySpec,
     source_stale_flag,
 )
-from psg.features import GRIPPER, FeatureLayout
-from psg.robots import sampler_sources
+from psg.dataset.features import GRIPPER, FeatureLayout
+from psg.collect.robots import sampler_sources
 
 # Sampler row flags (crates/psg_io/src/sampler.rs, row_flags), the bits this module reads.
 SAMPLER_STALE = 1 << 0
@@ -42,7 +42,7 @@ SAMPLER_STALE_SOURCE_BASE = 16
 
 
 def gripper_sources() -> dict[str, str]:
-    """Feature name -> sampler column for the gripper rig (any robot: :func:`psg.robots.sampler_sources`)."""
+    """Feature name -> sampler column for the gripper rig (any robot: :func:`psg.collect.robots.sampler_sources`)."""
     return sampler_sources(GRIPPER)
 
 

@@ -17,7 +17,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from psg.dataset import DatasetWriter
-from psg.features import FLEX_NAMES, FORCE_NAMES, PRESSURE_NAMES
+from psg.dataset.features import FLEX_NAMES, FORCE_NAMES, PRESSURE_NAMES
 
 from .display import LiveDisplay, LiveState
 from .mapping import SAMPLER_VENTED, RowMapper

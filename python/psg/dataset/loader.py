@@ -18,7 +18,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from psg.features import FeatureLayout, LayoutError
+from psg.dataset.features import FeatureLayout, LayoutError
 
 from . import files
 from .errors import DatasetFormatError

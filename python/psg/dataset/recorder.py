@@ -20,7 +20,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 import psg
-from psg.features import GRIPPER, FeatureLayout
+from psg.dataset.features import GRIPPER, FeatureLayout
 
 from . import files
 from .errors import DatasetExistsError, DatasetFormatError, DatasetMismatchError
@@ -268,7 +268,7 @@ def write_dataset(
 
 
 def _groups_for(feature_names: Sequence[str]) -> Mapping[str, Any]:
-    from psg.features import default_groups
+    from psg.dataset.features import default_groups
 
     try:
         return default_groups(feature_names)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from psg.features import FeatureLayout
+from psg.dataset.features import FeatureLayout
 
 from . import files
 from .journal import read_journal

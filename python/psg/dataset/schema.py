@@ -13,7 +13,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pyarrow as pa
 
-from psg.features import FeatureLayout
+from psg.dataset.features import FeatureLayout
 
 # --- flag bits (uint32 "flags" column) ----------------------------------------------------
 FLAG_MISSING = 1 << 0  # at least one feature of this row is NaN (missing or stale)

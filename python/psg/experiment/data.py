@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 import psg.dataset as psgds
-from psg.benchmarks_data import WindowSet
+from psg.gan.data import WindowSet
 
 
 class ExperimentError(ValueError):

@@ -9,7 +9,7 @@ import numpy as np
 
 import psg.augment as A
 from psg.metrics.nrmse import nrmse_by_group
-from psg.train_inference import InferenceTrainConfig, predict, train_inference
+from psg.experiment.inference import InferenceTrainConfig, predict, train_inference
 
 from .data import Prepared, Windows
 

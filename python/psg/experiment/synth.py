@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from psg.generate import load_run
-from psg.train import make_config, train
+from psg.gan.generate import load_run
+from psg.gan.train import make_config, train
 
 from .data import Prepared, Windows
 

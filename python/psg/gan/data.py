@@ -25,7 +25,7 @@ import numpy as np
 
 import psg.dataset as psgds
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
+REPO_ROOT = Path(__file__).resolve().parents[3]
 STOCKS_CSV = Path("..") / "shared" / "data" / "timegan" / "stock_data.csv"  # relative to the repository root
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from psg.features import GRIPPER, SINGLE_FINGER, FeatureLayout
+from psg.dataset.features import GRIPPER, SINGLE_FINGER, FeatureLayout
 
 
 class RobotError(ValueError):

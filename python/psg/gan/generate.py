@@ -1,0 +1,135 @@
+"""Sample a trained model: synthetic windows in physical units, written as a data set or an array.
+
+    python -m psg.generate RUN_DIR --n N [--label L] [--seed S] [--device cpu|cuda] --out OUT
+
+``OUT`` is a directory (a ``psg.dataset`` data set, one episode per window, each episode's meta holding
+its label, readable by ``psg.dataset.load`` next to real data), or ``FILE.npy`` (the (n, T, F) array).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+
+from psg.gan import checkpoint
+from psg.dataset import MinMaxScaler, write_dataset
+from psg.models import MODELS, TimeGAN
+
+
+class LabelError(ValueError):
+    """A label was asked of a model that has none, or a label the model was not trained on."""
+
+
+@dataclass
+class TrainedGenerator:
+    model: TimeGAN  # the network, in eval mode
+    scaler: MinMaxScaler  # maps the model's [0, 1] output back to physical units
+    data: dict[str, Any]  # the training data's record: feature_names, units, fps, label_names, label_counts...
+    config: dict[str, Any]  # the resolved training config
+
+    @property
+    def conditional(self) -> bool:
+        return self.model.cfg.n_labels > 0
+
+    def label_ids(self, n: int, label: str | int | Sequence[str | int] | None, gen: torch.Generator) -> torch.Tensor | None:
+        """One class id per window: a name or id for all, one per window, or None (training frequencies)."""
+        names = list(self.data["label_names"])
+        if not self.conditional:
+            if label is not None:
+                raise LabelError("this model is unconditional: it takes no --label")
+            return None
+        if label is None:
+            freq = torch.tensor(self.data["label_counts"], dtype=torch.float64)
+            return torch.multinomial(freq / freq.sum(), n, replacement=True, generator=gen)
+        wanted = [label] * n if isinstance(label, (str, int, np.integer)) else list(label)
+        if len(wanted) != n:
+            raise LabelError(f"{len(wanted)} labels for {n} windows")
+        ids = []
+        for w in wanted:
+            if isinstance(w, str) and w in names:
+                ids.append(names.index(w))
+            elif isinstance(w, str) and w.isdigit() and int(w) < len(names):  # "1" from the CLI: an index
+                ids.append(int(w))
+            elif isinstance(w, (int, np.integer)) and not isinstance(w, bool) and 0 <= int(w) < len(names):
+                ids.append(int(w))
+            else:
+                raise LabelError(f"unknown label {w!r}; the model knows {names}")
+        return torch.tensor(ids, dtype=torch.long)
+
+    def sample_labelled(self, n: int, label: Any = None, seed: int = 0) -> tuple[np.ndarray, np.ndarray | None]:
+        """(windows (n, T, F) in physical units, class id per window or None)."""
+        gen = torch.Generator().manual_seed(seed)
+        c = self.label_ids(n, label, gen)
+        x = self.model.sample(n, c, generator=gen).cpu().numpy()  # (n, T, F) in [0, 1]
+        return self.scaler.inverse_transform(x).astype(np.float32), None if c is None else c.numpy()
+
+
+def load_run(run_dir: Path | str, device: str = "cpu") -> TrainedGenerator:
+    """The model of a run directory (its last checkpoint) or of one checkpoint file."""
+    payload = checkpoint.load(Path(run_dir), map_location=device)
+    cfg = payload["config"]
+    model_cls, cfg_cls, _ = MODELS[cfg["model"]]
+    known = {f.name for f in fields(cfg_cls)}
+    model = model_cls(cfg_cls(**{k: v for k, v in cfg["model_config"].items() if k in known}))
+    model.load_state_dict(payload["model"])
+    model.to(device).eval()
+    return TrainedGenerator(model, MinMaxScaler.from_state_dict(payload["scaler"]), payload["data"], cfg)
+
+
+def sample(run_or_model: Path | str | TrainedGenerator, n: int, label: Any = None, seed: int = 0) -> np.ndarray:
+    """n synthetic windows (n, T, F) in physical units; ``label`` as in :meth:`TrainedGenerator.label_ids`."""
+    gen = run_or_model if isinstance(run_or_model, TrainedGenerator) else load_run(run_or_model)
+    return gen.sample_labelled(n, label, seed)[0]
+
+
+def default_groups(names: list[str]) -> dict[str, Any]:
+    """For data without declared groups: the last feature is the target (as in TimeGAN's predictive score)."""
+    if len(names) < 2:
+        raise ValueError("a data set needs at least one input and one target feature")
+    return {"inputs": names[:-1], "targets": {"all": names[-1:]}}
+
+
+def write_output(out: Path, gen: TrainedGenerator, windows: np.ndarray, labels: np.ndarray | None,
+                 run_dir: str = "") -> Path:
+    if out.suffix == ".npy":
+        out.parent.mkdir(parents=True, exist_ok=True)
+        np.save(out, windows)
+        return out
+    d = gen.data
+    names = list(d["feature_names"])
+    key = d.get("label_key") or "label"
+    metas = [{"generator": gen.config["model"], "run": run_dir} for _ in range(len(windows))]
+    if labels is not None:
+        for meta, k in zip(metas, labels):
+            meta[key] = d["label_names"][int(k)]
+    return write_dataset(out, list(windows), names, dict(zip(names, d["units"])), float(d.get("fps") or 1.0),
+                         metas, source="synthetic", groups=d.get("groups") or default_groups(names))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m psg.generate", description=__doc__.split("\n\n")[0])
+    p.add_argument("run_dir", help="a training run directory, or one checkpoint file")
+    p.add_argument("--n", type=int, required=True, help="number of windows")
+    p.add_argument("--label", help="CTTGAN: the class to generate (its name, or its index); default: the training mix")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--out", required=True, help="a new data-set directory, or FILE.npy")
+    a = p.parse_args(argv)
+    try:
+        gen = load_run(a.run_dir, a.device)
+        windows, labels = gen.sample_labelled(a.n, a.label, a.seed)
+        out = write_output(Path(a.out), gen, windows, labels, str(a.run_dir))
+    except (checkpoint.CheckpointError, LabelError, ValueError, FileExistsError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
