@@ -253,8 +253,7 @@ fn open_source_builds_both_sources_from_urls() {
     let snap = shared(s.clone());
     let server = virtual_server(PacketLossConfig::default(), &snap);
     // cpf of 500000 counts/N reads the emulator's 1e6 counts/N as double the force.
-    let mut source =
-        psg_io::source::open_source(&format!("rdt://{}?cpf=500000", server.addr())).unwrap();
+    let mut source = psg_io::open_source(&format!("rdt://{}?cpf=500000", server.addr())).unwrap();
     assert_eq!((source.name(), source.channels().len()), ("loadcell", 6));
     server.emit_for(&s);
     let deadline = Instant::now() + TIMEOUT;
@@ -263,7 +262,7 @@ fn open_source_builds_both_sources_from_urls() {
     }
     assert_eq!(source.latest().unwrap().values[0], 1.0);
 
-    let mocap = psg_io::source::open_source("natnet://127.0.0.1:1510?models=2&markers=5").unwrap();
+    let mocap = psg_io::open_source("natnet://127.0.0.1:1510?models=2&markers=5").unwrap();
     assert_eq!((mocap.name(), mocap.channels().len()), ("mocap", 30));
     for bad in [
         "rdt://127.0.0.1?cfp=1",
@@ -271,7 +270,7 @@ fn open_source_builds_both_sources_from_urls() {
         "natnet://127.0.0.1?markers=2.5",
         "natnet://",
     ] {
-        let err = psg_io::source::open_source(bad)
+        let err = psg_io::open_source(bad)
             .err()
             .unwrap_or_else(|| panic!("{bad} must fail"));
         assert!(

@@ -4,7 +4,7 @@
 //! The decoder never panics, never allocates, resynchronises at the next
 //! `0x00` and counts what it dropped. Feeding a stream in any split gives the
 //! same frames and the same [`DecoderStats`] as feeding it whole.
-use crate::error::FrameError;
+use crate::protocol::FrameError;
 use crate::protocol::{cobs_decode_terminated, Frame, Header, DELIMITER, MAX_ENCODED, MAX_WIRE};
 
 /// Counters since the decoder was created.

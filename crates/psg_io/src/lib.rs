@@ -11,9 +11,9 @@
 
 pub mod clock;
 pub mod codec;
-pub mod dtw;
 pub mod error;
 pub mod external_source;
+pub mod open;
 pub mod protocol;
 pub mod psoc;
 pub mod sampler;
@@ -21,3 +21,6 @@ pub mod sensors;
 pub mod source;
 pub mod sources;
 pub mod transport;
+mod unwrap;
+
+pub use open::{open_source, SUPPORTED_SCHEMES};

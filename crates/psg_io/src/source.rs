@@ -15,7 +15,7 @@
 //!     fn latest(&self) -> Option<&Reading>;
 //!     fn stats(&self) -> SourceStats;
 //! }
-//! pub fn open_source(url: &str) -> Result<Box<dyn Source>, SourceError>;
+//! pub fn open_source(url: &str) -> Result<Box<dyn Source>, SourceError>;  // crate::open
 //! ```
 //!
 //! Rules for implementers:
@@ -129,28 +129,6 @@ pub enum SourceError {
     Io(#[from] std::io::Error),
 }
 
-/// The URL schemes [`open_source`] understands, for error messages.
-pub const SUPPORTED_SCHEMES: &str = "rdt://HOST[:PORT], natnet://HOST[:PORT]";
-
-/// Open a sensor stream by URL (`rdt://127.0.0.1:49152`, `natnet://...`).
-/// The PSoC is not opened here: it is a device session
-/// ([`crate::psoc::PsocLink`]) with commands, opened by port path.
-pub fn open_source(url: &str) -> Result<Box<dyn Source>, SourceError> {
-    match url.split_once("://").map(|(scheme, _)| scheme) {
-        // Source kinds add their arm here.
-        Some("rdt") => Ok(Box::new(crate::sources::RdtSource::open(
-            crate::sources::RdtSourceConfig::from_url(url)?,
-        )?)),
-        Some("natnet") => Ok(Box::new(crate::sources::NatNetSource::open(
-            crate::sources::NatNetSourceConfig::from_url(url)?,
-        )?)),
-        _ => Err(SourceError::UnsupportedScheme {
-            url: url.to_string(),
-            supported: SUPPORTED_SCHEMES,
-        }),
-    }
-}
-
 /// A source that needs no device: channel `c` is a sine of `c + 1` Hz,
 /// computed from the poll time. For benchmarks and self-checks of the
 /// sampler, which then measure the sampler alone.
@@ -211,19 +189,5 @@ impl fmt::Display for Reading {
             "@{} ns {:?} flags {:#x}",
             self.host_ns, self.values, self.flags
         )
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn unknown_scheme_is_a_typed_error_naming_the_url() {
-        let err = open_source("carrier-pigeon://coop")
-            .err()
-            .expect("must fail");
-        assert!(matches!(err, SourceError::UnsupportedScheme { .. }));
-        assert!(err.to_string().contains("carrier-pigeon://coop"));
     }
 }

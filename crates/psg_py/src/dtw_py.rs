@@ -1,5 +1,5 @@
 //! DTW bindings: `dtw` for one pair, `dtw_batch` for many (GIL released).
-//! The algorithm and its rules live in `psg_io::dtw`; this file converts numpy
+//! The algorithm and its rules live in `psg_dtw`; this file converts numpy
 //! arrays and maps `DtwError` onto `ValueError`.
 use std::borrow::Cow;
 
@@ -7,7 +7,7 @@ use numpy::{
     AllowTypeChange, IntoPyArray, PyArray1, PyArrayLikeDyn, PyReadonlyArrayDyn,
     PyUntypedArrayMethods,
 };
-use psg_io::dtw::{Band, Dtw, DtwError, Series, WarpPath};
+use psg_dtw::{Band, Dtw, DtwError, Series, WarpPath};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 

@@ -11,12 +11,13 @@ use std::time::{Duration, Instant};
 use numpy::{IntoPyArray, PyArrayMethods};
 use psg_io::clock::MonotonicClock;
 use psg_io::external_source::ExternalSource;
+use psg_io::open_source;
 use psg_io::psoc::{LinkEvent, PsocConfig, PsocError, PsocLink};
 use psg_io::sampler::{
     Batch, Sampler, SamplerConfig, SamplerError, SamplerHandle, SamplerStats, VentReason,
 };
 use psg_io::sensors::Calibration;
-use psg_io::source::{open_source, Source, SourceError, SyntheticSource};
+use psg_io::source::{Source, SourceError, SyntheticSource};
 use psg_io::transport::TransportError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};

@@ -20,6 +20,7 @@ pub use rdt_source::{RdtSource, RdtSourceConfig};
 use std::net::{SocketAddr, ToSocketAddrs};
 
 use crate::source::SourceError;
+pub(crate) use crate::unwrap::Unwrap32;
 
 /// Tracks a u32 packet sequence number (RDT `rdt_sequence`, NatNet frame#) to count losses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -47,25 +48,6 @@ impl SequenceTracker {
         };
         self.last = Some(seq);
         gap
-    }
-}
-
-/// Extends a wrapping u32 device counter to 64 bits.
-#[derive(Clone, Copy, Debug, Default)]
-pub(crate) struct Unwrap32 {
-    last: Option<u32>,
-    high: u64,
-}
-
-impl Unwrap32 {
-    pub(crate) fn extend(&mut self, v: u32) -> u64 {
-        if let Some(last) = self.last {
-            if v < last && last - v > 0x8000_0000 {
-                self.high += 1 << 32;
-            }
-        }
-        self.last = Some(v);
-        self.high | u64::from(v)
     }
 }
 
@@ -201,13 +183,6 @@ mod tests {
         assert_eq!(t.observe(2), 2); // 0 and 1 lost
         assert_eq!(t.observe(1), 0); // restart after a new request
         assert_eq!(t.observe(5), 3);
-    }
-
-    #[test]
-    fn unwrap_extends_past_2_pow_32() {
-        let mut u = Unwrap32::default();
-        assert_eq!(u.extend(u32::MAX), u64::from(u32::MAX));
-        assert_eq!(u.extend(3), (1 << 32) + 3);
     }
 
     #[test]

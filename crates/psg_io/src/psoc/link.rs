@@ -1,161 +1,26 @@
-//! The PSoC device session over a [`Transport`]: handshake, streaming
-//! control, safe duty commands, heartbeat, ACK/NACK and FAULT bookkeeping,
-//! and the sample stream as a [`Source`] in physical units.
-//!
-//! ```text
-//! let mut link = PsocLink::open("/dev/ttyACM0", PsocConfig::default(), &*clock)?;  // GET_INFO handshake
-//! link.start_stream(100, &*clock)?;              // VENT, START, capture the atmosphere
-//! link.set_duty(&[0.2, 0.2, 0.0], now_ns)?;      // validated, clamped, sent
-//! link.poll(now_ns)?; link.latest();             // Source: kPa gauge, V, duties
-//! link.shutdown(now_ns);                          // VENT then STOP
-//! ```
-//!
-//! Every wait goes through the [`Clock`], so the same code runs against the
-//! emulator in virtual time (the clock's hook steps the device).
+//! The session itself: commands out, frames in, reconnects, and the
+//! sample stream as a [`Source`].
 use std::collections::VecDeque;
 use std::time::Duration;
 
 use crate::clock::Clock;
 use crate::codec::{DecodeEvent, DecoderStats, StreamDecoder};
-use crate::error::CalibrationError;
-use crate::protocol::{
-    sample_flags, Duties, FaultCode, Frame, Info, Message, MsgType, NackCode, RawSample,
-};
+use crate::protocol::{Duties, FaultCode, Frame, Info, Message, MsgType, RawSample};
 use crate::sensors::{Calibration, SensorModel};
 use crate::source::{flags, Reading, Source, SourceError, SourceStats};
 use crate::transport::{self, Transport, TransportError};
+use crate::unwrap::Unwrap32;
+
+use super::arrival::ArrivalEstimator;
+use super::config::PsocConfig;
+use super::counters::{LinkCounters, LinkEvent};
+use super::duties::validate_duties;
+use super::error::PsocError;
+use super::handshake::Handshake;
+use super::reading::{channel_names, to_reading};
 
 /// How a lost transport is opened again.
 pub type Reopen = Box<dyn FnMut() -> Result<Box<dyn Transport>, TransportError> + Send>;
-
-/// Settings of one device session.
-#[derive(Clone, Debug)]
-pub struct PsocConfig {
-    /// Board calibration; `None` = the nominal gripper calibration for the
-    /// channel count INFO reports.
-    pub calibration: Option<Calibration>,
-    /// Overrides the calibration's pressure limit (kPa gauge) that duties are
-    /// clamped to.
-    pub max_pressure_kpa: Option<f64>,
-    /// How long GET_INFO and the first samples may take.
-    pub handshake_timeout: Duration,
-    /// Vented samples averaged for the atmospheric reference at start.
-    pub atmosphere_samples: usize,
-    /// Least time between two reconnect attempts after the link is lost.
-    pub reconnect_interval: Duration,
-}
-
-impl Default for PsocConfig {
-    fn default() -> Self {
-        PsocConfig {
-            calibration: None,
-            max_pressure_kpa: None,
-            handshake_timeout: Duration::from_secs(2),
-            atmosphere_samples: 5,
-            reconnect_interval: Duration::from_millis(500),
-        }
-    }
-}
-
-/// Why a device operation failed.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum PsocError {
-    #[error(transparent)]
-    Transport(#[from] TransportError),
-    /// The device did not answer in time.
-    #[error("device {port} did not answer {what} within {after:?}")]
-    Timeout {
-        port: String,
-        what: &'static str,
-        after: Duration,
-    },
-    /// The device refused a command.
-    #[error("device refused {msg_type}: NACK {code:?}")]
-    Nack {
-        msg_type: &'static str,
-        code: NackCode,
-    },
-    /// The device said something protocol v1 does not allow here.
-    #[error("protocol error from {port}: {detail}")]
-    Protocol { port: String, detail: String },
-    /// A duty command was refused before anything was sent.
-    #[error("unsafe duty command refused (nothing sent): {0}")]
-    Safety(String),
-    #[error(transparent)]
-    Calibration(#[from] CalibrationError),
-    /// The link is down (unplugged); it is retried on every poll.
-    #[error("device {port} is disconnected")]
-    Disconnected { port: String },
-}
-
-/// Something the device reported that the user should see.
-#[derive(Clone, Debug, PartialEq)]
-pub enum LinkEvent {
-    /// A FAULT frame.
-    Fault {
-        host_ns: u64,
-        code: FaultCode,
-        channel: u8,
-        detail: u16,
-    },
-    /// A NACK for one of our commands.
-    Nack {
-        host_ns: u64,
-        msg_type: u8,
-        code: NackCode,
-    },
-    /// The transport was lost.
-    Disconnected { host_ns: u64 },
-    /// The transport came back; duties were reset to 0.
-    Reconnected { host_ns: u64 },
-}
-
-/// Counters of the session (beyond the decoder's).
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct LinkCounters {
-    pub acks: u64,
-    pub nacks: u64,
-    /// FAULT frames by code: watchdog, overpressure, ADC, supply.
-    pub faults_watchdog: u64,
-    pub faults_overpressure: u64,
-    pub faults_adc: u64,
-    pub faults_supply: u64,
-    /// Commands still unacknowledged one second after they were sent.
-    pub unacked: u64,
-    /// Duty values lowered to the safe maximum.
-    pub clamped: u64,
-    pub frames_sent: u64,
-    pub disconnects: u64,
-    pub reconnects: u64,
-}
-
-impl LinkCounters {
-    pub fn faults(&self) -> u64 {
-        self.faults_watchdog + self.faults_overpressure + self.faults_adc + self.faults_supply
-    }
-}
-
-/// Refuse NaN, negative, > 1 and wrong-length duty vectors.
-pub fn validate_duties(duties: &[f64], n_channels: usize) -> Result<(), PsocError> {
-    if duties.len() != n_channels {
-        return Err(PsocError::Safety(format!(
-            "expected {n_channels} duties (one per channel), got {}",
-            duties.len()
-        )));
-    }
-    for (c, &d) in duties.iter().enumerate() {
-        if d.is_nan() {
-            return Err(PsocError::Safety(format!("duty[{c}] is NaN")));
-        }
-        if !(0.0..=1.0).contains(&d) {
-            return Err(PsocError::Safety(format!(
-                "duty[{c}] = {d} is outside 0..1"
-            )));
-        }
-    }
-    Ok(())
-}
 
 /// Largest events backlog kept for the user (oldest dropped first).
 const MAX_EVENTS: usize = 256;
@@ -163,8 +28,6 @@ const MAX_EVENTS: usize = 256;
 const ACK_TIMEOUT_NS: u64 = 1_000_000_000;
 /// Largest per-poll read budget, so one poll cannot starve the sampler.
 const MAX_POLL_BYTES: usize = 64 * 1024;
-/// Host/device clock drift the arrival-time estimator follows (200 ppm).
-const MAX_DRIFT: f64 = 200e-6;
 
 /// The device session.
 pub struct PsocLink {
@@ -584,7 +447,7 @@ impl PsocLink {
             self.fault_pending = true;
             return;
         }
-        let device_us = self.device_time.unwrap(t_us);
+        let device_us = self.device_time.extend(t_us);
         let host_ns = self.clock_sync.arrival_ns(device_us, now_ns);
         let mut reading = self.reading(&raw, host_ns, Some(device_us));
         if self.fault_pending {
@@ -598,55 +461,8 @@ impl PsocLink {
 
     /// Convert one SAMPLE into a reading in physical units.
     fn reading(&self, raw: &RawSample, host_ns: u64, device_us: Option<u64>) -> Reading {
-        let physical = self.model.convert(raw);
-        let n = self.n;
-        let mut values = Vec::with_capacity(self.channels.len());
-        values.extend_from_slice(&physical.pressure_kpa[..n]);
-        values.extend_from_slice(&physical.flex_v[..n]);
-        values.extend_from_slice(&physical.bend_deg[..n]);
-        values.extend_from_slice(&physical.monitor_kpa[..n]);
-        values.extend_from_slice(&physical.duty[..n]);
-        values.extend_from_slice(&self.commanded);
-        values.push(physical.supply_v);
-        let mut bits = 0;
-        if physical.saturated_mask() != 0 || raw.flags & sample_flags::OVERPRESSURE != 0 {
-            bits |= flags::SATURATED;
-        }
-        if raw.flags & sample_flags::VENTED != 0 {
-            bits |= flags::VENTED;
-        }
-        if raw.flags & sample_flags::WATCHDOG != 0 {
-            bits |= flags::WATCHDOG | flags::FAULT;
-        }
-        if raw.flags & (sample_flags::ADC_FAULT | sample_flags::OVERPRESSURE) != 0 {
-            bits |= flags::FAULT;
-        }
-        if values.iter().any(|v| v.is_nan()) {
-            bits |= flags::MISSING;
-        }
-        Reading {
-            host_ns,
-            device_us,
-            values,
-            flags: bits,
-        }
+        to_reading(&self.model, &self.commanded, raw, host_ns, device_us)
     }
-}
-
-/// Column names of the PSoC source for `n` channels.
-fn channel_names(n: usize) -> Vec<String> {
-    let mut names = Vec::with_capacity(6 * n + 1);
-    for prefix in ["pressure", "flex", "bend", "monitor", "duty", "cmd_duty"] {
-        let unit = match prefix {
-            "pressure" | "monitor" => "_kpa",
-            "flex" => "_v",
-            "bend" => "_deg",
-            _ => "",
-        };
-        names.extend((0..n).map(|c| format!("{prefix}{c}{unit}")));
-    }
-    names.push("supply_v".into());
-    names
 }
 
 /// How long one handshake read may block: zero in virtual time (the clock
@@ -691,107 +507,5 @@ impl Source for PsocLink {
             crc_errors: d.crc_errors,
             disconnects: self.counters.disconnects,
         }
-    }
-}
-
-/// The GET_INFO exchange before a session exists.
-struct Handshake {
-    port: String,
-    transport: Box<dyn Transport>,
-    decoder: StreamDecoder,
-    tx_seq: u16,
-}
-
-impl Handshake {
-    fn get_info(&mut self, clock: &dyn Clock, timeout: Duration) -> Result<Info, PsocError> {
-        let start = clock.now_ns();
-        let wire = Frame::new(self.tx_seq, (start / 1000) as u32, Message::GetInfo).to_wire();
-        self.transport.write_all(&wire)?;
-        self.tx_seq = self.tx_seq.wrapping_add(1);
-        let deadline = start + timeout.as_nanos() as u64;
-        let mut buf = [0u8; 1024];
-        loop {
-            let now = clock.now_ns();
-            if now >= deadline {
-                return Err(PsocError::Timeout {
-                    port: self.port.clone(),
-                    what: "GET_INFO",
-                    after: timeout,
-                });
-            }
-            let slice = if clock.is_virtual() {
-                Duration::ZERO
-            } else {
-                Duration::from_nanos(deadline - now).min(Duration::from_millis(50))
-            };
-            let n = self.transport.read(&mut buf, slice)?;
-            let mut info = None;
-            self.decoder.feed(&buf[..n], |frame| {
-                if let Message::Info(i) = frame.msg {
-                    info = Some(i);
-                }
-            });
-            if let Some(info) = info {
-                if info.protocol_version != crate::protocol::VERSION {
-                    return Err(PsocError::Protocol {
-                        port: self.port.clone(),
-                        detail: format!(
-                            "board speaks protocol v{}, this host v1",
-                            info.protocol_version
-                        ),
-                    });
-                }
-                return Ok(info);
-            }
-            if n == 0 && clock.is_virtual() {
-                clock.sleep_until(now + 1_000_000);
-            }
-        }
-    }
-}
-
-/// Unwraps the device's u32 microsecond clock into a u64.
-#[derive(Default)]
-struct Unwrap32 {
-    last: Option<u32>,
-    high: u64,
-}
-
-impl Unwrap32 {
-    fn unwrap(&mut self, t: u32) -> u64 {
-        if let Some(last) = self.last {
-            // A jump back by more than half the range is a wrap.
-            if t < last && last - t > u32::MAX / 2 {
-                self.high += 1 << 32;
-            }
-        }
-        self.last = Some(t);
-        self.high + u64::from(t)
-    }
-}
-
-/// Estimates when a sample reached the host: device time plus the smallest
-/// delay seen so far (the least-delayed frame bounds the clock offset),
-/// allowed to grow at `MAX_DRIFT` so that a slower device crystal is tracked.
-/// Without it every frame taken in by one poll would look equally fresh.
-#[derive(Default)]
-struct ArrivalEstimator {
-    /// (offset ns = host − device, host ns when it was last updated)
-    offset: Option<(i128, u64)>,
-}
-
-impl ArrivalEstimator {
-    fn arrival_ns(&mut self, device_us: u64, now_ns: u64) -> u64 {
-        let device_ns = i128::from(device_us) * 1000;
-        let observed = i128::from(now_ns) - device_ns;
-        let offset = match self.offset {
-            Some((off, at)) => {
-                let relaxed = off + (now_ns.saturating_sub(at) as f64 * MAX_DRIFT) as i128;
-                relaxed.min(observed)
-            }
-            None => observed,
-        };
-        self.offset = Some((offset, now_ns));
-        (device_ns + offset).clamp(0, i128::from(now_ns)) as u64
     }
 }
