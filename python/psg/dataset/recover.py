@@ -22,8 +22,8 @@ import pyarrow.parquet as pq
 from psg.dataset.features import FeatureLayout
 
 from . import files
+from .join import EPISODE_META_KEY, join_episode
 from .journal import read_journal
-from .recorder import EPISODE_META_KEY, join_episode
 from .schema import QualitySpec, rows_to_table
 
 

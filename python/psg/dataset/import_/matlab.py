@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from .errors import SourceFileError
-from .readers import Recording
+from .recording import Recording
 
 _NUMERIC_CLASSES = {"double", "single", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64"}
 
