@@ -12,7 +12,7 @@
 //! impl VirtualClock { fn on_advance(&self, hook: Box<dyn FnMut(u64) + Send>); fn advance_to(&self, ns); }
 //! ```
 //!
-//! A relative sleep drifts (hardware.md §10: +21 ms per 10 s at 10 Hz), so the
+//! A relative sleep drifts (docs/hardware.md §10: +21 ms per 10 s at 10 Hz), so the
 //! only way to wait is to an absolute deadline.
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -133,7 +133,7 @@ impl Clock for VirtualClock {
 }
 
 /// Lower this thread's timer slack to 1 ns (the default 50 µs shows up as
-/// sampler jitter, hardware.md §10). Returns false where the kernel refuses.
+/// sampler jitter, docs/hardware.md §10). Returns false where the kernel refuses.
 pub fn reduce_timer_slack() -> bool {
     // SAFETY: PR_SET_TIMERSLACK takes one integer argument and touches only
     // the calling thread's scheduling attributes.

@@ -1,4 +1,4 @@
-//! SparkFun 4.5" flex sensor (hardware.md §3): R(θ) = R_flat·(1 + kθ) with a
+//! SparkFun 4.5" flex sensor (docs/hardware.md §3): R(θ) = R_flat·(1 + kθ) with a
 //! per-unit R_flat, a slow relaxation towards a lagged angle (viscoelastic
 //! creep of the sensor), in a divider: sensor to the supply, R_div to ground.
 use rand_chacha::ChaCha8Rng;

@@ -1,4 +1,4 @@
-//! The physical model of the rig (hardware.md): regulators, fingers, flex and
+//! The physical model of the rig (docs/hardware.md): regulators, fingers, flex and
 //! pressure sensors, markers, load cell, composed in [`rig::Rig`].
 pub mod contact;
 pub mod finger;

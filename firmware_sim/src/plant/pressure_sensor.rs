@@ -1,4 +1,4 @@
-//! NXP MPXH6400A absolute pressure sensor (hardware.md §2): ratiometric on its
+//! NXP MPXH6400A absolute pressure sensor (docs/hardware.md §2): ratiometric on its
 //! supply, V = Vs·(0.002421·P_abs − 0.00842) + unit offset, clipped near the
 //! rails (so it saturates above ≈300 kPa gauge), plus noise.
 use rand_chacha::ChaCha8Rng;

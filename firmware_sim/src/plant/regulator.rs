@@ -1,4 +1,4 @@
-//! SMC ITV1030 electro-pneumatic regulator (hardware.md §1): first order plus
+//! SMC ITV1030 electro-pneumatic regulator (docs/hardware.md §1): first order plus
 //! dead time, command clipped to the set range and the supply, deadband,
 //! backlash and a per-unit gain error; 1–5 V monitor output.
 use std::collections::VecDeque;

@@ -1,5 +1,5 @@
 //! The emulated OptiTrack Motive on NatNet 4.1, unicast UDP on 127.0.0.1 only
-//! (hardware.md §5; never multicast). CONNECT → SERVERINFO, REQUEST_MODELDEF
+//! (docs/hardware.md §5; never multicast). CONNECT → SERVERINFO, REQUEST_MODELDEF
 //! → MODELDEF, REQUEST_FRAMEOFDATA → one frame; FRAMEOFDATA at `rate_hz` to the
 //! latest connected client while its KEEPALIVEs (or any message) keep coming.
 //!

@@ -1,6 +1,6 @@
-//! The emulated load cell in the ATI Net F/T CAN layout (hardware.md §4),
+//! The emulated load cell in the ATI Net F/T CAN layout (docs/hardware.md §4),
 //! served as a socketcand TCP server on 127.0.0.1 so that python-can's stock
-//! `socketcand` interface reads it across processes (hardware.md §7).
+//! `socketcand` interface reads it across processes (docs/hardware.md §7).
 //!
 //! A 1-byte request `0x02` on the base ID answers the two "short" frames
 //! base+5 (Fx, Tx, Fy, Ty) and base+6 (Fz, Tz, status, sample#); `0x04`

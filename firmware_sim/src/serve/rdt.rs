@@ -1,4 +1,4 @@
-//! The emulated ATI Axia80 on RDT/UDP (hardware.md §4): requests 0x0000 stop,
+//! The emulated ATI Axia80 on RDT/UDP (docs/hardware.md §4): requests 0x0000 stop,
 //! 0x0002 real-time, 0x0003 buffered, 0x0042 bias; 36-byte big-endian records
 //! with `rdt_sequence` (1 at each request), `ft_sequence` (ADC samples since
 //! boot) and status bit 30 on overload. One client: the latest requester wins.

@@ -1,5 +1,5 @@
 //! The socketcand ASCII protocol (linux-can/socketcand), server side, as
-//! python-can's stock `socketcand` interface speaks it (hardware.md §7):
+//! python-can's stock `socketcand` interface speaks it (docs/hardware.md §7):
 //!
 //! ```text
 //! server: < hi >                 client: < open can0 >   server: < ok >

@@ -1,6 +1,6 @@
 //! SparkFun 4.5" flex sensor (Spectra Symbol FS-L-0095-103-ST) in a voltage divider.
 //!
-//! Wiring (hardware.md): the sensor from Vcc to the ADC pin, `R_div` from the pin
+//! Wiring (docs/hardware.md): the sensor from Vcc to the ADC pin, `R_div` from the pin
 //! to ground, so `V = Vcc · R_div / (R_div + R)` and `R = R_div · (Vcc / V − 1)`.
 //! Bend angle is linear in resistance between two per-unit calibration points.
 use serde::{Deserialize, Serialize};

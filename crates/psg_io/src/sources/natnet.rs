@@ -1,5 +1,5 @@
 //! OptiTrack NatNet: message framing, server info and model definitions
-//! (hardware.md §5; the FRAMEOFDATA layout is in [`super::natnet_frame`]).
+//! (docs/hardware.md §5; the FRAMEOFDATA layout is in [`super::natnet_frame`]).
 //! Pure codec, no I/O. Little-endian throughout.
 //!
 //! Every datagram is `u16 message_id | u16 payload_size | payload`. In unicast

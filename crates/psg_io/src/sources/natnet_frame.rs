@@ -1,4 +1,4 @@
-//! NatNet FRAMEOFDATA, the per-frame mocap payload (hardware.md §5; the SDK's
+//! NatNet FRAMEOFDATA, the per-frame mocap payload (docs/hardware.md §5; the SDK's
 //! `NatNetClient.py` 4.1 unpacker). Pure codec, no I/O.
 //!
 //! ```text

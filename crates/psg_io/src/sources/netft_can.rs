@@ -1,4 +1,4 @@
-//! The ATI Net F/T CAN layout (manual 9620-05-Net FT, §15; hardware.md §4).
+//! The ATI Net F/T CAN layout (manual 9620-05-Net FT, §15; docs/hardware.md §4).
 //! Pure codec: the frames come from python-can (socketcand) or any CAN link.
 //!
 //! Little-endian two's complement. The host sends a 1-byte request on the base

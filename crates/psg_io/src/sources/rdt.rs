@@ -1,5 +1,5 @@
 //! ATI Raw Data Transfer (RDT) over UDP: the Axia80's streaming protocol
-//! (ATI manuals 9610-05 / 9620-05; hardware.md §4). Pure codec, no I/O.
+//! (ATI manuals 9610-05 / 9620-05; docs/hardware.md §4). Pure codec, no I/O.
 //!
 //! Everything on the wire is **big-endian**. The host sends an 8-byte request
 //! to UDP port 49152; the sensor answers with 36-byte records, one per packet

@@ -27,7 +27,7 @@ pub use serial::SerialTransport;
 pub use tcp::TcpTransport;
 
 /// What to do when a USB CDC port is busy right after plugging in
-/// (hardware.md §6): ModemManager probes new ttyACM ports for ~10 s.
+/// (docs/hardware.md §6): ModemManager probes new ttyACM ports for ~10 s.
 pub const MODEM_MANAGER_HINT: &str = "the port is held by another process; right after plugging \
 in, ModemManager probes new ttyACM ports for about 10 s. Wait and retry, or add a udev rule \
 ATTRS{idVendor}==\"04b4\", ENV{ID_MM_DEVICE_IGNORE}=\"1\" (then `udevadm control --reload`), \
