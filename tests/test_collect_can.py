@@ -35,7 +35,7 @@ class SilenceableRelay:
         host, port = upstream.rsplit(":", 1)
         self.upstream = (host, int(port))
         self.listener = socket.create_server(("127.0.0.1", 0))
-        self.addr = "127.0.0.1:%d" % self.listener.getsockname()[1]
+        self.addr = f"127.0.0.1:{self.listener.getsockname()[1]}"
         self.silent = threading.Event()
         self.answered = threading.Event()
         self.frames = 0

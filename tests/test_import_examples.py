@@ -54,7 +54,7 @@ def test_psc_example(tmp_path):
     assert [e.meta["actuation"] for e in ds.episodes] == ["oscillatory", "random"]
     assert len(D.select(ds, actuation="random").episodes) == 1
     for ep, a in zip(ds.episodes, (a_osc, a_rand)):
-        col = lambda n: ep.data[:, ds.columns([n])[0]]
+        col = lambda n, ep=ep: ep.data[:, ds.columns([n])[0]]
         np.testing.assert_allclose(col("flex_3"), a["Flex"][:, 2])
         np.testing.assert_allclose(col("pressure_2"), a["Pressure_voltage"][:, 1])
         for i in range(3):
