@@ -9,4 +9,12 @@ try:
 except PackageNotFoundError:  # running from a source tree without install
     __version__ = "0.0.0+unknown"
 
-__all__ = ["__version__"]
+
+
+class PsgError(Exception):
+    """Base class of every error raised by psg: the native bridge's (``psg._psg_io.PsgError`` is
+    this class) and every Python layer's. Each subclass keeps the built-in base its callers
+    catch (``DatasetFormatError`` is also a ``ValueError``, ``DeviceTimeout`` a ``TimeoutError``)."""
+
+
+__all__ = ["PsgError", "__version__"]

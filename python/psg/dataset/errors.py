@@ -3,8 +3,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from psg import PsgError
 
-class DatasetError(Exception):
+
+class DatasetError(PsgError):
     """Base class of every dataset error."""
 
 

@@ -16,10 +16,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping
 
+from psg import PsgError
+
 FEATURE_DTYPE = "float64"  # every feature column is float64; NaN marks a missing value
 
 
-class LayoutError(ValueError):
+class LayoutError(PsgError, ValueError):
     """A feature layout (or the ``groups`` of an info.json) is inconsistent."""
 
 

@@ -31,13 +31,15 @@ from typing import Any
 
 import numpy as np
 
+from psg import PsgError
+
 MAGIC = b"PSGJRNL1\n"
 _HEAD = struct.Struct("<4sII")  # tag, payload length, crc32
 TAG_META, TAG_ROWS, TAG_STAT = b"META", b"ROWS", b"STAT"
 MAX_RECORD = 256 << 20  # a length above this is corruption, not data
 
 
-class JournalError(Exception):
+class JournalError(PsgError):
     """The journal cannot be used at all (no magic, no META record)."""
 
 

@@ -14,9 +14,10 @@ import numpy as np
 
 import psg.dataset as psgds
 from psg.gan.data import WindowSet
+from psg import PsgError
 
 
-class ExperimentError(ValueError):
+class ExperimentError(PsgError, ValueError):
     """The data set cannot support the requested experiment (the message says why)."""
 
 

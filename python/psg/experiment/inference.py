@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from psg.models.inference import InferenceConfig, InferenceModel
+from psg.models.threads import torch_threads
 
 
 @dataclass
@@ -90,13 +91,8 @@ def train_inference(
     flat_targets = [c for cols in target_cols.values() for c in cols]
     groups = {"inputs": list(input_cols), "targets": {k: list(v) for k, v in target_cols.items()}}
     mcfg = InferenceConfig.from_groups(groups, cfg.preset, **cfg.model_args)
-    previous_threads = torch.get_num_threads()
-    if cfg.threads:
-        torch.set_num_threads(cfg.threads)
-    try:
+    with torch_threads(cfg.threads):
         return _fit(w, input_cols, target_cols, flat_targets, mcfg, cfg)
-    finally:
-        torch.set_num_threads(previous_threads)
 
 
 def _fit(w: np.ndarray, input_cols: Sequence[int], target_cols: Mapping[str, Sequence[int]],

@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-import torch
+from psg.models.threads import torch_threads
 
 from .config import ExperimentConfig
 from .data import prepare
@@ -29,10 +29,7 @@ def run_experiment(experiment: str, data: str | Path, cfg: ExperimentConfig, out
     t0 = time.perf_counter()
     plain_log = log
     log = lambda msg: plain_log(f"[{time.perf_counter() - t0:7.1f} s] {msg}")  # noqa: E731
-    previous_threads = torch.get_num_threads()
-    if cfg.threads:
-        torch.set_num_threads(cfg.threads)
-    try:
+    with torch_threads(cfg.threads):  # a library call leaves the process as it found it
         p = prepare(data, cfg)
         out = Path(out)
         log(f"{experiment}: {len(p.train)} training / {len(p.test)} test windows; targets {list(p.target_cols)}")
@@ -43,6 +40,4 @@ def run_experiment(experiment: str, data: str | Path, cfg: ExperimentConfig, out
         else:
             with tempfile.TemporaryDirectory(prefix="psg-experiment-") as tmp:
                 result = EXPERIMENTS[experiment](p, cfg, Path(tmp), log)
-    finally:
-        torch.set_num_threads(previous_threads)  # a library call leaves the process as it found it
     return write(out, experiment, p, cfg, str(data), result, time.perf_counter() - t0)

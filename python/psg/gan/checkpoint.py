@@ -27,12 +27,13 @@ import numpy as np
 import torch
 
 import psg
+from psg import PsgError
 
 FORMAT = "psg-gan-checkpoint/1"
 LAST = "last.pt"
 
 
-class CheckpointError(RuntimeError):
+class CheckpointError(PsgError, RuntimeError):
     """A checkpoint is missing, unsafe to load, or not one of ours."""
 
 

@@ -24,12 +24,13 @@ from pathlib import Path
 import numpy as np
 
 import psg.dataset as psgds
+from psg import PsgError
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 STOCKS_CSV = Path("..") / "shared" / "data" / "timegan" / "stock_data.csv"  # relative to the repository root
 
 
-class DataError(ValueError):
+class DataError(PsgError, ValueError):
     """The training or evaluation data cannot be used as asked (missing, non-numeric, too short...)."""
 
 

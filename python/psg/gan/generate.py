@@ -19,9 +19,10 @@ import torch
 from psg.gan import checkpoint
 from psg.dataset import MinMaxScaler, write_dataset
 from psg.models import MODELS, TimeGAN
+from psg import PsgError
 
 
-class LabelError(ValueError):
+class LabelError(PsgError, ValueError):
     """A label was asked of a model that has none, or a label the model was not trained on."""
 
 

@@ -12,13 +12,14 @@ iteration of a phase; a run has 3 x ``iterations`` steps: embedding, supervised,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import torch
 import torch.distributed as dist
@@ -28,6 +29,7 @@ from psg.gan.log import LossLog, loss_text, progress_bars
 from psg.gan.data import DataError, WindowSet, load_windows
 from psg.dataset import MinMaxScaler
 from psg.models import MODELS, build_model
+from psg.models.threads import torch_threads
 
 PHASES = ("embedding", "supervised", "joint")
 
@@ -236,17 +238,20 @@ def replicas_in_sync(model: torch.nn.Module) -> bool:
     return bool(torch.equal(hi, lo))
 
 
-def _setup(cfg: TrainConfig) -> bool:
-    """Threads, and the process group when launched by torchrun. True if we created the group."""
-    if cfg.threads:
-        torch.set_num_threads(cfg.threads)  # train()/resume() put the caller's setting back afterwards
+@contextlib.contextmanager
+def _process_group(cfg: TrainConfig) -> Iterator[None]:
+    """The process group when launched by torchrun, destroyed at the end if we created it."""
     if int(os.environ.get("WORLD_SIZE", "1")) <= 1 or dist.is_initialized():
-        return False
+        yield
+        return
     if cfg.device.startswith("cuda"):
         cfg.device = f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}"
         torch.cuda.set_device(torch.device(cfg.device))
     dist.init_process_group("nccl" if cfg.device.startswith("cuda") else "gloo")
-    return True
+    try:
+        yield
+    finally:
+        dist.destroy_process_group()
 
 
 def train(cfg: TrainConfig, *, data: WindowSet | None = None, stop_at: int | None = None,
@@ -255,18 +260,13 @@ def train(cfg: TrainConfig, *, data: WindowSet | None = None, stop_at: int | Non
     run_dir = Path(cfg.out)
     if (run_dir / "checkpoints" / checkpoint.LAST).exists():
         raise FileExistsError(f"{run_dir} already holds a run: use --resume {run_dir} or another --out")
-    threads, own_group = torch.get_num_threads(), _setup(cfg)
-    try:
+    with torch_threads(cfg.threads), _process_group(cfg):  # the caller's thread count comes back
         data = data or load_windows(cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed)
         trainer = Trainer(cfg, data)
         if trainer.rank == 0:
             run_dir.mkdir(parents=True, exist_ok=True)
             (run_dir / "config.json").write_text(json.dumps(trainer.resolved_config(), indent=2) + "\n")
         return run(trainer, run_dir, stop_at, progress)
-    finally:
-        torch.set_num_threads(threads)
-        if own_group:
-            dist.destroy_process_group()
 
 
 def config_from_checkpoint(payload: dict[str, Any]) -> TrainConfig:
@@ -285,8 +285,7 @@ def resume(run_dir: Path | str, *, data: WindowSet | None = None, stop_at: int |
     cfg.out = str(run_dir)
     if device:
         cfg.device = device
-    threads, own_group = torch.get_num_threads(), _setup(cfg)
-    try:
+    with torch_threads(cfg.threads), _process_group(cfg):
         data = data or load_windows(cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed)
         rec = payload["data"]
         if data.windows.shape[2] != len(rec["feature_names"]) or len(data.windows) != rec["n_windows"]:
@@ -295,10 +294,6 @@ def resume(run_dir: Path | str, *, data: WindowSet | None = None, stop_at: int |
         trainer = Trainer(cfg, data, MinMaxScaler.from_state_dict(payload["scaler"]))
         trainer.restore(payload)
         return run(trainer, run_dir, stop_at, progress)
-    finally:
-        torch.set_num_threads(threads)
-        if own_group:
-            dist.destroy_process_group()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,6 +7,8 @@ from typing import Iterator
 import numpy as np
 import torch
 
+from psg.models.threads import torch_threads
+
 
 @contextlib.contextmanager
 def one_thread(seed: int) -> Iterator[None]:
@@ -15,14 +17,9 @@ def one_thread(seed: int) -> Iterator[None]:
     These nets are tiny (a GRU of floor(F/2) units); extra threads only add contention, and on a shared
     machine they slowed the discriminative score down twenty-fold.
     """
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(seed)
-            yield
-    finally:
-        torch.set_num_threads(threads)
+    with torch_threads(1), torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        yield
 
 
 def as_windows(x: np.ndarray, name: str) -> torch.Tensor:
