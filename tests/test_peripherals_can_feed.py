@@ -7,11 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from psg._psg_io import ConfigError, DeviceDisconnected, Emulator, ExternalFeed, Sampler
+from psg._psg_io import ROW_FLAGS, ConfigError, DeviceDisconnected, Emulator, ExternalFeed, Sampler
 from psg.peripherals import LOADCELL_CHANNELS, CanLoadCellConfig, CanLoadCellFeeder
 
-DISCONNECTED = 1 << 7
-LOADCELL_STALE = 1 << (16 + 1)  # source 1 (after the PSoC) is stale or missing
+DISCONNECTED = ROW_FLAGS["DISCONNECTED"]
+LOADCELL_STALE = 1 << (ROW_FLAGS["STALE_SOURCE_BASE"] + 1)  # source 1 (after the PSoC) is stale or missing
 
 
 def _read_until(sampler: Sampler, cond, rows: int = 100) -> dict[str, np.ndarray]:

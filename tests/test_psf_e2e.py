@@ -14,7 +14,7 @@ from test_collect_e2e import check_ok, collect, port_args, sim
 
 import psg.dataset as D
 from psg.dataset.features import SINGLE_FINGER
-from psg.collect.robots import RobotError, robot_for_device, sampler_sources
+from psg.collect.robots import RobotError, robot, robot_for_device, sampler_sources
 
 SCENARIOS = ("osc-free", "osc-tip", "rand-free", "rand-tip")
 FORCE = ["force_x", "force_z"]  # the finger bends in the x-z plane: Fx and Fz, no Fy
@@ -47,9 +47,10 @@ def test_layout_declares_the_finger_groups():
     assert SINGLE_FINGER.n_features == 2 + 2 + 20
     assert {SINGLE_FINGER.units[n] for n in MARKERS} == {"mm"} and SINGLE_FINGER.units["pressure_1"] == "kPa"
     # every feature comes from a sampler column of the 1-channel rig
-    assert sampler_sources(SINGLE_FINGER)["pressure_1"] == "psoc.pressure0_kpa"
-    assert sampler_sources(SINGLE_FINGER)["force_z"] == "loadcell.fz_n"
-    assert len(sampler_sources(SINGLE_FINGER)) == SINGLE_FINGER.n_features
+    psf = robot("psf")
+    assert sampler_sources(psf)["pressure_1"] == "psoc.pressure0_kpa"
+    assert sampler_sources(psf)["force_z"] == "loadcell.fz_n"
+    assert len(sampler_sources(psf)) == SINGLE_FINGER.n_features
 
 
 def test_robot_follows_info_and_refuses_a_contradiction():

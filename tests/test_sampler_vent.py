@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from psg._psg_io import virtual_sampler
+from psg._psg_io import ROW_FLAGS, virtual_sampler
 
-SAMPLER_VENTED = 1 << 3
+SAMPLER_VENTED = ROW_FLAGS["VENTED"]
 
 
 def _rows_until(sampler, cond, limit: int = 200_000) -> dict[str, np.ndarray]:

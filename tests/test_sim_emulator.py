@@ -168,7 +168,9 @@ def test_disconnect_and_reappear_behind_the_symlink(tmp_path: Any) -> None:
         assert first == ep["psoc"]
         data, stats = sampler_run(link, 3.0)
         assert os.path.exists(os.path.realpath(link)), "a pty is behind the path again"
-    disconnected = (data["flags"] & (1 << 7)) != 0
+    from psg._psg_io import ROW_FLAGS
+
+    disconnected = (data["flags"] & ROW_FLAGS["DISCONNECTED"]) != 0
     assert disconnected.any(), "rows during the unplug are flagged disconnected"
     assert not disconnected[-3:].any(), "the host reconnected"
     link_stats = stats.get("link") or stats

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from psg._psg_io import ConfigError, SafetyError, default_config_toml, plant_run, run_virtual
+from psg._psg_io import ConfigError, SafetyError, default_config_toml, plant_run
+from psg.sim import run_virtual
 
 STAIRS = np.repeat(np.array([[0.5], [0.6], [0.7], [0.78]]), 3, axis=1)
 

@@ -33,6 +33,8 @@ def _stub_defs(body) -> dict[str, ast.AST]:
             out[node.name] = node
         elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
             out[node.target.id] = node
+        elif isinstance(node, ast.ImportFrom):  # an explicit re-export: `from m import X as X`
+            out.update({a.name: node for a in node.names if a.asname == a.name})
     return out
 
 
@@ -144,3 +146,65 @@ def test_native_classes_are_final_and_built_by_new(node: ast.ClassDef) -> None:
 @pytest.mark.parametrize(("name", "stub", "runtime"), list(_signatures()), ids=lambda v: v if isinstance(v, str) else "")
 def test_signatures_match(name: str, stub: list, runtime: list) -> None:
     assert _same(stub, runtime), f"stub {stub}\nruntime {runtime}"
+
+
+# --- the TypedDicts of returned dicts against real returns ---------------------------------
+def _typed_dict_keys(name: str) -> tuple[set[str], set[str]]:
+    """(required, optional) keys of the stub's TypedDict ``name``."""
+    node = STUB_TOP[name]
+    total = not any(k.arg == "total" and isinstance(k.value, ast.Constant) and k.value.value is False
+                    for k in node.keywords)
+    required, optional = set(), set()
+    for item in node.body:
+        if isinstance(item, ast.AnnAssign) and isinstance(item.target, ast.Name):
+            ann = item.annotation
+            not_required = isinstance(ann, ast.Subscript) and isinstance(ann.value, ast.Name) and ann.value.id == "NotRequired"
+            (optional if not_required or not total else required).add(item.target.id)
+    return required, optional
+
+
+def _assert_matches(name: str, value: dict) -> None:
+    required, optional = _typed_dict_keys(name)
+    assert required <= set(value), f"{name}: missing at runtime {sorted(required - set(value))}"
+    assert set(value) <= required | optional, f"{name}: not in the stub {sorted(set(value) - required - optional)}"
+
+
+def test_sampler_stats_match_their_typed_dicts_with_and_without_a_device() -> None:
+    import numpy as np
+
+    with native.virtual_sampler(np.full((5, 3), 0.3), loadcell=False, mocap=False) as sampler:
+        while sampler.running:
+            sampler.read(timeout=1.0)
+        stats = sampler.stats()
+    _assert_matches("SamplerStats", stats)
+    assert {"acks", "reconnects"} <= set(stats), "the device counters are there with a device"
+    _assert_matches("FaultCounts", stats["faults"])
+    for source in stats["sources"].values():
+        _assert_matches("SourceStats", source)
+    for event in stats["events"]:
+        _assert_matches("SamplerEvent", event)
+
+    deviceless = native.Sampler.synthetic(rate_hz=100.0, channels=2)
+    with deviceless:
+        deviceless.read(timeout=2.0)
+        stats = deviceless.stats()
+    _assert_matches("SamplerStats", stats)
+    assert "acks" not in stats and stats["faults"] == {}
+
+
+def test_feed_decoder_and_peripheral_stats_match_their_typed_dicts() -> None:
+    feed = native.ExternalFeed("probe", ["a"])
+    _assert_matches("SourceStats", feed.stats())
+    decoder = native.StreamDecoder()
+    decoder.feed(b"\x01\x02\x00")
+    _assert_matches("DecoderStats", decoder.stats)
+    with native.PeripheralSim() as sim:
+        _assert_matches("PeripheralStats", sim.stats())
+
+
+def test_psg_error_is_one_class_for_python_and_rust() -> None:
+    import psg
+
+    assert native.PsgError is psg.PsgError
+    for name in ("ProtocolError", "DeviceDisconnected", "DeviceTimeout", "ConfigError", "SafetyError"):
+        assert issubclass(getattr(native, name), psg.PsgError), name

@@ -2,7 +2,7 @@
 //!
 //! - [`firmware`]: the PSoC firmware (protocol v1 state machine) over a small HAL,
 //!   and the HAL emulated on the plant;
-//! - [`plant`]: the physics of the rig (hardware.md);
+//! - [`plant`]: the physics of the rig (docs/hardware.md);
 //! - [`device`]: firmware + emulated HAL + plant, stepped in plant time;
 //! - [`serve`]: the PSoC link on a pty or TCP, stream faults, the real-time runner;
 //! - [`virtual_rig`]: lockstep stepping with the host sampler's virtual clock;
@@ -12,9 +12,11 @@ pub mod device;
 pub mod emulator;
 pub mod firmware;
 pub mod plant;
+pub mod schedule;
 pub mod serve;
 pub mod virtual_rig;
 pub mod virtual_session;
 
 pub use config::{Behaviour, ConfigError, Robot, SimConfig};
+pub use schedule::{DutySchedule, ScheduleError};
 pub use virtual_rig::VirtualRig;

@@ -1,7 +1,5 @@
 //! Virtual time: emulator and host sampler in lockstep over the in-memory
-//! byte path, deterministic, and fast enough for paper-size data sets.
-use std::time::Instant;
-
+//! byte path, deterministic, one row per tick.
 use firmware_sim::{Behaviour, SimConfig, VirtualRig};
 
 /// A staircase of duties, the same on every run: new level every 2 s.
@@ -73,11 +71,12 @@ fn same_seed_same_rows() {
 }
 
 #[test]
-fn throughput_is_far_above_the_paper_budget() {
-    // 4 scenarios x 12,000 samples in 2 minutes needs 400 samples/s.
-    let t0 = Instant::now();
+fn a_long_run_keeps_one_row_per_tick_and_never_overruns() {
+    // How fast this runs is a figure, not a test: `python -m psg.bench sim`.
     let r = run(2, Behaviour::Free, 3000);
-    let rate = r.batch.len() as f64 / t0.elapsed().as_secs_f64();
-    eprintln!("virtual time: {rate:.0} samples/s");
-    assert!(rate > 1000.0, "{rate:.0} samples/s");
+    assert_eq!(r.batch.len(), 3000);
+    assert_eq!(r.stats.overruns, 0);
+    assert_eq!(r.batch.tick.last(), Some(&2999));
+    let link = r.stats.link.expect("device attached");
+    assert_eq!(link.faults(), 0, "the staircase stays within the limits");
 }

@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from typing import Any, TypedDict, final
+from typing import Any, Literal, NotRequired, TypedDict, final
 
 import numpy as np
 import numpy.typing as npt
+
+from psg import PsgError as PsgError  # the root of every psg error, Python's too
 
 __version__: str
 
@@ -46,11 +48,10 @@ def dtw_batch(
 # --- end dtw ---
 
 # --- errors ---
-# Raised by every part of the native module. DeviceTimeout is also a TimeoutError,
+# Raised by every part of the native module. PsgError is psg.PsgError, the root of
+# every psg exception (the Python layers' too). DeviceTimeout is also a TimeoutError,
 # DeviceDisconnected a ConnectionError, ConfigError and SafetyError ValueErrors.
 
-class PsgError(Exception):
-    """Base class of every error raised by psg."""
 
 class ProtocolError(PsgError):
     """A frame or reply that violates protocol v1 (bad CRC, malformed, NACK)."""
@@ -68,6 +69,30 @@ class SafetyError(PsgError, ValueError):
     """A command was refused before sending because it is unsafe or invalid."""
 
 # --- end errors ---
+
+# --- rules ---
+# Rules both sides need, defined once in Rust (psg_io) and read by Python, never copied.
+
+ROW_FLAGS: dict[str, int]
+"""The sampler's row-flag masks by name (STALE, MISSING, SATURATED, VENTED, FAULT, WATCHDOG,
+PARTIAL, DISCONNECTED, AFTER_OVERRUN); STALE_SOURCE_BASE is a bit index: source i (in
+``Sampler.sources`` order) is stale or missing when bit ``STALE_SOURCE_BASE + min(i, 15)`` is set."""
+
+LOADCELL_CHANNELS: list[str]
+"""The load cell's channels, sampler columns ``loadcell.<channel>``: fx_n fy_n fz_n tx_nm ty_nm tz_nm."""
+
+MODEM_MANAGER_HINT: str
+"""What to do when a USB CDC port is busy right after plugging in (ModemManager probing it)."""
+
+def feature_names(robot: str) -> list[str]:
+    """The dataset features a recording of ``robot`` ("psg", "psf") has, in column order.
+    ConfigError for an unknown robot."""
+
+def feature_columns(robot: str) -> dict[str, str]:
+    """Feature name -> the sampler column it is recorded from (``pressure_1`` ->
+    ``psoc.pressure0_kpa``). ConfigError for an unknown robot."""
+
+# --- end rules ---
 
 # --- protocol ---
 # Protocol v1 (docs/protocol.md). A frame crosses into Python as a dict: "type" (the
@@ -100,6 +125,14 @@ def decode_frame(wire: bytes) -> dict[str, Any]:
 def crc16(data: bytes) -> int:
     """CRC-16/IBM-3740 (poly 0x1021, init 0xFFFF, no reflection, xorout 0)."""
 
+class DecoderStats(TypedDict):
+    frames: int  # valid frames completed
+    bytes: int  # bytes fed
+    crc_errors: int  # frames rejected by their CRC
+    malformed: int  # frames rejected otherwise (COBS, length, type, field)
+    seq_gaps: int  # gaps in the device's seq numbers
+    dropped_frames: int  # frames known lost (seq gaps, counted in frames)
+
 @final
 class StreamDecoder:
     """Chunk-fed decoder: bytes may be split anywhere, garbage is skipped up to the next
@@ -115,8 +148,7 @@ class StreamDecoder:
     def count_frames(self, data: bytes) -> int:
         """Feeds bytes and returns only the number of valid frames completed."""
     @property
-    def stats(self) -> dict[str, int]:
-        """frames, bytes, crc_errors, malformed, seq_gaps, dropped_frames."""
+    def stats(self) -> DecoderStats: ...
     @property
     def pending_len(self) -> int:
         """Bytes held of a frame whose delimiter has not arrived."""
@@ -200,6 +232,58 @@ class SamplerBatch(TypedDict):
     ages_ms: npt.NDArray[np.float64]  # (n, len(sources)) age of each source's value, NaN if none
     flags: npt.NDArray[np.uint32]  # (n,) quality bits, see above
 
+class SourceStats(TypedDict):
+    packets: int  # packets/frames accepted (pushes, for an ExternalFeed)
+    malformed: int  # rejected as malformed or truncated
+    gaps: int  # known lost (sequence gaps), counted in packets
+    crc_errors: int  # rejected by their checksum
+    disconnects: int  # times the link was lost
+
+class FaultCounts(TypedDict, total=False):  # empty without a device
+    watchdog: int
+    overpressure: int
+    adc: int
+    supply: int
+
+class SamplerEvent(TypedDict):
+    kind: Literal["fault", "nack", "disconnected", "reconnected"]
+    host_time_s: float
+    code: NotRequired[str]  # fault and nack: the code's name
+    channel: NotRequired[int]  # fault: 255 = all channels
+    detail: NotRequired[int]  # fault
+    msg_type: NotRequired[int]  # nack: the refused message's type byte
+
+class SamplerStats(TypedDict):
+    ticks: int  # ticks executed (rows produced, buffered or dropped)
+    overruns: int  # ticks skipped because their deadline had passed
+    dropped_rows: int  # rows dropped because the buffer was full
+    p50_ms: float  # lateness (wake - deadline) percentiles and maximum, ms; NaN before a tick
+    p99_ms: float
+    max_ms: float
+    drift_ms: float  # lateness of the latest tick
+    last_tick: int
+    period_ms: float
+    timer_slack_reduced: bool
+    realtime: bool  # runs under SCHED_FIFO
+    running: bool
+    vent_latched: Literal["requested", "watchdog", "overpressure", "reconnected"] | None
+    controller_active: bool  # a duty schedule still commands
+    crc_errors: int  # summed over the sources
+    malformed: int
+    seq_gaps: int
+    sources: dict[str, SourceStats]  # by source name, device first
+    faults: FaultCounts
+    events: list[SamplerEvent]  # last device events, oldest first
+    errors: list[str]  # last source/command errors, oldest first
+    # the device session's counters, only with a device attached:
+    acks: NotRequired[int]
+    nacks: NotRequired[int]
+    unacked: NotRequired[int]  # commands unacknowledged 1 s after they were sent
+    clamped: NotRequired[int]  # duties lowered to the safe maximum
+    frames_sent: NotRequired[int]
+    disconnects: NotRequired[int]
+    reconnects: NotRequired[int]
+
 @final
 class Sampler:
     """Fixed-rate sampler over the PSoC (a tty path such as ``/dev/ttyACM0`` or
@@ -240,11 +324,7 @@ class Sampler:
         """All rows since the last read (arrays handed over without a copy), waiting up to
         ``timeout`` s for one (None: until one arrives or the sampler stops); the GIL is
         released while waiting. Empty arrays on timeout."""
-    def stats(self) -> dict[str, Any]:
-        """p50_ms/p99_ms/max_ms lateness, drift_ms, ticks, overruns, dropped_rows,
-        crc_errors, malformed, seq_gaps, per-source ``sources``, ``faults``, ``events``, ``errors``;
-        ``vent_latched`` (None, "requested", "watchdog", "overpressure" or "reconnected") and
-        ``controller_active`` (a duty schedule still commands)."""
+    def stats(self) -> SamplerStats: ...
     def stop(self) -> None:
         """Stop and join the thread; the device is vented and stopped. Rows stay readable."""
     @property
@@ -278,8 +358,7 @@ class ExternalFeed:
         """The reader lost its link: rows are flagged disconnected until the next push."""
     def close(self) -> None:
         """No more pushes; the sampler sees the source disconnected from now on."""
-    def stats(self) -> dict[str, int]:
-        """packets (pushes), malformed, gaps, crc_errors, disconnects."""
+    def stats(self) -> SourceStats: ...
     @property
     def name(self) -> str: ...
     @property
@@ -290,6 +369,14 @@ class ExternalFeed:
 # --- sim ---
 # The emulated rig (firmware_sim): the PSoC firmware over an emulated HAL on a
 # physical model of the gripper, serving its real protocols on 127.0.0.1.
+
+class EmulatorLinkStats(TypedDict):
+    disconnects: int  # times the PSoC link was unplugged
+    overflowed_bytes: int  # bytes lost because the host did not read
+    bytes_sent: int  # bytes the board sent
+    corrupted: int  # injected faults: frames corrupted, dropped, stalls
+    dropped: int
+    stalled: int
 
 @final
 class Emulator:
@@ -317,27 +404,12 @@ class Emulator:
     def endpoints(self) -> dict[str, Any]:
         """psoc (pty path), psoc_link, psoc_tcp, rdt, socketcand, can_bus, can_base_id,
         natnet (``127.0.0.1:PORT`` strings), robot, n_channels."""
-    def link_stats(self) -> dict[str, int]:
-        """disconnects, overflowed_bytes, bytes_sent, corrupted, dropped, stalled."""
+    def link_stats(self) -> EmulatorLinkStats: ...
     def set_behaviour(self, behaviour: str) -> None:
         """Place ("tip") or remove ("free") the contact bulb."""
     def stop(self) -> None: ...
     def __enter__(self) -> Emulator: ...
     def __exit__(self, *args: object) -> bool: ...
-
-def run_virtual(
-    duties: npt.NDArray[np.float64],  # (m, n_channels), each row held for hold_ticks ticks
-    *,
-    config: str | os.PathLike[str] | None = None,
-    seed: int = 0,
-    robot: str = "psg",
-    behaviour: str = "free",
-    faults: dict[str, Any] | None = None,
-    rate_hz: float = 10.0,
-    hold_ticks: int = 1,
-) -> dict[str, Any]:
-    """Rig and host sampler in lockstep in virtual time through the full byte path.
-    Returns columns, values (n, k), tick, host_time_s, device_time_us, flags, overruns."""
 
 def virtual_sampler(
     duties: npt.NDArray[np.float64],  # (m, n_channels): row i in effect from tick i * hold_ticks
@@ -346,6 +418,7 @@ def virtual_sampler(
     seed: int = 0,
     robot: str = "psg",
     behaviour: str = "free",
+    faults: dict[str, Any] | None = None,  # keys of the config's [faults] table
     rate_hz: float = 10.0,
     hold_ticks: int = 1,
     ticks: int | None = None,  # the sampler stops by itself after this many ticks; default m * hold_ticks
@@ -356,7 +429,9 @@ def virtual_sampler(
 ) -> Sampler:
     """A Sampler (not started) on a virtual-time rig, every source through its real
     byte path; the duties are commanded on the sampler thread (tick 0 is read vented).
-    ``start()``, then ``read()`` until ``running`` is False (or ``stop()`` early)."""
+    ``start()``, then ``read()`` until ``running`` is False (or ``stop()`` early); or
+    ``psg.sim.run_virtual`` for every row at once. A bad shape or ``hold_ticks`` raises
+    ConfigError, an unsafe row SafetyError naming it."""
 
 def plant_run(steps: int, *, config: str | os.PathLike[str] | None = None, seed: int = 0,
               robot: str = "psg", behaviour: str = "free", duty: float = 0.6) -> float:
@@ -397,7 +472,8 @@ class NetFtCanDecoder:
         """``(base_id, b"\\x04")``: zero at the current load."""
     def feed(self, arbitration_id: int, data: bytes) -> dict[str, object] | None:
         """A sample dict (``counts``, ``wrench``, ``status``, ``overload``,
-        ``sample``) when this frame completes one, else None; a bad answer frame
+        ``status_error``, ``sample``) when this frame completes one, else None (``overload``:
+        the range bit 0x4000; ``status_error``: any other status bit, the bridge's rule); a bad answer frame
         is counted in ``malformed`` and raises ProtocolError."""
     @property
     def malformed(self) -> int: ...
@@ -417,6 +493,17 @@ def natnet_decode(packet: bytes, *, version: tuple[int, int] = (4, 1)) -> dict[s
     FRAMEOFDATA (``frame_number``, ``timestamp``, ``stamp_camera_mid_exposure``,
     ``marker_sets_mm``, ``labeled_markers_mm`` as ``(model_id, marker_id,
     (x, y, z), occluded)``, ``rigid_bodies``); other ids carry ``payload``."""
+
+class PeripheralStats(TypedDict):
+    rdt_records: int
+    rdt_datagrams_dropped: int
+    rdt_bad_requests: int
+    can_samples: int
+    can_biases: int
+    can_bad_messages: int
+    natnet_frames: int
+    natnet_frames_dropped: int
+    natnet_connects: int
 
 @final
 class PeripheralSim:
@@ -451,7 +538,7 @@ class PeripheralSim:
     @property
     def endpoints(self) -> dict[str, object]:
         """``{"rdt": "127.0.0.1:P", "socketcand": ..., "can_base_id": ID, "natnet": ...}``."""
-    def stats(self) -> dict[str, int]: ...
+    def stats(self) -> PeripheralStats: ...
     def stop(self) -> None:
         """Stop the servers and join their threads (idempotent)."""
     def __enter__(self) -> PeripheralSim: ...

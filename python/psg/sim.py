@@ -12,6 +12,8 @@ The first line of stdout is one JSON object naming the endpoints::
 
 then one human-readable line. It runs until SIGINT or SIGTERM. While it runs,
 lines on stdin change the scenario: ``behaviour tip`` / ``behaviour free``.
+
+:func:`run_virtual` is the same rig in virtual time, read to the end (benchmarks, tests).
 """
 from __future__ import annotations
 
@@ -37,6 +39,32 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    help="use the instruments' own ports (RDT 49152, socketcand 29536, NatNet 1510) instead of free ones")
     p.add_argument("--print-config", action="store_true", help="print the default config file and exit")
     return p.parse_args(argv)
+
+
+def run_virtual(duties: Any, *, loadcell: bool = False, mocap: bool = False, **kw: Any) -> dict[str, Any]:
+    """Every row of a virtual-time run through the full byte path, as arrays: ``columns``,
+    ``values`` (n, k), ``tick``, ``host_time_s``, ``device_time_us``, ``flags``, and the
+    sampler's ``overruns``. A thin reader over ``psg._psg_io.virtual_sampler`` (the one
+    virtual-time entry point; ``kw`` are its arguments: row ``i`` of ``duties`` is in effect
+    from tick ``i * hold_ticks``); the load cell and mocap are off unless asked for."""
+    import numpy as np
+
+    from psg._psg_io import virtual_sampler
+
+    sampler = virtual_sampler(duties, loadcell=loadcell, mocap=mocap, **kw)
+    parts = []
+    with sampler:
+        while sampler.running:
+            parts.append(sampler.read(timeout=1.0))
+    parts.append(sampler.read(timeout=0.0))
+    parts = [p for p in parts if len(p["tick"])]
+    k = len(sampler.columns)
+    out: dict[str, Any] = {"columns": list(sampler.columns)}
+    for key in ("tick", "host_time_s", "device_time_us", "flags"):
+        out[key] = np.concatenate([p[key] for p in parts]) if parts else np.empty(0)
+    out["values"] = np.concatenate([p["values"].reshape(-1, k) for p in parts]) if parts else np.empty((0, k))
+    out["overruns"] = sampler.stats()["overruns"]
+    return out
 
 
 def _watch_stdin(emulator: Any, stop: threading.Event) -> None:

@@ -13,6 +13,8 @@ pub mod clock;
 pub mod codec;
 pub mod error;
 pub mod external_source;
+pub mod features;
+pub mod loadcell;
 pub mod open;
 pub mod protocol;
 pub mod psoc;

@@ -2,7 +2,7 @@
 //! binding file uses to raise it:
 //!
 //! ```text
-//! PsgError(Exception)
+//! PsgError(Exception)                     = psg.PsgError, the root of every psg error
 //! ├── ProtocolError                      bad frames, NACKs, protocol violations
 //! ├── DeviceDisconnected(ConnectionError) EOF, unplugged device
 //! ├── DeviceTimeout(TimeoutError)        no answer in time
@@ -11,8 +11,16 @@
 //! ```
 //!
 //! The classes with a built-in second base are made with Python's `type()`
-//! (pyo3's `create_exception!` takes one base), once per interpreter.
+//! (pyo3's `create_exception!` takes one base), once per interpreter. Every
+//! core error type's mapping onto these classes is here, so that the same
+//! Rust error raises the same Python exception from every binding.
+use firmware_sim::{ConfigError as SimConfigError, ScheduleError};
 use psg_io::error::{CalibrationError, FrameError};
+use psg_io::external_source::ExternalFeedError;
+use psg_io::psoc::PsocError;
+use psg_io::sampler::SamplerError;
+use psg_io::source::SourceError;
+use psg_io::transport::TransportError;
 use pyo3::exceptions::{PyConnectionError, PyException, PyTimeoutError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
@@ -86,6 +94,13 @@ pub fn exception_type(py: Python<'_>, kind: ErrorKind) -> PyResult<Bound<'_, PyT
     let ty = kind
         .slot()
         .get_or_try_init(py, || -> PyResult<Py<PyType>> {
+            if kind == ErrorKind::Base {
+                // One root for every psg error, Python's and ours: the pure-Python
+                // `psg.PsgError` (always importable: it is this module's package).
+                if let Ok(root) = py.import("psg").and_then(|m| m.getattr("PsgError")) {
+                    return Ok(root.cast_into::<PyType>()?.unbind());
+                }
+            }
             let bases = match kind {
                 ErrorKind::Base => PyTuple::new(py, [py.get_type::<PyException>()])?,
                 ErrorKind::Protocol => PyTuple::new(py, [exception_type(py, ErrorKind::Base)?])?,
@@ -157,6 +172,73 @@ pub fn frame_error(e: &FrameError) -> PyErr {
 /// A calibration problem → `ConfigError` (the message names the field).
 pub fn calibration_error(e: &CalibrationError) -> PyErr {
     config_error(e.to_string())
+}
+
+/// A transport failure: missing/busy/lost port → `DeviceDisconnected`.
+pub fn transport_err(e: &TransportError) -> PyErr {
+    match e {
+        TransportError::NotFound { .. }
+        | TransportError::Busy { .. }
+        | TransportError::Disconnected => disconnected_error(e.to_string()),
+        TransportError::BadUrl(_) => config_error(e.to_string()),
+        TransportError::WriteTimeout(_) => timeout_error(e.to_string()),
+        _ => new_err(ErrorKind::Base, e.to_string()),
+    }
+}
+
+pub fn psoc_err(e: &PsocError) -> PyErr {
+    match e {
+        PsocError::Transport(t) => transport_err(t),
+        PsocError::Timeout { .. } => timeout_error(e.to_string()),
+        PsocError::Nack { .. } | PsocError::Protocol { .. } => protocol_error(e.to_string()),
+        PsocError::Safety(_) => safety_error(e.to_string()),
+        PsocError::Calibration(c) => calibration_error(c),
+        PsocError::Disconnected { .. } => disconnected_error(e.to_string()),
+        _ => new_err(ErrorKind::Base, e.to_string()),
+    }
+}
+
+pub fn source_err(e: &SourceError) -> PyErr {
+    match e {
+        SourceError::UnsupportedScheme { .. } | SourceError::BadUrl { .. } => {
+            config_error(e.to_string())
+        }
+        SourceError::Disconnected { .. } => disconnected_error(e.to_string()),
+        SourceError::Timeout { .. } => timeout_error(e.to_string()),
+        SourceError::Protocol { .. } => protocol_error(e.to_string()),
+        SourceError::Transport(t) => transport_err(t),
+        _ => new_err(ErrorKind::Base, e.to_string()),
+    }
+}
+
+pub fn sampler_err(e: &SamplerError) -> PyErr {
+    match e {
+        SamplerError::Config(_) | SamplerError::NoDevice => config_error(e.to_string()),
+        SamplerError::Device(d) => psoc_err(d),
+        SamplerError::Source(s) => source_err(s),
+        _ => new_err(ErrorKind::Base, e.to_string()),
+    }
+}
+
+/// A refused push: closed → `DeviceDisconnected`, anything else → `ConfigError`.
+pub fn feed_err(e: ExternalFeedError) -> PyErr {
+    match e {
+        ExternalFeedError::Closed { .. } => disconnected_error(e.to_string()),
+        _ => config_error(e.to_string()),
+    }
+}
+
+/// An emulator configuration error → `ConfigError` (the message names the key).
+pub fn cfg_err(e: SimConfigError) -> PyErr {
+    config_error(e.to_string())
+}
+
+/// A refused duty schedule: an unsafe row → `SafetyError`, a bad shape → `ConfigError`.
+pub fn schedule_err(e: &ScheduleError) -> PyErr {
+    match e {
+        ScheduleError::Unsafe { .. } => safety_error(e.to_string()),
+        _ => config_error(e.to_string()),
+    }
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

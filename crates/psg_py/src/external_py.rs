@@ -5,19 +5,12 @@
 use std::sync::Arc;
 
 use psg_io::clock::MonotonicClock;
-use psg_io::external_source::{ExternalCounts, ExternalFeed, ExternalFeedError, ExternalSource};
+use psg_io::external_source::{ExternalCounts, ExternalFeed, ExternalSource};
 use psg_io::source::flags;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::errors::{config_error, disconnected_error};
-
-fn feed_err(e: ExternalFeedError) -> PyErr {
-    match e {
-        ExternalFeedError::Closed { .. } => disconnected_error(e.to_string()),
-        _ => config_error(e.to_string()),
-    }
-}
+use crate::errors::feed_err;
 
 /// A source fed from Python: pass it as ``Sampler(port, loadcell=feed)`` and
 /// call ``push`` from any thread for each new reading. Pushes are stamped on

@@ -9,6 +9,7 @@ pub mod errors;
 mod external_py;
 mod peripherals_py;
 mod protocol_py;
+mod rules_py;
 mod sampler_py;
 mod sensors_py;
 mod sim_py;
@@ -21,6 +22,7 @@ fn _psg_io(m: &Bound<'_, PyModule>) -> PyResult<()> {
     external_py::register(m)?;
     peripherals_py::register(m)?;
     protocol_py::register(m)?;
+    rules_py::register(m)?;
     sampler_py::register(m)?;
     sensors_py::register(m)?;
     sim_py::register(m)?;

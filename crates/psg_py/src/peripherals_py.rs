@@ -9,6 +9,8 @@ use firmware_sim::serve::natnet::{NatNetServer, NatNetServerConfig};
 use firmware_sim::serve::netft_can::{NetFtCanConfig, NetFtCanServer};
 use firmware_sim::serve::packet_loss::PacketLossConfig;
 use firmware_sim::serve::rdt::{RdtServer, RdtServerConfig};
+use psg_io::loadcell::status_flags;
+use psg_io::source::flags;
 use psg_io::sources::natnet::{
     self as nn, msg, split_message, DataDescription, ModelDef, ServerInfo, Version,
 };
@@ -107,7 +109,10 @@ fn sample_to_dict<'py>(
     d.set_item("counts", s.counts.to_vec())?;
     d.set_item("wrench", scale.to_wrench(&s.counts).to_vec())?;
     d.set_item("status", s.status)?;
-    d.set_item("overload", s.status & STATUS_RANGE_EXCEEDED != 0)?;
+    // The load cell's one status rule (psg_io::loadcell), as for RDT.
+    let bits = status_flags(u32::from(s.status), u32::from(STATUS_RANGE_EXCEEDED));
+    d.set_item("overload", bits & flags::SATURATED != 0)?;
+    d.set_item("status_error", bits & flags::FAULT != 0)?;
     d.set_item("sample", s.sample)?;
     Ok(d)
 }

@@ -5,6 +5,7 @@
 //!
 //! Virtual time: other bindings build the parts themselves (an in-memory
 //! transport, a `VirtualClock`) and wrap them with [`PySampler::from_sampler`].
+use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -12,66 +13,36 @@ use numpy::{IntoPyArray, PyArrayMethods};
 use psg_io::clock::MonotonicClock;
 use psg_io::external_source::ExternalSource;
 use psg_io::open_source;
-use psg_io::psoc::{LinkEvent, PsocConfig, PsocError, PsocLink};
-use psg_io::sampler::{
-    Batch, Sampler, SamplerConfig, SamplerError, SamplerHandle, SamplerStats, VentReason,
-};
+use psg_io::psoc::{LinkEvent, PsocConfig, PsocLink};
+use psg_io::sampler::{Batch, Sampler, SamplerConfig, SamplerHandle, SamplerStats, VentReason};
 use psg_io::sensors::Calibration;
-use psg_io::source::{Source, SourceError, SyntheticSource};
-use psg_io::transport::TransportError;
+use psg_io::source::{Source, SyntheticSource};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use crate::errors::{
-    calibration_error, config_error, disconnected_error, new_err, protocol_error, safety_error,
-    timeout_error, ErrorKind,
+    calibration_error, config_error, new_err, psoc_err, sampler_err, source_err, ErrorKind,
 };
 use crate::external_py::PyExternalFeed;
 use crate::protocol_py::info_to_dict;
 
-pub fn transport_err(e: &TransportError) -> PyErr {
-    match e {
-        TransportError::NotFound { .. }
-        | TransportError::Busy { .. }
-        | TransportError::Disconnected => disconnected_error(e.to_string()),
-        TransportError::BadUrl(_) => config_error(e.to_string()),
-        TransportError::WriteTimeout(_) => timeout_error(e.to_string()),
-        _ => new_err(ErrorKind::Base, e.to_string()),
+/// The device session settings every sampler binding takes: the calibration
+/// file (`None` = nominal parts) and the pressure limit, both checked here.
+pub fn psoc_config(calibration: Option<&Path>, max_pressure_kpa: f64) -> PyResult<PsocConfig> {
+    if !(max_pressure_kpa.is_finite() && max_pressure_kpa > 0.0) {
+        return Err(config_error(format!(
+            "max_pressure_kpa = {max_pressure_kpa} must be a positive number of kPa"
+        )));
     }
-}
-
-pub fn psoc_err(e: &PsocError) -> PyErr {
-    match e {
-        PsocError::Transport(t) => transport_err(t),
-        PsocError::Timeout { .. } => timeout_error(e.to_string()),
-        PsocError::Nack { .. } | PsocError::Protocol { .. } => protocol_error(e.to_string()),
-        PsocError::Safety(_) => safety_error(e.to_string()),
-        PsocError::Calibration(c) => calibration_error(c),
-        PsocError::Disconnected { .. } => disconnected_error(e.to_string()),
-        _ => new_err(ErrorKind::Base, e.to_string()),
-    }
-}
-
-pub fn source_err(e: &SourceError) -> PyErr {
-    match e {
-        SourceError::UnsupportedScheme { .. } | SourceError::BadUrl { .. } => {
-            config_error(e.to_string())
-        }
-        SourceError::Disconnected { .. } => disconnected_error(e.to_string()),
-        SourceError::Timeout { .. } => timeout_error(e.to_string()),
-        SourceError::Protocol { .. } => protocol_error(e.to_string()),
-        SourceError::Transport(t) => transport_err(t),
-        _ => new_err(ErrorKind::Base, e.to_string()),
-    }
-}
-
-pub fn sampler_err(e: &SamplerError) -> PyErr {
-    match e {
-        SamplerError::Config(_) | SamplerError::NoDevice => config_error(e.to_string()),
-        SamplerError::Device(d) => psoc_err(d),
-        SamplerError::Source(s) => source_err(s),
-        _ => new_err(ErrorKind::Base, e.to_string()),
-    }
+    let calibration = match calibration {
+        Some(path) => Some(Calibration::from_path(path).map_err(|e| calibration_error(&e))?),
+        None => None,
+    };
+    Ok(PsocConfig {
+        calibration,
+        max_pressure_kpa: Some(max_pressure_kpa),
+        ..PsocConfig::default()
+    })
 }
 
 /// A load cell / mocap argument: a source URL, or a feed pushed from Python.
@@ -157,7 +128,6 @@ fn link_info<'py>(py: Python<'py>, link: &PsocLink) -> PyResult<Bound<'py, PyDic
         "max_pressure_kpa",
         link.model().calibration().max_pressure_kpa,
     )?;
-    d.set_item("calibration_hash", link.model().calibration().hash())?;
     d.set_item(
         "calibration_board",
         link.model().calibration().board.clone(),
@@ -182,26 +152,13 @@ impl PySampler {
         heartbeat: bool,
         realtime_priority: Option<i32>,
     ) -> PyResult<PySampler> {
-        if !(max_pressure_kpa.is_finite() && max_pressure_kpa > 0.0) {
-            return Err(config_error(format!(
-                "max_pressure_kpa = {max_pressure_kpa} must be a positive number of kPa"
-            )));
-        }
-        let calibration = match calibration {
-            Some(path) => Some(Calibration::from_path(&path).map_err(|e| calibration_error(&e))?),
-            None => None,
-        };
+        let psoc = psoc_config(calibration.as_deref().map(Path::new), max_pressure_kpa)?;
         let config = SamplerConfig {
             rate_hz,
             buffer_rows,
             heartbeat,
             realtime_priority,
             ..SamplerConfig::default()
-        };
-        let psoc = PsocConfig {
-            calibration,
-            max_pressure_kpa: Some(max_pressure_kpa),
-            ..PsocConfig::default()
         };
         let specs = [loadcell, mocap]
             .into_iter()

@@ -1,23 +1,19 @@
-//! Emulator bindings: the real-time emulated rig (`Emulator`), the
-//! virtual-time run through the full byte path (`run_virtual`), a
-//! virtual-time `Sampler` with the load cell and mocap (`virtual_sampler`)
-//! and the plant alone for benchmarks (`plant_run`). Logic lives in `firmware_sim`.
+//! Emulator bindings: the real-time emulated rig (`Emulator`), a
+//! virtual-time `Sampler` through the full byte path with the load cell and
+//! mocap (`virtual_sampler`) and the plant alone for benchmarks
+//! (`plant_run`). Logic lives in `firmware_sim`.
 use std::path::PathBuf;
 use std::str::FromStr;
 
 use firmware_sim::emulator::{Emulator, EmulatorOptions};
 use firmware_sim::plant::Rig;
-use firmware_sim::{Behaviour, ConfigError, SimConfig, VirtualRig};
-use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use firmware_sim::{Behaviour, DutySchedule, SimConfig};
+use numpy::PyReadonlyArray2;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::PyDict;
 
-use crate::errors::{calibration_error, config_error, new_err, ErrorKind};
-use crate::sampler_py::PySampler;
-
-fn cfg_err(e: ConfigError) -> PyErr {
-    config_error(e.to_string())
-}
+use crate::errors::{cfg_err, config_error, new_err, schedule_err, ErrorKind};
+use crate::sampler_py::{psoc_config, PySampler};
 
 /// Load the config file (or defaults) with robot, behaviour and faults merged on top.
 fn load_config(
@@ -158,42 +154,34 @@ impl PyEmulator {
     }
 }
 
-/// The (m, N) duty rows of a virtual-time schedule, each checked as `set_duty`
-/// checks a command (NaN, negative, > 1 refused with SafetyError).
+/// The (m, N) duty rows of a virtual-time schedule, checked as `set_duty`
+/// checks a command (see `firmware_sim::schedule` for when each is in effect).
 fn duty_schedule(
     duties: &PyReadonlyArray2<'_, f64>,
     n: usize,
     hold_ticks: u64,
-) -> PyResult<Vec<Vec<f64>>> {
-    let shape = duties.shape();
-    if shape[1] != n || shape[0] == 0 {
-        return Err(config_error(format!(
-            "duties has shape {shape:?}, expected (m >= 1, {n}) for {n} channels"
-        )));
-    }
-    if hold_ticks == 0 {
-        return Err(config_error("hold_ticks must be >= 1"));
-    }
-    let schedule: Vec<Vec<f64>> = duties
+) -> PyResult<DutySchedule> {
+    let rows = duties
         .as_array()
         .rows()
         .into_iter()
         .map(|r| r.to_vec())
         .collect();
-    for (i, row) in schedule.iter().enumerate() {
-        psg_io::psoc::validate_duties(row, n)
-            .map_err(|e| new_err(ErrorKind::Safety, format!("duties[{i}]: {e}")))?;
-    }
-    Ok(schedule)
+    DutySchedule::new(rows, n, hold_ticks).map_err(|e| schedule_err(&e))
 }
 
-/// Run the rig and the host sampler in lockstep in virtual time through the
-/// full byte path. `duties` (m, N) are commanded in turn, each held for
-/// `hold_ticks` ticks; returns the rows as numpy arrays.
+/// A `Sampler` (not started) on a virtual-time rig: the PSoC over the
+/// in-memory byte path and, when asked, the load cell (RDT) and the mocap
+/// (NatNet) over UDP on 127.0.0.1, their servers stepped with the plant.
+/// `duties` (m, N) are commanded on the sampler thread, row `i` in effect
+/// from tick `i * hold_ticks` (tick 0 is read vented, before any command);
+/// the sampler stops by itself after `ticks` ticks
+/// (default `m * hold_ticks`). Read it like a real-time sampler. This is the
+/// one virtual-time entry point (`psg.sim.run_virtual` reads it to the end).
 #[pyfunction]
-#[pyo3(signature = (duties, *, config=None, seed=0, robot="psg", behaviour="free", faults=None, rate_hz=10.0, hold_ticks=1))]
+#[pyo3(signature = (duties, *, config=None, seed=0, robot="psg", behaviour="free", faults=None, rate_hz=10.0, hold_ticks=1, ticks=None, loadcell=true, mocap=true, max_pressure_kpa=290.0, calibration=None))]
 #[allow(clippy::too_many_arguments)]
-fn run_virtual<'py>(
+fn virtual_sampler<'py>(
     py: Python<'py>,
     duties: PyReadonlyArray2<'py, f64>,
     config: Option<PathBuf>,
@@ -203,89 +191,19 @@ fn run_virtual<'py>(
     faults: Option<&Bound<'py, PyDict>>,
     rate_hz: f64,
     hold_ticks: u64,
-) -> PyResult<Bound<'py, PyDict>> {
-    let cfg = load_config(py, config, robot, behaviour, faults)?;
-    let schedule = duty_schedule(&duties, cfg.n_channels(), hold_ticks)?;
-    let ticks = schedule.len() as u64 * hold_ticks;
-    let rig = VirtualRig::new(&cfg, seed).map_err(cfg_err)?;
-    let controller: psg_io::sampler::Controller = Box::new(move |tick, _now, _row| {
-        (tick % hold_ticks == 0)
-            .then(|| schedule.get((tick / hold_ticks) as usize).cloned())
-            .flatten()
-    });
-    let run = py
-        .detach(move || rig.run(rate_hz, ticks, Some(controller), vec![]))
-        .map_err(|e| new_err(ErrorKind::Base, e.to_string()))?;
-    let k = run.columns.len();
-    let rows = run.batch.len();
-    let d = PyDict::new(py);
-    d.set_item("columns", PyList::new(py, &run.columns)?)?;
-    let values: Bound<'py, PyArray2<f64>> = run.batch.values.into_pyarray(py).reshape([rows, k])?;
-    d.set_item("values", values)?;
-    d.set_item("tick", run.batch.tick.into_pyarray(py))?;
-    d.set_item("host_time_s", run.batch.host_time_s.into_pyarray(py))?;
-    d.set_item("device_time_us", run.batch.device_time_us.into_pyarray(py))?;
-    d.set_item("flags", run.batch.flags.into_pyarray(py))?;
-    d.set_item("overruns", run.stats.overruns)?;
-    Ok(d)
-}
-
-/// A `Sampler` (not started) on a virtual-time rig: the PSoC over the
-/// in-memory byte path and, when asked, the load cell (RDT) and the mocap
-/// (NatNet) over UDP on 127.0.0.1, their servers stepped with the plant.
-/// `duties` (m, N) are commanded on the sampler thread, row `i` in effect
-/// from tick `i * hold_ticks` (tick 0 is read vented, before any command);
-/// the sampler stops by itself after `ticks` ticks
-/// (default `m * hold_ticks`). Read it like a real-time sampler.
-#[pyfunction]
-#[pyo3(signature = (duties, *, config=None, seed=0, robot="psg", behaviour="free", rate_hz=10.0, hold_ticks=1, ticks=None, loadcell=true, mocap=true, max_pressure_kpa=290.0, calibration=None))]
-#[allow(clippy::too_many_arguments)]
-fn virtual_sampler<'py>(
-    py: Python<'py>,
-    duties: PyReadonlyArray2<'py, f64>,
-    config: Option<PathBuf>,
-    seed: u64,
-    robot: &str,
-    behaviour: &str,
-    rate_hz: f64,
-    hold_ticks: u64,
     ticks: Option<u64>,
     loadcell: bool,
     mocap: bool,
     max_pressure_kpa: f64,
     calibration: Option<PathBuf>,
 ) -> PyResult<PySampler> {
-    let cfg = load_config(py, config, robot, behaviour, None)?;
+    let cfg = load_config(py, config, robot, behaviour, faults)?;
     let schedule = duty_schedule(&duties, cfg.n_channels(), hold_ticks)?;
-    if !(max_pressure_kpa.is_finite() && max_pressure_kpa > 0.0) {
-        return Err(config_error(format!(
-            "max_pressure_kpa = {max_pressure_kpa} must be a positive number of kPa"
-        )));
-    }
-    let ticks = ticks.unwrap_or(schedule.len() as u64 * hold_ticks);
+    let psoc = psoc_config(calibration.as_deref(), max_pressure_kpa)?;
+    let ticks = ticks.unwrap_or(schedule.ticks());
     if ticks == 0 {
         return Err(config_error("ticks must be >= 1"));
     }
-    let calibration = match calibration {
-        Some(path) => Some(
-            psg_io::sensors::Calibration::from_path(&path).map_err(|e| calibration_error(&e))?,
-        ),
-        None => None,
-    };
-    let psoc = psg_io::psoc::PsocConfig {
-        calibration,
-        max_pressure_kpa: Some(max_pressure_kpa),
-        ..psg_io::psoc::PsocConfig::default()
-    };
-    // Row i is in effect from tick i * hold_ticks: it is commanded at the tick
-    // before (after that tick's row is fused). Tick 0's row is read vented.
-    let controller: psg_io::sampler::Controller = Box::new(move |tick, _now, _row| {
-        let next = tick + 1;
-        if tick != 0 && next % hold_ticks != 0 {
-            return None;
-        }
-        schedule.get((next / hold_ticks) as usize).cloned()
-    });
     let options = firmware_sim::virtual_session::VirtualSessionOptions {
         rate_hz,
         ticks,
@@ -293,6 +211,7 @@ fn virtual_sampler<'py>(
         mocap,
         psoc,
     };
+    let controller = schedule.into_controller();
     let sampler = py
         .detach(move || {
             firmware_sim::virtual_session::virtual_sampler(&cfg, seed, options, Some(controller))
@@ -336,7 +255,6 @@ fn default_config_toml() -> &'static str {
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEmulator>()?;
-    m.add_function(wrap_pyfunction!(run_virtual, m)?)?;
     m.add_function(wrap_pyfunction!(virtual_sampler, m)?)?;
     m.add_function(wrap_pyfunction!(plant_run, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_toml, m)?)?;

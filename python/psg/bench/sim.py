@@ -21,7 +21,8 @@ PAPER_SAMPLES = 4 * 12_000
 
 
 def measure(seconds: float, plant_steps: int, seed: int) -> dict[str, float]:
-    from psg._psg_io import plant_run, run_virtual
+    from psg._psg_io import plant_run
+    from psg.sim import run_virtual
 
     ticks = int(seconds * 10)
     levels = np.linspace(0.5, 0.78, 8)

@@ -27,17 +27,18 @@ Load cell (--loadcell):
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import signal
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from psg import PsgError
 from psg.dataset import DatasetError, DatasetWriter, QualitySpec
 from psg.collect.robots import DEFAULT_ROBOT, ROBOTS, Robot, robot_for_device, sampler_sources
 from psg.collect.robots import robot as robot_named
@@ -47,15 +48,15 @@ from .display import LiveDisplay
 from .mapping import RowMapper
 from .session import EpisodeLoop, EpisodeResult, Stopper
 
+if TYPE_CHECKING:  # the bridge and python-can load only when a recording starts
+    from psg._psg_io import Sampler
+    from psg.peripherals import CanLoadCellFeeder
+
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_PORT, EXIT_DATASET, EXIT_DISCONNECT, EXIT_DEVICE_VENT = 0, 1, 2, 3, 4, 5, 6
 SCENARIOS = ("osc-free", "osc-tip", "rand-free", "rand-tip")
-MODEMMANAGER_HINT = (
-    "hint: on Linux, ModemManager probes new ttyACM ports with AT commands and can hold them for about 10 s. "
-    "Wait and retry, or add a udev rule for the board (idVendor 04b4) that sets ENV{ID_MM_DEVICE_IGNORE}=\"1\"."
-)
 
 
-class PortError(Exception):
+class PortError(PsgError):
     """The device port is missing, busy or cannot be opened."""
 
 
@@ -92,13 +93,12 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _bridge() -> Any:
+def _bridge() -> ModuleType:
+    """The native bridge, imported here so that ``--help`` works without it."""
     try:
         from psg import _psg_io
     except ImportError as e:  # pragma: no cover - a broken install
         raise PortError(f"the native bridge psg._psg_io does not load ({e}); run `make dev`") from None
-    if not hasattr(_psg_io, "Sampler"):
-        raise PortError("this build of psg._psg_io has no Sampler (the bridge is not built in); run `make dev`")
     return _psg_io
 
 
@@ -124,7 +124,7 @@ def _check_source_url(url: str | None, flag: str, schemes: tuple[str, ...], *, c
                         + (" or can:INTERFACE:CHANNEL[@HOST[:PORT]]" if can_ok else "") + " or none")
 
 
-def _start_can_loadcell(io: Any, url: str, sampler_rate_hz: float, emulator: dict[str, Any] | None) -> Any:
+def _start_can_loadcell(io: ModuleType, url: str, sampler_rate_hz: float, emulator: dict[str, Any] | None) -> CanLoadCellFeeder:
     """Open the Net F/T CAN load cell through python-can and start the thread that pushes
     its readings into an ExternalFeed for the sampler; PortError if it cannot be reached."""
     from psg.peripherals import LOADCELL_CHANNELS, CanLoadCellConfig, CanLoadCellFeeder
@@ -147,20 +147,24 @@ def _start_can_loadcell(io: Any, url: str, sampler_rate_hz: float, emulator: dic
     return feeder
 
 
-def calibration_hash(path: Path | None) -> str:
-    if path is None:
-        return "default"
+def calibration_hash(io: ModuleType, path: Path | None, n_channels: int) -> str:
+    """The dataset's one calibration hash (info.json ``calibration_hash``): the bridge's hash of
+    the calibration's canonical JSON, so two files meaning the same calibration hash the same;
+    without a file, that of the nominal calibration for ``n_channels``."""
     try:
-        return "sha256:" + hashlib.sha256(path.read_bytes()).hexdigest()
-    except OSError as e:
+        cal = io.Calibration.from_path(path) if path is not None else io.Calibration.default_gripper(n_channels)
+    except io.ConfigError as e:
         raise PortError(f"calibration file {path}: {e}") from None
+    return cal.hash()
 
 
 def _open_error(port: str, e: Exception) -> PortError:
+    from psg._psg_io import MODEM_MANAGER_HINT
+
     msg = str(e)
     busy = any(w in msg.lower() for w in ("busy", "ebusy", "locked", "exclusive"))
-    hint = busy and "ModemManager" not in msg  # the bridge's own busy message already carries the hint
-    return PortError(f"cannot open the device at {port}: {msg}" + ("\n" + MODEMMANAGER_HINT if hint else ""))
+    hint = busy and MODEM_MANAGER_HINT not in msg  # the bridge's own busy message already carries it
+    return PortError(f"cannot open the device at {port}: {msg}" + (f"\nhint: {MODEM_MANAGER_HINT}" if hint else ""))
 
 
 class Rig:
@@ -180,14 +184,14 @@ class Rig:
         _check_source_url(self.mocap, "--mocap", ("natnet",))
         self.io = _bridge()
         self.emulator = None
-        self.sampler: Any = None
-        self.can_feeder: Any = None  # the python-can thread behind a can: load cell
+        self.sampler: Sampler | None = None
+        self.can_feeder: CanLoadCellFeeder | None = None  # the python-can thread behind a can: load cell
         ep: dict[str, Any] | None = None
         if args.emulate:
             try:
                 self.emulator = self.io.Emulator(seed=args.seed, robot=args.robot or DEFAULT_ROBOT, behaviour="free")
                 self.emulator.start()
-            except (OSError, getattr(self.io, "PsgError", OSError)) as e:
+            except (OSError, self.io.PsgError) as e:
                 raise PortError(f"cannot start the emulator: {e}") from None
             ep = self.emulator.endpoints()
             self.port = ep["psoc"]
@@ -211,7 +215,7 @@ class Rig:
     def sources(self) -> list[str]:
         return list(self.sampler.sources)
 
-    def open_sampler(self) -> Any:
+    def open_sampler(self) -> Sampler:
         a = self.args
         # a can: load cell is the feed its python-can thread pushes into (each sampler reads it afresh)
         loadcell = self.can_feeder.feed if self.can_feeder is not None else self.loadcell
@@ -221,7 +225,7 @@ class Rig:
         try:
             s = self.io.Sampler(self.port, **kw)
             s.start()
-        except (OSError, getattr(self.io, "PsgError", OSError)) as e:
+        except (OSError, self.io.PsgError) as e:
             raise _open_error(self.port, e) from None
         return s
 
@@ -276,9 +280,7 @@ class VirtualRig:
         self.mocap = args.mocap != "none"
         self.robot: Robot = robot_named(args.robot or DEFAULT_ROBOT)
         self.io = _bridge()
-        if not hasattr(self.io, "virtual_sampler"):
-            raise PortError("this build of psg._psg_io has no virtual_sampler; run `make dev`")
-        self.sampler: Any = None
+        self.sampler: Sampler | None = None
 
     @property
     def sources(self) -> list[str]:
@@ -294,7 +296,7 @@ class VirtualRig:
         try:
             self.sampler = self.io.virtual_sampler(duties, **kw)
             self.sampler.start()
-        except (OSError, getattr(self.io, "PsgError", OSError)) as e:
+        except (OSError, self.io.PsgError) as e:
             raise PortError(f"cannot start the virtual-time rig: {e}") from None
         return self.sampler
 
@@ -309,10 +311,8 @@ class VirtualRig:
             self.sampler.stop()
 
 
-def _firmware(sampler: Any) -> dict[str, Any]:
-    info = getattr(sampler, "info", None)
-    info = info() if callable(info) else info
-    return dict(info) if isinstance(info, dict) else {"info": str(info)}
+def _firmware(sampler: Sampler) -> dict[str, Any]:
+    return dict(sampler.info or {})
 
 
 def _install_signals(stopper: Stopper) -> None:
@@ -336,7 +336,7 @@ def record(args: argparse.Namespace, rig: Rig | VirtualRig, writer: DatasetWrite
                                    period_min_s=args.period_min, period_max_s=args.period_max, hold_min_s=args.hold_min, hold_max_s=args.hold_max)
             sampler = rig.episode_sampler(behaviour, pattern, remaining, seed)
             layout = rig.robot.layout
-            mapper = RowMapper(layout, list(sampler.columns), list(sampler.sources), sampler_sources(layout), rig.robot.n_channels)
+            mapper = RowMapper(layout, list(sampler.columns), list(sampler.sources), sampler_sources(rig.robot), rig.robot.n_channels)
             meta = {
                 "scenario": scenario,
                 "behaviour": behaviour,
@@ -379,8 +379,8 @@ def main(argv: list[str] | None = None) -> int:
     code = EXIT_ERROR
     error = None
     try:
-        cal = calibration_hash(args.calibration)
         rig = VirtualRig(args) if args.virtual_time else Rig(args)  # the port first: a missing or busy port writes nothing
+        cal = calibration_hash(rig.io, args.calibration, rig.robot.n_channels)
         quality = QualitySpec(duty_channels=rig.robot.n_channels, sources=tuple(rig.sources), device_time=True)
         with DatasetWriter(args.out, layout=rig.robot.layout, fps=args.rate, quality=quality, calibration_hash=cal, resume=args.resume) as writer, \
                 LiveDisplay(enabled=not args.quiet) as display:

@@ -27,23 +27,24 @@ from psg.dataset.schema import (
     QualitySpec,
     source_stale_flag,
 )
-from psg.dataset.features import GRIPPER, FeatureLayout
-from psg.collect.robots import sampler_sources
+from psg._psg_io import ROW_FLAGS
+from psg.collect.robots import ROBOTS, sampler_sources
+from psg.dataset.features import FeatureLayout
 
-# Sampler row flags (crates/psg_io/src/sampler.rs, row_flags), the bits this module reads.
-SAMPLER_STALE = 1 << 0
-SAMPLER_MISSING = 1 << 1
-SAMPLER_VENTED = 1 << 3
-SAMPLER_FAULT = 1 << 4
-SAMPLER_WATCHDOG = 1 << 5
-SAMPLER_DISCONNECTED = 1 << 7
-SAMPLER_AFTER_OVERRUN = 1 << 8
-SAMPLER_STALE_SOURCE_BASE = 16
+# The sampler's row-flag bits this module reads, as the bridge defines them (psg_io row_flags).
+SAMPLER_STALE = ROW_FLAGS["STALE"]
+SAMPLER_MISSING = ROW_FLAGS["MISSING"]
+SAMPLER_VENTED = ROW_FLAGS["VENTED"]
+SAMPLER_FAULT = ROW_FLAGS["FAULT"]
+SAMPLER_WATCHDOG = ROW_FLAGS["WATCHDOG"]
+SAMPLER_DISCONNECTED = ROW_FLAGS["DISCONNECTED"]
+SAMPLER_AFTER_OVERRUN = ROW_FLAGS["AFTER_OVERRUN"]
+SAMPLER_STALE_SOURCE_BASE = ROW_FLAGS["STALE_SOURCE_BASE"]  # a bit index: source i's stale bit is 1 << (base + i)
 
 
 def gripper_sources() -> dict[str, str]:
     """Feature name -> sampler column for the gripper rig (any robot: :func:`psg.collect.robots.sampler_sources`)."""
-    return sampler_sources(GRIPPER)
+    return sampler_sources(ROBOTS["psg"])
 
 
 @dataclass

@@ -8,13 +8,13 @@ contradicts INFO is an error, never a silently wrong layout.
 """
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 
 from psg.dataset.features import GRIPPER, SINGLE_FINGER, FeatureLayout
+from psg import PsgError
 
 
-class RobotError(ValueError):
+class RobotError(PsgError, ValueError):
     """An unknown robot name, or one whose channel count contradicts the device's INFO."""
 
 
@@ -58,23 +58,11 @@ def robot_for_device(n_channels: int, name: str | None = None) -> Robot:
     return matches[0]
 
 
-# Feature name -> sampler column (crates/psg_io/src/sampler.rs names them
-# "<source>.<channel>", channels 0-based on the PSoC, fingers 1-based on the mocap).
-_PSOC = re.compile(r"(pressure|flex)_(\d+)$")
-_MARKER = re.compile(r"marker_(f\d+_m\d+_[xyz])$")
-_FORCE = re.compile(r"force_([xyz])$")
+def sampler_sources(robot: Robot) -> dict[str, str]:
+    """The sampler column of every rig feature of ``robot``'s layout, as the bridge names them
+    (``psg._psg_io.feature_columns``; features no rig measures are left out, so they record as
+    NaN and are listed as unmapped)."""
+    from psg._psg_io import feature_columns
 
-
-def sampler_sources(layout: FeatureLayout) -> dict[str, str]:
-    """The sampler column of every rig feature of ``layout`` (features no rig measures are left
-    out, so they record as NaN and are listed as unmapped)."""
-    out: dict[str, str] = {}
-    for n in layout.names:
-        if m := _PSOC.match(n):
-            unit = "kpa" if m[1] == "pressure" else "v"
-            out[n] = f"psoc.{m[1]}{int(m[2]) - 1}_{unit}"
-        elif m := _MARKER.match(n):
-            out[n] = f"mocap.{m[1]}_mm"
-        elif m := _FORCE.match(n):
-            out[n] = f"loadcell.f{m[1]}_n"
-    return out
+    columns = feature_columns(robot.name)
+    return {n: columns[n] for n in robot.layout.names if n in columns}

@@ -25,9 +25,6 @@ from psg._psg_io import DeviceTimeout, ExternalFeed
 
 from .can_loadcell import CanLoadCell, CanLoadCellConfig
 
-# The sampler columns of a load cell (``loadcell.fx_n`` ...), the same as the RDT source's.
-LOADCELL_CHANNELS = ("fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm")
-STATUS_RANGE_EXCEEDED = 0x4000  # the status bit that `overload` reports (psg_io netft_can)
 DEFAULT_RATE_HZ = 50.0  # requests per second when neither the config nor the caller says
 RECONNECT_S = 1.0  # pause between attempts to reopen a lost bus
 
@@ -119,7 +116,7 @@ class CanLoadCellFeeder:
             return
         finally:
             self._count(cell)
-        self.feed.push(list(s.wrench), saturated=s.overload, fault=bool(s.status & ~STATUS_RANGE_EXCEEDED))
+        self.feed.push(list(s.wrench), saturated=s.overload, fault=s.status_error)  # the bridge's status rule
         self.stats.pushed += 1
 
     def _count(self, cell: CanLoadCell) -> None:

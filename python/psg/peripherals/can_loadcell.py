@@ -100,7 +100,8 @@ class LoadCellSample:
 
     wrench: tuple[float, float, float, float, float, float]  # Fx, Fy, Fz (N), Tx, Ty, Tz (N·m)
     status: int  # the box's status word; non-zero = error or range exceeded
-    overload: bool  # the sensing range is exceeded
+    overload: bool  # the sensing range is exceeded (the bridge's status rule)
+    status_error: bool  # a status bit other than the range bit is set: a sensor fault (same rule)
     sample: int  # the box's 16-bit sample counter
     timestamp: float  # python-can's timestamp of the second frame (the emulator's plant time)
 
@@ -172,6 +173,7 @@ class CanLoadCell:
                 wrench=tuple(got["wrench"]),  # type: ignore[arg-type]
                 status=got["status"],
                 overload=got["overload"],
+                status_error=got["status_error"],
                 sample=got["sample"],
                 timestamp=msg.timestamp,
             )

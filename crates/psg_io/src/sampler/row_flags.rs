@@ -43,3 +43,18 @@ pub(super) fn map_reading_flags(bits: u32) -> u32 {
     }
     row
 }
+
+/// Every row flag by name, for the bindings (`psg._psg_io.ROW_FLAGS`): masks,
+/// except `STALE_SOURCE_BASE`, which is the bit index of source 0's stale bit.
+pub const ALL: [(&str, u32); 10] = [
+    ("STALE", STALE),
+    ("MISSING", MISSING),
+    ("SATURATED", SATURATED),
+    ("VENTED", VENTED),
+    ("FAULT", FAULT),
+    ("WATCHDOG", WATCHDOG),
+    ("PARTIAL", PARTIAL),
+    ("DISCONNECTED", DISCONNECTED),
+    ("AFTER_OVERRUN", AFTER_OVERRUN),
+    ("STALE_SOURCE_BASE", STALE_SOURCE_BASE),
+];

@@ -14,16 +14,15 @@ use super::rdt::{
 };
 use super::udp_client::{Received, UdpClient};
 use super::{SequenceTracker, SourceUrl, Unwrap32};
-use crate::source::{flags, Reading, Source, SourceError, SourceStats};
+use crate::loadcell::status_flags;
+use crate::source::{Reading, Source, SourceError, SourceStats};
 
-/// Source-specific flag: the status word has bits set other than the overload bit.
-pub const FLAG_STATUS_ERROR: u32 = 1 << 16;
+pub use crate::loadcell::FLAG_STATUS_ERROR;
 
 /// The source's name: the column prefix.
 const NAME: &str = "loadcell";
 
-/// Channels of every reading: forces in N, torques in N·m.
-pub const CHANNELS: [&str; 6] = ["fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm"];
+pub use crate::loadcell::CHANNELS;
 
 /// How to reach and scale one sensor.
 #[derive(Clone, Debug)]
@@ -136,13 +135,7 @@ impl RdtSource {
         self.stats.packets += 1;
         self.stats.gaps += self.sequence.observe(record.rdt_sequence);
         let ticks = self.ft_clock.extend(record.ft_sequence);
-        let mut reading_flags = 0;
-        if record.overloaded() {
-            reading_flags |= flags::SATURATED;
-        }
-        if record.status & !super::rdt::STATUS_OVERLOAD != 0 {
-            reading_flags |= FLAG_STATUS_ERROR;
-        }
+        let reading_flags = status_flags(record.status, super::rdt::STATUS_OVERLOAD);
         self.latest = Some(Reading {
             host_ns: now_ns,
             device_us: Some((ticks as f64 * 1e6 / self.cfg.adc_rate_hz).round() as u64),
