@@ -54,11 +54,11 @@ impl RigLayout {
         let n = self.fingers;
         let psoc = channel_names(n); // pressure0..n, flex0..n, ...
         let mut out = Vec::new();
-        for i in 0..n {
-            out.push((format!("pressure_{}", i + 1), format!("psoc.{}", psoc[i])));
-        }
-        for i in 0..n {
-            out.push((format!("flex_{}", i + 1), format!("psoc.{}", psoc[n + i])));
+        let (pressures, flexes) = (&psoc[..n], &psoc[n..2 * n]);
+        for (kind, columns) in [("pressure", pressures), ("flex", flexes)] {
+            for (i, column) in columns.iter().enumerate() {
+                out.push((format!("{kind}_{}", i + 1), format!("psoc.{column}")));
+            }
         }
         for f in 1..=n {
             for m in 1..=self.markers_per_finger {
