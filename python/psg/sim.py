@@ -23,6 +23,8 @@ import sys
 import threading
 from typing import Any
 
+from psg._native import NativeModuleMissing, needs_native
+
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m psg.sim", description=__doc__.split("\n\n")[0])
@@ -55,7 +57,12 @@ def _watch_stdin(emulator: Any, stop: threading.Event) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    from psg._psg_io import ConfigError, Emulator, default_config_toml
+    try:
+        with needs_native("the emulator (python -m psg.sim)"):
+            from psg._psg_io import ConfigError, Emulator, default_config_toml
+    except NativeModuleMissing as e:
+        print(f"psg.sim: {e}", file=sys.stderr)
+        return 2
 
     if args.print_config:
         sys.stdout.write(default_config_toml())

@@ -17,12 +17,19 @@ from typing import Sequence
 
 import numpy as np
 
-from psg._psg_io import dtw_batch
+from psg._native import needs_native
 
 from .basic import _check_windows, jitter
 from .warp import resample_flat
 
 _MAX_REJECTION_ROUNDS = 8
+
+
+def dtw_batch(*args, **kwargs):
+    """psg._psg_io.dtw_batch, imported on first use: the rest of psg.augment works without the native module."""
+    with needs_native("random guided warping and SPAWNER (their DTW)"):
+        from psg._psg_io import dtw_batch as native_dtw_batch
+    return native_dtw_batch(*args, **kwargs)
 
 
 def _labels(labels: Sequence[object] | np.ndarray, n: int) -> np.ndarray:

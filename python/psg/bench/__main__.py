@@ -6,6 +6,7 @@ import pkgutil
 import sys
 
 import psg.bench as _pkg
+from psg._native import NativeModuleMissing, needs_native
 
 
 def _available() -> list[str]:
@@ -22,7 +23,12 @@ def main(argv: list[str] | None = None) -> int:
     if name not in names:
         print(f"unknown benchmark {name!r}; available: {', '.join(names)}", file=sys.stderr)
         return 2
-    return int(importlib.import_module(f"psg.bench.{name}").main(rest) or 0)
+    try:
+        with needs_native(f"python -m psg.bench {name}"):
+            return int(importlib.import_module(f"psg.bench.{name}").main(rest) or 0)
+    except NativeModuleMissing as exc:  # sampler, decode, dtw, sim and collect time native code
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
