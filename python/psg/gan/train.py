@@ -240,7 +240,7 @@ def _setup(cfg: TrainConfig) -> bool:
     """Threads, and the process group when launched by torchrun. True if we created the group."""
     if cfg.threads:
         torch.set_num_threads(cfg.threads)  # train()/resume() put the caller's setting back afterwards
-    if int(os.environ.get("WORLD_SIZE", "1")) <= 1 or dist.is_initialized():
+    if "WORLD_SIZE" not in os.environ or dist.is_initialized():  # torchrun sets it, also for one process
         return False
     if cfg.device.startswith("cuda"):
         cfg.device = f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}"
