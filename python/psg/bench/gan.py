@@ -6,7 +6,7 @@ supervised, joint; one joint step = 2 generator + 2 embedder updates + 1 discrim
 batch 256), on random windows of ``--features`` features. It also extrapolates the wall time of a full
 run at that preset (3 x iterations steps). Tiny timings are medians of K steps after one warm-up step;
 paper timings are single steps (``--paper-steps``, default 1, no warm-up: one TTGAN joint step takes
-tens of seconds on one CPU thread).
+tens of seconds on one CPU thread). On CUDA every preset gets one warm-up step.
 """
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def measure(model: str, preset: str, steps: int, features: int, device: str) -> 
     for i, phase in enumerate(PHASES):
         trainer.steps_done = i * cfg.iterations
         times = []
-        warm_up = 1 if preset == "tiny" else 0
+        warm_up = 1 if preset == "tiny" or device.startswith("cuda") else 0  # CUDA's first step sets kernels up
         for k in range(steps + warm_up):
             t0 = time.perf_counter()
             trainer.step()
