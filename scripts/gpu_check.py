@@ -217,6 +217,8 @@ def cuda_tests(check: Check, proc: subprocess.Popen[bytes] | None) -> str:
     if proc is not None:
         try:
             rc = proc.wait(timeout=max(1.0, check.slice_s("cuda_tests") - 1))
+        except subprocess.TimeoutExpired:
+            raise StepTimeout(f"pytest did not finish within the step's slice of the budget; see {log}") from None
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -270,7 +272,7 @@ def bench(check: Check) -> str:
 
     sizes = SIZES[check.device]
     check.report["bench"] = {}
-    failed = []
+    failed, cut = [], []
     for i, model in enumerate(MODELS):  # one model at a time, each with its share of the step's slice
         share = check.slice_s("bench") / (len(MODELS) - i)
         argv = ["--json", "--models", model, "--device", check.device, "--threads", "1", *sizes["bench"]]
@@ -278,12 +280,17 @@ def bench(check: Check) -> str:
             with time_limit(share):
                 res = json.loads(call_main(bench_main, argv, check.logs / f"bench_{model}.log"))[model]
             check.report["bench"][model] = next(iter(res.values()))
-        except (StepTimeout, Exception) as exc:
+        except StepTimeout:
+            cut.append(model)
+        except Exception as exc:
             failed.append(f"{model}: {type(exc).__name__}: {exc}"[:300])
     rates = ", ".join(f"{m} {r['preset']} " + "/".join(f"{r[f'{ph}_steps_per_s']:.1f}" for ph in
                       ("embedding", "supervised", "joint")) for m, r in check.report["bench"].items())
+    measured = f" (measured: {rates})" if rates else ""
     if failed:
-        raise RuntimeError("; ".join(failed) + (f" (measured: {rates})" if rates else ""))
+        raise RuntimeError("; ".join(failed) + (f"; cut off: {', '.join(cut)}" if cut else "") + measured)
+    if cut:
+        raise StepTimeout(f"cut off at its share of the budget: {', '.join(cut)}{measured}")
     return f"steps/s embedding/supervised/joint: {rates}"
 
 
@@ -307,6 +314,9 @@ def train(check: Check) -> str:
     if check.report["environment"]["train_has_budget_minutes"] and budget_min >= 0.01:
         how = f"--budget-minutes {budget_min}"
         extra = ["--budget-minutes", f"{budget_min}"]
+        if check.device == "cpu":  # tiny: a few iterations are the point, the budget only bounds them
+            how += " --iterations 5"
+            extra += ["--iterations", "5"]
     else:
         iterations = quality_iterations(check, budget_s)
         how = f"--iterations {iterations} (no --budget-minutes in psg.train)"
