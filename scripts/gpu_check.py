@@ -41,7 +41,7 @@ PAPER_FEATURES = 99  # the paper's data: 99 features per step
 # Cumulative share of the budget by which each step must end (later steps inherit any time left over).
 # On the CPU the steps are tiny and the imports dominate; on a GPU the bench and the quality run do.
 SCHEDULES = {
-    "cuda": {"environment": 0.10, "cuda_tests": 0.40, "bench": 0.62, "train": 0.78, "generate": 0.82, "evaluate": 0.93},
+    "cuda": {"environment": 0.15, "cuda_tests": 0.40, "bench": 0.62, "train": 0.78, "generate": 0.82, "evaluate": 0.93},
     "cpu": {"environment": 0.70, "cuda_tests": 0.74, "bench": 0.81, "train": 0.89, "generate": 0.92, "evaluate": 0.97},
 }
 STEPS = tuple(SCHEDULES["cuda"])
@@ -388,6 +388,8 @@ def main(argv: list[str] | None = None) -> int:
     # On the CPU the CUDA tests only skip, so they start now, beside the other steps; on a GPU they
     # run alone, so that they do not disturb the timings.
     early = start_cuda_tests(check) if a.device == "cpu" else None
+    import torch  # noqa: F401  (outside any time limit: a cut-off inside torch's own import would break it)
+
     if check.step("environment", "environment", lambda: environment(check)):
         check.step("cuda_tests", "cuda tests (pytest -m cuda)",
                    lambda: cuda_tests(check, early if a.device == "cpu" else start_cuda_tests(check)))
