@@ -241,7 +241,7 @@ def replicas_in_sync(model: torch.nn.Module) -> bool:
 @contextlib.contextmanager
 def _process_group(cfg: TrainConfig) -> Iterator[None]:
     """The process group when launched by torchrun, destroyed at the end if we created it."""
-    if int(os.environ.get("WORLD_SIZE", "1")) <= 1 or dist.is_initialized():
+    if "WORLD_SIZE" not in os.environ or dist.is_initialized():  # torchrun sets it, also for one process
         yield
         return
     if cfg.device.startswith("cuda"):
