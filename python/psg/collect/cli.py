@@ -42,13 +42,15 @@ from psg.dataset import DatasetError, DatasetWriter, QualitySpec
 from psg.collect.robots import DEFAULT_ROBOT, ROBOTS, Robot, robot_for_device, sampler_sources
 from psg.collect.robots import robot as robot_named
 
+from psg.util.argtypes import finite_float
+
 from .actuation import make_pattern
+from .config import SCENARIOS, CollectConfig, UsageError
 from .display import LiveDisplay
 from .mapping import RowMapper
 from .session import EpisodeLoop, EpisodeResult, Stopper
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_PORT, EXIT_DATASET, EXIT_DISCONNECT, EXIT_DEVICE_VENT = 0, 1, 2, 3, 4, 5, 6
-SCENARIOS = ("osc-free", "osc-tip", "rand-free", "rand-tip")
 MODEMMANAGER_HINT = (
     "hint: on Linux, ModemManager probes new ttyACM ports with AT commands and can hold them for about 10 s. "
     "Wait and retry, or add a udev rule for the board (idVendor 04b4) that sets ENV{ID_MM_DEVICE_IGNORE}=\"1\"."
@@ -68,26 +70,26 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: psg with --emulate; with --port, the robot whose channel count INFO reports)")
     p.add_argument("--scenario", choices=SCENARIOS + ("all",), required=True, help="actuation x behaviour; 'all' records the four in turn")
     n = p.add_mutually_exclusive_group()
-    n.add_argument("--duration", type=float, metavar="SECONDS", help="episode length in seconds (at --rate)")
+    n.add_argument("--duration", type=finite_float, metavar="SECONDS", help="episode length in seconds (at --rate)")
     n.add_argument("--samples", type=int, metavar="N", help="episode length in samples (default 12000, the paper's)")
-    p.add_argument("--rate", type=float, default=10.0, help="sampling rate, Hz (default 10)")
+    p.add_argument("--rate", type=finite_float, default=10.0, help="sampling rate, Hz (default 10)")
     p.add_argument("--out", required=True, help="dataset directory")
     p.add_argument("--seed", type=int, default=0, help="seed of the actuation pattern (and the emulator)")
     p.add_argument("--resume", action="store_true", help="add episodes to an existing dataset (fps, features, calibration must match)")
-    p.add_argument("--max-pressure", type=float, default=290.0, metavar="KPA", help="pressure limit the bridge enforces, kPa gauge (default 290)")
+    p.add_argument("--max-pressure", type=finite_float, default=290.0, metavar="KPA", help="pressure limit the bridge enforces, kPa gauge (default 290)")
     p.add_argument("--loadcell", help="rdt://HOST[:PORT] | can:INTERFACE:CHANNEL[@HOST[:PORT]][?...] | none "
                    "(default with --emulate: the emulator's RDT; see 'Load cell' below)")
     p.add_argument("--mocap", help="natnet://HOST | none (default with --emulate: the emulator's)")
     p.add_argument("--calibration", type=Path, help="calibration TOML for the bridge; its hash is stored and checked on --resume")
     p.add_argument("--virtual-time", action="store_true", help="with --emulate: run in virtual time (as fast as the CPU allows)")
-    p.add_argument("--duty-min", type=float, default=0.50, help="lowest commanded duty, fraction (default 0.50)")
-    p.add_argument("--duty-max", type=float, default=0.78, help="highest commanded duty, fraction (default 0.78)")
-    p.add_argument("--period-min", type=float, default=20.0, help="oscillatory: shortest cycle, s")
-    p.add_argument("--period-max", type=float, default=60.0, help="oscillatory: longest cycle, s")
-    p.add_argument("--hold-min", type=float, default=1.0, help="random: shortest hold of one level, s")
-    p.add_argument("--hold-max", type=float, default=5.0, help="random: longest hold, s")
+    p.add_argument("--duty-min", type=finite_float, default=0.50, help="lowest commanded duty, fraction (default 0.50)")
+    p.add_argument("--duty-max", type=finite_float, default=0.78, help="highest commanded duty, fraction (default 0.78)")
+    p.add_argument("--period-min", type=finite_float, default=20.0, help="oscillatory: shortest cycle, s")
+    p.add_argument("--period-max", type=finite_float, default=60.0, help="oscillatory: longest cycle, s")
+    p.add_argument("--hold-min", type=finite_float, default=1.0, help="random: shortest hold of one level, s")
+    p.add_argument("--hold-max", type=finite_float, default=5.0, help="random: longest hold, s")
     p.add_argument("--on-disconnect", choices=["exit", "reconnect"], default="exit", help="after a lost link: exit (code 5) or reconnect and go on in a new episode")
-    p.add_argument("--reconnect-timeout", type=float, default=30.0, metavar="SECONDS", help="how long to keep trying to reconnect")
+    p.add_argument("--reconnect-timeout", type=finite_float, default=30.0, metavar="SECONDS", help="how long to keep trying to reconnect")
     p.add_argument("--quiet", action="store_true", help="no live display; print one JSON summary at the end")
     return p
 
@@ -171,11 +173,11 @@ class Rig:
 
     live = True
 
-    def __init__(self, args: argparse.Namespace) -> None:
-        self.args = args
-        self.port, self.loadcell, self.mocap = args.port, _none(args.loadcell), _none(args.mocap)
-        if not args.emulate:
-            _check_port(args.port)
+    def __init__(self, cfg: CollectConfig) -> None:
+        self.cfg = cfg
+        self.port, self.loadcell, self.mocap = cfg.port, _none(cfg.loadcell), _none(cfg.mocap)
+        if not cfg.emulate:
+            _check_port(cfg.port)
         _check_source_url(self.loadcell, "--loadcell", ("rdt",), can_ok=True)
         _check_source_url(self.mocap, "--mocap", ("natnet",))
         self.io = _bridge()
@@ -183,25 +185,25 @@ class Rig:
         self.sampler: Any = None
         self.can_feeder: Any = None  # the python-can thread behind a can: load cell
         ep: dict[str, Any] | None = None
-        if args.emulate:
+        if cfg.emulate:
             try:
-                self.emulator = self.io.Emulator(seed=args.seed, robot=args.robot or DEFAULT_ROBOT, behaviour="free")
+                self.emulator = self.io.Emulator(seed=cfg.seed, robot=cfg.robot or DEFAULT_ROBOT, behaviour="free")
                 self.emulator.start()
             except (OSError, getattr(self.io, "PsgError", OSError)) as e:
                 raise PortError(f"cannot start the emulator: {e}") from None
             ep = self.emulator.endpoints()
             self.port = ep["psoc"]
-            self.loadcell = f"rdt://{ep['rdt']}" if args.loadcell is None else self.loadcell
-            self.mocap = f"natnet://{ep['natnet']}" if args.mocap is None else self.mocap
+            self.loadcell = f"rdt://{ep['rdt']}" if cfg.loadcell is None else self.loadcell
+            self.mocap = f"natnet://{ep['natnet']}" if cfg.mocap is None else self.mocap
         try:
             if self.loadcell is not None and self.loadcell.startswith("can:"):
-                self.can_feeder = _start_can_loadcell(self.io, self.loadcell, args.rate, ep)
+                self.can_feeder = _start_can_loadcell(self.io, self.loadcell, cfg.rate, ep)
             self.sampler = self.open_sampler()
         except BaseException:
             self.close()
             raise
         try:  # the layout follows the board: INFO's channel count, checked against --robot
-            name = args.robot or (DEFAULT_ROBOT if args.emulate else None)
+            name = cfg.robot or (DEFAULT_ROBOT if cfg.emulate else None)
             self.robot: Robot = robot_for_device(int(_firmware(self.sampler).get("n_channels", 0)), name)
         except ValueError:
             self.close()
@@ -212,7 +214,7 @@ class Rig:
         return list(self.sampler.sources)
 
     def open_sampler(self) -> Any:
-        a = self.args
+        a = self.cfg
         # a can: load cell is the feed its python-can thread pushes into (each sampler reads it afresh)
         loadcell = self.can_feeder.feed if self.can_feeder is not None else self.loadcell
         kw: dict[str, Any] = {"rate_hz": a.rate, "max_pressure_kpa": a.max_pressure, "loadcell": loadcell, "mocap": self.mocap}
@@ -266,15 +268,15 @@ class VirtualRig:
 
     live = False  # the sampler thread commands the schedule; at its last tick it vents and stops by itself
 
-    def __init__(self, args: argparse.Namespace) -> None:
-        self.args = args
-        for flag, url in (("--loadcell", args.loadcell), ("--mocap", args.mocap)):
+    def __init__(self, cfg: CollectConfig) -> None:
+        self.cfg = cfg
+        for flag, url in (("--loadcell", cfg.loadcell), ("--mocap", cfg.mocap)):
             if _none(url) is not None:
                 raise PortError(f"{flag} {url}: with --virtual-time only the emulator's own (default) or none"
                                 + (" (python-can cannot be stepped in virtual time)" if url.startswith("can:") else ""))
-        self.loadcell = args.loadcell != "none"
-        self.mocap = args.mocap != "none"
-        self.robot: Robot = robot_named(args.robot or DEFAULT_ROBOT)
+        self.loadcell = cfg.loadcell != "none"
+        self.mocap = cfg.mocap != "none"
+        self.robot: Robot = robot_named(cfg.robot or DEFAULT_ROBOT)
         self.io = _bridge()
         if not hasattr(self.io, "virtual_sampler"):
             raise PortError("this build of psg._psg_io has no virtual_sampler; run `make dev`")
@@ -285,7 +287,7 @@ class VirtualRig:
         return ["psoc"] + (["loadcell"] if self.loadcell else []) + (["mocap"] if self.mocap else [])
 
     def episode_sampler(self, behaviour: str, pattern: Any, target: int, seed: int) -> Any:
-        a = self.args
+        a = self.cfg
         duties = np.array([pattern.duty_at(k / a.rate) for k in range(target)])
         kw: dict[str, Any] = {"seed": seed, "robot": self.robot.name, "behaviour": behaviour, "rate_hz": a.rate, "ticks": target,
                               "loadcell": self.loadcell, "mocap": self.mocap, "max_pressure_kpa": a.max_pressure}
@@ -323,17 +325,16 @@ def _install_signals(stopper: Stopper) -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def record(args: argparse.Namespace, rig: Rig | VirtualRig, writer: DatasetWriter, stopper: Stopper, display: LiveDisplay) -> tuple[list[EpisodeResult], int]:
-    target = args.samples if args.samples is not None else (round(args.duration * args.rate) if args.duration is not None else 12000)
-    scenarios = list(SCENARIOS) if args.scenario == "all" else [args.scenario]
+def record(cfg: CollectConfig, rig: Rig | VirtualRig, writer: DatasetWriter, stopper: Stopper, display: LiveDisplay) -> tuple[list[EpisodeResult], int]:
+    target, scenarios = cfg.samples, cfg.scenarios
     results: list[EpisodeResult] = []
     for k, scenario in enumerate(scenarios):
         actuation, behaviour = scenario.split("-")
         remaining = target
         while remaining > 0 and stopper.reason is None:
-            seed = args.seed + k
-            pattern = make_pattern(actuation, n_channels=rig.robot.n_channels, seed=seed, low=args.duty_min, high=args.duty_max,
-                                   period_min_s=args.period_min, period_max_s=args.period_max, hold_min_s=args.hold_min, hold_max_s=args.hold_max)
+            seed = cfg.seed + k
+            pattern = make_pattern(actuation, n_channels=rig.robot.n_channels, seed=seed, low=cfg.duty_min, high=cfg.duty_max,
+                                   period_min_s=cfg.period_min, period_max_s=cfg.period_max, hold_min_s=cfg.hold_min, hold_max_s=cfg.hold_max)
             sampler = rig.episode_sampler(behaviour, pattern, remaining, seed)
             layout = rig.robot.layout
             mapper = RowMapper(layout, list(sampler.columns), list(sampler.sources), sampler_sources(layout), rig.robot.n_channels)
@@ -343,13 +344,13 @@ def record(args: argparse.Namespace, rig: Rig | VirtualRig, writer: DatasetWrite
                 "robot": rig.robot.name,
                 "seed": seed,
                 "firmware": _firmware(sampler),
-                "source": "emulator" if args.emulate else "rig",
-                "virtual_time": bool(args.virtual_time),
-                "max_pressure_kpa": args.max_pressure,
+                "source": "emulator" if cfg.emulate else "rig",
+                "virtual_time": bool(cfg.virtual_time),
+                "max_pressure_kpa": cfg.max_pressure,
                 "unmapped_features": mapper.unmapped,
             }
             try:
-                res = EpisodeLoop(sampler, writer, mapper, pattern, args.rate, remaining, meta, display, stopper, live=rig.live).run()
+                res = EpisodeLoop(sampler, writer, mapper, pattern, cfg.rate, remaining, meta, display, stopper, live=rig.live).run()
             finally:
                 rig.end_episode(sampler)
             results.append(res)
@@ -358,20 +359,24 @@ def record(args: argparse.Namespace, rig: Rig | VirtualRig, writer: DatasetWrite
                 return results, EXIT_DEVICE_VENT
             if not res.disconnected:
                 break
-            if args.on_disconnect == "exit" or not rig.reconnect(args.reconnect_timeout, stopper):
+            if cfg.on_disconnect == "exit" or not rig.reconnect(cfg.reconnect_timeout, stopper):
                 return results, EXIT_DISCONNECT
     if stopper.reason is not None:
         return results, 128 + int(getattr(signal, stopper.reason, signal.SIGINT))
     return results, EXIT_OK
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_config(argv: list[str] | None = None) -> CollectConfig:
+    """argv -> the validated config, once; a usage error exits 2 before anything is opened or written."""
     parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.virtual_time and not args.emulate:
-        parser.error("--virtual-time needs --emulate")
-    if (args.samples is not None and args.samples < 1) or (args.duration is not None and args.duration <= 0) or not 0 < args.rate <= 1000:
-        parser.error("--samples/--duration must be positive and --rate in (0, 1000]")
+    try:
+        return CollectConfig.from_namespace(parser.parse_args(argv))
+    except UsageError as e:
+        parser.error(str(e))
+
+
+def main(argv: list[str] | None = None) -> int:
+    cfg = parse_config(argv)
     stopper = Stopper()
     _install_signals(stopper)
     rig = None
@@ -379,12 +384,12 @@ def main(argv: list[str] | None = None) -> int:
     code = EXIT_ERROR
     error = None
     try:
-        cal = calibration_hash(args.calibration)
-        rig = VirtualRig(args) if args.virtual_time else Rig(args)  # the port first: a missing or busy port writes nothing
+        cal = calibration_hash(cfg.calibration)
+        rig = VirtualRig(cfg) if cfg.virtual_time else Rig(cfg)  # the port first: a missing or busy port writes nothing
         quality = QualitySpec(duty_channels=rig.robot.n_channels, sources=tuple(rig.sources), device_time=True)
-        with DatasetWriter(args.out, layout=rig.robot.layout, fps=args.rate, quality=quality, calibration_hash=cal, resume=args.resume) as writer, \
-                LiveDisplay(enabled=not args.quiet) as display:
-            results, code = record(args, rig, writer, stopper, display)
+        with DatasetWriter(cfg.out, layout=rig.robot.layout, fps=cfg.rate, quality=quality, calibration_hash=cal, resume=cfg.resume) as writer, \
+                LiveDisplay(enabled=not cfg.quiet) as display:
+            results, code = record(cfg, rig, writer, stopper, display)
     except PortError as e:
         error, code = str(e), EXIT_PORT
     except DatasetError as e:
@@ -396,8 +401,8 @@ def main(argv: list[str] | None = None) -> int:
             rig.close()
     if error:
         print(f"psg-collect: error: {error}", file=sys.stderr)
-    if args.quiet:
-        print(json.dumps({"exit_code": code, "out": args.out, "error": error, "episodes": [r.summary() for r in results]}))
+    if cfg.quiet:
+        print(json.dumps({"exit_code": code, "out": str(cfg.out), "error": error, "episodes": [r.summary() for r in results]}))
     elif results:
         for r in results:
             s = r.summary()
