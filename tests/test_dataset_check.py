@@ -139,3 +139,45 @@ def test_info_summary(ds):
     assert s["per_scenario"]["osc-tip"]["samples"] == 60
     out = dataset_cli("info", ds)
     assert out.returncode == 0 and "rand-tip" in out.stdout
+
+
+def test_info_on_a_healthy_dataset_reports_no_problem(ds):
+    out = dataset_cli("info", ds)
+    assert out.returncode == 0 and "NOT in a usable state" not in out.stdout
+    assert json.loads(dataset_cli("info", ds, "--json").stdout)["problems"] == []
+
+
+@pytest.mark.parametrize("damage, words", [
+    (lambda ds: (ds / EP1).write_bytes((ds / EP1).read_bytes()[:200]), "sha256 does not match"),
+    (lambda ds: (ds / EP1).unlink(), "missing"),
+    (lambda ds: (ds / "data/episode_000009.parquet").write_bytes((ds / EP1).read_bytes()), "not in meta/episodes.jsonl"),
+])
+def test_info_on_a_broken_dataset_says_check_is_needed_and_exits_1(ds, damage, words):
+    damage(ds)
+    out = dataset_cli("info", ds)
+    assert out.returncode == 1
+    assert "NOT in a usable state" in out.stdout and "psg.dataset check" in out.stdout and words in out.stdout
+
+
+def test_info_with_a_journal_left_by_a_crash_says_recover(ds):
+    (ds / "journal").mkdir(exist_ok=True)
+    (ds / "journal/episode_000004.psgj").write_bytes(b"PSGJ partial")
+    out = dataset_cli("info", ds)
+    assert out.returncode == 1
+    assert "psg.dataset recover" in out.stdout and "NOT in a usable state" in out.stdout
+
+
+def test_packed_episodes_share_one_file_and_check_validates_their_rows(tmp_path):
+    arrays = [np.full((4, 2), float(k)) for k in range(5)]
+    root = D.write_dataset(tmp_path / "p", arrays, ["p", "f"], {"p": "kPa", "f": "N"}, 10.0,
+                           [{"scenario": f"s{k % 2}"} for k in range(5)], groups={"inputs": ["p"], "targets": {"f": ["f"]}},
+                           packed=True)
+    assert [p.name for p in (root / "data").iterdir()] == ["packed_000000-000004.parquet"]
+    assert D.check(root) == []
+    ds = D.load(root, verify=True)
+    assert [e.data[0, 0] for e in ds.episodes] == [0.0, 1.0, 2.0, 3.0, 4.0]
+    assert ds.episodes[3].quality.column("timestamp").to_pylist() == [0.0, 0.1, 0.2, 0.3]  # k / fps exactly
+    index = files.read_index(root)
+    index[2]["row_offset"] = 9  # rows that overlap episode 3's and leave a gap
+    files.write_index(root, index)
+    assert any("row_offset 9, expected 8" in str(x) for x in D.check(root))

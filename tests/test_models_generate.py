@@ -64,3 +64,46 @@ def test_conditional_samples_carry_their_label_and_bad_labels_are_refused(tmp_pa
     with pytest.raises(LabelError, match="unconditional"):
         load_run(csv_run[0]).sample_labelled(2, "high")
     assert main([str(run), "--n", "2", "--label", "7", "--out", str(tmp_path / "bad.npy")]) == 2
+
+
+@pytest.mark.parametrize("n", ["0", "-3", "two"])
+def test_window_count_below_one_is_a_usage_error_and_writes_nothing(csv_run, tmp_path, capsys, n) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([str(csv_run[0]), "--n", n, "--out", str(tmp_path / "syn")])
+    assert exc.value.code == 2 and "--n" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("content", [b"root:x:0:0:root:/root:/bin/bash\n", b"PK\x03\x04 not really a zip"])
+def test_a_file_that_is_not_a_checkpoint_is_named_without_a_traceback(tmp_path, capsys, content) -> None:
+    bogus = tmp_path / "passwd"
+    bogus.write_bytes(content)
+    assert main([str(bogus), "--n", "3", "--out", str(tmp_path / "syn")]) == 2
+    err = capsys.readouterr().err
+    assert str(bogus) in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["passwd"]
+
+
+def test_existing_output_is_refused_before_sampling(csv_run, tmp_path, capsys) -> None:
+    (tmp_path / "syn").mkdir()
+    (tmp_path / "syn" / "keep.txt").write_text("mine")
+    with pytest.raises(SystemExit) as exc:
+        main([str(csv_run[0]), "--n", "3", "--out", str(tmp_path / "syn")])
+    assert exc.value.code == 2 and "not an empty directory" in capsys.readouterr().err
+    assert [p.name for p in (tmp_path / "syn").iterdir()] == ["keep.txt"]
+
+
+def test_generated_windows_are_one_file_and_their_labels_show_in_info(tmp_path: Path) -> None:
+    import json
+
+    from psg.dataset.info import summary
+
+    cfg = T.make_config("cttgan", "tiny", data="memory", out=str(tmp_path / "c"), iterations=1, seq_len=6)
+    run = T.train(cfg, data=labelled_levels(n=40), progress=False)
+    assert main([str(run), "--n", "50", "--label", "high", "--out", str(tmp_path / "syn")]) == 0
+    assert [p.name for p in (tmp_path / "syn" / "data").iterdir()] == ["packed_000000-000049.parquet"]
+    assert psgds.check(tmp_path / "syn") == []
+    s = summary(tmp_path / "syn")
+    assert s["problems"] == [] and list(s["per_scenario"]) == ["synthetic (cttgan, behaviour high)"]
+    assert s["per_scenario"]["synthetic (cttgan, behaviour high)"]["episodes"] == 50
+    json.dumps(s)  # what `info --json` prints

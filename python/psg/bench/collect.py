@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(result))
     else:
-        from rich.console import Console
+        from psg.util.console import console
         from rich.table import Table
 
         t = Table("metric", "value", title="psg-collect / dataset")
@@ -158,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
             t.add_row("cpu note", why)
         t.add_row(f"write {N_SAMPLES} samples, s", f"{write_s:.3f}")
         t.add_row(f"read {N_SAMPLES} samples, s", f"{read_s:.3f}")
-        Console().print(t)
+        console().print(t)
     return 0
 
 

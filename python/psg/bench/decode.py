@@ -183,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(r))
         return 0
-    from rich.console import Console
+    from psg.util.console import console
     from rich.table import Table
 
     t = Table("metric", "Rust (psg_io)", "pure Python", title=f"protocol v1 stream decode: SAMPLE, {N_CHANNELS} channels, "
@@ -193,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_row("MB / s", f"{r['rust_mb_per_s']}", f"{r['python_mb_per_s']}")
     t.add_row("speed-up", f"{r['ratio']}x (target >= 50)", "")
     t.add_row("outputs agree", str(r["agree"]), "")
-    Console().print(t)
+    console().print(t)
     return 0
 
 

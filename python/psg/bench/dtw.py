@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(result))
         return 0
-    from rich.console import Console
+    from psg.util.console import console
     from rich.table import Table
 
     t = Table("metric", "psg (Rust)", "dtw-python", title=f"DTW, T={LENGTH}, {CHANNELS} channels, band {BAND}, with path")
@@ -125,11 +125,11 @@ def main(argv: list[str] | None = None) -> int:
     t.add_row("paths equal", "" if ref is None else f"{oracle['paths_equal']}/{oracle['paths_compared']}", "")
     if why:
         t.add_row("note", why, "")
-    Console().print(t)
+    console().print(t)
     t2 = Table("method", "windows / s", title=f"psg.augment, {a.aug_windows} gripper windows of {LENGTH} steps")
     for k, v in result["augment_windows_per_s"].items():
         t2.add_row(k, f"{v:,.0f}")
-    Console().print(t2)
+    console().print(t2)
     return 0
 
 

@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(r))
         return 0
-    from rich.console import Console
+    from psg.util.console import console
     from rich.table import Table
 
     t = Table("metric", "value", "target", title=f"sampler at {a.rate:g} Hz for {a.seconds:g} s (MonotonicClock, in-memory source)")
@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_row("timer slack reduced", str(r["timer_slack_reduced"]), "")
     t.add_row("SCHED_FIFO", str(r["sched_fifo"]), "opt-in (--fifo)")
     t.add_row("target met", str(r["target_met"]), "")
-    Console().print(t)
+    console().print(t)
     return 0
 
 

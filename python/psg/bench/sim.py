@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(r))
         return 0
-    from rich.console import Console
+    from psg.util.console import console
     from rich.table import Table
 
     t = Table(title="psg.bench sim (emulator, this machine)")
@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_row("  rows / wall s", f"{r['virtual_rows']:,.0f} / {r['virtual_wall_s']:.2f}")
     t.add_row("plant_steps_per_s", f"{r['plant_steps_per_s']:,.0f}")
     t.add_row("paper data set (48,000 rows), s", f"{r['paper_dataset_s']:.1f} (budget 120)")
-    Console().print(t)
+    console().print(t)
     return 0
 
 

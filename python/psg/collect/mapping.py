@@ -115,7 +115,9 @@ class RowMapper:
         flags |= np.where(np.isnan(feats).any(axis=1), FLAG_MISSING, 0).astype(np.uint32)
 
         host = np.full(n, np.nan)
-        host[slot] = np.asarray(batch["host_time_s"], dtype=np.float64)[idx] - self.t0
+        # The sampler's clock counts whole nanoseconds: round the difference back to them, so that a row
+        # on the schedule (always, in virtual time) is stored as k / fps exactly, not 0.09999999999999998.
+        host[slot] = np.round(np.asarray(batch["host_time_s"], dtype=np.float64)[idx] - self.t0, 9)
         dev = np.full(n, np.nan)
         dev[slot] = np.asarray(batch["device_time_us"], dtype=np.float64)[idx]
         quality: dict[str, np.ndarray] = {

@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
 
             s = summary(a.dir)
             print(json.dumps(s)) if a.json else render(s)
-            return EXIT_OK
+            return EXIT_PROBLEMS if s["problems"] or s["unrecovered_journals"] else EXIT_OK
         if a.cmd == "export":
             from .export import export_csv, export_lerobot
 

@@ -45,8 +45,11 @@ def check(root: str | Path) -> list[Problem]:
         problems.append(Problem("meta/episodes.jsonl", f"episode_index must run 0..{len(numbers) - 1} without gaps or repeats, got {_short(numbers)}"))
 
     expected = {c: quality.arrow_type(c) for c in quality.columns} | {n: pa.float64() for n in layout.names}
+    by_file: dict[str, list[dict]] = {}
     for entry in index:
-        problems += _check_episode(root, entry, expected, layout.names)
+        by_file.setdefault(str(entry["file"]), []).append(entry)
+    for entries in by_file.values():
+        problems += _check_file(root, entries, expected, layout.names)
 
     indexed = {e["file"] for e in index}
     for p in sorted((root / "data").glob("*.parquet")) if (root / "data").is_dir() else []:
@@ -57,13 +60,15 @@ def check(root: str | Path) -> list[Problem]:
     return problems
 
 
-def _check_episode(root: Path, entry: dict, expected: dict[str, pa.DataType], features: tuple[str, ...]) -> list[Problem]:
-    rel = str(entry["file"])
+def _check_file(root: Path, entries: list[dict], expected: dict[str, pa.DataType], features: tuple[str, ...]) -> list[Problem]:
+    """One Parquet file and the index entries of the episode(s) it holds (several when packed)."""
+    rel = str(entries[0]["file"])
     path = root / rel
     if not path.is_file():
         return [Problem(rel, "missing (listed in meta/episodes.jsonl)")]
     out = []
-    if files.sha256_file(path) != entry["sha256"]:
+    digest = files.sha256_file(path)
+    if any(e["sha256"] != digest for e in entries):
         out.append(Problem(rel, "sha256 does not match meta/episodes.jsonl (file changed or corrupted)"))
     try:
         table = pq.read_table(path, page_checksum_verification=True)
@@ -76,12 +81,27 @@ def _check_episode(root: Path, entry: dict, expected: dict[str, pa.DataType], fe
             out.append(Problem(rel, f"column {name!r} is {table.schema.field(name).type}, expected {typ}"))
     if out:
         return out
-    if table.num_rows != entry["sample_count"]:
-        out.append(Problem(rel, f"{table.num_rows} rows but sample_count {entry['sample_count']} in meta/episodes.jsonl"))
+    packed = any("row_offset" in e for e in entries)
+    if not packed and len(entries) > 1:
+        return [Problem(rel, f"listed by {len(entries)} episodes in meta/episodes.jsonl without row_offset")]
+    spans = [(int(e.get("row_offset", 0)), int(e["sample_count"]), e["episode_index"]) for e in entries]
+    total = sum(n for _, n, _ in spans)
+    if table.num_rows != total:
+        what = f"sample_count {total}" if not packed else f"{total} rows in all for its {len(entries)} episodes"
+        out.append(Problem(rel, f"{table.num_rows} rows but {what} in meta/episodes.jsonl"))
+        return out
     fi = table.column("frame_index").to_numpy()
-    if not np.array_equal(fi, np.arange(len(fi))):
-        first = int(np.nonzero(fi != np.arange(len(fi)))[0][0])
-        out.append(Problem(rel, f"frame_index not contiguous from 0: row {first} has {int(fi[first])}"))
+    expected_offset = 0
+    for lo, n, ep in sorted(spans):
+        if lo != expected_offset:
+            out.append(Problem(rel, f"episode {ep}: row_offset {lo}, expected {expected_offset} (rows overlap or leave a gap)"))
+            return out
+        expected_offset += n
+        part = fi[lo:lo + n]
+        if not np.array_equal(part, np.arange(n)):
+            first = int(np.nonzero(part != np.arange(n))[0][0])
+            where = f"episode {ep}: " if packed else ""
+            out.append(Problem(rel, f"{where}frame_index not contiguous from 0: row {lo + first} has {int(part[first])}"))
     nan_rows = np.zeros(table.num_rows, dtype=bool)
     for n in features:
         nan_rows |= np.isnan(table.column(n).to_numpy(zero_copy_only=False))

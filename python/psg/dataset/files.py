@@ -5,7 +5,9 @@
     DIR/meta/info.json          fps, features (names, units, dtypes, groups), quality columns
     DIR/meta/episodes.jsonl     one JSON object per joined episode, in episode order
     DIR/meta/.lock              flock held by the one process writing the dataset
-    DIR/data/episode_000000.parquet
+    DIR/data/episode_000000.parquet          one recorded episode
+    DIR/data/packed_000000-001999.parquet    episodes 0..1999 written at once (synthetic, imported):
+                                             each index entry's rows are row_offset .. + sample_count
     DIR/journal/episode_000001.psgj   while an episode is being recorded (or after a crash)
 """
 from __future__ import annotations
@@ -35,6 +37,11 @@ def index_path(root: Path) -> Path:
 def episode_file(index: int) -> str:
     """Path of an episode's Parquet file, relative to the dataset root."""
     return f"data/episode_{index:06d}.parquet"
+
+
+def packed_file(first: int, last: int) -> str:
+    """Path of a Parquet file holding episodes ``first..last`` (inclusive), relative to the dataset root."""
+    return f"data/packed_{first:06d}-{last:06d}.parquet"
 
 
 def journal_file(root: Path, index: int) -> Path:

@@ -84,20 +84,36 @@ def load(root: str | Path, *, verify: bool = False) -> Dataset:
         raise DatasetFormatError(files.info_path(root), "groups" if "group" in str(e) else "feature_names", str(e)) from None
     quality_cols = list(info["quality"].get("columns", []))
     episodes = []
+    read: dict[str, tuple[np.ndarray, pa.Table]] = {}  # file -> (features, quality): a packed file is read once
     for entry in files.read_index(root):
-        path = root / entry["file"]
-        if verify and files.sha256_file(path) != entry["sha256"]:
-            raise DatasetFormatError(path, "sha256", "file does not match the checksum in meta/episodes.jsonl")
-        try:
-            table = pq.read_table(path)
-        except (OSError, pa.ArrowException) as e:
-            raise DatasetFormatError(path, None, f"unreadable Parquet ({e})") from None
-        missing = [c for c in quality_cols + list(layout.names) if c not in table.column_names]
-        if missing:
-            raise DatasetFormatError(path, missing[0], f"column missing ({len(missing)} missing in all)")
-        data = np.column_stack([table.column(n).to_numpy(zero_copy_only=False) for n in layout.names]).astype(np.float64, copy=False)
-        episodes.append(Episode(int(entry["episode_index"]), data, dict(entry), table.select(quality_cols)))
+        rel = str(entry["file"])
+        if rel not in read:
+            read[rel] = _read_file(root / rel, entry, layout, quality_cols, verify)
+        data, quality = read[rel]
+        if "row_offset" in entry:  # one of the episodes of a packed file
+            lo, n = int(entry["row_offset"]), int(entry["sample_count"])
+            if lo < 0 or lo + n > len(data):
+                raise DatasetFormatError(root / rel, "row_offset", f"rows {lo}..{lo + n} of episode {entry['episode_index']} "
+                                         f"are beyond the file's {len(data)} rows")
+            data, quality = data[lo:lo + n], quality.slice(lo, n)
+        episodes.append(Episode(int(entry["episode_index"]), data, dict(entry), quality))
     return Dataset(root, float(info["fps"]), layout, episodes, info)
+
+
+def _read_file(path: Path, entry: dict[str, Any], layout: FeatureLayout, quality_cols: list[str],
+               verify: bool) -> tuple[np.ndarray, pa.Table]:
+    """One Parquet file of the dataset: features (N, F) float64 in layout order, and its quality columns."""
+    if verify and files.sha256_file(path) != entry["sha256"]:
+        raise DatasetFormatError(path, "sha256", "file does not match the checksum in meta/episodes.jsonl")
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowException) as e:
+        raise DatasetFormatError(path, None, f"unreadable Parquet ({e})") from None
+    missing = [c for c in quality_cols + list(layout.names) if c not in table.column_names]
+    if missing:
+        raise DatasetFormatError(path, missing[0], f"column missing ({len(missing)} missing in all)")
+    data = np.column_stack([table.column(n).to_numpy(zero_copy_only=False) for n in layout.names]).astype(np.float64, copy=False)
+    return data, table.select(quality_cols)
 
 
 # --- selection and split -------------------------------------------------------------------

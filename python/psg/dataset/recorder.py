@@ -28,6 +28,7 @@ from .journal import JournalWriter
 from .schema import QualitySpec, missing_flags, rows_to_table
 
 EPISODE_META_KEY = b"psg.episode"  # Parquet schema metadata: the episode's index entry, sans sha256
+PACKED_META_KEY = b"psg.episodes"  # a packed file's metadata: the index entries of the episodes it holds
 
 
 def software_version() -> str:
@@ -130,6 +131,49 @@ class DatasetWriter:
     def next_episode_index(self) -> int:
         return max((e["episode_index"] for e in self.index), default=-1) + 1
 
+    def add_complete_episodes(self, episodes: Sequence[np.ndarray], metas: Sequence[Mapping[str, Any]], *,
+                              end_reason: str) -> list[dict[str, Any]]:
+        """Join already-complete arrays (synthetic windows, imports) as episodes packed into ONE Parquet
+        file, rows in episode order; each index entry names its rows by ``row_offset`` and ``sample_count``.
+
+        Nothing is journaled (there is no recording to lose) and the index is rewritten once, so
+        thousands of short windows cost one file, not one file, fsync and index rewrite each.
+        ``timestamp`` is ``frame_index / fps``: an exact multiple of the sample period."""
+        if len(episodes) != len(metas):
+            raise ValueError(f"{len(episodes)} episodes but {len(metas)} label dicts")
+        first = self.next_episode_index
+        chunks, entries, offset = [], [], 0
+        for k, (data, meta) in enumerate(zip(episodes, metas)):
+            data = np.asarray(data, dtype=np.float64)
+            if data.ndim != 2 or data.shape[1] != self.layout.n_features:
+                raise ValueError(f"each episode must be (T, {self.layout.n_features}), got {data.shape}")
+            t = np.arange(len(data))
+            chunks.append(quality_rows(self.layout, self.quality, data, {"frame_index": t, "timestamp": t / self.fps}))
+            entries.append({"drops": 0, "overruns": 0, "crc_errors": 0, "episode_index": first + k,
+                            "software_version": software_version(), "calibration_hash": self.calibration_hash,
+                            **dict(meta), "complete": True, "end_reason": end_reason,
+                            "row_offset": offset, "sample_count": len(data)})
+            offset += len(data)
+        if not entries:
+            return []
+        rows = np.concatenate(chunks)
+        rel = files.packed_file(first, first + len(entries) - 1)
+        table = rows_to_table(rows, self.layout, self.quality,
+                              {PACKED_META_KEY: json.dumps(entries, sort_keys=True).encode()})
+        final = self.root / rel
+        final.parent.mkdir(parents=True, exist_ok=True)
+        tmp = final.with_name(f".{final.name}.tmp")
+        pq.write_table(table, tmp, compression="zstd", write_page_checksum=True)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        digest = files.sha256_file(tmp)
+        os.replace(tmp, final)
+        files.fsync_dir(final.parent)
+        joined = [{**e, "file": rel, "sha256": digest} for e in entries]
+        self.index[:] = sorted(self.index + joined, key=lambda e: e["episode_index"])
+        files.write_index(self.root, self.index)
+        return joined
+
     def begin_episode(self, **meta: Any) -> "EpisodeRecorder":
         return EpisodeRecorder(self, self.next_episode_index, meta)
 
@@ -178,24 +222,8 @@ class EpisodeRecorder:
         ``frame_index`` and ``timestamp`` are required; ``flags`` defaults to
         ``FLAG_MISSING`` where a row has a NaN; other quality columns default to NaN/0.
         """
-        features = np.atleast_2d(np.asarray(features, dtype=np.float64))
-        n, f = features.shape
-        if f != self.writer.layout.n_features:
-            raise ValueError(f"features must have {self.writer.layout.n_features} columns, got {f}")
-        unknown = set(quality) - set(self.writer.quality.columns)
-        if unknown:
-            raise ValueError(f"unknown quality columns: {sorted(unknown)}")
-        rows = np.empty((n, len(self.columns)))
-        for j, name in enumerate(self.writer.quality.columns):
-            if name in quality:
-                rows[:, j] = np.broadcast_to(np.asarray(quality[name], dtype=np.float64), (n,))
-            elif name in ("frame_index", "timestamp"):
-                raise ValueError(f"quality column {name!r} is required")
-            elif name == "flags":
-                rows[:, j] = missing_flags(features)
-            else:
-                rows[:, j] = np.nan
-        rows[:, self.n_quality :] = features
+        rows = quality_rows(self.writer.layout, self.writer.quality, features, quality)
+        n = len(rows)
         self.journal.append_rows(rows)
         self._chunks.append(rows)
         self.n_rows += n
@@ -230,6 +258,31 @@ class EpisodeRecorder:
         return entry
 
 
+def quality_rows(layout: FeatureLayout, quality_spec: QualitySpec, features: np.ndarray, quality: Mapping[str, Any]) -> np.ndarray:
+    """Rows (n, Q+F) -- quality columns, then features -- from ``features`` (n, F) in layout order and
+    ``quality`` column -> (n,) values. ``frame_index`` and ``timestamp`` are required; ``flags`` defaults
+    to ``FLAG_MISSING`` where a row has a NaN; other quality columns default to NaN/0."""
+    features = np.atleast_2d(np.asarray(features, dtype=np.float64))
+    n, f = features.shape
+    if f != layout.n_features:
+        raise ValueError(f"features must have {layout.n_features} columns, got {f}")
+    unknown = set(quality) - set(quality_spec.columns)
+    if unknown:
+        raise ValueError(f"unknown quality columns: {sorted(unknown)}")
+    rows = np.empty((n, len(quality_spec.columns) + f))
+    for j, name in enumerate(quality_spec.columns):
+        if name in quality:
+            rows[:, j] = np.broadcast_to(np.asarray(quality[name], dtype=np.float64), (n,))
+        elif name in ("frame_index", "timestamp"):
+            raise ValueError(f"quality column {name!r} is required")
+        elif name == "flags":
+            rows[:, j] = missing_flags(features)
+        else:
+            rows[:, j] = np.nan
+    rows[:, len(quality_spec.columns):] = features
+    return rows
+
+
 def check_frame_index(frame_index: np.ndarray, where: Path | str) -> None:
     if len(frame_index) and not np.array_equal(frame_index, np.arange(len(frame_index))):
         raise ValueError(f"{where}: frame_index must run 0..n-1 without gaps")
@@ -244,6 +297,7 @@ def write_dataset(
     labels: Sequence[Mapping[str, Any]],
     source: str = "synthetic",
     groups: Mapping[str, Any] | None = None,
+    packed: bool = False,
 ) -> Path:
     """Write already-complete arrays (synthetic or imported) as a dataset that passes ``check``.
 
@@ -256,6 +310,9 @@ def write_dataset(
     layout = FeatureLayout(names=tuple(feature_names), units=units, groups=groups if groups is not None else _groups_for(feature_names))
     quality = QualitySpec()
     with DatasetWriter(root, layout=layout, fps=fps, quality=quality, source=source) as writer:
+        if packed:
+            writer.add_complete_episodes(episodes, [{"source": source, **dict(m)} for m in labels], end_reason=source)
+            return Path(root)
         for data, meta in zip(episodes, labels):
             data = np.asarray(data, dtype=np.float64)
             if data.ndim != 2 or data.shape[1] != layout.n_features:

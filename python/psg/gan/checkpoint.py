@@ -20,6 +20,7 @@ from __future__ import annotations
 import os
 import pickle
 import random
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -92,6 +93,9 @@ def resolve(path: Path) -> Path:
 def load(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
     """Load a checkpoint with ``weights_only=True``; refuse anything that needs arbitrary unpickling."""
     path = resolve(path)
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; anything else is not ours
+        raise CheckpointError(f"{path} is not a psg GAN checkpoint (not a torch.save file); give a run directory "
+                              f"or one of its checkpoints/step_*.pt files")
     try:
         payload = torch.load(path, map_location=map_location, weights_only=True)
     except pickle.UnpicklingError as exc:

@@ -98,7 +98,7 @@ def evaluate(real: np.ndarray, synthetic: np.ndarray, *, runs: int = 5, predicti
 
 
 def _table(res: dict[str, Any]) -> None:
-    from rich.console import Console
+    from psg.util.console import console
     from rich.table import Table
 
     t = Table(title=f"real vs synthetic: {res['n_windows']} windows of {res['window']}, {res['runs']} runs")
@@ -109,7 +109,7 @@ def _table(res: dict[str, Any]) -> None:
             t.add_row(key, f"{res[key]['mean']:.4f} ± {res[key]['std']:.4f}")
     for key in ("marginal", "autocorrelation", "correlation"):
         t.add_row(key, f"{res[key]:.4f}")
-    Console().print(t)
+    console().print(t)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,8 +2,9 @@
 
     python -m psg.generate RUN_DIR --n N [--label L] [--seed S] [--device cpu|cuda] --out OUT
 
-``OUT`` is a directory (a ``psg.dataset`` data set, one episode per window, each episode's meta holding
-its label, readable by ``psg.dataset.load`` next to real data), or ``FILE.npy`` (the (n, T, F) array).
+``OUT`` is a new directory (a ``psg.dataset`` data set, one episode per window, all windows packed into
+one Parquet file, each episode's meta holding its label and the generator; readable by ``psg.dataset.load``
+next to real data, and shown by ``python -m psg.dataset info``), or ``FILE.npy`` (the (n, T, F) array).
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ import torch
 from psg.gan import checkpoint
 from psg.dataset import MinMaxScaler, write_dataset
 from psg.models import MODELS, TimeGAN
+from psg.util.argtypes import positive_int
 
 
 class LabelError(ValueError):
@@ -103,27 +105,35 @@ def write_output(out: Path, gen: TrainedGenerator, windows: np.ndarray, labels: 
     d = gen.data
     names = list(d["feature_names"])
     key = d.get("label_key") or "label"
-    metas = [{"generator": gen.config["model"], "run": run_dir} for _ in range(len(windows))]
+    model = gen.config["model"]
+    # "scenario" is what `dataset info` groups by: the generator, and the class it was asked for
+    metas = [{"generator": model, "run": run_dir, "scenario": f"synthetic ({model})"} for _ in range(len(windows))]
     if labels is not None:
         for meta, k in zip(metas, labels):
             meta[key] = d["label_names"][int(k)]
+            meta["scenario"] = f"synthetic ({model}, {key} {meta[key]})"
     return write_dataset(out, list(windows), names, dict(zip(names, d["units"])), float(d.get("fps") or 1.0),
-                         metas, source="synthetic", groups=d.get("groups") or default_groups(names))
+                         metas, source="synthetic", groups=d.get("groups") or default_groups(names), packed=True)
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m psg.generate", description=__doc__.split("\n\n")[0])
     p.add_argument("run_dir", help="a training run directory, or one checkpoint file")
-    p.add_argument("--n", type=int, required=True, help="number of windows")
+    p.add_argument("--n", type=positive_int, required=True, help="number of windows (>= 1)")
     p.add_argument("--label", help="CTTGAN: the class to generate (its name, or its index); default: the training mix")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
     p.add_argument("--out", required=True, help="a new data-set directory, or FILE.npy")
     a = p.parse_args(argv)
+    out = Path(a.out)
+    if out.suffix != ".npy" and out.exists() and (not out.is_dir() or any(out.iterdir())):
+        p.error(f"--out {out}: exists and is not an empty directory; choose a new one")  # before the model loads
+    if out.suffix == ".npy" and out.exists():
+        p.error(f"--out {out}: exists; choose a new file")
     try:
         gen = load_run(a.run_dir, a.device)
         windows, labels = gen.sample_labelled(a.n, a.label, a.seed)
-        out = write_output(Path(a.out), gen, windows, labels, str(a.run_dir))
+        out = write_output(out, gen, windows, labels, str(a.run_dir))
     except (checkpoint.CheckpointError, LabelError, ValueError, FileExistsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
