@@ -216,3 +216,28 @@ def test_label_given_twice_and_label_keys_that_differ(tmp_path):
     with pytest.raises(MapError) as info:
         import_recordings(paths, _psf_map(tmp_path, edit), tmp_path / "out")
     assert info.value.key == "file" and "psf_osc_tip.mat has labels ['behaviour', 'day', 'scenario']" in str(info.value)
+
+
+@pytest.mark.parametrize("name, words", [
+    ("psf_osc_free.csv", "not a text CSV file: byte"),
+    ("psf_osc_free.npy", "not a NumPy .npy file"),
+])
+def test_random_bytes_are_named_and_never_met_with_unpickling_advice(tmp_path, name, words):
+    rec = tmp_path / name
+    rec.write_bytes(bytes(np.random.default_rng(1).integers(0, 256, 3000, dtype=np.uint8)) + b"\xde\xad")
+    rec.write_bytes(b"\xde" + rec.read_bytes())  # never valid UTF-8 nor a .npy header
+    with pytest.raises(SourceFileError) as exc:
+        import_recordings([rec], PSF_MAP, tmp_path / "o")
+    msg = str(exc.value)
+    assert str(rec) in msg and words in msg and "allow_pickle" not in msg
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_object_array_is_refused_without_suggesting_allow_pickle(tmp_path):
+    from psg.dataset.import_ import PickleRefusedError
+
+    rec = tmp_path / "psf_osc_free.npy"
+    np.save(rec, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    with pytest.raises(PickleRefusedError, match="never loads pickles") as exc:
+        import_recordings([rec], PSF_MAP, tmp_path / "o")
+    assert "allow_pickle" not in str(exc.value)

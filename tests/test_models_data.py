@@ -58,3 +58,22 @@ def test_cttgan_trains_on_a_psg_data_set_with_behaviour_labels(tmp_path: Path) -
     assert gen.data["label_names"] == ["free", "tip"] and gen.data["groups"]["inputs"]
     with pytest.raises(DataError, match="no 'colour'"):
         load_windows(str(root), 8, label_key="colour")
+
+
+@pytest.mark.parametrize("suffix, words", [(".csv", "not a text CSV file"), (".npy", "not a NumPy .npy file")])
+def test_random_bytes_name_the_file_and_never_suggest_unpickling(tmp_path: Path, suffix: str, words: str) -> None:
+    bad = tmp_path / f"noise{suffix}"
+    bad.write_bytes(b"\xde\xad\xbe\xef" + bytes(range(256)) * 8)
+    with pytest.raises(DataError) as exc:
+        load_windows(str(bad), 8)
+    assert str(bad) in str(exc.value) and words in str(exc.value) and "allow_pickle" not in str(exc.value)
+    assert T.main(["timegan", "--data", str(bad), "--preset", "tiny", "--out", str(tmp_path / "run")]) == 2
+    assert not (tmp_path / "run").exists()
+
+
+def test_an_object_npy_is_refused_without_allow_pickle_advice(tmp_path: Path) -> None:
+    bad = tmp_path / "objects.npy"
+    np.save(bad, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    with pytest.raises(DataError, match="never loads pickles") as exc:
+        load_windows(str(bad), 8)
+    assert "allow_pickle" not in str(exc.value)

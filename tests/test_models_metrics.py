@@ -69,3 +69,26 @@ def test_evaluate_cli_prints_one_json_object(sines, tmp_path: Path, capsys: pyte
     np.save(tmp_path / "short.npy", sines[:10, :6])
     assert evaluate_main(["--real", str(tmp_path / "real.npy"), "--synthetic", str(tmp_path / "short.npy")]) == 2
     assert "steps long" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--runs", "0"], "--runs: must be at least 1"),
+    (["--runs", "-2"], "--runs: must be at least 1"),
+    (["--seq-len", "0"], "--seq-len: must be at least 1"),
+])
+def test_evaluate_counts_below_one_are_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str], args, words) -> None:
+    with pytest.raises(SystemExit) as exc:
+        evaluate_main(["--real", "sines", "--synthetic", "sines", *args])
+    assert exc.value.code == 2 and words in capsys.readouterr().err
+
+
+def test_evaluate_names_its_own_flags_for_a_bad_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    passwd = tmp_path / "passwd"
+    passwd.write_text("root:x:0:0:root:/root:/bin/bash\n")
+    assert evaluate_main(["--real", "sines", "--synthetic", str(passwd), "--seq-len", "8"]) == 2
+    err = capsys.readouterr().err
+    assert f"--synthetic '{passwd}'" in err and "--data" not in err
+    assert evaluate_main(["--real", str(passwd), "--synthetic", "sines", "--seq-len", "8"]) == 2
+    assert f"--real '{passwd}'" in capsys.readouterr().err
+    assert evaluate_main(["--real", "sines", "--synthetic", str(passwd)]) == 2  # no --seq-len: still not a traceback
+    assert "--synthetic" in capsys.readouterr().err

@@ -24,6 +24,8 @@ from pathlib import Path
 import numpy as np
 
 import psg.dataset as psgds
+from psg.dataset.import_.readers import check_text, load_npy
+from psg.dataset.import_.errors import SourceFileError
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 STOCKS_CSV = Path("..") / "shared" / "data" / "timegan" / "stock_data.csv"  # relative to the repository root
@@ -77,8 +79,15 @@ def read_csv(path: Path, label_column: str | None = None) -> tuple[list[str], np
     """A CSV with a header: (numeric column names, values (N, F), text labels per row or None)."""
     if not path.is_file():
         raise DataError(f"CSV file not found: {path}")
-    with path.open(newline="") as f:
-        rows = list(csv.reader(f))
+    try:
+        check_text(path)  # a binary file named .csv: say so, with its name
+    except SourceFileError as e:
+        raise DataError(str(e)) from None
+    with path.open(newline="", errors="strict") as f:
+        try:
+            rows = list(csv.reader(f))
+        except (UnicodeDecodeError, csv.Error) as e:
+            raise DataError(f"{path}: not a readable text CSV file ({e})") from None
     if len(rows) < 2:
         raise DataError(f"{path}: needs a header row and at least one data row")
     header, body = [h.strip() for h in rows[0]], rows[1:]
@@ -155,8 +164,20 @@ def dataset_windows(root: Path, seq_len: int, label_key: str | None, seed: int =
                      label_key=label_key, fps=float(ds.fps), groups=ds.groups, source=str(root))
 
 
-def load_windows(spec: str, seq_len: int, *, label_key: str | None = None, seed: int = 0) -> WindowSet:
-    """Resolve a ``--data`` argument (see the module docstring) into windows of ``seq_len`` steps."""
+def read_npy(path: Path, mmap_mode: str | None = None) -> np.ndarray:
+    """A ``.npy`` array, never unpickled; ``DataError`` naming the file otherwise."""
+    if not path.is_file():
+        raise DataError(f"array file not found: {path}")
+    try:
+        return load_npy(path, mmap_mode)
+    except SourceFileError as e:
+        raise DataError(str(e)) from None
+
+
+def load_windows(spec: str, seq_len: int, *, label_key: str | None = None, seed: int = 0,
+                 flag: str = "--data") -> WindowSet:
+    """Resolve a ``--data`` argument (see the module docstring) into windows of ``seq_len`` steps;
+    ``flag`` is the option that gave ``spec``, for the error message."""
     if spec == "sines":
         return WindowSet(sine_windows(seq_len=seq_len, seed=seed), [f"sine_{i}" for i in range(5)], source="sines")
     if spec == "stocks":
@@ -169,12 +190,10 @@ def load_windows(spec: str, seq_len: int, *, label_key: str | None = None, seed:
     if path.suffix.lower() == ".csv":
         return csv_windows(path, seq_len, label_column=label_key, seed=seed)
     if path.suffix.lower() == ".npy":
-        if not path.is_file():
-            raise DataError(f"array file not found: {path}")
-        arr = np.load(path, allow_pickle=False)
+        arr = read_npy(path)
         if arr.ndim != 3:
             raise DataError(f"{path}: expected windows (n, T, F), got shape {arr.shape}")
         if arr.shape[1] != seq_len:
             raise DataError(f"{path}: windows are {arr.shape[1]} steps long, expected {seq_len}")
         return WindowSet(arr.astype(np.float32), [f"f{i}" for i in range(arr.shape[2])], source=str(path))
-    raise DataError(f"--data {spec!r}: not 'sines', 'stocks', a .csv/.npy file or a data-set directory")
+    raise DataError(f"{flag} {spec!r}: not 'sines', 'stocks', a .csv/.npy file or a data-set directory")

@@ -24,22 +24,27 @@ from typing import Any
 import numpy as np
 
 from psg import metrics
-from psg.gan.data import DataError, WindowSet, load_windows
+from psg.gan.data import DataError, WindowSet, load_windows, read_npy
 from psg.dataset import MinMaxScaler
+from psg.util.argtypes import positive_int
 
 
 def infer_seq_len(spec: str) -> int:
     """The window length of a synthetic set: the array's T, or a data set's shortest episode."""
     path = Path(spec)
     if path.suffix == ".npy" and path.is_file():
-        return int(np.load(path, mmap_mode="r").shape[1])
+        arr = read_npy(path, mmap_mode="r")
+        if arr.ndim != 3:
+            raise DataError(f"{path}: expected windows (n, T, F), got shape {arr.shape}")
+        return int(arr.shape[1])
     if path.is_dir():
         import psg.dataset as psgds
 
         lengths = [len(e) for e in psgds.load(path).episodes]
         if lengths:
             return min(lengths)
-    raise DataError(f"cannot tell the window length of {spec!r}: give --seq-len")
+    raise DataError(f"--synthetic {spec!r}: cannot tell its window length (give --seq-len), and it is not a "
+                    ".npy file or a data-set directory")
 
 
 def prepare(real: WindowSet, synthetic: WindowSet, scale: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -67,6 +72,8 @@ def evaluate(real: np.ndarray, synthetic: np.ndarray, *, runs: int = 5, predicti
              disc_iterations: int = 2000, pred_iterations: int = 5000, pred_epochs: int = 100,
              plots: Path | None = None) -> dict[str, Any]:
     """Every metric on two prepared (n, T, F) arrays; the dict ``--json`` prints."""
+    if runs < 1:
+        raise ValueError(f"runs must be at least 1, got {runs}")
     if predictive not in ("timegan", "ttgan", "both"):
         raise ValueError(f"predictive must be timegan, ttgan or both, got {predictive!r}")
     t0 = time.perf_counter()
@@ -116,21 +123,21 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m psg.evaluate", description=__doc__.split("\n\n")[0])
     p.add_argument("--real", required=True)
     p.add_argument("--synthetic", required=True)
-    p.add_argument("--runs", type=int, default=5, help="repetitions of each trained metric (default 5)")
+    p.add_argument("--runs", type=positive_int, default=5, help="repetitions of each trained metric (default 5)")
     p.add_argument("--predictive", default="timegan", choices=("timegan", "ttgan", "both"))
     p.add_argument("--scale", default="auto", choices=("auto", "real-minmax", "none"))
-    p.add_argument("--seq-len", type=int, help="window length (default: the synthetic set's)")
+    p.add_argument("--seq-len", type=positive_int, help="window length (default: the synthetic set's)")
     p.add_argument("--plots", type=Path, help="write pca.png and tsne.png here")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--disc-iterations", type=int, default=2000, help="protocol: 2000")
-    p.add_argument("--pred-iterations", type=int, default=5000, help="protocol: 5000")
-    p.add_argument("--pred-epochs", type=int, default=100, help="TTGAN protocol: 100")
+    p.add_argument("--disc-iterations", type=positive_int, default=2000, help="protocol: 2000")
+    p.add_argument("--pred-iterations", type=positive_int, default=5000, help="protocol: 5000")
+    p.add_argument("--pred-epochs", type=positive_int, default=100, help="TTGAN protocol: 100")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     a = p.parse_args(argv)
     try:
         seq_len = a.seq_len or infer_seq_len(a.synthetic)
-        syn = load_windows(a.synthetic, seq_len, seed=a.seed)
-        real = load_windows(a.real, seq_len, seed=a.seed)
+        syn = load_windows(a.synthetic, seq_len, seed=a.seed, flag="--synthetic")
+        real = load_windows(a.real, seq_len, seed=a.seed, flag="--real")
         r, s = prepare(real, syn, a.scale, a.seed)
         res = evaluate(r, s, runs=a.runs, predictive=a.predictive, seed=a.seed, disc_iterations=a.disc_iterations,
                        pred_iterations=a.pred_iterations, pred_epochs=a.pred_epochs, plots=a.plots)

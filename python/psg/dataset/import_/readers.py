@@ -85,7 +85,25 @@ def reader_for(path: Path) -> Callable[[Path], Recording]:
 # --- tabular: CSV and Parquet --------------------------------------------------------------
 def read_csv(path: Path) -> Recording:
     """A CSV with a header row; each column is a variable; an empty cell is a missing value (NaN)."""
+    check_text(path)
     return _read_table(path, "csv", pacsv.read_csv)
+
+
+def check_text(path: Path, probe: int = 1 << 16) -> None:
+    """``SourceFileError`` naming the file if its first bytes are not UTF-8 text (a binary file named .csv)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(probe)
+    except OSError as e:
+        raise SourceFileError(path, None, f"cannot read ({e.strerror or e})") from None
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as e:
+        if e.start < len(head) - 3:  # not just a multi-byte character cut at the probe's end
+            raise SourceFileError(path, None, f"not a text CSV file: byte {head[e.start]:#04x} at offset {e.start} "
+                                  "is not UTF-8 (is it a binary file?)") from None
+    if b"\x00" in head:
+        raise SourceFileError(path, None, f"not a text CSV file: a NUL byte at offset {head.index(0)} (is it a binary file?)")
 
 
 def read_parquet(path: Path) -> Recording:
@@ -134,7 +152,7 @@ def _list_column(col: pa.Array) -> np.ndarray | None:
 # --- NumPy -----------------------------------------------------------------------------
 def read_npy(path: Path) -> Recording:
     """One array, variable ``array``; a structured array gives one variable per field."""
-    arr = _np_load(path)
+    arr = load_npy(path)
     if not isinstance(arr, np.ndarray):  # pragma: no cover - np.load of a .npy is an array
         raise SourceFileError(path, None, "not a .npy array")
     rec = Recording(path, "npy", {})
@@ -165,12 +183,26 @@ def read_npz(path: Path) -> Recording:
     return rec
 
 
-def _np_load(path: Path) -> np.ndarray:
+NPY_MAGIC = b"\x93NUMPY"  # the first bytes of every .npy file
+
+
+def load_npy(path: Path, mmap_mode: str | None = None) -> np.ndarray:
+    """The array of a ``.npy`` file, never unpickled; ``SourceFileError`` (naming the file) if it is not
+    a NumPy file, ``PickleRefusedError`` if it holds Python objects. (numpy's own message for both
+    suggests ``allow_pickle=True``, which would run whatever code the file names.)"""
     try:
-        return np.load(path, allow_pickle=False)
+        with open(path, "rb") as f:
+            head = f.read(len(NPY_MAGIC))
+    except OSError as e:
+        raise SourceFileError(path, None, f"cannot read ({e.strerror or e})") from None
+    if head != NPY_MAGIC:
+        raise SourceFileError(path, None, "not a NumPy .npy file (it does not start with the .npy header); "
+                              "save the array with numpy.save")
+    try:
+        return np.load(path, allow_pickle=False, mmap_mode=mmap_mode)
     except ValueError as e:
         if "allow_pickle" in str(e) or "pickled" in str(e):
-            raise PickleRefusedError(path, None, f"holds pickled data (an object array): {PICKLE_WHY}") from None
+            raise PickleRefusedError(path, None, f"holds Python objects (an object array): {PICKLE_WHY}") from None
         raise SourceFileError(path, None, f"unreadable .npy ({e})") from None
     except (OSError, EOFError) as e:
         raise SourceFileError(path, None, f"unreadable .npy ({e})") from None
