@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import time
 from dataclasses import asdict, dataclass, field, fields
@@ -227,6 +228,55 @@ def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: b
     return run_dir
 
 
+class TrainingInterrupted(Exception):
+    """SIGINT or SIGTERM stopped training between two steps; a checkpoint of that step was saved."""
+
+    def __init__(self, signum: int, run_dir: Path, step: int, total: int, checkpoint_path: Path | None):
+        self.signum, self.run_dir, self.step, self.total, self.checkpoint_path = signum, run_dir, step, total, checkpoint_path
+        super().__init__(f"stopped by {signal.Signals(signum).name} at step {step}/{total}")
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum  # 130 for SIGINT, 143 for SIGTERM, as a shell reports it
+
+
+def run_interruptibly(trainer: Trainer, run_dir: Path, stop_at: int | None = None,
+                      progress: bool | None = None) -> Path:
+    """:func:`run`, but SIGINT/SIGTERM end it cleanly: the step under way finishes, a checkpoint of it
+    is saved (rank 0), and :class:`TrainingInterrupted` says how to resume. A second signal aborts at once.
+    Signal handlers can only be set in the main thread; elsewhere this is plain :func:`run`."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return run(trainer, run_dir, stop_at, progress)
+    pending: list[int] = []
+
+    def request(signum: int, _frame: Any) -> None:
+        if pending:  # asked twice: do not wait for the step
+            raise KeyboardInterrupt
+        pending.append(signum)
+
+    step = trainer.step
+
+    def step_then_check() -> tuple[str, int, dict[str, float]]:
+        out = step()
+        if pending:  # between two steps: weights, optimisers and RNGs all belong to steps_done
+            raise TrainingInterrupted(pending[0], run_dir, trainer.steps_done, trainer.total_steps, None)
+        return out
+
+    previous = {s: signal.signal(s, request) for s in (signal.SIGINT, signal.SIGTERM)}
+    trainer.step = step_then_check  # type: ignore[method-assign]
+    try:
+        return run(trainer, run_dir, stop_at, progress)
+    except TrainingInterrupted as stop:
+        stop.checkpoint_path = trainer.save(run_dir) if trainer.rank == 0 else None
+        raise
+    finally:
+        trainer.step = step  # type: ignore[method-assign]
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
 def replicas_in_sync(model: torch.nn.Module) -> bool:
     """True when every process holds bit-identical weights (what DDP must guarantee)."""
     flat = torch.cat([p.detach().flatten() for p in model.parameters()])
@@ -262,7 +312,7 @@ def train(cfg: TrainConfig, *, data: WindowSet | None = None, stop_at: int | Non
         if trainer.rank == 0:
             run_dir.mkdir(parents=True, exist_ok=True)
             (run_dir / "config.json").write_text(json.dumps(trainer.resolved_config(), indent=2) + "\n")
-        return run(trainer, run_dir, stop_at, progress)
+        return run_interruptibly(trainer, run_dir, stop_at, progress)
     finally:
         torch.set_num_threads(threads)
         if own_group:
@@ -294,7 +344,7 @@ def resume(run_dir: Path | str, *, data: WindowSet | None = None, stop_at: int |
                             f"features now, {rec['n_windows']} x {len(rec['feature_names'])} when training started")
         trainer = Trainer(cfg, data, MinMaxScaler.from_state_dict(payload["scaler"]))
         trainer.restore(payload)
-        return run(trainer, run_dir, stop_at, progress)
+        return run_interruptibly(trainer, run_dir, stop_at, progress)
     finally:
         torch.set_num_threads(threads)
         if own_group:
@@ -302,11 +352,13 @@ def resume(run_dir: Path | str, *, data: WindowSet | None = None, stop_at: int |
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m psg.train", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m psg.train", description=__doc__.split("\n\n")[0],
+                                usage="%(prog)s MODEL --data DATA --out RUN_DIR [options]\n"
+                                      "       %(prog)s --resume RUN_DIR [options]")
     p.add_argument("model", nargs="?", choices=sorted(MODELS), help="which model to train")
     p.add_argument("--data", help="sines, stocks, FILE.csv, FILE.npy or a psg data-set directory")
     p.add_argument("--preset", choices=sorted(PRESETS), help="defaults: timegan-paper for timegan, else ttgan-paper")
-    p.add_argument("--out", help="RUN_DIR")
+    p.add_argument("--out", metavar="RUN_DIR", help="where the run goes (required, except with --resume)")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint")
     p.add_argument("--iterations", type=int, help="iterations per phase")
     p.add_argument("--batch-size", type=int)
@@ -338,6 +390,14 @@ def main(argv: list[str] | None = None) -> int:
     except (DataError, checkpoint.CheckpointError, FileExistsError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except TrainingInterrupted as stop:
+        if int(os.environ.get("RANK", "0")) == 0:
+            print(f"psg.train: {stop}; checkpoint {stop.checkpoint_path} saved. "
+                  f"Resume with: python -m psg.train --resume {stop.run_dir}", file=sys.stderr)
+        return stop.exit_code
+    except KeyboardInterrupt:  # before the first step (loading data), or a second Ctrl-C
+        print("psg.train: interrupted before a step could be saved; nothing new was checkpointed", file=sys.stderr)
+        return 130
     if int(os.environ.get("RANK", "0")) == 0:
         print(out)
     return 0
