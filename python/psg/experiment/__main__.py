@@ -2,11 +2,27 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+from pathlib import Path
+from typing import Any
+
+from psg.gan.train import TrainingInterrupted
 
 from .config import PRESETS, make_config
 from .data import ExperimentError
+from .resume import WORK_DIR
 from .run import EXPERIMENTS, run_experiment
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised where the process is, so that it unwinds as Ctrl-C does."""
+
+    exit_code = 143
+
+
+def _terminated(_signum: int, _frame: Any) -> None:
+    raise Terminated
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -25,11 +41,17 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     cfg = make_config(a.preset, runs=a.runs, seed=a.seed, train_samples=a.train_samples,
                       test_samples=a.test_samples, device=a.device)
+    signal.signal(signal.SIGTERM, _terminated)  # like Ctrl-C: unwind, keeping what is finished
     try:
         report = run_experiment(a.experiment, a.data, cfg, a.out, keep_generators=a.keep_generators)
     except ExperimentError as e:
         print(f"psg.experiment {a.experiment}: {e}", file=sys.stderr)
         return 2
+    except (KeyboardInterrupt, Terminated, TrainingInterrupted) as stop:
+        code = stop.exit_code if isinstance(stop, (Terminated, TrainingInterrupted)) else 130
+        print(f"psg.experiment {a.experiment}: stopped by {signal.Signals(code - 128).name}; finished runs are kept in "
+              f"{Path(a.out) / WORK_DIR}. Run the same command again to resume.", file=sys.stderr)
+        return code
     print(report)
     return 0
 

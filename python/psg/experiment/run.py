@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Callable
@@ -13,6 +12,7 @@ from .config import ExperimentConfig
 from .data import prepare
 from .experiments import run_a, run_b, run_compensation
 from .report import write
+from .resume import run_store
 
 EXPERIMENTS = {"a": run_a, "b": run_b, "compensation": run_compensation}
 
@@ -36,13 +36,14 @@ def run_experiment(experiment: str, data: str | Path, cfg: ExperimentConfig, out
         p = prepare(data, cfg)
         out = Path(out)
         log(f"{experiment}: {len(p.train)} training / {len(p.test)} test windows; targets {list(p.target_cols)}")
-        if keep_generators:
-            gen_dir = out / "generators"
+        with run_store(out, experiment, cfg, p.test.x) as store:  # finished runs survive Ctrl-C / SIGTERM
+            if store.finished():
+                log(f"resuming: {store.finished()} finished runs in {store.root}")
+            gen_dir = out / "generators" if keep_generators else store.generators
             gen_dir.mkdir(parents=True, exist_ok=True)
             result = EXPERIMENTS[experiment](p, cfg, gen_dir, log)
-        else:
-            with tempfile.TemporaryDirectory(prefix="psg-experiment-") as tmp:
-                result = EXPERIMENTS[experiment](p, cfg, Path(tmp), log)
     finally:
         torch.set_num_threads(previous_threads)  # a library call leaves the process as it found it
-    return write(out, experiment, p, cfg, str(data), result, time.perf_counter() - t0)
+    report = write(out, experiment, p, cfg, str(data), result, time.perf_counter() - t0)
+    store.remove()  # the report holds every number now
+    return report

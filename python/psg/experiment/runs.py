@@ -11,6 +11,7 @@ import psg.augment as A
 from psg.metrics.nrmse import nrmse_by_group
 from psg.experiment.inference import InferenceTrainConfig, predict, train_inference
 
+from . import resume
 from .data import Prepared, Windows
 
 
@@ -29,7 +30,12 @@ def inference_config(cfg: Any, seed: int) -> InferenceTrainConfig:
 
 
 def fit_and_score(p: Prepared, train_x: np.ndarray, cfg: Any, seed: int, condition: str) -> Scored:
-    """Train on ``train_x`` (n, T, F) physical units; NRMSE per target group, in physical units."""
+    """Train on ``train_x`` (n, T, F) physical units; NRMSE per target group, in physical units.
+    A condition finished before an interruption is read back (see :mod:`.resume`)."""
+    return resume.scored(condition, seed, train_x, lambda: _fit_and_score(p, train_x, cfg, seed, condition))
+
+
+def _fit_and_score(p: Prepared, train_x: np.ndarray, cfg: Any, seed: int, condition: str) -> Scored:
     t0 = time.perf_counter()
     scaled = p.scaler.transform(train_x)
     result = train_inference(scaled, p.input_cols, p.target_cols, inference_config(cfg, seed))
