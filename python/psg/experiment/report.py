@@ -212,8 +212,8 @@ def figures_a(p: Prepared, examples: dict[str, np.ndarray], fig_dir: Path) -> di
         out["trajectory"] = "figures/trajectory.png"
 
     unit = p.units[p.feature_names[first[0]]]
-    fig, ax = plt.subplots(figsize=(10, 3.4))
-    shown = [c for c in ("Complete", "Mixed") if c in preds] or [next(iter(preds))]
+    fig, ax = plt.subplots(figsize=(10, 3.8))
+    shown = [c for c in ("Complete", "Half", "Mixed") if c in preds] or [next(iter(preds))]
     for cond in shown:
         err = np.linalg.norm(preds[cond][zoom][:, first] - truth[zoom][:, first], axis=1)
         (line,) = ax.plot(*_broken(t, err, step=dt), lw=1, label=cond)
@@ -222,9 +222,10 @@ def figures_a(p: Prepared, examples: dict[str, np.ndarray], fig_dir: Path) -> di
     ax.set_xlabel("time in the episode [s]")
     ax.set_ylabel(f"|error| of {names[0]} [{unit}]")
     ax.set_title(f"error over time; {_where(p, idx)}", fontsize=9)
-    ax.legend(fontsize=8, ncol=2, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    # below the axes, in one row: the plot keeps the figure's full width
+    ax.legend(fontsize=8, ncol=2 * len(shown), loc="upper center", bbox_to_anchor=(0.5, -0.28), frameon=False)
     fig.tight_layout()
-    fig.savefig(fig_dir / "error_over_time.png", dpi=110)
+    fig.savefig(fig_dir / "error_over_time.png", dpi=110, bbox_inches="tight")  # the legend below included
     plt.close(fig)
     out["error"] = "figures/error_over_time.png"
     return out
@@ -259,6 +260,13 @@ def figure_compensation(curves: dict[str, Any], groups: list[str], fig_dir: Path
     return "figures/nrmse_vs_amount.png"
 
 
+def _generators_line(experiment: str, cfg: Any) -> str:
+    from .synth import describe_generator
+
+    models = {"a": ("ttgan", "timegan"), "compensation": ("ttgan",), "b": ("cttgan", "ttgan")}[experiment]
+    return "; ".join(describe_generator(cfg, m) for m in models)
+
+
 def _jsonable(x: Any) -> Any:
     if isinstance(x, dict):
         return {str(k): _jsonable(v) for k, v in x.items()}
@@ -287,8 +295,8 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
              f"- preset `{cfg.preset}`, {cfg.runs} run(s) per condition, seeds {cfg.seed}..{cfg.seed + cfg.runs - 1}; "
              f"windows of {cfg.window} steps; {len(p.train)} training / {len(p.test)} test windows "
              f"(train {cfg.train_samples} / test {cfg.test_samples} samples per scenario)",
-             f"- inference model: preset `{cfg.inference_preset}` {cfg.inference_args or ''}; generative models: "
-             f"`{cfg.gan_preset}` / `{cfg.timegan_preset}`; wall time {seconds:.0f} s",
+             f"- inference model: preset `{cfg.inference_preset}` {cfg.inference_args or ''}; wall time {seconds:.0f} s",
+             f"- generative models (as trained): {_generators_line(experiment, cfg)}",
              "- NRMSE = RMSE / (max − min of the ground truth) per target group, in physical units, on the unseen "
              "test set. Every run's seed and config are in results.json."]
     if any(p.dropped.values()):
@@ -329,8 +337,9 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
             for name in ("TTGAN", "TimeGAN"):
                 n = min(cfg.tsne_points, len(sets["real"]), len(sets[name]))
                 pca_tsne_plots(sets["real"], sets[name], fig_dir / f"tsne_{name.lower()}", n=n, seed=cfg.seed,
-                               perplexity=float(min(40, max(2, 2 * n // 3 - 1))))
-                lines += [f"![t-SNE, real Half vs {name}](figures/tsne_{name.lower()}/tsne.png)", ""]
+                               perplexity=float(min(40, max(2, 2 * n // 3 - 1))), model=name)
+                lines += [f"![t-SNE, real Half vs {name}](figures/tsne_{name.lower()}/tsne.png) "
+                          f"![PCA, real Half vs {name}](figures/tsne_{name.lower()}/pca.png)", ""]
         figs = figures_a(p, result["examples"], fig_dir) if result["examples"] else {}
         lines += [f"![{k}]({v})" for k, v in figs.items()] + [""]
     elif experiment == "compensation":

@@ -10,18 +10,35 @@ import numpy as np
 
 from psg.gan.generate import load_run
 from psg.gan import checkpoint
-from psg.gan.train import config_from_checkpoint, make_config, resume, train
+from psg.gan.train import TrainConfig, config_from_checkpoint, make_config, resume, train
 
 from .data import ExperimentError, Prepared, Windows
+
+
+def generator_config(cfg: Any, model: str, seed: int = 0, out: Path = Path("."), label: str | None = None) -> TrainConfig:
+    """The TrainConfig an experiment gives ``model``: its preset, then the experiment's overrides."""
+    preset = cfg.timegan_preset if model == "timegan" else cfg.gan_preset
+    overrides = dict(cfg.gan_args)
+    return make_config(model, preset, seq_len=cfg.window, iterations=cfg.gan_iterations, seed=seed, out=str(out),
+                       device=cfg.device, threads=cfg.threads or None, label_key=label, **overrides)
+
+
+def describe_generator(cfg: Any, model: str) -> str:
+    """What actually trains, in one phrase: preset, iterations, batch, window and the network's widths."""
+    from psg.models import model_config
+
+    t = generator_config(cfg, model)
+    classes = {"n_labels": 2} if model == "cttgan" else {}  # the widths do not depend on the class count
+    m = asdict(model_config(model, **{**t.model_args, **classes}))
+    widths = ("hidden", "num_layers", "cell") + (("d_model", "n_blocks", "n_heads", "d_ff") if "d_model" in m else ())
+    return (f"{model.upper()} from preset `{t.preset}`: {t.iterations} iterations per phase, batch {t.batch_size}, "
+            f"windows of {t.seq_len}, lr {t.lr:g}; " + ", ".join(f"{k} {m[k]}" for k in widths))
 
 
 def train_generator(p: Prepared, real: Windows, cfg: Any, model: str, seed: int, out: Path,
                     label: str | None = None) -> Path:
     """Train ``model`` ("ttgan", "cttgan" or "timegan") on ``real``; returns the run directory."""
-    preset = cfg.timegan_preset if model == "timegan" else cfg.gan_preset
-    overrides = dict(cfg.gan_args)
-    tcfg = make_config(model, preset, seq_len=cfg.window, iterations=cfg.gan_iterations, seed=seed, out=str(out),
-                       device=cfg.device, threads=cfg.threads or None, label_key=label, **overrides)
+    tcfg = generator_config(cfg, model, seed, out, label)
     if (out / "checkpoints" / checkpoint.LAST).exists():  # an interrupted experiment's run: continue it
         saved = asdict(config_from_checkpoint(checkpoint.load(out)))
         if {k: v for k, v in saved.items() if k not in ("out", "device")} != \
