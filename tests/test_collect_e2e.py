@@ -88,7 +88,9 @@ def set_behaviour(proc: subprocess.Popen, behaviour: str) -> None:
 
 
 def port_args(ep: dict[str, Any]) -> list[str]:
-    return ["--port", ep["psoc"], "--loadcell", f"rdt://{ep['rdt']}", "--mocap", f"natnet://{ep['natnet']}"]
+    """The psg-collect arguments psg.sim prints for pasting (its "collect_args"), as a user would paste them."""
+    assert ep["collect_args"] == ["--port", ep["psoc"], "--loadcell", f"rdt://{ep['rdt']}", "--mocap", f"natnet://{ep['natnet']}"]
+    return list(ep["collect_args"])
 
 
 def collect(*args: Any, timeout: float = 90) -> subprocess.CompletedProcess:
@@ -293,7 +295,7 @@ def test_virtual_time_all_scenarios_full_byte_path(tmp_path):
         assert_features_delivered(e)
         assert_contact_matches(e)
         ts = e.quality["timestamp"].to_numpy()
-        assert np.allclose(ts, np.arange(300) / 10.0)
+        assert np.array_equal(ts, np.arange(300) / 10.0)  # exact multiples of 1/fps, not 0.09999999999999998
     # the actuation in the metadata reproduces the recorded commands
     from psg.collect.actuation import make_pattern
 

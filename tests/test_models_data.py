@@ -18,7 +18,8 @@ def test_sines_follow_timegan() -> None:
     assert ws.windows.min() >= 0.45 and ws.windows.max() <= 1.0  # (sin + 1) / 2 with arguments in [0, 2.4]
 
 
-@pytest.mark.skipif(not stocks_csv().is_file(), reason="stock CSV of the shared benchmark data is not present")
+@pytest.mark.skipif(not stocks_csv().is_file(), reason=f"the Stocks CSV is not shipped and not at {stocks_csv()}: "
+                    "set PSG_STOCKS_CSV to run this test (README, 'Synthetic data')")
 def test_stocks_windows_are_timegans() -> None:
     ws = load_windows("stocks", 24)
     assert ws.windows.shape == (3685 - 24, 24, 6)  # starts 0 .. N - T - 1
@@ -26,6 +27,14 @@ def test_stocks_windows_are_timegans() -> None:
     # Rows are reversed as TimeGAN does, so some window starts with the file's last row.
     last_row = np.loadtxt(stocks_csv(), delimiter=",", skiprows=1)[-1]
     assert any(np.allclose(w[0], last_row, rtol=1e-6) for w in ws.windows)
+
+
+def test_missing_stocks_csv_says_how_to_get_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PSG_STOCKS_CSV", str(tmp_path / "nowhere.csv"))
+    with pytest.raises(DataError) as exc:
+        load_windows("stocks", 24)
+    msg = str(exc.value)
+    assert str(tmp_path / "nowhere.csv") in msg and "jsyoon0823/TimeGAN" in msg and "PSG_STOCKS_CSV" in msg
 
 
 def test_bad_files_get_clear_errors(tmp_path: Path) -> None:

@@ -8,9 +8,12 @@ NatNet 4.1 unicast. Everything binds 127.0.0.1 only.
 The first line of stdout is one JSON object naming the endpoints::
 
     {"psoc": "/dev/pts/7", "rdt": "127.0.0.1:41234", "socketcand": "127.0.0.1:40321",
-     "can_base_id": 256, "natnet": "127.0.0.1:51510", ...}
+     "can_base_id": 256, "natnet": "127.0.0.1:51510", ...,
+     "collect_args": ["--port", "/dev/pts/7", "--loadcell", "rdt://127.0.0.1:41234",
+                      "--mocap", "natnet://127.0.0.1:51510"]}
 
-then one human-readable line. It runs until SIGINT or SIGTERM. While it runs,
+(``collect_args``: the psg-collect arguments that record from it, ready to paste), then one
+human-readable line. It runs until SIGINT or SIGTERM. While it runs,
 lines on stdin change the scenario: ``behaviour tip`` / ``behaviour free``.
 """
 from __future__ import annotations
@@ -37,6 +40,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    help="use the instruments' own ports (RDT 49152, socketcand 29536, NatNet 1510) instead of free ones")
     p.add_argument("--print-config", action="store_true", help="print the default config file and exit")
     return p.parse_args(argv)
+
+
+def collect_args(endpoints: dict[str, Any]) -> list[str]:
+    """The psg-collect flags that record from this emulator (its sources need their URL schemes)."""
+    return ["--port", str(endpoints["psoc"]), "--loadcell", f"rdt://{endpoints['rdt']}",
+            "--mocap", f"natnet://{endpoints['natnet']}"]
 
 
 def _watch_stdin(emulator: Any, stop: threading.Event) -> None:
@@ -75,10 +84,12 @@ def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     endpoints = dict(emulator.endpoints(), seed=args.seed, behaviour=args.behaviour, pid=os.getpid())
+    endpoints["collect_args"] = collect_args(endpoints)
     print(json.dumps(endpoints), flush=True)
     print(f"psg.sim: {args.robot} rig ({args.behaviour}) on {endpoints['psoc']}; load cell rdt {endpoints['rdt']}, "
           f"socketcand {endpoints['socketcand']} (id {endpoints['can_base_id']:#x}); mocap natnet {endpoints['natnet']}. "
-          "Ctrl-C stops.", flush=True)
+          f"Record from it with: psg-collect {' '.join(endpoints['collect_args'])} --scenario osc-free --duration 60 "
+          "--out data/sim. Ctrl-C stops.", flush=True)
     threading.Thread(target=_watch_stdin, args=(emulator, stop), daemon=True).start()
     while not stop.wait(0.5):
         pass

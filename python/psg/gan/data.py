@@ -134,6 +134,15 @@ def csv_windows(path: Path, seq_len: int, *, reverse: bool = False, label_column
                      label_names=label_names, label_key=label_column, source=str(path))
 
 
+STOCKS_SHA256 = "134b8a00eb4eefa3242dd7ae85144082da80dedf75a1a656d5d08f97cd95277a"  # the file TimeGAN's results used
+STOCKS_HOWTO = (  # not shipped: the prices come from Yahoo Finance, whose terms do not allow passing them on
+    "TimeGAN's Stocks data (daily GOOG prices from Yahoo Finance, 3685 rows) is not shipped with psg. Download "
+    "data/stock_data.csv from the TimeGAN repository (jsyoon0823/TimeGAN on GitHub; its sha256 is "
+    f"{STOCKS_SHA256}), then either set PSG_STOCKS_CSV=/path/to/stock_data.csv or put it at "
+    "../shared/data/timegan/stock_data.csv beside this repository"
+)
+
+
 def stocks_csv() -> Path:
     env = os.environ.get("PSG_STOCKS_CSV")
     return Path(env) if env else (REPO_ROOT / STOCKS_CSV).resolve()
@@ -181,6 +190,8 @@ def load_windows(spec: str, seq_len: int, *, label_key: str | None = None, seed:
     if spec == "sines":
         return WindowSet(sine_windows(seq_len=seq_len, seed=seed), [f"sine_{i}" for i in range(5)], source="sines")
     if spec == "stocks":
+        if not stocks_csv().is_file():
+            raise DataError(f"--data stocks: no file at {stocks_csv()}. {STOCKS_HOWTO}")
         ws = csv_windows(stocks_csv(), seq_len, reverse=True, seed=seed)
         ws.source = "stocks"
         return ws
