@@ -9,6 +9,13 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 OUT=data/demo
 rm -rf "$OUT"
+echo "psg demo: recording 4 emulated episodes into $OUT" >&2
 .venv/bin/psg-collect --emulate --virtual-time --scenario all --samples "${DEMO_SAMPLES:-1200}" --out "$OUT" "$@"
 .venv/bin/python -m psg.dataset check "$OUT"
 .venv/bin/python -m psg.dataset info "$OUT"
+cat >&2 <<'NEXT'
+psg demo: done. Next (README, "First five minutes"):
+  source .venv/bin/activate
+  psg-collect --help
+  python -m psg.train timegan --data data/demo --preset tiny --out runs/first
+NEXT
