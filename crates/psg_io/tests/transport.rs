@@ -140,4 +140,7 @@ fn tcp_refused_is_not_found() {
         .err()
         .unwrap();
     assert!(matches!(err, TransportError::NotFound { .. }), "{err}");
+    // the hint is about a listener, not about plugging in a device
+    let msg = err.to_string();
+    assert!(msg.contains("connection refused") && !msg.contains("plugged"), "{msg}");
 }

@@ -50,8 +50,9 @@ pub trait Transport: Send {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum TransportError {
-    /// Nothing exists at this path (not plugged in, wrong name).
-    #[error("no device at {path:?} (is it plugged in? ptys are not listed by port scanners: pass the path)")]
+    /// Nothing exists at this path (not plugged in, wrong name), or nothing
+    /// listens at this `socket://` address (connection refused).
+    #[error("{}", not_found_message(path))]
     NotFound { path: String },
     /// The port exists but another process holds it.
     #[error("port {path:?} is busy: {hint}")]
@@ -71,6 +72,18 @@ pub enum TransportError {
     /// Any other OS error.
     #[error("transport I/O error: {0}")]
     Io(#[from] std::io::Error),
+}
+
+/// The hint fits the kind of endpoint: a TCP peer is not plugged in, it listens.
+fn not_found_message(path: &str) -> String {
+    if path.starts_with("socket://") {
+        format!(
+            "nothing listens at {path:?} (connection refused): is the server running and the port right? \
+             (the emulator serves TCP only with `python -m psg.sim --tcp-port PORT`)"
+        )
+    } else {
+        format!("no device at {path:?} (is it plugged in? ptys are not listed by port scanners: pass the path)")
+    }
 }
 
 /// How long a write may block before the device is declared stuck.
