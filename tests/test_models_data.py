@@ -18,7 +18,8 @@ def test_sines_follow_timegan() -> None:
     assert ws.windows.min() >= 0.45 and ws.windows.max() <= 1.0  # (sin + 1) / 2 with arguments in [0, 2.4]
 
 
-@pytest.mark.skipif(not stocks_csv().is_file(), reason="stock CSV of the shared benchmark data is not present")
+@pytest.mark.skipif(not stocks_csv().is_file(), reason=f"the Stocks CSV is not shipped and not at {stocks_csv()}: "
+                    "set PSG_STOCKS_CSV to run this test (README, 'Synthetic data')")
 def test_stocks_windows_are_timegans() -> None:
     ws = load_windows("stocks", 24)
     assert ws.windows.shape == (3685 - 24, 24, 6)  # starts 0 .. N - T - 1
@@ -26,6 +27,14 @@ def test_stocks_windows_are_timegans() -> None:
     # Rows are reversed as TimeGAN does, so some window starts with the file's last row.
     last_row = np.loadtxt(stocks_csv(), delimiter=",", skiprows=1)[-1]
     assert any(np.allclose(w[0], last_row, rtol=1e-6) for w in ws.windows)
+
+
+def test_missing_stocks_csv_says_how_to_get_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PSG_STOCKS_CSV", str(tmp_path / "nowhere.csv"))
+    with pytest.raises(DataError) as exc:
+        load_windows("stocks", 24)
+    msg = str(exc.value)
+    assert str(tmp_path / "nowhere.csv") in msg and "jsyoon0823/TimeGAN" in msg and "PSG_STOCKS_CSV" in msg
 
 
 def test_bad_files_get_clear_errors(tmp_path: Path) -> None:
@@ -58,3 +67,22 @@ def test_cttgan_trains_on_a_psg_data_set_with_behaviour_labels(tmp_path: Path) -
     assert gen.data["label_names"] == ["free", "tip"] and gen.data["groups"]["inputs"]
     with pytest.raises(DataError, match="no 'colour'"):
         load_windows(str(root), 8, label_key="colour")
+
+
+@pytest.mark.parametrize("suffix, words", [(".csv", "not a text CSV file"), (".npy", "not a NumPy .npy file")])
+def test_random_bytes_name_the_file_and_never_suggest_unpickling(tmp_path: Path, suffix: str, words: str) -> None:
+    bad = tmp_path / f"noise{suffix}"
+    bad.write_bytes(b"\xde\xad\xbe\xef" + bytes(range(256)) * 8)
+    with pytest.raises(DataError) as exc:
+        load_windows(str(bad), 8)
+    assert str(bad) in str(exc.value) and words in str(exc.value) and "allow_pickle" not in str(exc.value)
+    assert T.main(["timegan", "--data", str(bad), "--preset", "tiny", "--out", str(tmp_path / "run")]) == 2
+    assert not (tmp_path / "run").exists()
+
+
+def test_an_object_npy_is_refused_without_allow_pickle_advice(tmp_path: Path) -> None:
+    bad = tmp_path / "objects.npy"
+    np.save(bad, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    with pytest.raises(DataError, match="never loads pickles") as exc:
+        load_windows(str(bad), 8)
+    assert "allow_pickle" not in str(exc.value)
