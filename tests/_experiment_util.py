@@ -31,12 +31,24 @@ def finger_episode(rng: np.random.Generator, n: int, oscillating: bool, contact:
     return np.column_stack([p, flex, force, m1, m2])
 
 
-def write_finger_dataset(root: Path, samples: int = 120, seed: int = 0, labelled: bool = True) -> Path:
+# Gaps written into every episode by write_finger_dataset(gaps=True): (row, column) set to NaN.
+MARKER_GAP = (slice(40, 43), 5)  # an occluded marker coordinate (m1_y) for 3 steps: a masked target
+INPUT_GAP = (slice(100, 101), 1)  # one missing flex sample (test part): the windows holding it are dropped
+FORCE_GAP = (slice(110, 112), 2)  # a stale load cell (force_x) for 2 steps in the test part: masked in NRMSE
+
+
+def write_finger_dataset(root: Path, samples: int = 120, seed: int = 0, labelled: bool = True,
+                         gaps: bool = False) -> Path:
     rng = np.random.default_rng(seed)
     episodes, metas = [], []
     for scenario, osc, contact in (("osc_tip", True, True), ("osc_free", True, False),
                                    ("rand_tip", False, True), ("rand_free", False, False)):
-        episodes.append(finger_episode(rng, samples, osc, contact))
+        ep = finger_episode(rng, samples, osc, contact)
+        if gaps:
+            ep[MARKER_GAP] = np.nan
+            ep[INPUT_GAP] = np.nan
+            ep[FORCE_GAP] = np.nan
+        episodes.append(ep)
         metas.append({"scenario": scenario, "behaviour": "tip" if contact else "free"} if labelled else {})
     groups = GROUPS if labelled else {k: v for k, v in GROUPS.items() if k != "labels"}
     return write_dataset(root, episodes, NAMES, UNITS, 10.0, metas, source="import", groups=groups)

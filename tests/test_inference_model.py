@@ -71,8 +71,8 @@ def test_bad_training_data_is_rejected():
     w = _toy(n=10)
     with pytest.raises(ValueError, match="at least 2"):
         train_inference(w[:1], [0, 1], {"force": [2]})
-    w[3, 4, 2] = np.nan
-    with pytest.raises(ValueError, match="NaN"):
+    w[3, 4, 0] = np.nan  # a missing input (a missing target is masked instead, see below)
+    with pytest.raises(ValueError, match="NaN or inf in an input"):
         train_inference(w, [0, 1], {"force": [2]})
 
 
@@ -95,3 +95,52 @@ def test_batches_per_epoch_gives_every_set_the_same_steps():
     cfg = InferenceTrainConfig(preset="quick", model_args={"hidden": 8}, max_epochs=2, batch_size=8,
                                batches_per_epoch=7, seed=0, threads=1)
     assert len(train_inference(w, [0, 1], {"force": [2]}, cfg).history) == 2
+
+
+def test_a_missing_target_adds_nothing_to_the_loss_or_its_gradient():
+    from psg.experiment.inference import _group_slices, _loss
+
+    slices = _group_slices({"force": [0, 1], "markers": [2, 3, 4]})
+    truth = torch.rand(3, 6, 5)
+    truth[1, 2, 3] = float("nan")  # an occluded marker coordinate
+    pred = torch.rand(3, 6, 5, requires_grad=True)
+    loss = _loss(pred, truth, slices)
+    loss.backward()
+    assert torch.isfinite(loss) and pred.grad[1, 2, 3] == 0.0 and (pred.grad[1, 2, 2] != 0.0)
+    # The loss is the same whatever is predicted there, and equals the MSE over the observed values only.
+    other = pred.detach().clone()
+    other[1, 2, 3] = 1e6
+    assert _loss(other, truth, slices) == pytest.approx(loss.item())
+    seen = ~torch.isnan(truth[..., 2:])
+    markers = ((pred.detach()[..., 2:] - truth[..., 2:])[seen] ** 2).mean()
+    force = ((pred.detach()[..., :2] - truth[..., :2]) ** 2).mean()
+    assert loss.item() == pytest.approx(((markers + force) / 2).item(), rel=1e-6)
+
+
+def test_training_with_masked_targets_and_a_given_validation_set():
+    w = _toy(n=60)
+    w[::3, 5:9, 4] = np.nan  # every third window misses a marker for 4 steps
+    cols = {"force": [2, 3], "markers": [4, 5, 6]}
+    val = _toy(n=20, seed=5)
+    cfg = InferenceTrainConfig(preset="quick", model_args={"hidden": 8}, max_epochs=4, batch_size=16, lr=1e-2,
+                               seed=0, threads=1)
+    r = train_inference(w, [0, 1], cols, cfg, val=val)
+    assert len(r.history) == 4 and all(np.isfinite(h["val_loss"]) and np.isfinite(h["train_loss"]) for h in r.history)
+    assert all(torch.isfinite(p).all() for p in r.model.parameters())
+    bad = val.copy()
+    bad[0, 0, 1] = np.nan  # a missing input cannot be masked
+    with pytest.raises(ValueError, match="validation windows hold NaN or inf in an input"):
+        train_inference(w, [0, 1], cols, cfg, val=bad)
+    with pytest.raises(ValueError, match="no observed value"):
+        train_inference(np.where(np.isin(np.arange(7), [2, 3]), np.nan, w), [0, 1], cols, cfg, val=val)
+
+
+def test_warm_up_then_cosine_reaches_the_floor_at_the_budget_end():
+    from psg.experiment.inference import _lr_factor
+
+    cfg = InferenceTrainConfig(schedule="cosine", min_lr_ratio=0.1)
+    factors = [_lr_factor(cfg, s, 100, 10) for s in range(100)]
+    assert factors[0] == pytest.approx(0.1) and factors[9] == pytest.approx(1.0)
+    assert all(a >= b for a, b in zip(factors[10:], factors[11:])) and factors[-1] == pytest.approx(0.1, abs=1e-3)
+    with pytest.raises(ValueError, match="schedule"):
+        train_inference(_toy(n=8), [0, 1], {"force": [2]}, InferenceTrainConfig(schedule="step"))

@@ -75,3 +75,35 @@ def test_truth_quality_tells_noise_from_signal():
         truth_quality(offset, episode[:10])
     with pytest.raises(ValueError, match="T >= 3"):
         truth_quality(np.zeros((3, 2, 2)))
+
+
+def test_missing_truth_is_left_out_and_counted():
+    from psg.metrics.nrmse import observed_count
+
+    truth = np.array([0.0, 1.0, np.nan, 3.0, 4.0])
+    pred = np.array([1.0, 1.0, 123.0, 3.0, 4.0])  # the value at the missing step is ignored
+    assert nrmse(pred, truth) == pytest.approx(100 * np.sqrt(1 / 4) / 4)
+    assert nrmse(pred[[0, 1, 3, 4]], truth[[0, 1, 3, 4]]) == nrmse(pred, truth)
+    w = np.zeros((2, 3, 3))
+    w[0, 1, 2] = np.nan
+    assert observed_count(w, {"a": [0, 1], "b": [2]}) == {"a": 12, "b": 5}
+    with pytest.raises(ValueError, match="no ground-truth value is observed"):
+        nrmse(np.zeros(2), np.full(2, np.nan))
+    with pytest.raises(ValueError, match="where the truth is observed"):
+        nrmse(np.array([np.nan, 1.0]), np.array([0.0, 1.0]))
+
+
+def test_truth_quality_leaves_missing_values_out():
+    from psg.metrics.nrmse import truth_quality
+
+    rng = np.random.default_rng(2)
+    t = np.arange(40) / 10.0
+    phase = rng.uniform(0, 2 * np.pi, size=(100, 1, 1))
+    loaded = 5.0 * np.sin(0.5 * t[None, :, None] + phase) + rng.normal(scale=0.05, size=(100, 40, 2))
+    gappy = loaded.copy()
+    gappy[::2, 10:14, 1] = np.nan  # an occluded coordinate in every other window
+    full, part = truth_quality(loaded), truth_quality(gappy)
+    assert part["noise_std"] == pytest.approx(full["noise_std"], rel=0.1)
+    assert part["signal_std"] == pytest.approx(full["signal_std"], rel=0.05) and part["meaningful"]
+    with pytest.raises(ValueError, match="no observed value"):
+        truth_quality(np.where(np.arange(2) == 1, np.nan, loaded))

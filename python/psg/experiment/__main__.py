@@ -4,6 +4,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from psg.augment import METHODS
+
 from .config import PRESETS, make_config
 from .data import ExperimentError
 from .run import EXPERIMENTS, run_experiment
@@ -20,11 +22,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, help="base seed")
     p.add_argument("--train-samples", type=int, help="training samples per scenario")
     p.add_argument("--test-samples", type=int, help="test samples per scenario")
+    p.add_argument("--augmentations", help="comma-separated psg.augment methods to compare (default: the preset's, "
+                   "all of them)")
     p.add_argument("--device", help="torch device, e.g. cuda")
     p.add_argument("--keep-generators", action="store_true", help="keep the GAN runs under REPORT_DIR/generators")
     a = p.parse_args(argv)
+    augmentations = None
+    if a.augmentations is not None:
+        augmentations = tuple(m.strip() for m in a.augmentations.split(",") if m.strip())
+        unknown = [m for m in augmentations if m not in METHODS]
+        if unknown:
+            p.error(f"unknown augmentation(s) {unknown}; choose from {', '.join(METHODS)}")
     cfg = make_config(a.preset, runs=a.runs, seed=a.seed, train_samples=a.train_samples,
-                      test_samples=a.test_samples, device=a.device)
+                      test_samples=a.test_samples, device=a.device, augmentations=augmentations)
     try:
         report = run_experiment(a.experiment, a.data, cfg, a.out, keep_generators=a.keep_generators)
     except ExperimentError as e:

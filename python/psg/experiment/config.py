@@ -1,10 +1,19 @@
-"""Experiment configuration and its presets (``paper`` for a GPU, ``quick`` for a CPU, ``tiny`` for tests)."""
+"""Experiment configuration and its presets (``paper`` for a GPU, ``quick`` for a CPU, ``tiny`` for tests).
+
+The inference model's training and the GANs' training are the configs of their own modules, nested:
+``cfg.inference`` is a :class:`psg.experiment.inference.InferenceTrainConfig`, ``cfg.gan`` (TTGAN and
+CTTGAN) and ``cfg.timegan`` are :class:`psg.gan.train.TrainConfig`. What an experiment decides per call
+(the model, window length, seed, output directory, device, threads) is set on a copy at that call.
+"""
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from psg.augment import METHODS
+from psg.experiment.inference import InferenceTrainConfig
+from psg.gan.train import TrainConfig
+from psg.gan.train import make_config as make_gan_config
 
 
 @dataclass
@@ -13,69 +22,89 @@ class ExperimentConfig:
     window: int = 50  # T: steps per window (5 s at 10 Hz in the paper)
     stride: int = 1  # step between consecutive training windows
     test_stride: int = 1  # step between consecutive test windows
-    train_samples: int = 9000  # training samples per scenario (the paper: 9000)
+    train_samples: int = 9000  # training samples per scenario (the paper: 9000), the validation block included
+    val_samples: int = 900  # the last of those per scenario: real validation windows shared by every condition
     test_samples: int = 3000  # test samples per scenario, the last of each scenario (the paper: 3000)
-    runs: int = 5  # repetitions behind every mean ± std; run r is seeded with seed + r
+    runs: int = 5  # repetitions behind every mean ± std; run r is seeded with seed + r (paired across conditions)
     seed: int = 0  # base seed of data order, augmentation, generative and inference models
     augmentations: tuple[str, ...] = METHODS  # Half + each of these (psg.augment methods)
     per_scenario: bool = True  # experiment A: one row per scenario besides Overall
-    inference_preset: str = "paper"  # psg.models.inference preset ("paper", "authors_checkpoint", "quick")
-    inference_args: dict[str, Any] = field(default_factory=dict)  # overrides of that preset (hidden, cell, ...)
-    max_epochs: int = 100  # inference training: epoch limit (early stopping usually ends it sooner)
-    batches_per_epoch: int = 0  # inference training: mini-batches per epoch, equal for every set (0 = one pass)
-    patience: int = 10  # inference training: early-stopping patience in epochs
-    batch_size: int = 128  # inference training: windows per mini-batch
-    lr: float = 1e-3  # inference training: Adam learning rate
-    gan_preset: str = "ttgan-paper"  # psg.train preset of TTGAN and CTTGAN
-    timegan_preset: str = "timegan-paper"  # psg.train preset of the TimeGAN comparison
-    gan_iterations: int | None = None  # iterations per GAN phase; None = the preset's
-    gan_args: dict[str, Any] = field(default_factory=dict)  # further TrainConfig overrides (batch_size, model_args)
+    # Inference-model training (its seed, device and threads are set per run from the fields here).
+    inference: InferenceTrainConfig = field(default_factory=InferenceTrainConfig)
+    # TTGAN / CTTGAN training (model, seq_len = window, seed, out, device, threads, label_key set per call).
+    gan: TrainConfig = field(default_factory=lambda: make_gan_config("ttgan", "ttgan-paper"))
+    timegan: TrainConfig = field(default_factory=lambda: make_gan_config("timegan", "timegan-paper"))  # the TimeGAN comparison
     predictive_epochs: int = 100  # epochs of the TTGAN-protocol predictive score
     predictive_iterations: int = 5000  # iterations of the TimeGAN-protocol predictive score
     fractions: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125)  # compensation: shares of the training data kept
     skew_behaviours: tuple[str, ...] = ()  # experiment B: behaviours to skew; () = every behaviour in the data
     skew_fraction: float = 0.5  # experiment B: share of that behaviour's training data removed
     tsne_points: int = 1000  # windows per set in the t-SNE figure
-    device: str = "cpu"  # torch device for every model
-    threads: int = 1  # torch CPU threads (1 avoids oversubscribing a shared machine)
+    device: str = "cpu"  # torch device for every model (overrides the nested configs')
+    threads: int = 1  # torch CPU threads (1 avoids oversubscribing a shared machine; 0 = torch's default)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
+# The inference training protocol every preset shares (measured on emulator data, docs/experiments.md): AdamW,
+# 2 warm-up epochs then cosine decay to 2 % of the peak lr over the whole budget, gradient norm clipped at 1,
+# early stopping with the best validation weights restored. Every training set gets the same optimiser steps.
 PRESETS: dict[str, dict[str, Any]] = {
     # The paper's sizes and full training; meant for a GPU.
-    "paper": dict(threads=0),
-    # The paper's split (first 9000 / last 3000 samples per scenario) with CPU-sized models: the whole of
-    # experiment A in about 15 minutes on a 2-core CPU. The inference model is trained on Overall only
-    # (per-scenario rows score those models on each scenario's test windows) with 50 mini-batches of 32 per
-    # epoch whatever the set's size, at most 45 epochs: on emulator data its validation loss reaches its
-    # plateau after about 2000 Adam steps at lr 6e-3 (1000 steps at 3e-3 left some seeds stuck at 3x the
-    # loss). The GANs' recurrent nets cost about 0.1 s (TTGAN) / 0.2 s (TimeGAN) per step on one core, so
-    # 120 iterations per phase (24-step windows, TimeGAN's length) is what fits: far too few for good
-    # synthetic data.
+    "paper": dict(threads=0, inference=dict(preset="paper", max_epochs=100, batches_per_epoch=100, batch_size=128,
+                                            lr=3e-3, patience=20)),
+    # The paper's split (first 9000 / last 3000 samples per scenario, the last 900 training samples the
+    # validation block) with CPU-sized models. The inference model is trained on Overall only (per-scenario
+    # rows score those models on each scenario's test windows): 25 epochs of 40 mini-batches of 64 for every
+    # set (1000 AdamW steps, peak lr 3e-3; a step of 64 costs 1.4x one of 32 on a CPU core, so this sees about
+    # the windows of the former 2250 steps of 32 at half the cost). 3 runs: 5 do not fit in 20 minutes on a
+    # shared 2-core machine (docs/experiments.md). The GANs' recurrent nets cost about 0.1 s (TTGAN) / 0.2 s (TimeGAN)
+    # per step on one core, so 120 iterations per phase (24-step windows, TimeGAN's length) is what fits: far
+    # too few for good synthetic data.
     "quick": dict(
-        window=24, train_samples=9000, test_samples=3000, stride=2, test_stride=4, runs=3, per_scenario=False,
-        inference_preset="quick", max_epochs=45, batches_per_epoch=50, patience=8, batch_size=32, lr=6e-3,
-        gan_preset="tiny", timegan_preset="tiny", gan_iterations=120,
-        gan_args=dict(batch_size=64, log_every=50, checkpoint_every=0,
-                      model_args=dict(hidden=24, d_model=32, n_blocks=1, n_heads=2, d_ff=64)),
+        window=24, train_samples=9000, val_samples=900, test_samples=3000, stride=2, test_stride=4, runs=3,
+        per_scenario=False,
+        inference=dict(preset="quick", max_epochs=25, batches_per_epoch=40, batch_size=64, lr=3e-3, patience=10),
+        gan=dict(preset="tiny", iterations=120, batch_size=64, log_every=50, checkpoint_every=0,
+                 model_args=dict(hidden=24, d_model=32, n_blocks=1, n_heads=2, d_ff=64)),
+        timegan=dict(preset="tiny", iterations=120, batch_size=64, log_every=50, checkpoint_every=0,
+                     model_args=dict(hidden=24, d_model=32, n_blocks=1, n_heads=2, d_ff=64)),
         predictive_epochs=10, predictive_iterations=300, tsne_points=300,
     ),
     # Seconds-long end-to-end run for the test suite; its numbers mean nothing.
     "tiny": dict(
-        window=12, train_samples=80, test_samples=30, stride=2, test_stride=3, runs=2, per_scenario=False,
-        inference_preset="quick", inference_args=dict(hidden=8), max_epochs=3, patience=2, batch_size=32,
-        lr=1e-2, gan_preset="tiny", timegan_preset="tiny", gan_iterations=4,
-        gan_args=dict(batch_size=16, log_every=2, checkpoint_every=0), predictive_epochs=1,
-        predictive_iterations=5, fractions=(1.0, 0.5), tsne_points=60,
+        window=12, train_samples=80, val_samples=20, test_samples=30, stride=2, test_stride=3, runs=2,
+        per_scenario=False,
+        inference=dict(preset="quick", model_args=dict(hidden=8), max_epochs=3, patience=2, batch_size=32, lr=1e-2,
+                       warmup_epochs=0.5),
+        gan=dict(preset="tiny", iterations=4, batch_size=16, log_every=2, checkpoint_every=0),
+        timegan=dict(preset="tiny", iterations=4, batch_size=16, log_every=2, checkpoint_every=0),
+        predictive_epochs=1, predictive_iterations=5, fractions=(1.0, 0.5), tsne_points=60,
     ),
 }
 
+NESTED = ("inference", "gan", "timegan")
+
+
+def _nested(name: str, values: dict[str, Any]) -> Any:
+    if name == "inference":
+        return InferenceTrainConfig(**values)
+    values = dict(values)
+    return make_gan_config("timegan" if name == "timegan" else "ttgan", values.pop("preset", None), **values)
+
 
 def make_config(preset: str, **overrides: Any) -> ExperimentConfig:
-    """Preset values, then explicit overrides (None means "not given")."""
+    """Preset values, then explicit overrides (None means "not given"). A nested config is given as a
+    dict of its fields (merged over the preset's) or as the config object itself."""
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; choose from {sorted(PRESETS)}")
-    values = {**PRESETS[preset], **{k: v for k, v in overrides.items() if v is not None}}
+    given = {k: v for k, v in overrides.items() if v is not None}
+    values = {k: v for k, v in {**PRESETS[preset], **given}.items() if k not in NESTED}
+    for name in NESTED:
+        override = given.get(name)
+        if override is not None and not isinstance(override, dict):
+            values[name] = override  # a ready config
+        else:
+            values[name] = _nested(name, {**PRESETS[preset].get(name, {}), **(override or {})})
     return ExperimentConfig(preset=preset, **values)

@@ -9,6 +9,7 @@ import numpy as np
 
 from psg.metrics.nrmse import nrmse_by_group, truth_quality_by_group
 
+from .compare import by_seed, compare
 from .data import ExperimentError, Prepared, Windows, first_part, restrict
 from .runs import Scored, augmented, fit_and_score, summarise
 from .synth import sample_windows, train_generator
@@ -26,6 +27,43 @@ def _table(records: list[dict[str, Any]], groups: list[str]) -> dict[str, dict[s
     for cond in dict.fromkeys(r["condition"] for r in records):
         rows = [r for r in records if r["condition"] == cond]
         out[cond] = {g: summarise([r["nrmse"][g] for r in rows]) for g in groups}
+    return out
+
+
+def windows_info(p: Prepared, scenario: str | None = None) -> dict[str, Any]:
+    """How many windows were used, how many dropped for a missing input (and which), and what share of the
+    used windows' target values is masked (not observed), per target group. ``p`` is already restricted to
+    ``scenario`` (None: Overall)."""
+    parts = {"train": p.train, "val": p.val, "test": p.test}
+    used = sum(len(w) for w in parts.values())
+    dropped = p.dropped_windows(scenario)
+    n_dropped = sum(dropped.values())
+    x = np.concatenate([w.x for w in parts.values()])
+    return {"used": used, "dropped_missing_input": n_dropped,
+            "used_fraction": used / (used + n_dropped) if used + n_dropped else 0.0,
+            "targets_masked_fraction": {g: float(np.isnan(x[:, :, cols]).mean()) for g, cols in p.target_cols.items()},
+            "used_by_split": {k: len(w) for k, w in parts.items()}, "dropped_by_split": dropped,
+            "dropped_by_input": p.dropped_by_input(scenario),
+            "windows_with_a_masked_target": int(np.isnan(x[:, :, [c for cs in p.target_cols.values() for c in cs]])
+                                                .any(axis=(1, 2)).sum())}
+
+
+def comparisons_a(table: dict[str, dict[str, Any]], records: list[dict[str, Any]], groups: list[str],
+                  key: str = "nrmse") -> list[dict[str, Any]]:
+    """Mixed vs Half, vs Complete and vs the best augmentation (lowest mean per group, chosen after the fact,
+    which favours the augmentation), paired by seed."""
+    runs = by_seed(records, key)
+    out: list[dict[str, Any]] = []
+    for g in groups:
+        for other in ("Half", "Complete"):
+            if "Mixed" in runs and other in runs:
+                out += compare(runs, "Mixed", other, [g])
+        augs = [c for c in table if c.startswith("Half + ")]
+        if "Mixed" in runs and augs:
+            best = min(augs, key=lambda c: table[c][g]["mean"])
+            out += [{**c, "best_augmentation": True} for c in compare(runs, "Mixed", best, [g])]
+        if "Complete" in runs and "Half" in runs:
+            out += compare(runs, "Complete", "Half", [g])
     return out
 
 
@@ -71,6 +109,7 @@ def run_a(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
             seed = cfg.seed + r
             log(f"A / {group} / run {r + 1}/{cfg.runs}: TTGAN on Half ({len(q.half)} windows)")
             ttgan = train_generator(q, q.half, cfg, "ttgan", seed, gen_dir / f"a_{_slug(group)}_ttgan_{seed}")
+            # As many synthetic windows as Half has (the GAN itself saw only Half's fully observed windows).
             synth = sample_windows(ttgan, len(q.half), seed)
             sets = {"Complete": q.train.x, "Half": q.half.x, "Synthetic": synth,
                     "Mixed": np.concatenate([q.half.x, synth])}
@@ -88,21 +127,29 @@ def run_a(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
                 log(f"A / Overall / run {r + 1}: TimeGAN on Half, predictive scores")
                 timegan = train_generator(q, q.half, cfg, "timegan", seed, gen_dir / f"a_overall_timegan_{seed}")
                 tg = sample_windows(timegan, len(q.half), seed)
-                result["predictive"].append({"seed": seed, **_predictive(q, q.half, {"TTGAN": synth, "TimeGAN": tg},
+                real = q.half.complete()  # the scores and t-SNE compare whole windows
+                result["predictive"].append({"seed": seed, **_predictive(q, real, {"TTGAN": synth, "TimeGAN": tg},
                                                                           cfg, seed)})
                 if r == 0:
-                    result["tsne_sets"] = {"real": _scaled(q, q.half.x), "TTGAN": _scaled(q, synth),
+                    result["tsne_sets"] = {"real": _scaled(q, real.x), "TTGAN": _scaled(q, synth),
                                            "TimeGAN": _scaled(q, tg)}
-        result["groups"][group] = {"runs": records, "table": _table(records, target_groups), "truth": _truth(q),
+        table = _table(records, target_groups)
+        result["groups"][group] = {"runs": records, "table": table, "truth": _truth(q),
+                                   "comparisons": comparisons_a(table, records, target_groups),
+                                   "windows": windows_info(q, None if group == "Overall" else group),
                                    "train_windows": len(q.train), "half_windows": len(q.half),
-                                   "test_windows": len(q.test)}
+                                   "val_windows": len(q.val), "test_windows": len(q.test)}
         if group == "Overall" and len(p.scenarios) > 1:  # the Overall models scored on each scenario's windows
-            result["groups"][group]["by_scenario"] = {
-                s: {"table": {cond: {g: summarise([r["nrmse_by_scenario"][s][g] for r in records
-                                                   if r["condition"] == cond]) for g in target_groups}
-                              for cond in result["groups"][group]["table"]},
-                    "truth": _truth(q, q.test.scenario == s), "test_windows": int((q.test.scenario == s).sum())}
-                for s in p.scenarios if (q.test.scenario == s).any()}
+            by_s = {}
+            for s in p.scenarios:
+                if not (q.test.scenario == s).any():
+                    continue
+                scen_records = [{**r, "nrmse": r["nrmse_by_scenario"][s]} for r in records]
+                s_table = _table(scen_records, target_groups)
+                by_s[s] = {"table": s_table, "truth": _truth(q, q.test.scenario == s),
+                           "comparisons": comparisons_a(s_table, scen_records, target_groups),
+                           "windows": windows_info(restrict(q, s), s), "test_windows": int((q.test.scenario == s).sum())}
+            result["groups"][group]["by_scenario"] = by_s
     return result
 
 
@@ -133,7 +180,16 @@ def run_compensation(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str
         fracs = sorted({x["fraction"] for x in rows}, reverse=True)
         curves[curve] = {str(f): {g: summarise([x["nrmse"][g] for x in rows if x["fraction"] == f])
                                   for g in target_groups} for f in fracs}
-    return {"runs": records, "curves": curves, "full_windows": full, "truth": _truth(p)}
+    comparisons = []
+    for frac in cfg.fractions:
+        if frac >= 1.0:
+            continue
+        rows = [dict(x, condition=x["curve"]) for x in records if x["fraction"] in (frac,) or x["curve"] == "Complete"]
+        runs = by_seed(rows)
+        for other in ("Original-only", "Complete"):
+            comparisons += [{**c, "fraction": frac} for c in compare(runs, "Compensated", other, target_groups)]
+    return {"runs": records, "curves": curves, "comparisons": comparisons, "full_windows": full,
+            "truth": _truth(p), "windows": windows_info(p)}
 
 
 def run_b(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
@@ -147,7 +203,7 @@ def run_b(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
         raise ExperimentError(f"experiment B needs at least two behaviours and known names; the training data has "
                               f"{present}, asked for {behaviours}")
     target_groups = list(p.target_cols)
-    result: dict[str, Any] = {"skews": {}}
+    result: dict[str, Any] = {"skews": {}, "windows": windows_info(p)}
     for b in behaviours:
         records: list[dict[str, Any]] = []
         is_b = p.train.behaviour == b
@@ -172,7 +228,12 @@ def run_b(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
         table = _table(records, target_groups)
         table_b = {cond: {g: summarise([x["nrmse_skewed_behaviour"][g] for x in records if x["condition"] == cond])
                           for g in target_groups} for cond in table}
+        runs_b = by_seed(records, "nrmse_skewed_behaviour")
+        comparisons = [{**c, "test": f"{b} only"} for other in ("Skewed", "Mixed-TTGAN")
+                       for c in compare(runs_b, "Mixed-CTTGAN", other, target_groups)]
+        comparisons += [{**c, "test": "all"} for c in compare(by_seed(records), "Mixed-CTTGAN", "Skewed", target_groups)]
         result["skews"][b] = {"runs": records, "table": table, "table_skewed_behaviour": table_b,
+                              "comparisons": comparisons,
                               "truth": _truth(p), "truth_skewed_behaviour": _truth(p, test_b),
                               "removed_windows": removed, "train_windows": len(p.train)}
     return result

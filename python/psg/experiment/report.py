@@ -45,30 +45,49 @@ def _truth_lines(truth: dict[str, dict[str, Any]], units: dict[str, str]) -> lis
     return lines
 
 
-def _verdict(table: dict[str, dict[str, Any]], a: str, b: str, group: str,
-             truth: dict[str, dict[str, Any]] | None = None) -> str:
-    """Plain statement of whether condition ``a`` has a lower NRMSE than ``b``, with the noise in mind."""
-    if a not in table or b not in table:
-        return ""
-    if truth and not truth[group]["meaningful"]:
-        return f"no verdict {a} vs {b} on {group}: its ground truth is essentially noise ({NOISE_MARK})."
-    ma, mb = table[a][group]["mean"], table[b][group]["mean"]
-    noise = max(table[a][group]["std"], table[b][group]["std"])
-    if ma < mb:
-        word = f"**{a} beats {b}**" if mb - ma > noise else f"{a} is lower than {b}, but by less than the run-to-run std"
-    else:
-        word = f"**{a} does not beat {b}**" if ma - mb > noise else f"{a} is not lower than {b} (within the run-to-run std)"
-    return f"{word} on {group}: {ma:.2f} % vs {mb:.2f} % (std up to {noise:.2f})."
+def _comparison_lines(comparisons: list[dict[str, Any]], truth: dict[str, dict[str, Any]] | None = None,
+                      suffix: str = "") -> list[str]:
+    """One line per paired comparison: the mean difference (a − b, NRMSE points; negative = a better), its 95 %
+    t-interval over seeds and the verdict read from it. A group whose ground truth is noise gets no verdict."""
+    lines = []
+    for c in comparisons:
+        g = c["group"]
+        what = f"{c['a']} vs {c['b']}" + (" (the best augmentation here)" if c.get("best_augmentation") else "")
+        if truth and not truth[g]["meaningful"]:
+            lines.append(f"- no verdict {c['a']} vs {c['b']} on {g}: its ground truth is essentially noise "
+                         f"({NOISE_MARK}){suffix}.")
+            continue
+        ci = c["ci95"]
+        interval = f"95 % CI [{ci[0]:+.2f}, {ci[1]:+.2f}]" if ci else "no interval (one seed)"
+        word = {"better": f"**{c['a']} is better**", "worse": f"**{c['a']} is worse**"}.get(
+            c["verdict"], f"{c['a']}: no difference shown")
+        lines.append(f"- {what} on {g}: {word}; paired difference {c['diff_mean']:+.2f} points, {interval} "
+                     f"over {c['n']} seeds{suffix}.")
+    return lines
+
+
+def _windows_lines(w: dict[str, Any]) -> list[str]:
+    masked = ", ".join(f"`{g}` {100 * f:.1f} %" for g, f in w["targets_masked_fraction"].items())
+    by_input = ", ".join(f"{k} {v}" for k, v in sorted(w["dropped_by_input"].items())) or "none"
+    return [f"- windows: {w['used']} used ({100 * w['used_fraction']:.1f} %; {w['used_by_split']['train']} training, "
+            f"{w['used_by_split']['val']} validation, {w['used_by_split']['test']} test), "
+            f"{w['dropped_missing_input']} dropped for a missing input (by input: {by_input}); target values "
+            f"masked (not observed, left out of loss and NRMSE): {masked}; "
+            f"{w['windows_with_a_masked_target']} used windows hold at least one masked target."]
 
 
 def _steps_note(cfg: Any) -> str:
-    if cfg.batches_per_epoch:
-        return (f"Every training set gets the same optimiser steps: {cfg.batches_per_epoch} mini-batches of "
-                f"{cfg.batch_size} windows per epoch, at most {cfg.max_epochs} epochs (early stopping, patience "
-                f"{cfg.patience}); sets differ only in how many distinct windows those steps see.")
-    return ("Each training stops early or at the epoch limit; a set twice as large also gets twice the gradient "
-            "steps per epoch. Mixed and the Half + augmentation sets have the same size, so those rows are the "
-            "like-for-like comparison; Half has half the steps per epoch.")
+    inf = cfg.inference
+    protocol = (f"AdamW, peak lr {inf.lr:g}, {inf.schedule} schedule after {inf.warmup_epochs:g} warm-up epochs, "
+                f"gradient norm clipped at {inf.grad_clip:g}, early stopping (patience {inf.patience}) on the shared "
+                "real validation windows with the best weights restored")
+    if inf.batches_per_epoch:
+        return (f"Every training set gets the same optimiser steps: {inf.batches_per_epoch} mini-batches of "
+                f"{inf.batch_size} windows per epoch, at most {inf.max_epochs} epochs; sets differ only in how many "
+                f"distinct windows those steps see. {protocol}.")
+    return (f"{protocol}. Each training stops early or at the epoch limit; a set twice as large also gets twice "
+            "the gradient steps per epoch. Mixed and the Half + augmentation sets have the same size, so those rows "
+            "are the like-for-like comparison; Half has half the steps per epoch.")
 
 
 def _group_units(p: Prepared) -> dict[str, str]:
@@ -78,20 +97,6 @@ def _group_units(p: Prepared) -> dict[str, str]:
         us = {p.units.get(p.feature_names[c], "") for c in cols}
         out[g] = us.pop() if len(us) == 1 else ""
     return out
-
-
-def _verdicts_a(table: dict[str, dict[str, Any]], groups: list[str], truth: dict[str, dict[str, Any]]) -> list[str]:
-    lines = []
-    for tg in groups:
-        for other in ("Half", "Complete"):
-            v = _verdict(table, "Mixed", other, tg, truth)
-            if v:
-                lines.append(f"- {v}")
-        augs = [c for c in table if c.startswith("Half + ")]
-        if augs and truth[tg]["meaningful"]:  # the same-size comparison: Half + one augmented copy vs Half + synthetic
-            best = min(augs, key=lambda c: table[c][tg]["mean"])
-            lines.append(f"- {_verdict(table, 'Mixed', best, tg)} ({best} is the best augmentation here)")
-    return lines
 
 
 def _plt():
@@ -285,24 +290,26 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
              f"{', ...' if len(p.input_cols) > 6 else ''}); targets = "
              + ", ".join(f"`{g}` ({len(c)})" for g, c in p.target_cols.items()),
              f"- preset `{cfg.preset}`, {cfg.runs} run(s) per condition, seeds {cfg.seed}..{cfg.seed + cfg.runs - 1}; "
-             f"windows of {cfg.window} steps; {len(p.train)} training / {len(p.test)} test windows "
-             f"(train {cfg.train_samples} / test {cfg.test_samples} samples per scenario)",
-             f"- inference model: preset `{cfg.inference_preset}` {cfg.inference_args or ''}; generative models: "
-             f"`{cfg.gan_preset}` / `{cfg.timegan_preset}`; wall time {seconds:.0f} s",
-             "- NRMSE = RMSE / (max − min of the ground truth) per target group, in physical units, on the unseen "
-             "test set. Every run's seed and config are in results.json."]
-    if any(p.dropped.values()):
-        lines.append(f"- windows dropped because they hold a missing value (e.g. an occluded marker; nothing is "
-                     f"interpolated): {p.dropped.get('train', 0)} training, {p.dropped.get('test', 0)} test; the "
-                     f"{len(p.train)} / {len(p.test)} kept are the stretches without one")
+             f"windows of {cfg.window} steps; {len(p.train)} training / {len(p.val)} validation / {len(p.test)} test "
+             f"windows (train {cfg.train_samples}, of them the last {cfg.val_samples} for validation, / test "
+             f"{cfg.test_samples} samples per scenario)",
+             f"- inference model: preset `{cfg.inference.preset}` {cfg.inference.model_args or ''}; generative models: "
+             f"`{cfg.gan.preset}` / `{cfg.timegan.preset}`, {cfg.gan.iterations} / {cfg.timegan.iterations} "
+             f"iterations per phase; wall time {seconds:.0f} s",
+             "- NRMSE = RMSE / (max − min of the ground truth) per target group, in physical units, over the observed "
+             "values of the unseen test set. Every run's seed, config and validation curve are in results.json.",
+             "- comparisons: runs are paired by seed (same split, validation set and initial weights); the interval is "
+             "a 95 % t-interval over the seeds' paired differences (a − b, NRMSE points, negative = a better), and the "
+             "verdict is read from it: better / worse / no difference shown (the interval contains 0)."]
     lines.append("")
     units = _group_units(p)
     if experiment == "a":
         for name, g in result["groups"].items():
             lines += [f"## {name}", "", f"{g['train_windows']} Complete / {g['half_windows']} Half training windows, "
                       f"{g['test_windows']} test windows.", ""]
-            lines += _md_table(g["table"], groups, g["truth"]) + [""] + _truth_lines(g["truth"], units) + [""]
-            lines += _verdicts_a(g["table"], groups, g["truth"]) + [""]
+            lines += _md_table(g["table"], groups, g["truth"]) + [""] + _truth_lines(g["truth"], units)
+            lines += _windows_lines(g["windows"]) + [""]
+            lines += _comparison_lines(g["comparisons"], g["truth"]) + [""]
         overall = result["groups"].get("Overall", {})
         for name, g in overall.get("by_scenario", {}).items():
             if name in result["groups"]:
@@ -311,7 +318,7 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
                       f"{g['test_windows']} test windows; NRMSE normalised by this subset's range. The models were "
                       "trained on every scenario (Overall), not on this one alone.", ""]
             lines += _md_table(g["table"], groups, g["truth"]) + [""] + _truth_lines(g["truth"], units) + [""]
-            lines += _verdicts_a(g["table"], groups, g["truth"]) + [""]
+            lines += _comparison_lines(g["comparisons"], g["truth"]) + [""]
         lines += [_steps_note(cfg), ""]
         if result["predictive"]:
             lines += ["## Predictive scores (train on synthetic, test on real Half windows; MAE, lower is better)", "",
@@ -339,16 +346,9 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
             for frac, row in pts.items():
                 lines.append(f"- {curve} at {100 * float(frac):g} %: " + ", ".join(f"{g} {_pm(row[g])} %" for g in groups))
         lines += [""] + _truth_lines(result["truth"], units) + ["", _steps_note(cfg), ""]
-        curves, truth = result["curves"], result["truth"]
-        for frac in curves["Compensated"]:
-            for g in groups:
-                pair = {"Compensated": curves["Compensated"][frac], "Original-only": curves["Original-only"][frac]}
-                lines.append(f"- at {100 * float(frac):g} % original: "
-                             + _verdict(pair, "Compensated", "Original-only", g, truth))
-            complete = {"Compensated": curves["Compensated"][frac], "Complete": curves["Complete"]["1.0"]}
-            for g in groups:
-                lines.append(f"- at {100 * float(frac):g} % original: "
-                             + _verdict(complete, "Compensated", "Complete", g, truth))
+        lines += _windows_lines(result["windows"]) + [""]
+        for c in result["comparisons"]:
+            lines += _comparison_lines([c], result["truth"], f" (at {100 * c['fraction']:g} % original)")
         lines += ["", f"![NRMSE against data amount]({figure_compensation(result['curves'], groups, fig_dir)})", ""]
     elif experiment == "b":
         for b, s in result["skews"].items():
@@ -358,13 +358,12 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
             lines += ["", f"Test windows of `{b}` only (NRMSE normalised by the range of this subset's ground truth):", ""]
             lines += _md_table(s["table_skewed_behaviour"], groups, s["truth_skewed_behaviour"]) + [""]
             lines += _truth_lines(s["truth_skewed_behaviour"], units) + [""]
-            for tg in groups:
-                for a, other in (("Mixed-CTTGAN", "Skewed"), ("Mixed-CTTGAN", "Mixed-TTGAN")):
-                    lines.append(f"- {_verdict(s['table_skewed_behaviour'], a, other, tg, s['truth_skewed_behaviour'])}"
-                                 f" (on `{b}`)")
-            for tg in groups:
-                lines.append(f"- {_verdict(s['table'], 'Mixed-CTTGAN', 'Skewed', tg, s['truth'])} (whole test set)")
+            for c in s["comparisons"]:
+                truth = s["truth_skewed_behaviour"] if c["test"] != "all" else s["truth"]
+                where = f" (on `{b}`)" if c["test"] != "all" else " (whole test set)"
+                lines += _comparison_lines([c], truth, where)
             lines.append("")
+        lines += _windows_lines(result["windows"]) + [""]
         lines += [_steps_note(cfg), ""]
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")

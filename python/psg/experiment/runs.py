@@ -2,13 +2,13 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 import psg.augment as A
-from psg.metrics.nrmse import nrmse_by_group
+from psg.metrics.nrmse import nrmse_by_group, observed_count
 from psg.experiment.inference import InferenceTrainConfig, predict, train_inference
 
 from .data import Prepared, Windows
@@ -22,17 +22,18 @@ class Scored:
 
 
 def inference_config(cfg: Any, seed: int) -> InferenceTrainConfig:
-    return InferenceTrainConfig(preset=cfg.inference_preset, model_args=dict(cfg.inference_args),
-                                max_epochs=cfg.max_epochs, batches_per_epoch=cfg.batches_per_epoch,
-                                batch_size=cfg.batch_size, lr=cfg.lr, patience=cfg.patience, seed=seed,
-                                device=cfg.device, threads=cfg.threads)
+    """The experiment's inference training config for run ``seed``: every condition of a run gets the same
+    seed, hence the same initial weights and, where the sets allow, the same batch order."""
+    return replace(cfg.inference, seed=seed, device=cfg.device, threads=cfg.threads)
 
 
 def fit_and_score(p: Prepared, train_x: np.ndarray, cfg: Any, seed: int, condition: str) -> Scored:
-    """Train on ``train_x`` (n, T, F) physical units; NRMSE per target group, in physical units."""
+    """Train on ``train_x`` (n, T, F) physical units, stop early on the shared real validation windows;
+    NRMSE per target group over the observed test values, in physical units."""
     t0 = time.perf_counter()
     scaled = p.scaler.transform(train_x)
-    result = train_inference(scaled, p.input_cols, p.target_cols, inference_config(cfg, seed))
+    result = train_inference(scaled, p.input_cols, p.target_cols, inference_config(cfg, seed),
+                             val=p.scaler.transform(p.val.x))
     test_scaled = p.scaler.transform(p.test.x)
     pred = predict(result.model, test_scaled[:, :, p.input_cols])  # (n, T, O) scaled
     full = test_scaled.copy()
@@ -41,9 +42,12 @@ def fit_and_score(p: Prepared, train_x: np.ndarray, cfg: Any, seed: int, conditi
     physical = p.scaler.inverse_transform(full)
     scores = nrmse_by_group(physical, p.test.x, p.target_cols)
     record = {"condition": condition, "seed": seed, "train_windows": int(len(train_x)),
-              "test_windows": int(len(p.test)), "epochs": len(result.history), "best_epoch": result.best_epoch,
+              "val_windows": int(len(p.val)), "test_windows": int(len(p.test)),
+              "observed": observed_count(p.test.x, p.target_cols),  # test values behind each NRMSE
+              "epochs": len(result.history), "best_epoch": result.best_epoch,
               "seconds": round(time.perf_counter() - t0, 2), "nrmse": scores,
-              "val_loss": [round(h["val_loss"], 6) for h in result.history]}  # the validation curve, per epoch
+              "val_loss": [round(h["val_loss"], 6) for h in result.history],  # the validation curve, per epoch
+              "train_loss": [round(h["train_loss"], 6) for h in result.history]}
     return Scored(scores, record, physical)
 
 

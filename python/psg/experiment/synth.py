@@ -2,25 +2,27 @@
 exactly the real windows a condition is allowed to see."""
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from psg.gan.generate import load_run
-from psg.gan.train import make_config, train
+from psg.gan.train import train
 
 from .data import Prepared, Windows
 
 
 def train_generator(p: Prepared, real: Windows, cfg: Any, model: str, seed: int, out: Path,
                     label: str | None = None) -> Path:
-    """Train ``model`` ("ttgan", "cttgan" or "timegan") on ``real``; returns the run directory."""
-    preset = cfg.timegan_preset if model == "timegan" else cfg.gan_preset
-    overrides = dict(cfg.gan_args)
-    tcfg = make_config(model, preset, seq_len=cfg.window, iterations=cfg.gan_iterations, seed=seed, out=str(out),
-                       device=cfg.device, threads=cfg.threads or None, label_key=label, **overrides)
-    return train(tcfg, data=p.window_set(real, label), progress=False)
+    """Train ``model`` ("ttgan", "cttgan" or "timegan") on ``real``; returns the run directory.
+
+    The GANs take no mask, so only the windows of ``real`` with every value observed are used."""
+    base = cfg.timegan if model == "timegan" else cfg.gan
+    tcfg = replace(base, model=model, seq_len=cfg.window, seed=seed, out=str(out), device=cfg.device,
+                   threads=cfg.threads or base.threads, label_key=label)
+    return train(tcfg, data=p.window_set(real.complete(), label), progress=False)
 
 
 def sample_windows(run_dir: Path, n: int, seed: int, label: Any = None) -> np.ndarray:
