@@ -63,7 +63,8 @@ def test_experiment_a_writes_tables_figures_and_every_number(tiny_a):
     T, stride = 12, 3
     per_episode = -(-T // stride)  # test windows (stride 3) holding one given step: ceil(12 / 3) = 4
     assert win["dropped_missing_input"] == 4 * per_episode and win["dropped_by_input"] == {"flex": 4 * per_episode}
-    assert win["used"] == sum(win["used_by_split"].values()) and win["used_fraction"] > 0.9
+    assert win["used"] == sum(win["used_by_split"].values())
+    assert win["used_fraction"] == pytest.approx(win["used"] / (win["used"] + win["dropped_missing_input"]))
     assert 0 < win["targets_masked_fraction"]["markers"] < 0.05 and 0 < win["targets_masked_fraction"]["force"] < 0.05
     observed = {r["observed"]["force"] for r in runs}
     assert len(observed) == 1 and observed.pop() < overall["test_windows"] * T * 2  # masked values left out
@@ -132,3 +133,10 @@ def test_merging_single_seed_results_gives_the_same_tables_and_comparisons(tiny_
     assert merged["config"]["runs"] == 2 and "Mixed vs Half" in (tmp_path / "m" / "summary.md").read_text()
     # The same seed twice, or different configs, cannot be merged.
     assert merge_main([str(tmp_path / "x"), str(tmp_path / "s0"), str(tmp_path / "s0")]) == 2
+
+
+def test_unknown_augmentation_is_refused_before_any_work(finger, tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["a", "--data", str(finger), "--preset", "tiny", "--augmentations", "jitter,warp9", "--out", str(tmp_path)])
+    assert e.value.code == 2 and "unknown augmentation(s) ['warp9']" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())

@@ -24,6 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--test-samples", type=int, help="test samples per scenario")
     p.add_argument("--augmentations", help="comma-separated psg.augment methods to compare (default: the preset's, "
                    "all of them)")
+    p.add_argument("--no-predictive", action="store_true",
+                   help="experiment A: skip TimeGAN, the predictive scores and t-SNE (the NRMSE tables are unchanged)")
     p.add_argument("--device", help="torch device, e.g. cuda")
     p.add_argument("--keep-generators", action="store_true", help="keep the GAN runs under REPORT_DIR/generators")
     a = p.parse_args(argv)
@@ -34,7 +36,8 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             p.error(f"unknown augmentation(s) {unknown}; choose from {', '.join(METHODS)}")
     cfg = make_config(a.preset, runs=a.runs, seed=a.seed, train_samples=a.train_samples,
-                      test_samples=a.test_samples, device=a.device, augmentations=augmentations)
+                      test_samples=a.test_samples, device=a.device, augmentations=augmentations,
+                      predictive=False if a.no_predictive else None)
     try:
         report = run_experiment(a.experiment, a.data, cfg, a.out, keep_generators=a.keep_generators)
     except ExperimentError as e:

@@ -34,6 +34,7 @@ class ExperimentConfig:
     # TTGAN / CTTGAN training (model, seq_len = window, seed, out, device, threads, label_key set per call).
     gan: TrainConfig = field(default_factory=lambda: make_gan_config("ttgan", "ttgan-paper"))
     timegan: TrainConfig = field(default_factory=lambda: make_gan_config("timegan", "timegan-paper"))  # the TimeGAN comparison
+    predictive: bool = True  # experiment A: also train TimeGAN, score both GANs' TSTR predictive scores, t-SNE
     predictive_epochs: int = 100  # epochs of the TTGAN-protocol predictive score
     predictive_iterations: int = 5000  # iterations of the TimeGAN-protocol predictive score
     fractions: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125)  # compensation: shares of the training data kept

@@ -123,7 +123,7 @@ def run_a(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
                 log(f"  {cond:<20} " + "  ".join(f"{g} {v:.2f} %" for g, v in scored.nrmse.items()))
                 if group == "Overall" and r == 0 and cond in ("Complete", "Half", "Mixed"):
                     result["examples"][cond] = scored.prediction
-            if group == "Overall":
+            if group == "Overall" and cfg.predictive:
                 log(f"A / Overall / run {r + 1}: TimeGAN on Half, predictive scores")
                 timegan = train_generator(q, q.half, cfg, "timegan", seed, gen_dir / f"a_overall_timegan_{seed}")
                 tg = sample_windows(timegan, len(q.half), seed)

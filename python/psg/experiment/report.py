@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -113,7 +114,7 @@ def _trace(p: Prepared, cols: list[int]) -> np.ndarray:
     (a force plot of free bending would show only sensor noise, a marker plot of tip contact nothing)."""
     last = p.test.x[:, -1][:, cols]  # (n, len(cols)) last step of each window
     episodes = np.unique(p.test.episode)
-    spread = [last[p.test.episode == ep].var(axis=0).sum() if (p.test.episode == ep).sum() > 1 else -1.0
+    spread = [np.nansum(np.nanvar(last[p.test.episode == ep], axis=0)) if (p.test.episode == ep).sum() > 1 else -1.0
               for ep in episodes]
     ep = episodes[int(np.argmax(spread))]
     idx = np.flatnonzero(p.test.episode == ep)
@@ -127,10 +128,11 @@ def _per_step(p: Prepared, idx: np.ndarray, values: np.ndarray, skip: int = 0) -
     T = p.test.x.shape[1]
     first, last = int(p.test.start[idx].min()), int(p.test.start[idx].max()) + T
     out = np.full((last - first, values.shape[2]), np.nan)
+    covered = np.zeros(last - first, dtype=bool)  # by a window (a value in it may still be NaN: not observed)
     for i in idx[::-1]:  # later windows first, so an earlier one overwrites the steps they share
         k = int(p.test.start[i]) - first
         out[k + skip:k + T] = values[i, skip:]
-    covered = ~np.isnan(out).any(axis=1)
+        covered[k + skip:k + T] = True
     return np.arange(first, last)[covered], out[covered]
 
 
@@ -197,7 +199,7 @@ def figures_a(p: Prepared, examples: dict[str, np.ndarray], fig_dir: Path) -> di
         points: dict[str, list[int]] = {}
         for c in mcols:
             points.setdefault(p.feature_names[c].rsplit("_", 1)[0], []).append(c)
-        var = mtruth.var(axis=0)
+        var = np.nanvar(mtruth, axis=0)  # NaN: a marker not observed
         best = max(points.values(), key=lambda cs: var[cs].sum())
         cols = sorted(sorted(best, key=lambda c: -var[c])[:2]) if len(best) >= 2 else mcols[:2]
         fig, ax = plt.subplots(figsize=(6, 6))
@@ -222,7 +224,7 @@ def figures_a(p: Prepared, examples: dict[str, np.ndarray], fig_dir: Path) -> di
     for cond in shown:
         err = np.linalg.norm(preds[cond][zoom][:, first] - truth[zoom][:, first], axis=1)
         (line,) = ax.plot(*_broken(t, err, step=dt), lw=1, label=cond)
-        worst = np.argsort(err)[-5:]
+        worst = np.argsort(np.where(np.isnan(err), -np.inf, err))[-5:]  # NaN: truth not observed
         ax.plot(t[worst], err[worst], "v", color=line.get_color(), ms=8, label=f"{cond}: 5 worst points")
     ax.set_xlabel("time in the episode [s]")
     ax.set_ylabel(f"|error| of {names[0]} [{unit}]")
@@ -280,8 +282,14 @@ def _jsonable(x: Any) -> Any:
 
 def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, result: dict[str, Any],
           seconds: float) -> Path:
-    """Write report.md, results.json and the figures; returns the report path."""
+    """Write results.json (first: a figure that fails loses no number), report.md and the figures; returns
+    the report path."""
     out.mkdir(parents=True, exist_ok=True)
+    payload = {"experiment": experiment, "data": data_dir, "config": cfg.to_dict(), "seconds": round(seconds, 1),
+               "feature_names": p.feature_names, "groups": p.groups,
+               "result": {k: v for k, v in result.items() if k not in ("examples", "tsne_sets")}}
+    (out / "results.json").write_text(json.dumps(_jsonable(payload), indent=1) + "\n")
+
     fig_dir = out / "figures"
     groups = list(p.target_cols)
     lines = [f"# psg experiment {experiment.upper()}", "",
@@ -338,7 +346,9 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
                 pca_tsne_plots(sets["real"], sets[name], fig_dir / f"tsne_{name.lower()}", n=n, seed=cfg.seed,
                                perplexity=float(min(40, max(2, 2 * n // 3 - 1))))
                 lines += [f"![t-SNE, real Half vs {name}](figures/tsne_{name.lower()}/tsne.png)", ""]
-        figs = figures_a(p, result["examples"], fig_dir) if result["examples"] else {}
+        with warnings.catch_warnings():  # nanvar over a marker never observed in a window warns; it is a gap
+            warnings.simplefilter("ignore", RuntimeWarning)
+            figs = figures_a(p, result["examples"], fig_dir) if result["examples"] else {}
         lines += [f"![{k}]({v})" for k, v in figs.items()] + [""]
     elif experiment == "compensation":
         lines += ["## NRMSE against the amount of original data", ""]
@@ -367,8 +377,4 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
         lines += [_steps_note(cfg), ""]
     report = out / "report.md"
     report.write_text("\n".join(lines) + "\n")
-    payload = {"experiment": experiment, "data": data_dir, "config": cfg.to_dict(), "seconds": round(seconds, 1),
-               "feature_names": p.feature_names, "groups": p.groups,
-               "result": {k: v for k, v in result.items() if k not in ("examples", "tsne_sets")}}
-    (out / "results.json").write_text(json.dumps(_jsonable(payload), indent=1) + "\n")
     return report
