@@ -2,7 +2,7 @@
 exactly the real windows a condition is allowed to see."""
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -10,17 +10,17 @@ import numpy as np
 
 from psg.gan.generate import load_run
 from psg.gan import checkpoint
-from psg.gan.train import TrainConfig, config_from_checkpoint, make_config, resume, train
+from psg.gan.train import TrainConfig, config_from_checkpoint, resume, train
 
 from .data import ExperimentError, Prepared, Windows
 
 
 def generator_config(cfg: Any, model: str, seed: int = 0, out: Path = Path("."), label: str | None = None) -> TrainConfig:
-    """The TrainConfig an experiment gives ``model``: its preset, then the experiment's overrides."""
-    preset = cfg.timegan_preset if model == "timegan" else cfg.gan_preset
-    overrides = dict(cfg.gan_args)
-    return make_config(model, preset, seq_len=cfg.window, iterations=cfg.gan_iterations, seed=seed, out=str(out),
-                       device=cfg.device, threads=cfg.threads or None, label_key=label, **overrides)
+    """The TrainConfig an experiment gives ``model``: its nested GAN config, with the experiment's window,
+    seed, device and threads."""
+    base = cfg.timegan if model == "timegan" else cfg.gan
+    return replace(base, model=model, seq_len=cfg.window, seed=seed, out=str(out), device=cfg.device,
+                   threads=cfg.threads or base.threads, label_key=label)
 
 
 def describe_generator(cfg: Any, model: str) -> str:
@@ -37,15 +37,18 @@ def describe_generator(cfg: Any, model: str) -> str:
 
 def train_generator(p: Prepared, real: Windows, cfg: Any, model: str, seed: int, out: Path,
                     label: str | None = None) -> Path:
-    """Train ``model`` ("ttgan", "cttgan" or "timegan") on ``real``; returns the run directory."""
+    """Train ``model`` ("ttgan", "cttgan" or "timegan") on ``real``; returns the run directory.
+
+    The GANs take no mask, so only the windows of ``real`` with every value observed are used."""
     tcfg = generator_config(cfg, model, seed, out, label)
+    data = p.window_set(real.complete(), label)
     if (out / "checkpoints" / checkpoint.LAST).exists():  # an interrupted experiment's run: continue it
         saved = asdict(config_from_checkpoint(checkpoint.load(out)))
         if {k: v for k, v in saved.items() if k not in ("out", "device")} != \
                 {k: v for k, v in asdict(tcfg).items() if k not in ("out", "device")}:
             raise ExperimentError(f"{out} holds a GAN run of another configuration; remove it or choose another --out")
-        return resume(out, data=p.window_set(real, label), progress=False)
-    return train(tcfg, data=p.window_set(real, label), progress=False)
+        return resume(out, data=data, progress=False)
+    return train(tcfg, data=data, progress=False)
 
 
 def sample_windows(run_dir: Path, n: int, seed: int, label: Any = None) -> np.ndarray:
