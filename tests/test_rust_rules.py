@@ -26,6 +26,7 @@ def test_every_feature_maps_onto_a_column_the_rigs_sampler_has(name: str) -> Non
     assert set(sources.values()) <= set(sampler.columns), sorted(set(sources.values()) - set(sampler.columns))
     mapper = RowMapper(robot.layout, list(sampler.columns), list(sampler.sources), sources, robot.n_channels)
     assert mapper.unmapped == []
+    assert set(native.duty_columns(robot.n_channels)) <= set(sampler.columns), "the commanded duties are recorded"
 
 
 def test_an_unknown_robot_is_a_config_error_naming_the_known_ones() -> None:

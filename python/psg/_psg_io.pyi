@@ -92,6 +92,10 @@ def feature_columns(robot: str) -> dict[str, str]:
     """Feature name -> the sampler column it is recorded from (``pressure_1`` ->
     ``psoc.pressure0_kpa``). ConfigError for an unknown robot."""
 
+def duty_columns(n_channels: int) -> list[str]:
+    """The sampler columns of the duties last commanded to each channel (``psoc.cmd_duty0`` ...).
+    ConfigError outside 1..6."""
+
 # --- end rules ---
 
 # --- protocol ---

@@ -84,6 +84,15 @@ impl RigLayout {
     }
 }
 
+/// The sampler columns of the duties last commanded to each of `n_channels`
+/// channels (`psoc.cmd_duty0` ...), recorded as the dataset's `duty_i` columns.
+pub fn commanded_duty_columns(n_channels: usize) -> Vec<String> {
+    channel_names(n_channels)[5 * n_channels..6 * n_channels]
+        .iter()
+        .map(|c| format!("psoc.{c}"))
+        .collect()
+}
+
 /// The mocap channel of one marker coordinate (1-based finger and marker), as
 /// the NatNet source names it.
 pub fn marker_channel(finger: usize, marker: usize, axis: &str) -> String {
@@ -117,5 +126,9 @@ mod tests {
             ("marker_f1_m01_z".into(), "mocap.f1_m01_z_mm".into())
         );
         assert!(rig_features("octopus").is_none());
+        assert_eq!(
+            commanded_duty_columns(2),
+            vec!["psoc.cmd_duty0", "psoc.cmd_duty1"]
+        );
     }
 }

@@ -65,7 +65,8 @@ fn a_silent_device_is_a_typed_timeout() {
         "{err}"
     );
     assert!(err.to_string().contains("GET_INFO"));
-    stop.send(()).unwrap();
+    // The failed handshake dropped the host end, so the device thread may have ended already.
+    let _ = stop.send(());
     thread.join().unwrap();
 }
 

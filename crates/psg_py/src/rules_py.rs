@@ -1,10 +1,10 @@
 //! Rules Python needs that are defined once in `psg_io`, exported as data:
 //! the sampler's row-flag bits (`ROW_FLAGS`), the features a rig records and
-//! their sampler columns (`feature_names`, `feature_columns`), the load cell's
+//! their sampler columns (`feature_names`, `feature_columns`, `duty_columns`), the load cell's
 //! channels (`LOADCELL_CHANNELS`) and the ModemManager hint
 //! (`MODEM_MANAGER_HINT`). Python reads these instead of copying them, and
 //! tests/test_stubs.py fails if the stub and the module disagree.
-use psg_io::features::{rig_features, ROBOTS};
+use psg_io::features::{commanded_duty_columns, rig_features, ROBOTS};
 use psg_io::loadcell;
 use psg_io::sampler::row_flags;
 use psg_io::transport::MODEM_MANAGER_HINT;
@@ -38,6 +38,18 @@ fn feature_columns<'py>(py: Python<'py>, robot: &str) -> PyResult<Bound<'py, PyD
     Ok(d)
 }
 
+/// The sampler columns of the commanded duties of `n_channels` channels (`psoc.cmd_duty0` ...).
+#[pyfunction]
+fn duty_columns(n_channels: usize) -> PyResult<Vec<String>> {
+    if !(1..=psg_io::protocol::MAX_CHANNELS).contains(&n_channels) {
+        return Err(config_error(format!(
+            "n_channels = {n_channels} is outside 1..={}",
+            psg_io::protocol::MAX_CHANNELS
+        )));
+    }
+    Ok(commanded_duty_columns(n_channels))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let flags = PyDict::new(m.py());
     for (name, bits) in row_flags::ALL {
@@ -48,5 +60,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MODEM_MANAGER_HINT", MODEM_MANAGER_HINT)?;
     m.add_function(wrap_pyfunction!(feature_names, m)?)?;
     m.add_function(wrap_pyfunction!(feature_columns, m)?)?;
+    m.add_function(wrap_pyfunction!(duty_columns, m)?)?;
     Ok(())
 }

@@ -306,7 +306,7 @@ impl PySampler {
         self.sources.clone()
     }
 
-    /// The board's INFO plus the safety limit and calibration hash (and,
+    /// The board's INFO plus the safety limit and calibration board name (and,
     /// after start, the captured atmospheric reference); None without a device.
     #[getter]
     fn info<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyDict>> {

@@ -27,7 +27,7 @@ from psg.dataset.schema import (
     QualitySpec,
     source_stale_flag,
 )
-from psg._psg_io import ROW_FLAGS
+from psg._psg_io import ROW_FLAGS, duty_columns
 from psg.collect.robots import ROBOTS, sampler_sources
 from psg.dataset.features import FeatureLayout
 
@@ -63,7 +63,7 @@ class RowMapper:
         owner = [self.feature_sources.get(n, ".").split(".", 1)[0] for n in self.layout.names]
         # per sampler source: which features belong to it (made NaN when it is stale)
         self._source_feats = [np.array([o == s for o in owner]) for s in self.sources]
-        self._duty_cols = [pos.get(f"psoc.cmd_duty{i}", -1) for i in range(self.duty_channels)]
+        self._duty_cols = [pos.get(c, -1) for c in duty_columns(self.duty_channels)]
         self.first_tick: int | None = None
         self.next_frame = 0
         self.t0: float | None = None  # host time of the first row, s
