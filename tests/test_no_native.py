@@ -109,9 +109,10 @@ def test_native_only_commands_name_what_to_install() -> None:
 
 
 def test_needs_native_converts_only_native_import_errors(monkeypatch: pytest.MonkeyPatch) -> None:
-    with pytest.raises(NativeModuleMissing, match="the widget needs the native extension"):
+    monkeypatch.setitem(sys.modules, "psg._psg_io", None)  # never built
+    with pytest.raises(NativeModuleMissing, match="the widget needs the native extension psg._psg_io, which is not"):
         with needs_native("the widget"):
-            raise ModuleNotFoundError("No module named 'psg._psg_io'", name="psg._psg_io")
+            from psg._psg_io import dtw  # noqa: F401
     monkeypatch.setitem(sys.modules, "psg._psg_io", types.ModuleType("psg._psg_io"))  # a build without the name
     with pytest.raises(NativeModuleMissing, match="needs a newer build"):
         with needs_native("the widget"):
