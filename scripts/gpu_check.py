@@ -42,7 +42,7 @@ PAPER_FEATURES = 99  # the paper's data: 99 features per step
 # On the CPU the steps are tiny and the imports dominate; on a GPU the bench and the quality run do.
 SCHEDULES = {
     "cuda": {"environment": 0.15, "cuda_tests": 0.40, "bench": 0.62, "train": 0.78, "generate": 0.82, "evaluate": 0.93},
-    "cpu": {"environment": 0.70, "cuda_tests": 0.74, "bench": 0.81, "train": 0.89, "generate": 0.92, "evaluate": 0.97},
+    "cpu": {"environment": 0.70, "cuda_tests": 0.74, "bench": 0.81, "train": 0.89, "generate": 0.92, "evaluate": 0.95},
 }
 STEPS = tuple(SCHEDULES["cuda"])
 # What the quick steps run at, per device.
@@ -420,4 +420,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    status = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)  # skip torch's teardown (seconds on a busy machine): the report is out, every file closed
