@@ -54,9 +54,10 @@ def test_library_call_in_a_thread_runs_without_signal_handlers(tmp_path: Path) -
     import threading
 
     done: list[Path] = []
+    before = signal.getsignal(signal.SIGINT)
     cfg = T.make_config("timegan", "tiny", data="sines", out=str(tmp_path / "r"), iterations=2)
     t = threading.Thread(target=lambda: done.append(T.train(cfg, progress=False)))
     t.start()
     t.join(timeout=300)
     assert done and checkpoint.load(done[0])["step"] == 6
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # nothing left behind
+    assert signal.getsignal(signal.SIGINT) is before  # nothing left behind

@@ -61,6 +61,12 @@ def read_recording(path: str | Path) -> Recording:
     return reader_for(path)(path)
 
 
+def _refuse_pickle(path: Path, head: bytes) -> None:
+    """``PickleRefusedError`` if the file's first two bytes are a pickle's (protocol 2 to 5)."""
+    if head[:1] == b"\x80" and head[1:2] and head[1:2] in b"\x02\x03\x04\x05":
+        raise PickleRefusedError(path, None, f"this looks like a pickle (protocol {head[1]}): {PICKLE_WHY}")
+
+
 def reader_for(path: Path) -> Callable[[Path], Recording]:
     """The reader of ``path`` (cheap: looks at the suffix and, for an unknown one, two bytes)."""
     suffix = path.suffix.lower()
@@ -76,9 +82,7 @@ def reader_for(path: Path) -> Callable[[Path], Recording]:
 
         return read_mat
     with open(path, "rb") as f:
-        head = f.read(2)
-    if head[:1] == b"\x80" and head[1:2] in b"\x02\x03\x04\x05":
-        raise PickleRefusedError(path, None, f"this looks like a pickle (protocol {head[1]}): {PICKLE_WHY}")
+        _refuse_pickle(path, f.read(2))
     raise SourceFileError(path, None, f"unsupported format {suffix or '(no suffix)'!r}: use .csv, .parquet, .npy, .npz or .mat")
 
 
@@ -196,6 +200,7 @@ def load_npy(path: Path, mmap_mode: str | None = None) -> np.ndarray:
     except OSError as e:
         raise SourceFileError(path, None, f"cannot read ({e.strerror or e})") from None
     if head != NPY_MAGIC:
+        _refuse_pickle(path, head)  # a pickle named .npy: say so
         raise SourceFileError(path, None, "not a NumPy .npy file (it does not start with the .npy header); "
                               "save the array with numpy.save")
     try:
