@@ -142,5 +142,8 @@ fn tcp_refused_is_not_found() {
     assert!(matches!(err, TransportError::NotFound { .. }), "{err}");
     // the hint is about a listener, not about plugging in a device
     let msg = err.to_string();
-    assert!(msg.contains("connection refused") && !msg.contains("plugged"), "{msg}");
+    assert!(
+        msg.contains("connection refused") && !msg.contains("plugged"),
+        "{msg}"
+    );
 }
