@@ -48,25 +48,26 @@ class ExperimentConfig:
         return asdict(self)
 
 
-# The inference training protocol every preset shares (measured on emulator data, docs/experiments.md): AdamW,
-# 2 warm-up epochs then cosine decay to 2 % of the peak lr over the whole budget, gradient norm clipped at 1,
-# early stopping with the best validation weights restored. Every training set gets the same optimiser steps.
+# Inference training: AdamW, early stopping on the shared real validation block with the best weights restored,
+# the same optimiser steps for every training set. The default schedule (2 warm-up epochs, cosine decay, gradient
+# norm clipped at 1) is InferenceTrainConfig's; `quick` overrides it with what measured best (docs/experiments.md).
 PRESETS: dict[str, dict[str, Any]] = {
     # The paper's sizes and full training; meant for a GPU.
     "paper": dict(threads=0, inference=dict(preset="paper", max_epochs=100, batches_per_epoch=100, batch_size=128,
                                             lr=3e-3, patience=20)),
     # The paper's split (first 9000 / last 3000 samples per scenario, the last 900 training samples the
     # validation block) with CPU-sized models. The inference model is trained on Overall only (per-scenario
-    # rows score those models on each scenario's test windows): 25 epochs of 40 mini-batches of 64 for every
-    # set (1000 AdamW steps, peak lr 3e-3; a step of 64 costs 1.4x one of 32 on a CPU core, so this sees about
-    # the windows of the former 2250 steps of 32 at half the cost). 3 runs: 5 do not fit in 20 minutes on a
-    # shared 2-core machine (docs/experiments.md). The GANs' recurrent nets cost about 0.1 s (TTGAN) / 0.2 s (TimeGAN)
+    # rows score those models on each scenario's test windows), every set with the same optimiser steps
+    # (45 epochs x 50 mini-batches of 32 = 2250 steps, constant lr 6e-3, no clipping: on emulator data this
+    # scored best; warm-up + cosine at peak 3e-3 with clipping under-trained, docs/experiments.md). 3 runs: 5 do not fit in 20 minutes on 2 cores (about 13 CPU minutes per seed,
+    # docs/experiments.md). The GANs' recurrent nets cost about 0.1 s (TTGAN) / 0.2 s (TimeGAN)
     # per step on one core, so 120 iterations per phase (24-step windows, TimeGAN's length) is what fits: far
     # too few for good synthetic data.
     "quick": dict(
         window=24, train_samples=9000, val_samples=900, test_samples=3000, stride=2, test_stride=4, runs=3,
         per_scenario=False,
-        inference=dict(preset="quick", max_epochs=25, batches_per_epoch=40, batch_size=64, lr=3e-3, patience=10),
+        inference=dict(preset="quick", max_epochs=45, batches_per_epoch=50, batch_size=32, lr=6e-3, schedule="constant",
+                       warmup_epochs=0.0, grad_clip=0.0, patience=8),
         gan=dict(preset="tiny", iterations=120, batch_size=64, log_every=50, checkpoint_every=0,
                  model_args=dict(hidden=24, d_model=32, n_blocks=1, n_heads=2, d_ff=64)),
         timegan=dict(preset="tiny", iterations=120, batch_size=64, log_every=50, checkpoint_every=0,

@@ -80,7 +80,8 @@ def _windows_lines(w: dict[str, Any]) -> list[str]:
 def _steps_note(cfg: Any) -> str:
     inf = cfg.inference
     protocol = (f"AdamW, peak lr {inf.lr:g}, {inf.schedule} schedule after {inf.warmup_epochs:g} warm-up epochs, "
-                f"gradient norm clipped at {inf.grad_clip:g}, early stopping (patience {inf.patience}) on the shared "
+                + (f"gradient norm clipped at {inf.grad_clip:g}" if inf.grad_clip > 0 else "no gradient clipping")
+                + f", early stopping (patience {inf.patience}) on the shared "
                 "real validation windows with the best weights restored")
     if inf.batches_per_epoch:
         return (f"Every training set gets the same optimiser steps: {inf.batches_per_epoch} mini-batches of "
