@@ -11,6 +11,7 @@ A checkpoint is one ``torch.save`` file holding only tensors and plain Python va
     rng             {"torch": ByteTensor, "batch": ByteTensor, "numpy": dict, "python": tuple}
     scaler          MinMaxScaler.state_dict()
     data            feature names, units, label names, fps, ... of the training data
+    train_state     the loop's own state: phase starts, early-stop counters, best quality, timings
 
 Loading always uses ``torch.load(weights_only=True)``; a file that needs any other class to unpickle is
 refused with :class:`CheckpointError` and nothing in it is executed.
@@ -63,14 +64,24 @@ def set_rng_state(state: dict[str, Any], batch_generator: torch.Generator) -> No
     random.setstate((version, tuple(internal), gauss))
 
 
-def save(path: Path, *, step: int, config: dict[str, Any], model: torch.nn.Module,
-         optimizers: dict[str, torch.optim.Optimizer], batch_generator: torch.Generator,
-         scaler: dict[str, Any], data: dict[str, Any]) -> Path:
-    """Write a checkpoint atomically (temporary file, then rename) and return its path."""
+def save(path: Path, *, step: int, config: dict[str, Any], model: torch.nn.Module | dict[str, Any],
+         optimizers: dict[str, torch.optim.Optimizer | dict[str, Any]], scaler: dict[str, Any], data: dict[str, Any],
+         batch_generator: torch.Generator | None = None, rng: dict[str, Any] | None = None,
+         train_state: dict[str, Any] | None = None) -> Path:
+    """Write a checkpoint atomically (temporary file, then rename) and return its path.
+
+    ``model`` and ``optimizers`` may be modules or already-taken state dicts, and ``rng`` an already-taken
+    :func:`rng_state`, so that a copy frozen in the training thread can be written from another thread.
+    """
+    if rng is None:
+        if batch_generator is None:
+            raise ValueError("give batch_generator or rng")
+        rng = rng_state(batch_generator)
     payload = {
         "format": FORMAT, "version": psg.__version__, "step": int(step), "config": config,
-        "model": model.state_dict(), "optimizers": {k: o.state_dict() for k, o in optimizers.items()},
-        "rng": rng_state(batch_generator), "scaler": scaler, "data": data,
+        "model": model if isinstance(model, dict) else model.state_dict(),
+        "optimizers": {k: o if isinstance(o, dict) else o.state_dict() for k, o in optimizers.items()},
+        "rng": rng, "scaler": scaler, "data": data, "train_state": train_state or {},
     }
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")

@@ -44,6 +44,7 @@ class WindowSet:
     fps: float | None = None  # sampling rate in Hz, when known
     groups: dict | None = None  # psg.dataset feature groups ({"inputs": [...], "targets": {...}}), when known
     source: str = ""  # where the windows came from (for the run's record)
+    gaps: bool = False  # NaN marks a missing value (trained with masked losses); inf is never allowed
 
     def __post_init__(self) -> None:
         if self.windows.ndim != 3:
@@ -52,8 +53,9 @@ class WindowSet:
             self.units = [""] * self.windows.shape[2]
         if len(self.feature_names) != self.windows.shape[2] or len(self.units) != self.windows.shape[2]:
             raise DataError("feature_names and units must name every feature")
-        if not np.isfinite(self.windows).all():
-            raise DataError(f"{self.source or 'data'}: windows contain NaN or inf")
+        bad = np.isinf(self.windows).any() if self.gaps else not np.isfinite(self.windows).all()
+        if bad:
+            raise DataError(f"{self.source or 'data'}: windows contain {'inf' if self.gaps else 'NaN or inf'}")
 
 
 def sine_windows(n: int = 10_000, seq_len: int = 24, dim: int = 5, seed: int = 0) -> np.ndarray:
@@ -130,12 +132,23 @@ def stocks_csv() -> Path:
     return Path(env) if env else (REPO_ROOT / STOCKS_CSV).resolve()
 
 
-def dataset_windows(root: Path, seq_len: int, label_key: str | None, seed: int = 0) -> WindowSet:
-    """Windows (stride 1) of every episode of a psg data set, labelled by ``episode.meta[label_key]``."""
+MIN_OBSERVED = 0.5  # a window with gaps is kept when at least this fraction of its values is observed
+
+
+def dataset_windows(root: Path, seq_len: int, label_key: str | None, seed: int = 0,
+                    keep_gaps: bool = False) -> WindowSet:
+    """Windows (stride 1) of every episode of a psg data set, labelled by ``episode.meta[label_key]``.
+
+    ``keep_gaps`` keeps windows with missing values (NaN) when at least ``MIN_OBSERVED`` of their values
+    are observed and every feature is observed somewhere in them; otherwise only complete windows are used.
+    """
     ds = psgds.load(root)
     parts, raw_labels = [], []
     for ep in ds.episodes:
-        w = psgds.episode_windows([ep.data], seq_len, drop_nan=True).astype(np.float32)  # (n, T, F)
+        w = psgds.episode_windows([ep.data], seq_len, drop_nan=not keep_gaps).astype(np.float32)  # (n, T, F)
+        if keep_gaps and len(w):
+            observed = ~np.isnan(w)
+            w = w[(observed.mean(axis=(1, 2)) >= MIN_OBSERVED) & observed.any(axis=1).all(axis=1)]
         if not len(w):
             continue
         parts.append(w)
@@ -152,11 +165,16 @@ def dataset_windows(root: Path, seq_len: int, label_key: str | None, seed: int =
     names = list(ds.feature_names)
     return WindowSet(windows[order], names, units=[ds.units.get(n, "") for n in names],
                      labels=None if labels is None else labels[order], label_names=label_names,
-                     label_key=label_key, fps=float(ds.fps), groups=ds.groups, source=str(root))
+                     label_key=label_key, fps=float(ds.fps), groups=ds.groups, source=str(root),
+                     gaps=bool(np.isnan(windows).any()))
 
 
-def load_windows(spec: str, seq_len: int, *, label_key: str | None = None, seed: int = 0) -> WindowSet:
-    """Resolve a ``--data`` argument (see the module docstring) into windows of ``seq_len`` steps."""
+def load_windows(spec: str, seq_len: int, *, label_key: str | None = None, seed: int = 0,
+                 keep_gaps: bool = False) -> WindowSet:
+    """Resolve a ``--data`` argument (see the module docstring) into windows of ``seq_len`` steps.
+
+    ``keep_gaps``: a data set's windows with missing values are kept (see :func:`dataset_windows`).
+    """
     if spec == "sines":
         return WindowSet(sine_windows(seq_len=seq_len, seed=seed), [f"sine_{i}" for i in range(5)], source="sines")
     if spec == "stocks":
@@ -165,7 +183,7 @@ def load_windows(spec: str, seq_len: int, *, label_key: str | None = None, seed:
         return ws
     path = Path(spec)
     if path.is_dir():
-        return dataset_windows(path, seq_len, label_key, seed)
+        return dataset_windows(path, seq_len, label_key, seed, keep_gaps)
     if path.suffix.lower() == ".csv":
         return csv_windows(path, seq_len, label_column=label_key, seed=seed)
     if path.suffix.lower() == ".npy":

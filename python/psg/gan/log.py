@@ -5,7 +5,8 @@ import csv
 from pathlib import Path
 from typing import Any
 
-LOSS_COLUMNS = ("step", "phase", "iteration", "e0", "gs", "g", "g_u", "g_u_e", "v", "e", "d", "d_stepped")
+LOSS_COLUMNS = ("step", "phase", "iteration", "e0", "gs", "g", "g_u", "g_u_e", "v", "e", "d", "d_stepped", "val",
+               "quality")
 
 
 class LossLog:

@@ -1,33 +1,46 @@
 """Train TimeGAN, TTGAN or CTTGAN with the TimeGAN protocol (three phases, five Adam optimisers).
 
     python -m psg.train timegan|ttgan|cttgan --data DIR|sines|stocks|FILE.csv [--preset P]
-        [--iterations N] [--device cpu|cuda] [--seed S] --out RUN_DIR
+        [--iterations N] [--budget-minutes M] [--device cpu|cuda] [--seed S] --out RUN_DIR
     python -m psg.train --resume RUN_DIR
     torchrun --nproc_per_node 2 -m psg.train ...      # DistributedDataParallel (gloo on CPU, nccl on GPU)
 
 A run directory holds ``config.json``, ``losses.csv`` and ``checkpoints/`` (``step_XXXXXXXX.pt`` every
 ``checkpoint_every`` steps and at the end, ``last.pt`` pointing at the newest). One *step* is one
-iteration of a phase; a run has 3 x ``iterations`` steps: embedding, supervised, joint.
+iteration of a phase; a run has at most 3 x ``iterations`` steps: embedding, supervised, joint.
+
+Stopping at quality (all optional, on in the ``cpu`` preset): a ``holdout`` fraction of the windows is
+kept out of training; the embedding and supervised phases end when their loss on it plateaus
+(``early_stop``); the joint phase scores the generator every ``quality_every`` steps against the held-out
+windows (:func:`quality_score`) and keeps the best model in ``checkpoints/best.pt``;
+``budget_minutes`` bounds the wall time (split across the phases, see :class:`Budget`).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
 import os
+import shutil
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 import torch.distributed as dist
+import torch.nn.functional as F
 
 from psg.gan import checkpoint
 from psg.gan.log import LossLog, loss_text, progress_bars
 from psg.gan.data import DataError, WindowSet, load_windows
 from psg.dataset import MinMaxScaler
 from psg.models import MODELS, build_model
+from psg.models.timegan import reconstruction_loss
 
 PHASES = ("embedding", "supervised", "joint")
 
@@ -53,11 +66,27 @@ class TrainConfig:
     label_key: str | None = None  # CTTGAN: episode-meta key (or CSV column) giving each window's class
     threads: int = 0  # torch CPU threads; 0 = torch's default
     model_args: dict[str, Any] = field(default_factory=dict)  # model-config overrides (hidden, cell, d_model...)
+    fast_step: bool = True  # the fused joint iteration (same losses as the reference one, fewer passes); False = reference
+    budget_minutes: float = 0.0  # wall-time budget of the whole run (0 = none: run the iterations)
+    budget_split: tuple[float, float] = (0.15, 0.10)  # budget shares of the embedding and supervised phases (max)
+    holdout: float = 0.0  # fraction of windows kept out of training for validation and quality (0 = TimeGAN: none)
+    early_stop: bool = False  # end embedding/supervised when the held-out loss stops improving
+    val_every: int = 50  # steps between held-out losses in the embedding and supervised phases
+    patience: int = 6  # held-out checks without a 1 % improvement before a phase ends
+    quality_every: int = 0  # joint steps between quality scores (0 = never; best.pt needs it)
+    snapshot_minutes: list[float] = field(default_factory=list)  # copy best.pt to best_at_<M>min.pt at these minutes
+    keep_gaps: bool = True  # data-set windows with NaN gaps are kept and trained with masked losses
+    tf32: bool = False  # CUDA: allow TF32 matmuls (ignored on the CPU)
+    amp: str = ""  # CUDA: "bf16" autocasts the forward passes (ignored on the CPU)
 
 
 PRESETS: dict[str, dict[str, Any]] = {
     "timegan-paper": dict(seq_len=24, batch_size=128, iterations=50_000, lr=1e-3, betas=(0.9, 0.999), eps=1e-8),
     "ttgan-paper": dict(seq_len=50, batch_size=256, iterations=10_000, lr=5e-4, betas=(0.9, 0.98), eps=1e-9),
+    # Chosen for quality per minute on 2 CPU cores; its deviations from TimeGAN are listed in docs/models.md.
+    "cpu": dict(seq_len=24, batch_size=64, iterations=20_000, lr=1e-3, betas=(0.9, 0.999), eps=1e-8,
+                holdout=0.1, early_stop=True, val_every=50, patience=6, quality_every=100, checkpoint_every=0,
+                log_every=50, model_args=dict(hidden=24, num_layers=3, d_model=64, n_blocks=2, n_heads=4, d_ff=128)),
     "tiny": dict(seq_len=8, batch_size=16, iterations=20, lr=1e-3, checkpoint_every=10, log_every=1, threads=1,
                  model_args=dict(hidden=8, d_model=16, n_blocks=1, n_heads=2, d_ff=32)),
 }
@@ -71,7 +100,83 @@ def make_config(model: str, preset: str | None = None, **overrides: Any) -> Trai
         raise ValueError(f"unknown preset {preset!r}; expected one of {sorted(PRESETS)}")
     values = {**PRESETS[preset], **{k: v for k, v in overrides.items() if v is not None}}
     values["model_args"] = {**PRESETS[preset].get("model_args", {}), **(overrides.get("model_args") or {})}
+    if values.get("budget_minutes") and not values.get("holdout"):  # a budget keeps the best model: it needs a score
+        values.setdefault("quality_every", 0)
+        values["holdout"] = 0.1
+        values["quality_every"] = values["quality_every"] or 100
     return TrainConfig(model=model, preset=preset, **values)
+
+
+def quality_score(real: np.ndarray, synthetic: np.ndarray) -> float:
+    """Cheap quality of synthetic windows against held-out real ones, both (n, T, F) in [0, 1]; 0 is best.
+
+    The sum of three deterministic statistics of :mod:`psg.metrics.stats`: marginal (histogram total
+    variation), autocorrelation and cross-feature correlation differences. No training, so it costs
+    milliseconds where the discriminative score costs a minute; docs/models.md shows how it ranks
+    checkpoints against the discriminative score.
+    """
+    from psg.metrics.stats import autocorrelation_score, correlation_score, marginal_score
+
+    return marginal_score(real, synthetic) + autocorrelation_score(real, synthetic) + correlation_score(real, synthetic)
+
+
+class Budget:
+    """Wall-time deadlines of the phases (seconds of run time, counted across resumes).
+
+    Embedding may use up to ``split[0]`` of the budget, supervised up to ``split[1]`` more from where
+    embedding ended (so an early stop hands its time on), and the joint phase the rest.
+    """
+
+    def __init__(self, minutes: float, split: tuple[float, float]):
+        self.total = 60.0 * minutes
+        self.split = split
+
+    def deadline(self, phase: int, phase_start_s: float) -> float:
+        if self.total <= 0:
+            return math.inf
+        if phase == 0:
+            return self.split[0] * self.total
+        if phase == 1:
+            return min(phase_start_s + self.split[1] * self.total, self.total)
+        return self.total
+
+
+def _cpu_copy(obj: Any) -> Any:
+    """A deep copy with every tensor detached onto the CPU, so a background write sees a frozen state."""
+    if isinstance(obj, torch.Tensor):
+        return obj.detach().to("cpu", copy=True)
+    if isinstance(obj, dict):
+        return {k: _cpu_copy(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(_cpu_copy(v) for v in obj)
+    return obj
+
+
+class CheckpointWriter:
+    """Writes checkpoints on one background thread so the loop does not wait for the disk."""
+
+    def __init__(self) -> None:
+        self.thread: threading.Thread | None = None
+        self.error: BaseException | None = None
+
+    def submit(self, work: Any) -> None:
+        self.wait()
+
+        def body() -> None:
+            try:
+                work()
+            except BaseException as exc:  # re-raised in the training thread by wait()
+                self.error = exc
+        self.thread = threading.Thread(target=body, name="psg-checkpoint", daemon=True)
+        self.thread.start()
+
+    def wait(self) -> None:
+        if self.thread is not None:
+            self.thread.join()
+            self.thread = None
+        if self.error is not None:
+            err, self.error = self.error, None
+            raise err
 
 
 class Trainer:
@@ -89,9 +194,14 @@ class Trainer:
         self.world = dist.get_world_size() if dist.is_initialized() else 1
         self.rank = dist.get_rank() if dist.is_initialized() else 0
         self.device = torch.device(cfg.device)
-        self.scaler = scaler or MinMaxScaler().fit(data.windows, data.feature_names)
-        self.x = torch.from_numpy(self.scaler.transform(data.windows).astype('float32')).to(self.device)  # (n, T, F) in [0, 1]
-        self.c = torch.from_numpy(data.labels).to(self.device) if conditional else None  # (n,) class ids
+        n_val = int(round(cfg.holdout * len(data.windows))) if cfg.holdout > 0 else 0
+        if n_val and len(data.windows) - n_val < 2:
+            raise DataError(f"{len(data.windows)} windows are too few to hold out {cfg.holdout:.0%} for validation")
+        n_train = len(data.windows) - n_val  # the loaders shuffle: the last n_val windows are held out
+        self.scaler = scaler or MinMaxScaler().fit(data.windows[:n_train], data.feature_names)
+        # (n, T, F) in [0, 1] with gaps filled by 0; the observed mask (None without gaps); labels (n,) or None
+        self.x, self.m, self.c = self._tensors(data.windows[:n_train], data.labels[:n_train] if conditional else None)
+        self.val = self._tensors(data.windows[n_train:], data.labels[n_train:] if conditional else None) if n_val else None
         torch.manual_seed(cfg.seed)  # identical initial weights in every process
         n_labels = len(data.label_names) if conditional else 0
         self.model = build_model(cfg.model, n_features=self.x.shape[2], seq_len=cfg.seq_len, n_labels=n_labels,
@@ -101,62 +211,193 @@ class Trainer:
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, find_unused_parameters=True)
         self.opts = {name: torch.optim.Adam(params, lr=cfg.lr, betas=tuple(cfg.betas), eps=cfg.eps)
                      for name, params in self.model.param_groups().items()}
+        self.opt_params = {name: [p for g in o.param_groups for p in g["params"]] for name, o in self.opts.items()}
         self.batches = torch.Generator().manual_seed(cfg.seed + 7919 * self.rank)  # batches and noise
+        self.pin = self.device.type == "cuda"  # noise is drawn on the host (same stream as the CPU) and copied async
         self.steps_done = 0
+        it = cfg.iterations
+        self.state: dict[str, Any] = {  # loop state that a checkpoint carries (plain values only)
+            "phase_starts": [0, it, 2 * it],  # global step at which each phase starts (moved by early stops)
+            "phase_start_s": [0.0, 0.0, 0.0],  # run time at which each phase started
+            "elapsed_s": 0.0,  # run time spent so far, over all calls
+            "stopped": ["", "", ""],  # why each phase ended: iterations, plateau or budget
+            "val_best": math.inf, "val_bad": 0,  # plateau detection of the current phase
+            "best_score": math.inf, "best_step": -1,  # the joint phase's best quality score and where
+            "snapshots_done": [],  # snapshot_minutes already written
+            "timings": {"embedding": 0.0, "supervised": 0.0, "joint": 0.0, "validation": 0.0, "quality": 0.0,
+                        "checkpoints": 0.0},  # seconds, where the time went
+        }
+
+    def _tensors(self, windows: np.ndarray, labels: np.ndarray | None
+                 ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
+        """Scaled windows on the device with gaps filled, their observed mask (None without gaps), labels."""
+        scaled = self.scaler.transform(windows).astype("float32")
+        observed = np.isfinite(scaled)
+        mask = None if observed.all() else torch.from_numpy(observed.astype("float32")).to(self.device)
+        x = torch.from_numpy(np.where(observed, scaled, 0.0).astype("float32")).to(self.device)
+        c = torch.from_numpy(labels).to(self.device) if labels is not None else None
+        return x, mask, c
 
     @property
     def total_steps(self) -> int:
-        return 3 * self.cfg.iterations
+        """Steps of the whole run (the maximum; fewer when a phase stops early)."""
+        return self.state["phase_starts"][2] + self.cfg.iterations
+
+    @property
+    def finished(self) -> bool:
+        return self.steps_done >= self.total_steps
 
     def where(self, step: int) -> tuple[str, int]:
         """(phase, iteration within the phase) of a 0-based global step."""
-        return PHASES[min(step // self.cfg.iterations, 2)], step % self.cfg.iterations
+        starts = self.state["phase_starts"]
+        p = 2 if step >= starts[2] else 1 if step >= starts[1] else 0
+        return PHASES[p], step - starts[p]
 
-    def batch(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
-        """A fresh random mini-batch of real windows (B, T, F), noise Z ~ U[0, 1) (B, T, F) and labels (B,)."""
+    def enter_phase(self, phase: int) -> None:
+        """Jump to the start of a phase (benchmarks and tests)."""
+        self.steps_done = self.state["phase_starts"][phase]
+
+    def end_phase(self, reason: str, now_s: float) -> None:
+        """End the current phase at the current step; the next one starts here."""
+        p = PHASES.index(self.where(self.steps_done - 1)[0])
+        self.state["stopped"][p] = reason
+        if p < 2:
+            starts = self.state["phase_starts"]
+            starts[p + 1] = self.steps_done
+            if p == 0:
+                starts[2] = self.steps_done + self.cfg.iterations
+            self.state["phase_start_s"][p + 1] = now_s
+            self.state["val_best"], self.state["val_bad"] = math.inf, 0
+        else:
+            self.state["phase_starts"][2] = self.steps_done - self.cfg.iterations  # total_steps = now
+
+    def batch(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
+        """A fresh random mini-batch: windows (B, T, F), noise Z ~ U[0, 1) (B, T, F), labels (B,), mask or None."""
         idx = torch.randperm(len(self.x), generator=self.batches)[: self.cfg.batch_size]
-        z = torch.rand(len(idx), *self.x.shape[1:], generator=self.batches).to(self.device)
-        idx = idx.to(self.device)
-        return self.x[idx], z, None if self.c is None else self.c[idx]
+        z = torch.rand(len(idx), *self.x.shape[1:], generator=self.batches)
+        if self.pin:
+            z, idx = z.pin_memory().to(self.device, non_blocking=True), idx.pin_memory().to(self.device, non_blocking=True)
+        return (self.x[idx], z, None if self.c is None else self.c[idx], None if self.m is None else self.m[idx])
 
-    def update(self, name: str, x: torch.Tensor, z: torch.Tensor | None, c: torch.Tensor | None) -> dict[str, float]:
+    def autocast(self) -> Any:
+        if self.cfg.amp == "bf16" and self.device.type == "cuda":
+            return torch.autocast("cuda", dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def _descend(self, name: str, loss: torch.Tensor) -> None:
         opt = self.opts[name]
-        loss, parts = self.net(name, x, z, c)
         opt.zero_grad(set_to_none=True)
         if self.world > 1:
             loss.backward()  # DDP all-reduces every gradient that this step produced
         else:
-            loss.backward(inputs=[p for g in opt.param_groups for p in g["params"]])  # only what this step moves
+            loss.backward(inputs=self.opt_params[name])  # only what this step moves
         opt.step()
+
+    def update(self, name: str, x: torch.Tensor, z: torch.Tensor | None, c: torch.Tensor | None,
+               m: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        with self.autocast():
+            loss, parts = self.net(name, x, z, c, m)
+        self._descend(name, loss)
         return parts
 
-    def joint_iteration(self) -> dict[str, float]:
-        parts: dict[str, float] = {}
+    def joint_iteration(self) -> dict[str, Any]:
+        """The reference joint iteration: each update is its own forward pass of the model."""
+        parts: dict[str, Any] = {}
         for _ in range(2):  # two generator/embedder updates per discriminator check
-            x, z, c = self.batch()
-            parts.update(self.update("generator", x, z, c))
-            parts.update(self.update("embedder", x, z, c))
-        x, z, c = self.batch()
-        with torch.no_grad():
-            d_loss, _ = self.model("discriminator", x, z, c)
+            x, z, c, m = self.batch()
+            parts.update(self.update("generator", x, z, c, m))
+            parts.update(self.update("embedder", x, z, c, m))
+        x, z, c, m = self.batch()
+        with torch.no_grad(), self.autocast():
+            d_loss, _ = self.model("discriminator", x, z, c, m)
         if self.world > 1:  # every process must take the same branch
             dist.all_reduce(d_loss)
             d_loss /= self.world
+        stepped = d_loss.item() > self.cfg.d_threshold  # the protocol's one host read per iteration
+        if stepped:
+            self.update("discriminator", x, z, c, m)
+        return {**parts, "d": d_loss.detach(), "d_stepped": float(stepped)}
+
+    def joint_iteration_fast(self) -> dict[str, Any]:
+        """The same mathematics as :meth:`joint_iteration`, with fewer and larger passes.
+
+        * The generator step moves only g and s, so e(X) and r(e(X)) are the same before and after it:
+          one embedder/recovery pass serves the generator's GS target and the embedder step.
+        * Calls of one net on different inputs are batched: s on [E^; H] and d on [H^; E^] (and on
+          [H; H^; E^] in the discriminator check); each loss still averages its own part.
+        * The discriminator check keeps its graph, so a discriminator step needs no second forward.
+        """
+        mdl, parts = self.model, {}
+        for _ in range(2):
+            x, z, c, m = self.batch()
+            B = len(x)
+            with self.autocast():
+                h = mdl.embedder(x)  # (B, T, H); kept for the embedder step
+                x_tilde = mdl.recovery(h)
+                target = h.detach()  # GS moves s only: its target is a constant here
+                e_hat = mdl.generate_latent(z, c)
+                s_out = mdl.supervisor(torch.cat([e_hat, target]))  # [s(E^); s(H)]
+                h_hat = s_out[:B]
+                gs = F.mse_loss(s_out[B:, :-1], target[:, 1:])
+                y = mdl.discriminate(torch.cat([h_hat, e_hat]), None if c is None else torch.cat([c, c]))
+                g_loss, g_parts = mdl.generator_loss(y[:B], y[B:], gs, mdl.recovery(h_hat), x, c, m)
+            self._descend("generator", g_loss)
+            with self.autocast():
+                e0 = reconstruction_loss(x_tilde, x, m)
+                e = e0 + 0.1 * mdl.supervised_mse(h)  # s has just moved: GS with the new supervisor
+            self._descend("embedder", e)
+            parts.update({k: v.detach() for k, v in g_parts.items()})
+            parts.update({"e": e.detach(), "e0": e0.detach()})
+        x, z, c, m = self.batch()
+        B = len(x)
+        with self.autocast():
+            with torch.no_grad():
+                h = mdl.embedder(x)
+                e_hat = mdl.generate_latent(z, c)
+                h_hat = mdl.supervisor(e_hat)
+            y = mdl.discriminate(torch.cat([h, h_hat, e_hat]), None if c is None else torch.cat([c, c, c]))
+            d_loss = mdl.discriminator_loss(y[:B], y[B:2 * B], y[2 * B:])
         stepped = d_loss.item() > self.cfg.d_threshold
         if stepped:
-            self.update("discriminator", x, z, c)
-        return {**parts, "d": d_loss.item(), "d_stepped": float(stepped)}
+            self._descend("discriminator", d_loss)
+        return {**parts, "d": d_loss.detach(), "d_stepped": float(stepped)}
 
-    def step(self) -> tuple[str, int, dict[str, float]]:
+    def step(self) -> tuple[str, int, dict[str, Any]]:
         phase, it = self.where(self.steps_done)
         if phase == "embedding":
             parts = self.update("embedding", *self.batch())
         elif phase == "supervised":
             parts = self.update("supervised", *self.batch())
+        elif self.cfg.fast_step and self.world == 1:
+            parts = self.joint_iteration_fast()
         else:
             parts = self.joint_iteration()
         self.steps_done += 1
         return phase, it, parts
+
+    # --- validation and quality ---------------------------------------------------------------
+    @torch.no_grad()
+    def validation_loss(self, phase: str) -> float:
+        """The phase's loss on (up to 1024 of) the held-out windows."""
+        x, m, c = (None if t is None else t[:1024] for t in self.val)
+        loss, _ = self.model(phase, x, None, c, m)
+        return float(loss)
+
+    @torch.no_grad()
+    def quality(self) -> float:
+        """:func:`quality_score` of (up to 1000) samples against the complete held-out windows.
+
+        Samples use their own seeded generator, so scoring never changes the training's random stream.
+        """
+        x, m, c = self.val
+        if m is not None:
+            keep = m.flatten(1).all(dim=1)
+            x, c = x[keep], None if c is None else c[keep]
+        x, c = x[:1000], None if c is None else c[:1000]
+        if len(x) < 2:
+            return math.nan
+        synthetic = self.model.sample(len(x), c, generator=torch.Generator().manual_seed(self.cfg.seed + 1))
+        return quality_score(x.cpu().numpy(), synthetic.float().cpu().numpy())
 
     # --- persistence --------------------------------------------------------------------------
     def resolved_config(self) -> dict[str, Any]:
@@ -169,17 +410,32 @@ class Trainer:
                 "label_key": d.label_key, "label_names": list(d.label_names), "label_counts": counts, "groups": d.groups,
                 "n_windows": int(len(d.windows))}
 
-    def save(self, run_dir: Path) -> Path:
+    def _payload(self) -> dict[str, Any]:
+        return _cpu_copy(dict(step=self.steps_done, config=self.resolved_config(), model=self.model.state_dict(),
+                              optimizers={k: o.state_dict() for k, o in self.opts.items()},
+                              rng=checkpoint.rng_state(self.batches), scaler=self.scaler.state_dict(),
+                              data=self.data_record(), train_state=json.loads(json.dumps(self.state))))
+
+    def save(self, run_dir: Path, writer: CheckpointWriter | None = None, best: bool = False) -> Path:
+        """Checkpoint step_XXXXXXXX.pt (and last.pt), or best.pt; in the background when given a writer."""
         ckdir = run_dir / "checkpoints"
-        path = checkpoint.save(ckdir / f"step_{self.steps_done:08d}.pt", step=self.steps_done,
-                               config=self.resolved_config(), model=self.model, optimizers=self.opts,
-                               batch_generator=self.batches, scaler=self.scaler.state_dict(), data=self.data_record())
-        tmp = ckdir / (checkpoint.LAST + ".tmp")
-        tmp.unlink(missing_ok=True)
-        tmp.symlink_to(path.name)
-        os.replace(tmp, ckdir / checkpoint.LAST)
-        for old in sorted(ckdir.glob("step_*.pt"))[: -max(1, self.cfg.keep_checkpoints)]:
-            old.unlink()
+        path = ckdir / ("best.pt" if best else f"step_{self.steps_done:08d}.pt")
+        payload, keep = self._payload(), max(1, self.cfg.keep_checkpoints)  # frozen now, written later
+
+        def write() -> None:
+            checkpoint.save(path, **payload)
+            if best:
+                return
+            tmp = ckdir / (checkpoint.LAST + ".tmp")
+            tmp.unlink(missing_ok=True)
+            tmp.symlink_to(path.name)
+            os.replace(tmp, ckdir / checkpoint.LAST)
+            for old in sorted(ckdir.glob("step_*.pt"))[:-keep]:
+                old.unlink()
+        if writer is None:
+            write()
+        else:
+            writer.submit(write)
         return path
 
     def restore(self, payload: dict[str, Any]) -> None:
@@ -190,41 +446,119 @@ class Trainer:
         if self.rank:  # other processes continue with their own, step-dependent stream
             self.batches.manual_seed(self.cfg.seed + 7919 * self.rank + payload["step"])
         self.steps_done = int(payload["step"])
+        self.state.update(payload.get("train_state") or {})
 
 
 def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: bool | None = None) -> Path:
-    """Step the trainer to the end (or to global step ``stop_at``), logging and checkpointing on rank 0."""
-    cfg, lead = trainer.cfg, trainer.rank == 0
-    end = trainer.total_steps if stop_at is None else min(stop_at, trainer.total_steps)
+    """Step the trainer to the end (or to global step ``stop_at``), logging and checkpointing on rank 0.
+
+    Besides the iterations, a phase ends at its budget deadline (:class:`Budget`) or, with
+    ``early_stop``, when its held-out loss has not improved by 1 % for ``patience`` checks. In the joint
+    phase, every ``quality_every`` steps the quality score is logged and a better one saves best.pt.
+    """
+    cfg, lead, st = trainer.cfg, trainer.rank == 0, trainer.state
+    end = math.inf if stop_at is None else stop_at
     if progress is None:
         progress = lead and sys.stderr.isatty()
     log = LossLog(run_dir, trainer.steps_done) if lead else None
+    budget = Budget(cfg.budget_minutes, tuple(cfg.budget_split))
+    writer = CheckpointWriter()
     start_step, t0, saved_at = trainer.steps_done, time.perf_counter(), -1
+    elapsed0 = st["elapsed_s"]
+    now = lambda: elapsed0 + time.perf_counter() - t0  # noqa: E731 (run time, over all calls)
+    tm = st["timings"]
+
+    def timed(key: str, fn: Any) -> Any:
+        t = time.perf_counter()
+        try:
+            return fn()
+        finally:
+            tm[key] += time.perf_counter() - t
+
     with progress_bars(bool(progress and lead)) as bars:
         tasks = {p: bars.add_task(p, total=cfg.iterations, losses="",
-                                  completed=min(max(trainer.steps_done - i * cfg.iterations, 0), cfg.iterations))
+                                  completed=min(max(trainer.steps_done - st["phase_starts"][i], 0), cfg.iterations))
                  for i, p in enumerate(PHASES)}
-        while trainer.steps_done < end:
-            phase, it, parts = trainer.step()
-            s = trainer.steps_done
-            bars.update(tasks[phase], advance=1, losses=loss_text(parts))
-            if log is not None and (s % max(1, cfg.log_every) == 0 or it == cfg.iterations - 1):
-                log.write(s, phase, it, parts)
-            if lead and cfg.checkpoint_every and s % cfg.checkpoint_every == 0:
-                trainer.save(run_dir)
-                saved_at = s
+        shown = ""
+        while not trainer.finished and trainer.steps_done < end:
+            phase, it, parts = timed(trainer.where(trainer.steps_done)[0], trainer.step)
+            p, s = PHASES.index(phase), trainer.steps_done
+            extra: dict[str, float] = {}
+            reason = "iterations" if it == cfg.iterations - 1 else ""
+            if trainer.val is not None and p < 2 and cfg.early_stop and (it + 1) % max(1, cfg.val_every) == 0:
+                extra["val"] = v = timed("validation", lambda: trainer.validation_loss(phase))
+                if v < st["val_best"] * 0.99:
+                    st["val_best"], st["val_bad"] = v, 0
+                else:
+                    st["val_bad"] += 1
+                    if st["val_bad"] >= cfg.patience:
+                        reason = reason or "plateau"
+            if trainer.val is not None and p == 2 and cfg.quality_every and (it + 1) % cfg.quality_every == 0:
+                extra["quality"] = q = timed("quality", trainer.quality)
+                if lead and q < st["best_score"]:
+                    st["best_score"], st["best_step"] = q, s
+                    timed("checkpoints", lambda: trainer.save(run_dir, writer, best=True))
+            t_now = now()
+            if not reason and t_now >= budget.deadline(p, st["phase_start_s"][p]):
+                reason = "budget"
+            logged = s % max(1, cfg.log_every) == 0 or bool(reason) or bool(extra)
+            if logged:  # the only place the losses are read back from the device
+                parts = {k: float(v) for k, v in parts.items()}
+                parts.update(extra)
+                shown = loss_text(parts) + (f" best={st['best_score']:.4g}" if p == 2 and st["best_step"] >= 0 else "")
+                if log is not None:
+                    log.write(s, phase, it, parts)
+            bars.update(tasks[phase], advance=1, losses=shown)
+            st["elapsed_s"] = t_now
+            if reason:
+                trainer.end_phase(reason, t_now)
+            if lead:
+                for minute in cfg.snapshot_minutes:
+                    if minute not in st["snapshots_done"] and (t_now >= 60 * minute or trainer.finished):
+                        st["snapshots_done"].append(minute)
+                        writer.wait()
+                        best = run_dir / "checkpoints" / "best.pt"
+                        target = run_dir / "checkpoints" / f"best_at_{minute:g}min.pt"
+                        if best.exists():
+                            shutil.copyfile(best, target)
+                        else:
+                            trainer.save(run_dir, None)
+                            shutil.copyfile(checkpoint.resolve(run_dir), target)
+                if cfg.checkpoint_every and s % cfg.checkpoint_every == 0:
+                    timed("checkpoints", lambda: trainer.save(run_dir, writer))
+                    saved_at = s
     wall = time.perf_counter() - t0
     if lead and saved_at != trainer.steps_done:
         trainer.save(run_dir)
+    writer.wait()
     in_sync = replicas_in_sync(trainer.model) if trainer.world > 1 else True
     if log is not None:
         log.close()
-        summary = {"steps_done": trainer.steps_done, "total_steps": trainer.total_steps, "finished":
-                   trainer.steps_done >= trainer.total_steps, "world_size": trainer.world, "replicas_in_sync": in_sync,
-                   "wall_s_this_call": wall, "steps_per_s": (trainer.steps_done - start_step) / max(wall, 1e-9),
-                   "device": str(trainer.device), "torch": torch.__version__}
+        starts = st["phase_starts"] + [trainer.total_steps]
+        steps = {ph: max(0, min(trainer.steps_done, starts[i + 1]) - starts[i]) for i, ph in enumerate(PHASES)}
+        summary = {"steps_done": trainer.steps_done, "total_steps": trainer.total_steps, "finished": trainer.finished,
+                   "world_size": trainer.world, "replicas_in_sync": in_sync, "wall_s_this_call": wall,
+                   "steps_per_s": (trainer.steps_done - start_step) / max(wall, 1e-9), "device": str(trainer.device),
+                   "torch": torch.__version__, "budget_minutes": cfg.budget_minutes, "elapsed_s": st["elapsed_s"],
+                   "steps": steps, "stopped": dict(zip(PHASES, st["stopped"])),
+                   "best_score": None if st["best_step"] < 0 else st["best_score"],
+                   "best_step": None if st["best_step"] < 0 else st["best_step"], "time_s": dict(tm)}
         (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        if cfg.budget_minutes or cfg.early_stop:
+            print(where_the_time_went(summary), file=sys.stderr)
     return run_dir
+
+
+def where_the_time_went(summary: dict[str, Any]) -> str:
+    """One line per phase and overhead: seconds, steps, why it stopped."""
+    t, lines = summary["time_s"], [f"run time {summary['elapsed_s']:.1f} s (budget {summary['budget_minutes']:g} min):"]
+    for ph in PHASES:
+        lines.append(f"  {ph:<11}{t[ph]:8.1f} s  {summary['steps'][ph]:7d} steps  stopped: {summary['stopped'][ph] or '-'}")
+    for k in ("validation", "quality", "checkpoints"):
+        lines.append(f"  {k:<11}{t[k]:8.1f} s")
+    if summary["best_step"] is not None:
+        lines.append(f"  best quality {summary['best_score']:.4f} at step {summary['best_step']} (checkpoints/best.pt)")
+    return "\n".join(lines)
 
 
 def replicas_in_sync(model: torch.nn.Module) -> bool:
@@ -240,6 +574,10 @@ def _setup(cfg: TrainConfig) -> bool:
     """Threads, and the process group when launched by torchrun. True if we created the group."""
     if cfg.threads:
         torch.set_num_threads(cfg.threads)  # train()/resume() put the caller's setting back afterwards
+    if cfg.device.startswith("cuda"):
+        torch.backends.cuda.matmul.allow_tf32 = cfg.tf32  # off unless asked: the paper presets stay float32
+        torch.backends.cudnn.allow_tf32 = cfg.tf32
+        torch.backends.cudnn.benchmark = False  # the same kernels every run, for reproducible resumes
     if int(os.environ.get("WORLD_SIZE", "1")) <= 1 or dist.is_initialized():
         return False
     if cfg.device.startswith("cuda"):
@@ -257,7 +595,8 @@ def train(cfg: TrainConfig, *, data: WindowSet | None = None, stop_at: int | Non
         raise FileExistsError(f"{run_dir} already holds a run: use --resume {run_dir} or another --out")
     threads, own_group = torch.get_num_threads(), _setup(cfg)
     try:
-        data = data or load_windows(cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed)
+        data = data or load_windows(cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed,
+                                    keep_gaps=cfg.keep_gaps)
         trainer = Trainer(cfg, data)
         if trainer.rank == 0:
             run_dir.mkdir(parents=True, exist_ok=True)
@@ -272,7 +611,9 @@ def train(cfg: TrainConfig, *, data: WindowSet | None = None, stop_at: int | Non
 def config_from_checkpoint(payload: dict[str, Any]) -> TrainConfig:
     known = {f.name for f in fields(TrainConfig)}
     values = {k: v for k, v in payload["config"].items() if k in known}
-    values["betas"] = tuple(values["betas"])
+    for key in ("betas", "budget_split"):
+        if key in values:
+            values[key] = tuple(values[key])
     return TrainConfig(**values)
 
 
@@ -287,7 +628,8 @@ def resume(run_dir: Path | str, *, data: WindowSet | None = None, stop_at: int |
         cfg.device = device
     threads, own_group = torch.get_num_threads(), _setup(cfg)
     try:
-        data = data or load_windows(cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed)
+        data = data or load_windows(cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed,
+                                    keep_gaps=cfg.keep_gaps)
         rec = payload["data"]
         if data.windows.shape[2] != len(rec["feature_names"]) or len(data.windows) != rec["n_windows"]:
             raise DataError(f"the data of {run_dir} changed: {len(data.windows)} windows x {data.windows.shape[2]} "
@@ -308,7 +650,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--preset", choices=sorted(PRESETS), help="defaults: timegan-paper for timegan, else ttgan-paper")
     p.add_argument("--out", help="RUN_DIR")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint")
-    p.add_argument("--iterations", type=int, help="iterations per phase")
+    p.add_argument("--iterations", type=int, help="iterations per phase (the most, with a budget or early stop)")
+    p.add_argument("--budget-minutes", type=float, help="train to the best quality reachable in this wall time "
+                   "(holds out 10%% of the windows and keeps checkpoints/best.pt)")
     p.add_argument("--batch-size", type=int)
     p.add_argument("--seq-len", type=int)
     p.add_argument("--lr", type=float)
@@ -332,7 +676,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg = make_config(a.model, a.preset, data=a.data, out=a.out, iterations=a.iterations,
                               batch_size=a.batch_size, seq_len=a.seq_len, lr=a.lr, label_key=a.label_key,
                               device=a.device, seed=a.seed, checkpoint_every=a.checkpoint_every,
-                              log_every=a.log_every, threads=a.threads,
+                              log_every=a.log_every, threads=a.threads, budget_minutes=a.budget_minutes,
                               model_args={"cell": a.cell} if a.cell else None)
             out = train(cfg, stop_at=a.stop_at, progress=progress)
     except (DataError, checkpoint.CheckpointError, FileExistsError, ValueError) as exc:

@@ -11,6 +11,7 @@ Five per-step networks share one latent space of width H:
 Losses (constants from the authors' code, see docs/models.md), every BCE on logits:
 
     E0 = 10 sqrt(MSE(X, r(e(X))))                      embedding phase, and inside E
+                                                      (windows with gaps: MSE and V over observed values)
     GS = MSE(H[:, 1:], s(H)[:, :-1])                   one-step-ahead supervision
     G  = BCE(1, d(H^)) + gamma BCE(1, d(E^)) + 100 sqrt(GS) + 100 V(r(H^), X)
     E  = E0 + 0.1 GS
@@ -45,11 +46,29 @@ class TimeGANConfig:
     class_moments: bool = True  # conditional only: match V per label inside the batch (see docs/models.md)
 
 
-def moment_loss(x_hat: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-    """V: mean |std difference| + mean |mean difference| over the batch axis, per step and feature."""
-    std_hat = torch.sqrt(x_hat.var(dim=0, unbiased=False) + 1e-6)  # (T, F)
-    std = torch.sqrt(x.var(dim=0, unbiased=False) + 1e-6)  # (T, F)
-    return (std_hat - std).abs().mean() + (x_hat.mean(dim=0) - x.mean(dim=0)).abs().mean()
+def moment_loss(x_hat: torch.Tensor, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    """V: mean |std difference| + mean |mean difference| over the batch axis, per step and feature.
+
+    With ``mask`` (1 = observed, 0 = gap; same shape as x) the real moments use observed values only.
+    """
+    if mask is None:
+        std_hat = torch.sqrt(x_hat.var(dim=0, unbiased=False) + 1e-6)  # (T, F)
+        std = torch.sqrt(x.var(dim=0, unbiased=False) + 1e-6)  # (T, F)
+        return (std_hat - std).abs().mean() + (x_hat.mean(dim=0) - x.mean(dim=0)).abs().mean()
+    count = mask.sum(dim=0).clamp_min(1.0)  # (T, F) observed windows per step and feature
+    mean = (mask * x).sum(dim=0) / count
+    std = torch.sqrt((mask * (x - mean) ** 2).sum(dim=0) / count + 1e-6)
+    std_hat = torch.sqrt(x_hat.var(dim=0, unbiased=False) + 1e-6)
+    seen = (mask.sum(dim=0) > 0).to(x.dtype)  # a (step, feature) with no observation in the batch adds nothing
+    n = seen.sum().clamp_min(1.0)
+    return ((std_hat - std).abs() * seen).sum() / n + ((x_hat.mean(dim=0) - mean).abs() * seen).sum() / n
+
+
+def reconstruction_loss(x_tilde: torch.Tensor, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    """E0 = 10 sqrt(MSE(X, X~)); with ``mask``, the MSE over observed values only (gaps give no gradient)."""
+    if mask is None:
+        return 10 * torch.sqrt(F.mse_loss(x_tilde, x))
+    return 10 * torch.sqrt((mask * (x_tilde - x) ** 2).sum() / mask.sum().clamp_min(1.0))
 
 
 def bce(logits: torch.Tensor, target: float) -> torch.Tensor:
@@ -108,51 +127,66 @@ class TimeGAN(nn.Module):
         """GS: s must predict the *next* latent, so s(H) at step t is compared with H at t + 1."""
         return F.mse_loss(self.supervisor(h)[:, :-1], h[:, 1:])
 
-    def moments(self, x_hat: torch.Tensor, x: torch.Tensor, c: torch.Tensor | None) -> torch.Tensor:
+    def moments(self, x_hat: torch.Tensor, x: torch.Tensor, c: torch.Tensor | None,
+                m: torch.Tensor | None = None) -> torch.Tensor:
         """V over the batch; with labels and class_moments, the label-frequency-weighted V of each label."""
         if c is None or not self.cfg.class_moments:
-            return moment_loss(x_hat, x)
-        parts = [(c == k).float().mean() * moment_loss(x_hat[c == k], x[c == k]) for k in torch.unique(c)]
+            return moment_loss(x_hat, x, m)
+        parts = [(c == k).float().mean() * moment_loss(x_hat[c == k], x[c == k], None if m is None else m[c == k])
+                 for k in torch.unique(c)]
         return torch.stack(parts).sum()
 
+    def generator_loss(self, y_fake: torch.Tensor, y_fake_e: torch.Tensor, gs: torch.Tensor, x_hat: torch.Tensor,
+                       x: torch.Tensor, c: torch.Tensor | None, m: torch.Tensor | None = None
+                       ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """G = BCE(1, d(H^)) + gamma BCE(1, d(E^)) + 100 sqrt(GS) + 100 V(X^, X), from its pieces."""
+        g_u, g_u_e = bce(y_fake, 1.0), bce(y_fake_e, 1.0)
+        v = self.moments(x_hat, x, c, m)
+        loss = g_u + self.cfg.gamma * g_u_e + 100 * torch.sqrt(gs) + 100 * v
+        return loss, {"g": loss, "g_u": g_u, "g_u_e": g_u_e, "gs": gs, "v": v}
+
+    def discriminator_loss(self, y_real: torch.Tensor, y_fake: torch.Tensor, y_fake_e: torch.Tensor) -> torch.Tensor:
+        """D = BCE(1, d(H)) + BCE(0, d(H^)) + gamma BCE(0, d(E^))."""
+        return bce(y_real, 1.0) + bce(y_fake, 0.0) + self.cfg.gamma * bce(y_fake_e, 0.0)
+
     # --- the five losses ----------------------------------------------------------------------
-    def forward(self, mode: str, x: torch.Tensor, z: torch.Tensor | None = None,
-                c: torch.Tensor | None = None) -> tuple[torch.Tensor, dict[str, float]]:
+    def forward(self, mode: str, x: torch.Tensor, z: torch.Tensor | None = None, c: torch.Tensor | None = None,
+                m: torch.Tensor | None = None) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """Loss of one optimiser step (``mode`` in MODES) on real windows x (B,T,F) and noise z (B,T,F).
 
-        One entry point so that DistributedDataParallel sees every step as one forward call.
+        ``m`` is the optional observation mask of x (1 observed, 0 gap; gaps in x already filled). The parts
+        are detached tensors, so that nothing waits for the device until someone reads them.
+        One entry point so that DistributedDataParallel sees every step as one forward call; this is the
+        reference formulation (``psg.gan.train.Trainer`` has a faster, equivalent joint iteration).
         """
-        g = self.cfg.gamma
         if mode == "embedding":
-            e0 = 10 * torch.sqrt(F.mse_loss(self.recovery(self.embedder(x)), x))
-            return e0, {"e0": e0.item()}
+            e0 = reconstruction_loss(self.recovery(self.embedder(x)), x, m)
+            return e0, {"e0": e0.detach()}
         if mode == "supervised":
             gs = self.supervised_mse(self.embedder(x))
-            return gs, {"gs": gs.item()}
+            return gs, {"gs": gs.detach()}
         if mode == "embedder":
             h = self.embedder(x)  # (B, T, H)
-            e0 = 10 * torch.sqrt(F.mse_loss(self.recovery(h), x))
+            e0 = reconstruction_loss(self.recovery(h), x, m)
             gs = self.supervised_mse(h)
             e = e0 + 0.1 * gs
-            return e, {"e": e.item(), "e0": e0.item()}
+            return e, {"e": e.detach(), "e0": e0.detach()}
         assert z is not None, "generator and discriminator steps need noise"
         if mode == "generator":
             e_hat = self.generate_latent(z, c)  # (B, T, H)
             h_hat = self.supervisor(e_hat)  # (B, T, H)
-            g_u = bce(self.discriminate(h_hat, c), 1.0)
-            g_u_e = bce(self.discriminate(e_hat, c), 1.0)
             gs = self.supervised_mse(self.embedder(x))
-            v = self.moments(self.recovery(h_hat), x, c)
-            loss = g_u + g * g_u_e + 100 * torch.sqrt(gs) + 100 * v
-            return loss, {"g": loss.item(), "g_u": g_u.item(), "g_u_e": g_u_e.item(), "gs": gs.item(), "v": v.item()}
+            loss, parts = self.generator_loss(self.discriminate(h_hat, c), self.discriminate(e_hat, c), gs,
+                                              self.recovery(h_hat), x, c, m)
+            return loss, {k: v.detach() for k, v in parts.items()}
         if mode == "discriminator":
             with torch.no_grad():  # only d moves in this step
                 h = self.embedder(x)
                 e_hat = self.generate_latent(z, c)
                 h_hat = self.supervisor(e_hat)
-            d = (bce(self.discriminate(h, c), 1.0) + bce(self.discriminate(h_hat, c), 0.0)
-                 + g * bce(self.discriminate(e_hat, c), 0.0))
-            return d, {"d": d.item()}
+            d = self.discriminator_loss(self.discriminate(h, c), self.discriminate(h_hat, c),
+                                        self.discriminate(e_hat, c))
+            return d, {"d": d.detach()}
         raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
 
     @torch.no_grad()
