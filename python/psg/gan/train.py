@@ -209,7 +209,9 @@ class Trainer:
         self.net: torch.nn.Module = self.model
         if self.world > 1:  # every step is one forward of the whole model; unused nets are skipped
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, find_unused_parameters=True)
-        self.opts = {name: torch.optim.Adam(params, lr=cfg.lr, betas=tuple(cfg.betas), eps=cfg.eps)
+        # foreach: one multi-tensor Adam update instead of a Python loop over parameters (same formula)
+        self.opts = {name: torch.optim.Adam(params, lr=cfg.lr, betas=tuple(cfg.betas), eps=cfg.eps,
+                                            foreach=True if cfg.fast_step else None)
                      for name, params in self.model.param_groups().items()}
         self.opt_params = {name: [p for g in o.param_groups for p in g["params"]] for name, o in self.opts.items()}
         self.batches = torch.Generator().manual_seed(cfg.seed + 7919 * self.rank)  # batches and noise
@@ -218,6 +220,7 @@ class Trainer:
         it = cfg.iterations
         self.state: dict[str, Any] = {  # loop state that a checkpoint carries (plain values only)
             "phase_starts": [0, it, 2 * it],  # global step at which each phase starts (moved by early stops)
+            "run_end": None,  # the step at which the joint phase ended early (None: after its iterations)
             "phase_start_s": [0.0, 0.0, 0.0],  # run time at which each phase started
             "elapsed_s": 0.0,  # run time spent so far, over all calls
             "stopped": ["", "", ""],  # why each phase ended: iterations, plateau or budget
@@ -241,7 +244,8 @@ class Trainer:
     @property
     def total_steps(self) -> int:
         """Steps of the whole run (the maximum; fewer when a phase stops early)."""
-        return self.state["phase_starts"][2] + self.cfg.iterations
+        end = self.state["run_end"]
+        return self.state["phase_starts"][2] + self.cfg.iterations if end is None else end
 
     @property
     def finished(self) -> bool:
@@ -269,7 +273,7 @@ class Trainer:
             self.state["phase_start_s"][p + 1] = now_s
             self.state["val_best"], self.state["val_bad"] = math.inf, 0
         else:
-            self.state["phase_starts"][2] = self.steps_done - self.cfg.iterations  # total_steps = now
+            self.state["run_end"] = self.steps_done
 
     def batch(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
         """A fresh random mini-batch: windows (B, T, F), noise Z ~ U[0, 1) (B, T, F), labels (B,), mask or None."""
@@ -366,6 +370,14 @@ class Trainer:
         phase, it = self.where(self.steps_done)
         if phase == "embedding":
             parts = self.update("embedding", *self.batch())
+        elif phase == "supervised" and self.cfg.fast_step and self.world == 1:
+            x, _, _, m = self.batch()
+            with self.autocast():
+                with torch.no_grad():  # GS moves s only: no graph through the embedder
+                    h = self.model.embedder(x)
+                gs = self.model.supervised_mse(h)
+            self._descend("supervised", gs)
+            parts = {"gs": gs.detach()}
         elif phase == "supervised":
             parts = self.update("supervised", *self.batch())
         elif self.cfg.fast_step and self.world == 1:
@@ -493,14 +505,15 @@ def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: b
                     st["val_bad"] += 1
                     if st["val_bad"] >= cfg.patience:
                         reason = reason or "plateau"
-            if trainer.val is not None and p == 2 and cfg.quality_every and (it + 1) % cfg.quality_every == 0:
+            t_now = now()
+            if not reason and t_now >= budget.deadline(p, st["phase_start_s"][p]):
+                reason = "budget"
+            if trainer.val is not None and p == 2 and cfg.quality_every and (
+                    (it + 1) % cfg.quality_every == 0 or reason):  # and at the end: a budget run always has a best
                 extra["quality"] = q = timed("quality", trainer.quality)
                 if lead and q < st["best_score"]:
                     st["best_score"], st["best_step"] = q, s
                     timed("checkpoints", lambda: trainer.save(run_dir, writer, best=True))
-            t_now = now()
-            if not reason and t_now >= budget.deadline(p, st["phase_start_s"][p]):
-                reason = "budget"
             logged = s % max(1, cfg.log_every) == 0 or bool(reason) or bool(extra)
             if logged:  # the only place the losses are read back from the device
                 parts = {k: float(v) for k, v in parts.items()}

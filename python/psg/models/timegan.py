@@ -159,6 +159,8 @@ class TimeGAN(nn.Module):
         One entry point so that DistributedDataParallel sees every step as one forward call; this is the
         reference formulation (``psg.gan.train.Trainer`` has a faster, equivalent joint iteration).
         """
+        if m is not None:  # whatever a gap holds (NaN included) never reaches a net or a loss
+            x = torch.where(m > 0, x, torch.zeros_like(x))
         if mode == "embedding":
             e0 = reconstruction_loss(self.recovery(self.embedder(x)), x, m)
             return e0, {"e0": e0.detach()}

@@ -1,0 +1,87 @@
+"""Training that stops at quality: the wall-time budget, held-out early stop, best.pt, and resuming it."""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from psg.gan import checkpoint
+from psg.gan import train as T
+from psg.gan.data import load_windows
+from psg.gan.generate import load_run
+
+
+def _rows(run_dir: Path) -> list[dict[str, str]]:
+    with (run_dir / "losses.csv").open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_budget_stops_every_phase_within_the_budget(tmp_path: Path) -> None:
+    minutes = 0.05  # 3 s; the iterations alone would take hours
+    cfg = T.make_config("ttgan", "tiny", data="sines", out=str(tmp_path / "b"), iterations=10**7,
+                        budget_minutes=minutes, quality_every=20, checkpoint_every=0, log_every=50)
+    run = T.train(cfg, progress=False)
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["stopped"] == {"embedding": "budget", "supervised": "budget", "joint": "budget"}
+    assert all(n > 0 for n in summary["steps"].values())
+    assert summary["wall_s_this_call"] <= 60 * minutes + 2.0  # the last step and the final save overrun a little
+    assert summary["best_step"] is not None and (run / "checkpoints" / "best.pt").exists()
+
+
+def test_plateau_ends_the_first_phases_early(tmp_path: Path) -> None:
+    # lr ~ 0: the held-out loss cannot improve, so each phase ends after 1 + patience checks (step 6).
+    cfg = T.make_config("timegan", "tiny", data="sines", out=str(tmp_path / "p"), iterations=400, holdout=0.1,
+                        early_stop=True, val_every=2, patience=2, checkpoint_every=0, lr=1e-12)
+    run = T.train(cfg, stop_at=15, progress=False)
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["stopped"] == {"embedding": "plateau", "supervised": "plateau", "joint": ""}
+    assert summary["steps"] == {"embedding": 6, "supervised": 6, "joint": 3}
+    vals = [r["val"] for r in _rows(run) if r["phase"] == "embedding" and r["val"]]
+    assert len(vals) == 3
+
+
+def _quality_cfg(out: Path, **kw) -> T.TrainConfig:
+    return T.make_config("timegan", "tiny", data="sines", out=str(out), iterations=24, holdout=0.2,
+                         quality_every=3, checkpoint_every=0, **kw)
+
+
+def test_best_checkpoint_holds_the_best_score_and_survives_resume(tmp_path: Path) -> None:
+    full = T.train(_quality_cfg(tmp_path / "full"), progress=False)
+    scores = {int(r["step"]): float(r["quality"]) for r in _rows(full) if r["quality"]}
+    assert len(scores) == 8 and len(set(scores.values())) > 1
+    best_step = min(scores, key=scores.get)
+    summary = json.loads((full / "summary.json").read_text())
+    assert summary["best_step"] == best_step and summary["best_score"] == pytest.approx(scores[best_step])
+    best = checkpoint.load(full / "checkpoints" / "best.pt")
+    assert best["step"] == best_step and best["train_state"]["best_score"] == pytest.approx(scores[best_step])
+    # The saved model really scores that: rebuild the trainer and score best.pt's weights.
+    tr = T.Trainer(_quality_cfg(tmp_path / "x"), load_windows("sines", 8))
+    tr.model.load_state_dict(best["model"])
+    assert tr.quality() == pytest.approx(scores[best_step], rel=1e-6)
+    assert load_run(full).config["model"] == "timegan"
+
+    # Interrupted after the best step (inside the joint phase) and resumed: the same best is kept.
+    part = T.train(_quality_cfg(tmp_path / "part"), stop_at=best_step + 2, progress=False)
+    T.resume(part, progress=False)
+    resumed = json.loads((part / "summary.json").read_text())
+    assert (resumed["best_step"], resumed["best_score"]) == (summary["best_step"], summary["best_score"])
+    a = checkpoint.load(part / "checkpoints" / "best.pt")["model"]
+    assert all(torch.equal(a[k], best["model"][k]) for k in a)
+
+
+def test_snapshots_copy_the_best_so_far(tmp_path: Path) -> None:
+    run = T.train(_quality_cfg(tmp_path / "s", snapshot_minutes=[100.0]), progress=False)  # never reached: at the end
+    snap = checkpoint.load(run / "checkpoints" / "best_at_100min.pt")
+    assert snap["step"] == json.loads((run / "summary.json").read_text())["best_step"]
+    assert np.isfinite(snap["train_state"]["best_score"])
+
+
+def test_a_holdout_that_leaves_nothing_to_train_on_is_refused() -> None:
+    data = load_windows("sines", 8)
+    data.windows = data.windows[:3]
+    with pytest.raises(ValueError, match="too few"):
+        T.Trainer(T.make_config("timegan", "tiny", data="memory", out="", holdout=0.9), data)

@@ -1,0 +1,42 @@
+"""The fused joint iteration is the reference one, faster: same losses and weights on a fixed seed."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from _models_util import labelled_levels
+from psg.gan import train as T
+from psg.gan.data import load_windows
+
+
+@pytest.mark.parametrize("model", ["timegan", "ttgan", "cttgan"])
+@pytest.mark.parametrize("threshold", [0.15, -1.0])  # the protocol's gate, and a discriminator step every time
+def test_fast_joint_iteration_matches_the_reference(model: str, threshold: float) -> None:
+    if model == "cttgan":
+        data, seq_len = labelled_levels(), 6
+    else:
+        data, seq_len = load_windows("sines", 8), 8
+    runs = {}
+    for fast in (False, True):
+        cfg = T.make_config(model, "tiny", data="memory", out="", seq_len=seq_len, iterations=4, fast_step=fast,
+                            d_threshold=threshold)
+        tr = T.Trainer(cfg, data)
+        losses = [tr.step()[2] for _ in range(12)]  # 4 embedding, 4 supervised, 4 joint steps
+        runs[fast] = losses, tr.model.state_dict()
+    (ref, ref_w), (fast, fast_w) = runs[False], runs[True]
+    for a, b in zip(ref, fast):
+        assert a.keys() == b.keys()
+        for k in a:
+            assert float(b[k]) == pytest.approx(float(a[k]), rel=1e-4, abs=1e-6), k
+    # Adam normalises each gradient, so float-rounding differences in near-zero gradients show up in the
+    # weights at a small fraction of one step (lr = 1e-3); a real difference would be a whole step.
+    for k in ref_w:
+        torch.testing.assert_close(fast_w[k], ref_w[k], rtol=1e-4, atol=1e-4)
+
+
+def test_fast_step_is_the_default_and_the_paper_presets_keep_the_protocol() -> None:
+    for preset in ("timegan-paper", "ttgan-paper"):
+        cfg = T.make_config("timegan", preset)
+        assert cfg.fast_step and cfg.holdout == 0 and not cfg.early_stop and cfg.budget_minutes == 0
+    cpu = T.make_config("ttgan", "cpu")
+    assert cpu.early_stop and cpu.holdout > 0 and cpu.quality_every > 0
