@@ -7,6 +7,11 @@ batch 256), on random windows of ``--features`` features. It also extrapolates t
 run at that preset (3 x iterations steps). Tiny timings are medians of K steps after one warm-up step;
 paper timings are single steps (``--paper-steps``, default 1, no warm-up: one TTGAN joint step takes
 tens of seconds on one CPU thread).
+
+Each preset is timed with both step variants, alternating within one run: ``reference`` (each update
+its own forward pass, as the protocol is written) and ``fast`` (the fused joint iteration and the
+graph-free supervised step of ``psg.gan.train.Trainer``, same losses); ``speedup`` is their ratio per
+phase. ``--presets`` also accepts ``cpu`` (the CPU preset).
 """
 from __future__ import annotations
 
@@ -27,32 +32,45 @@ MODELS = ("timegan", "ttgan", "cttgan")
 
 
 def measure(model: str, preset: str, steps: int, features: int, device: str) -> dict[str, Any]:
-    cfg = make_config(model, preset, data="memory", out="", device=device, checkpoint_every=0)
+    """Steps/s of each phase for the reference and the fast step, timed alternately (same noise on both)."""
     rng = np.random.default_rng(0)
-    n = max(4 * cfg.batch_size, 64)
-    labels = rng.integers(0, 4, n) if model == "cttgan" else None
-    data = WindowSet(rng.random((n, cfg.seq_len, features), dtype=np.float32), [f"f{i}" for i in range(features)],
-                     labels=labels, label_names=["a", "b", "c", "d"] if labels is not None else [], source="random")
-    trainer = Trainer(cfg, data)
+    trainers: dict[str, Trainer] = {}
+    for variant in ("reference", "fast"):
+        cfg = make_config(model, preset, data="memory", out="", device=device, checkpoint_every=0,
+                          fast_step=variant == "fast", holdout=0.0, early_stop=False)
+        n = max(4 * cfg.batch_size, 64)
+        labels = rng.integers(0, 4, n) if model == "cttgan" else None
+        data = WindowSet(rng.random((n, cfg.seq_len, features), dtype=np.float32), [f"f{i}" for i in range(features)],
+                         labels=labels, label_names=["a", "b", "c", "d"] if labels is not None else [],
+                         source="random")
+        trainers[variant] = Trainer(cfg, data)
+    cfg, trainer = trainers["fast"].cfg, trainers["fast"]
     out: dict[str, Any] = {"preset": preset, "seq_len": cfg.seq_len, "batch_size": cfg.batch_size,
                            "features": features, "parameters": sum(p.numel() for p in trainer.model.parameters()),
                            "timed_steps": steps}
-    full_run_s = 0.0
+    warm_up = 1 if preset == "tiny" else 0
+    full_run_s = {"reference": 0.0, "fast": 0.0}
     for i, phase in enumerate(PHASES):
-        trainer.steps_done = i * cfg.iterations
-        times = []
-        warm_up = 1 if preset == "tiny" else 0
+        times: dict[str, list[float]] = {"reference": [], "fast": []}
+        for tr in trainers.values():
+            tr.enter_phase(i)
         for k in range(steps + warm_up):
-            t0 = time.perf_counter()
-            trainer.step()
-            if device.startswith("cuda"):
-                torch.cuda.synchronize()
-            if k >= warm_up:
-                times.append(time.perf_counter() - t0)
-        rate = 1.0 / statistics.median(times)
-        out[f"{phase}_steps_per_s"] = rate
-        full_run_s += cfg.iterations / rate
-    out["full_run_estimate_h"] = full_run_s / 3600
+            for variant, tr in trainers.items():  # alternate, so load changes hit both alike
+                t0 = time.perf_counter()
+                tr.step()
+                if device.startswith("cuda"):
+                    torch.cuda.synchronize()
+                if k >= warm_up:
+                    times[variant].append(time.perf_counter() - t0)
+        for variant, ts in times.items():
+            rate = 1.0 / statistics.median(ts)
+            out.setdefault(variant, {})[f"{phase}_steps_per_s"] = rate
+            full_run_s[variant] += cfg.iterations / rate
+        out.setdefault("speedup", {})[phase] = out["fast"][f"{phase}_steps_per_s"] / out["reference"][f"{phase}_steps_per_s"]
+    for variant, secs in full_run_s.items():
+        out[variant]["full_run_estimate_h"] = secs / 3600
+    out.update({f"{ph}_steps_per_s": out["fast"][f"{ph}_steps_per_s"] for ph in PHASES})  # the default variant
+    out["full_run_estimate_h"] = out["fast"]["full_run_estimate_h"]
     out["iterations_per_phase"] = cfg.iterations
     return out
 
@@ -60,7 +78,7 @@ def measure(model: str, preset: str, steps: int, features: int, device: str) -> 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m psg.bench gan", description=__doc__.split("\n\n")[0])
     p.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
-    p.add_argument("--presets", nargs="+", default=["tiny", "paper"], choices=("tiny", "paper"))
+    p.add_argument("--presets", nargs="+", default=["tiny", "paper"], choices=("tiny", "paper", "cpu"))
     p.add_argument("--steps", type=int, default=5, help="timed steps per phase at tiny (after one warm-up)")
     p.add_argument("--paper-steps", type=int, default=1, help="timed steps per phase at the paper presets")
     p.add_argument("--features", type=int, default=6, help="features per step of the random windows")
@@ -72,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     res: dict[str, Any] = {}
     for model in a.models:
         for preset in a.presets:
-            name = DEFAULT_PRESET[model] if preset == "paper" else "tiny"
+            name = DEFAULT_PRESET[model] if preset == "paper" else preset
             steps = a.steps if preset == "tiny" else a.paper_steps
             r = measure(model, name, steps, a.features, a.device)
             res.setdefault(model, {})[preset] = {**r, "threads": a.threads, "device": a.device, "torch": torch.__version__}
@@ -83,13 +101,16 @@ def main(argv: list[str] | None = None) -> int:
     from rich.table import Table
 
     t = Table(title=f"GAN training steps/s, {a.device}, {a.threads} thread(s)")
-    for col in ("model", "preset", "T x B", "params", "embed", "superv", "joint", "full run"):
+    for col in ("model", "preset", "T x B", "params", "step", "embed", "superv", "joint", "full run"):
         t.add_column(col)
     for model in a.models:
         for preset in a.presets:
             r = res[model][preset]
-            t.add_row(model, r["preset"], f"{r['seq_len']} x {r['batch_size']}", f"{r['parameters']:,}",
-                      *(f"{r[f'{ph}_steps_per_s']:.2f}" for ph in PHASES), f"{r['full_run_estimate_h']:.1f} h")
+            for variant in ("reference", "fast"):
+                v = r[variant]
+                t.add_row(model, r["preset"], f"{r['seq_len']} x {r['batch_size']}", f"{r['parameters']:,}", variant,
+                          *(f"{v[f'{ph}_steps_per_s']:.2f}" for ph in PHASES), f"{v['full_run_estimate_h']:.1f} h")
+            t.add_row("", "", "", "", "speedup", *(f"{r['speedup'][ph]:.2f}x" for ph in PHASES), "")
     Console().print(t)
     return 0
 

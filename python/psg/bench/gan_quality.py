@@ -1,13 +1,18 @@
-"""``python -m psg.bench gan_quality [--datasets sines stocks] [--models timegan ttgan] [--iterations N] ...``
+"""``python -m psg.bench gan_quality --data sines|stocks|DIR --model timegan|ttgan --budget-minutes M [--runs K] --json``
 
-Quality of TimeGAN and TTGAN on the TimeGAN benchmarks, next to the published numbers. For each data set
-and model: train with ``--iterations`` per phase (windows of 24, TimeGAN's seq_len), sample one synthetic
-window per real window, and score with the TimeGAN protocol (discriminative 2000 iterations, predictive
-5000 iterations; ``--runs`` repetitions). Prints a table (``--json``: one object) with the training
-budget and the wall time of every step, and writes ``results.json`` under ``--out``.
+Quality reached in M minutes of wall time: train ``--model`` on ``--data`` with ``--preset`` (default
+``cpu``) and ``--budget-minutes M``, then score the best checkpoint (by the training's quality score)
+with the TimeGAN protocol: discriminative (2000 iterations) and predictive (5000 iterations) scores,
+``--runs`` repetitions, one synthetic window per real window. One budgeted run gives several points of
+the quality-against-minutes curve: the best-so-far checkpoint is copied at each of ``--snapshots``
+minutes (those below M), and each copy is scored too (``--snapshot-runs`` repetitions), next to its
+cheap quality score, so the output also shows whether that score ranks checkpoints like the
+discriminative score.
 
-The paper budgets (TimeGAN 50 000, TTGAN 10 000 iterations per phase) take hours to days on a CPU (see
-``python -m psg.bench gan``); a reduced budget gives reduced quality, and the output says which it was.
+Prints one JSON object (``--json``): ``data``, ``model``, ``budget_minutes``, ``wall_s``, ``threads``,
+``preset``, ``steps`` {embedding, supervised, joint}, ``discriminative`` and ``predictive`` {mean, std,
+...}, ``snapshots`` [{minutes, step, quality, discriminative, predictive}], ``time_s`` (where the training
+time went), ``published``. It is also written to ``OUT/results.json``.
 """
 from __future__ import annotations
 
@@ -21,87 +26,103 @@ from typing import Any
 
 import torch
 
+from psg.gan import checkpoint
 from psg.gan.data import WindowSet, load_windows
 from psg.gan.evaluate import evaluate, prepare
 from psg.gan.generate import load_run
-from psg.gan.train import make_config, train
+from psg.gan.train import PRESETS, make_config, train
 
 # (discriminative, predictive), lower is better; TimeGAN paper (NeurIPS 2019, Table 2) and Diffusion-TS (ICLR 2024).
 PUBLISHED = {
     "sines": {"TimeGAN paper": (0.011, 0.093), "Diffusion-TS": (0.006, 0.093)},
     "stocks": {"TimeGAN paper": (0.102, 0.038), "Diffusion-TS": (0.067, 0.036), "real data (pred)": (None, 0.036)},
 }
-PRESET = {"timegan": "timegan-paper", "ttgan": "ttgan-paper"}
+TARGETS = {"sines": (0.05, 0.10), "stocks": (0.10, 0.040)}  # issue 10's targets at M = 15, this 2-core machine
 
 
-def run_one(dataset: str, model: str, a: argparse.Namespace, out: Path) -> dict[str, Any]:
-    real = load_windows(dataset, 24, seed=a.seed)
-    model_args = {}
-    if model == "ttgan":
-        model_args = dict(d_model=a.d_model, n_blocks=a.n_blocks, n_heads=a.n_heads, d_ff=a.d_ff)
-    run_dir = out / f"{dataset}-{model}"
-    shutil.rmtree(run_dir, ignore_errors=True)
-    cfg = make_config(model, PRESET[model], data=dataset, out=str(run_dir), seq_len=24, batch_size=a.batch_size,
-                      iterations=a.iterations, seed=a.seed, threads=a.threads, checkpoint_every=0, log_every=50, device=a.device,
-                      model_args=model_args)
-    t0 = time.perf_counter()
-    train(cfg, data=real, progress=False)
-    train_s = time.perf_counter() - t0
-    gen = load_run(run_dir, a.device)
-    synthetic = WindowSet(gen.sample_labelled(len(real.windows), seed=a.seed)[0], real.feature_names, source="generated")
+def score(run_or_file: Path, real: WindowSet, runs: int, a: argparse.Namespace) -> dict[str, Any]:
+    """The TimeGAN-protocol scores of one checkpoint, on as many synthetic windows as there are real ones."""
+    gen = load_run(run_or_file, a.device)
+    synthetic = WindowSet(gen.sample_labelled(len(real.windows), seed=a.seed)[0], real.feature_names,
+                          source="generated")
     r, s = prepare(real, synthetic, "auto", a.seed)
-    t1 = time.perf_counter()
-    scores = evaluate(r, s, runs=a.runs, seed=a.seed, disc_iterations=a.disc_iterations,
-                      pred_iterations=a.pred_iterations)
-    return {"dataset": dataset, "model": model, "preset": cfg.preset, "iterations_per_phase": a.iterations,
-            "batch_size": a.batch_size, "model_config": gen.config["model_config"], "train_s": train_s,
-            "metrics_s": time.perf_counter() - t1, **{k: scores[k] for k in ("discriminative", "predictive",
-                                                                              "marginal", "autocorrelation",
-                                                                              "correlation", "protocol", "runs")}}
+    res = evaluate(r, s, runs=runs, seed=a.seed, disc_iterations=a.disc_iterations,
+                   pred_iterations=a.pred_iterations)
+    return {k: res[k] for k in ("discriminative", "predictive", "marginal", "autocorrelation", "correlation",
+                                "wall_s")}
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m psg.bench gan_quality", description=__doc__.split("\n\n")[1])
-    p.add_argument("--datasets", nargs="+", default=["sines", "stocks"], choices=("sines", "stocks"))
-    p.add_argument("--models", nargs="+", default=["timegan", "ttgan"], choices=("timegan", "ttgan"))
-    p.add_argument("--iterations", type=int, default=100, help="per phase (paper: 50000 TimeGAN, 10000 TTGAN)")
-    p.add_argument("--batch-size", type=int, default=128)
-    p.add_argument("--d-model", type=int, default=256, help="TTGAN width (paper 256)")
-    p.add_argument("--n-blocks", type=int, default=3, help="TTGAN blocks (paper 3)")
-    p.add_argument("--n-heads", type=int, default=8, help="TTGAN heads (paper 8)")
-    p.add_argument("--d-ff", type=int, default=512, help="TTGAN feed-forward width (paper 512)")
-    p.add_argument("--runs", type=int, default=2, help="metric repetitions (papers: 10 TimeGAN, 5 Diffusion-TS)")
-    p.add_argument("--disc-iterations", type=int, default=2000)
-    p.add_argument("--pred-iterations", type=int, default=5000)
+    p.add_argument("--data", default="sines", help="sines, stocks or a psg data-set directory")
+    p.add_argument("--model", default="ttgan", choices=("timegan", "ttgan"))
+    p.add_argument("--budget-minutes", type=float, default=15.0, help="wall-time budget of the training")
+    p.add_argument("--preset", default="cpu", choices=sorted(PRESETS))
+    p.add_argument("--snapshots", type=float, nargs="*", default=[2, 5, 10], help="also score the best-so-far at these minutes")
+    p.add_argument("--runs", type=int, default=2, help="metric repetitions of the final model (papers: 10 / 5)")
+    p.add_argument("--snapshot-runs", type=int, default=1, help="metric repetitions of each snapshot")
+    p.add_argument("--disc-iterations", type=int, default=2000, help="protocol: 2000")
+    p.add_argument("--pred-iterations", type=int, default=5000, help="protocol: 5000")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--device", default="cpu", help="training and sampling device (the metrics run on the CPU)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=Path("runs/gan_quality"))
+    p.add_argument("--out", type=Path, default=None, help="run directory (default runs/gan_quality/DATA-MODEL-M)")
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
+    name = Path(a.data).name if a.data not in ("sines", "stocks") else a.data
+    out = a.out or Path("runs") / "gan_quality" / f"{name}-{a.model}-{a.budget_minutes:g}"
+    seq_len = PRESETS[a.preset].get("seq_len", 24)
+    real = load_windows(a.data, seq_len, seed=a.seed)  # complete windows: the metrics take no gaps
+    train_data = load_windows(a.data, seq_len, seed=a.seed, keep_gaps=True)
+    run_dir = out / "run"
+    shutil.rmtree(run_dir, ignore_errors=True)
+    snaps = sorted(m for m in a.snapshots if m < a.budget_minutes)
+    cfg = make_config(a.model, a.preset, data=a.data, out=str(run_dir), budget_minutes=a.budget_minutes,
+                      snapshot_minutes=snaps, seed=a.seed, threads=a.threads, device=a.device, checkpoint_every=0)
     t0 = time.perf_counter()
-    rows = [run_one(d, m, a, a.out) for d in a.datasets for m in a.models]
-    res = {"rows": rows, "published": PUBLISHED, "wall_s": time.perf_counter() - t0, "threads": a.threads,
+    train(cfg, data=train_data, progress=False)
+    train_s = time.perf_counter() - t0
+    summary = json.loads((run_dir / "summary.json").read_text())
+    final = score(run_dir, real, a.runs, a)
+    snapshots = []
+    for m in snaps:
+        f = run_dir / "checkpoints" / f"best_at_{m:g}min.pt"
+        st = checkpoint.load(f)
+        s = score(f, real, a.snapshot_runs, a)
+        q = st["train_state"].get("best_score")  # inf: no score yet (the snapshot is the model of that moment)
+        snapshots.append({"minutes": m, "step": st["step"], "quality": q if q is not None and q < float("inf") else None,
+                          "discriminative": s["discriminative"], "predictive": s["predictive"]})
+    snapshots.append({"minutes": a.budget_minutes, "step": summary["best_step"], "quality": summary["best_score"],
+                      "discriminative": final["discriminative"], "predictive": final["predictive"]})
+    target = TARGETS.get(name)
+    res = {"data": a.data, "model": a.model, "budget_minutes": a.budget_minutes, "preset": a.preset,
+           "wall_s": time.perf_counter() - t0, "train_s": train_s, "threads": a.threads, "steps": summary["steps"],
+           "stopped": summary["stopped"], "time_s": summary["time_s"], "best_step": summary["best_step"],
+           "best_quality": summary["best_score"], "n_windows": len(real.windows),
+           "discriminative": final["discriminative"], "predictive": final["predictive"],
+           "marginal": final["marginal"], "autocorrelation": final["autocorrelation"],
+           "correlation": final["correlation"], "metrics_runs": a.runs, "snapshots": snapshots,
+           "target": None if target is None else {"discriminative": target[0], "predictive": target[1]},
+           "published": PUBLISHED.get(name, {}), "torch": torch.__version__,
            "command": "python -m psg.bench gan_quality " + " ".join(argv if argv is not None else sys.argv[1:])}
-    a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "results.json").write_text(json.dumps(res, indent=2) + "\n")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(res, indent=2) + "\n")
     if a.json:
         print(json.dumps(res))
         return 0
     from rich.console import Console
     from rich.table import Table
 
-    t = Table(title=f"TimeGAN protocol, {a.runs} runs (mean ± std); total {res['wall_s'] / 60:.1f} min")
-    for col in ("data", "model", "budget", "train", "disc", "pred"):
+    t = Table(title=f"{a.model} on {name}, {a.preset} preset, budget {a.budget_minutes:g} min, TimeGAN protocol")
+    for col in ("minutes", "step", "quality", "disc", "pred"):
         t.add_column(col)
-    for r in rows:
-        t.add_row(r["dataset"], r["model"], f"{r['iterations_per_phase']} it/phase x B{r['batch_size']}",
-                  f"{r['train_s']:.0f} s", f"{r['discriminative']['mean']:.3f} ± {r['discriminative']['std']:.3f}",
-                  f"{r['predictive']['mean']:.3f} ± {r['predictive']['std']:.3f}")
-    for d in a.datasets:
-        for who, (disc, pred) in PUBLISHED[d].items():
-            t.add_row(d, who, "published", "", "" if disc is None else f"{disc:.3f}", f"{pred:.3f}")
+    for sn in snapshots:
+        t.add_row(f"{sn['minutes']:g}", str(sn["step"]), f"{sn['quality']:.4f}" if sn["quality"] is not None else "-",
+                  f"{sn['discriminative']['mean']:.3f} ± {sn['discriminative']['std']:.3f}",
+                  f"{sn['predictive']['mean']:.3f} ± {sn['predictive']['std']:.3f}")
+    for who, (disc, pred) in PUBLISHED.get(name, {}).items():
+        t.add_row(who, "published", "", "" if disc is None else f"{disc:.3f}", f"{pred:.3f}")
     Console().print(t)
     return 0
 

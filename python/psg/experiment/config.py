@@ -51,15 +51,13 @@ PRESETS: dict[str, dict[str, Any]] = {
     # (per-scenario rows score those models on each scenario's test windows) with 50 mini-batches of 32 per
     # epoch whatever the set's size, at most 45 epochs: on emulator data its validation loss reaches its
     # plateau after about 2000 Adam steps at lr 6e-3 (1000 steps at 3e-3 left some seeds stuck at 3x the
-    # loss). The GANs' recurrent nets cost about 0.1 s (TTGAN) / 0.2 s (TimeGAN) per step on one core, so
-    # 120 iterations per phase (24-step windows, TimeGAN's length) is what fits: far too few for good
-    # synthetic data.
+    # loss). Each GAN (3 TTGAN + 3 TimeGAN) trains with psg.train's `cpu` preset for a 1-minute wall-time
+    # budget (24-step windows, TimeGAN's length) and is sampled from its best checkpoint.
     "quick": dict(
         window=24, train_samples=9000, test_samples=3000, stride=2, test_stride=4, runs=3, per_scenario=False,
         inference_preset="quick", max_epochs=45, batches_per_epoch=50, patience=8, batch_size=32, lr=6e-3,
-        gan_preset="tiny", timegan_preset="tiny", gan_iterations=120,
-        gan_args=dict(batch_size=64, log_every=50, checkpoint_every=0,
-                      model_args=dict(hidden=24, d_model=32, n_blocks=1, n_heads=2, d_ff=64)),
+        gan_preset="cpu", timegan_preset="cpu", gan_iterations=None,
+        gan_args=dict(budget_minutes=1.0, log_every=50, checkpoint_every=0),
         predictive_epochs=10, predictive_iterations=300, tsne_points=300,
     ),
     # Seconds-long end-to-end run for the test suite; its numbers mean nothing.

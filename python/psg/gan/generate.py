@@ -70,8 +70,9 @@ class TrainedGenerator:
 
 
 def load_run(run_dir: Path | str, device: str = "cpu") -> TrainedGenerator:
-    """The model of a run directory (its last checkpoint) or of one checkpoint file."""
-    payload = checkpoint.load(Path(run_dir), map_location=device)
+    """The model of a run directory (its best checkpoint when it kept one, else its last) or of one file."""
+    best = Path(run_dir) / "checkpoints" / "best.pt"  # written when training tracked a quality score
+    payload = checkpoint.load(best if best.is_file() else Path(run_dir), map_location=device)
     cfg = payload["config"]
     model_cls, cfg_cls, _ = MODELS[cfg["model"]]
     known = {f.name for f in fields(cfg_cls)}

@@ -461,7 +461,8 @@ class Trainer:
         self.state.update(payload.get("train_state") or {})
 
 
-def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: bool | None = None) -> Path:
+def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: bool | None = None,
+        started: float | None = None) -> Path:
     """Step the trainer to the end (or to global step ``stop_at``), logging and checkpointing on rank 0.
 
     Besides the iterations, a phase ends at its budget deadline (:class:`Budget`) or, with
@@ -475,7 +476,8 @@ def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: b
     log = LossLog(run_dir, trainer.steps_done) if lead else None
     budget = Budget(cfg.budget_minutes, tuple(cfg.budget_split))
     writer = CheckpointWriter()
-    start_step, t0, saved_at = trainer.steps_done, time.perf_counter(), -1
+    # The run's clock starts at ``started`` (train() passes its own start, so data loading counts too).
+    start_step, t0, saved_at = trainer.steps_done, started or time.perf_counter(), -1
     elapsed0 = st["elapsed_s"]
     now = lambda: elapsed0 + time.perf_counter() - t0  # noqa: E731 (run time, over all calls)
     tm = st["timings"]
@@ -606,6 +608,7 @@ def train(cfg: TrainConfig, *, data: WindowSet | None = None, stop_at: int | Non
     run_dir = Path(cfg.out)
     if (run_dir / "checkpoints" / checkpoint.LAST).exists():
         raise FileExistsError(f"{run_dir} already holds a run: use --resume {run_dir} or another --out")
+    started = time.perf_counter()
     threads, own_group = torch.get_num_threads(), _setup(cfg)
     try:
         data = data or load_windows(cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed,
@@ -614,7 +617,7 @@ def train(cfg: TrainConfig, *, data: WindowSet | None = None, stop_at: int | Non
         if trainer.rank == 0:
             run_dir.mkdir(parents=True, exist_ok=True)
             (run_dir / "config.json").write_text(json.dumps(trainer.resolved_config(), indent=2) + "\n")
-        return run(trainer, run_dir, stop_at, progress)
+        return run(trainer, run_dir, stop_at, progress, started)
     finally:
         torch.set_num_threads(threads)
         if own_group:
