@@ -28,7 +28,11 @@ def test_budget_stops_every_phase_within_the_budget(tmp_path: Path) -> None:
     summary = json.loads((run / "summary.json").read_text())
     assert summary["stopped"] == {"embedding": "budget", "supervised": "budget", "joint": "budget"}
     assert all(n > 0 for n in summary["steps"].values())
-    assert summary["wall_s_this_call"] <= 60 * minutes + 2.0  # the last step and the final save overrun a little
+    # A step in flight at the deadline is finished, scored, then the run saves and stops: the budget plus
+    # at most one step, the quality scores and the final save - on any machine, however loaded.
+    overrun = summary["longest_step_s"] + summary["time_s"]["quality"] + 1.0
+    assert summary["wall_s_this_call"] <= 60 * minutes + overrun
+    assert summary["elapsed_s"] >= 60 * minutes  # it used the budget rather than stopping early
     assert summary["best_step"] is not None and (run / "checkpoints" / "best.pt").exists()
 
 

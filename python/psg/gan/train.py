@@ -493,9 +493,11 @@ def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: b
         tasks = {p: bars.add_task(p, total=cfg.iterations, losses="",
                                   completed=min(max(trainer.steps_done - st["phase_starts"][i], 0), cfg.iterations))
                  for i, p in enumerate(PHASES)}
-        shown = ""
+        shown, longest = "", 0.0  # longest: the slowest step, what a budget may overrun by
         while not trainer.finished and trainer.steps_done < end:
+            t_step = time.perf_counter()
             phase, it, parts = timed(trainer.where(trainer.steps_done)[0], trainer.step)
+            longest = max(longest, time.perf_counter() - t_step)
             p, s = PHASES.index(phase), trainer.steps_done
             extra: dict[str, float] = {}
             reason = "iterations" if it == cfg.iterations - 1 else ""
@@ -557,7 +559,7 @@ def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: b
                    "torch": torch.__version__, "budget_minutes": cfg.budget_minutes, "elapsed_s": st["elapsed_s"],
                    "steps": steps, "stopped": dict(zip(PHASES, st["stopped"])),
                    "best_score": None if st["best_step"] < 0 else st["best_score"],
-                   "best_step": None if st["best_step"] < 0 else st["best_step"], "time_s": dict(tm)}
+                   "best_step": None if st["best_step"] < 0 else st["best_step"], "time_s": dict(tm), "longest_step_s": longest}
         (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         if cfg.budget_minutes or cfg.early_stop:
             print(where_the_time_went(summary), file=sys.stderr)
