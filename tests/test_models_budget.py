@@ -30,8 +30,11 @@ def test_budget_stops_every_phase_within_the_budget(tmp_path: Path) -> None:
     assert all(n > 0 for n in summary["steps"].values())
     # A step in flight at the deadline is finished, scored, then the run saves and stops: the budget plus
     # at most one step, the quality scores and the final save - on any machine, however loaded.
-    overrun = summary["longest_step_s"] + summary["time_s"]["quality"] + 1.0
-    assert summary["wall_s_this_call"] <= 60 * minutes + overrun
+    # Setup (loading, building) counts in the budget; on a loaded machine it can exceed 3 s alone, and then
+    # each phase still takes its one step.
+    t = summary["time_s"]
+    bound = max(60 * minutes, t["setup"]) + 3 * summary["longest_step_s"] + t["quality"] + 1.0
+    assert summary["wall_s_this_call"] <= bound
     assert summary["elapsed_s"] >= 60 * minutes  # it used the budget rather than stopping early
     assert summary["best_step"] is not None and (run / "checkpoints" / "best.pt").exists()
 

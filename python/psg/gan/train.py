@@ -227,8 +227,8 @@ class Trainer:
             "val_best": math.inf, "val_bad": 0,  # plateau detection of the current phase
             "best_score": math.inf, "best_step": -1,  # the joint phase's best quality score and where
             "snapshots_done": [],  # snapshot_minutes already written
-            "timings": {"embedding": 0.0, "supervised": 0.0, "joint": 0.0, "validation": 0.0, "quality": 0.0,
-                        "checkpoints": 0.0},  # seconds, where the time went
+            "timings": {"setup": 0.0, "embedding": 0.0, "supervised": 0.0, "joint": 0.0, "validation": 0.0,
+                        "quality": 0.0, "checkpoints": 0.0},  # seconds, where the time went
         }
 
     def _tensors(self, windows: np.ndarray, labels: np.ndarray | None
@@ -494,6 +494,7 @@ def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: b
                                   completed=min(max(trainer.steps_done - st["phase_starts"][i], 0), cfg.iterations))
                  for i, p in enumerate(PHASES)}
         shown, longest = "", 0.0  # longest: the slowest step, what a budget may overrun by
+        tm["setup"] += time.perf_counter() - t0  # data loading, model building, logs (counted in the budget)
         while not trainer.finished and trainer.steps_done < end:
             t_step = time.perf_counter()
             phase, it, parts = timed(trainer.where(trainer.steps_done)[0], trainer.step)
@@ -571,7 +572,7 @@ def where_the_time_went(summary: dict[str, Any]) -> str:
     t, lines = summary["time_s"], [f"run time {summary['elapsed_s']:.1f} s (budget {summary['budget_minutes']:g} min):"]
     for ph in PHASES:
         lines.append(f"  {ph:<11}{t[ph]:8.1f} s  {summary['steps'][ph]:7d} steps  stopped: {summary['stopped'][ph] or '-'}")
-    for k in ("validation", "quality", "checkpoints"):
+    for k in ("setup", "validation", "quality", "checkpoints"):
         lines.append(f"  {k:<11}{t[k]:8.1f} s")
     if summary["best_step"] is not None:
         lines.append(f"  best quality {summary['best_score']:.4f} at step {summary['best_step']} (checkpoints/best.pt)")
