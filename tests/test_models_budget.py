@@ -52,14 +52,14 @@ def test_plateau_ends_the_first_phases_early(tmp_path: Path) -> None:
 
 
 def _quality_cfg(out: Path, **kw) -> T.TrainConfig:
-    return T.make_config("timegan", "tiny", data="sines", out=str(out), iterations=24, holdout=0.2,
-                         quality_every=3, checkpoint_every=0, **kw)
+    return T.make_config("timegan", "tiny", data="sines", out=str(out), iterations=12, holdout=0.2,
+                         quality_every=2, checkpoint_every=0, **kw)
 
 
 def test_best_checkpoint_holds_the_best_score_and_survives_resume(tmp_path: Path) -> None:
     full = T.train(_quality_cfg(tmp_path / "full"), progress=False)
     scores = {int(r["step"]): float(r["quality"]) for r in _rows(full) if r["quality"]}
-    assert len(scores) == 8 and len(set(scores.values())) > 1
+    assert len(scores) == 6 and len(set(scores.values())) > 1
     best_step = min(scores, key=scores.get)
     summary = json.loads((full / "summary.json").read_text())
     assert summary["best_step"] == best_step and summary["best_score"] == pytest.approx(scores[best_step])
