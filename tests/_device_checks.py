@@ -11,12 +11,14 @@ Two checks need a fresh interpreter; this file is also their child process:
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import torch
@@ -140,18 +142,19 @@ def _torchrun_child(tmp: Path, device: str) -> int:
     import torch.distributed as dist
 
     seen: dict[str, object] = {}
-    setup = T._setup
+    group = T._process_group
 
-    def watched_setup(cfg: T.TrainConfig) -> bool:  # what the trainer's process group is, once it has one
-        made = setup(cfg)
-        seen.update(backend=dist.get_backend() if dist.is_initialized() else None, device=cfg.device)
-        if dist.is_initialized():
-            one = torch.ones(1, device=cfg.device)
-            dist.all_reduce(one)  # a real collective: nccl creates its communicator only here
-            seen["all_reduce"] = float(one.item())  # the sum over 1 process
-        return made
+    @contextlib.contextmanager
+    def watched_group(cfg: T.TrainConfig) -> Iterator[None]:  # what the trainer's process group is, once it has one
+        with group(cfg):
+            seen.update(backend=dist.get_backend() if dist.is_initialized() else None, device=cfg.device)
+            if dist.is_initialized():
+                one = torch.ones(1, device=cfg.device)
+                dist.all_reduce(one)  # a real collective: nccl creates its communicator only here
+                seen["all_reduce"] = float(one.item())  # the sum over 1 process
+            yield
 
-    T._setup = watched_setup
+    T._process_group = watched_group
     rc = T.main(["ttgan", "--data", "sines", "--preset", "tiny", "--iterations", "2", "--device", device,
                  "--out", str(tmp / "run"), "--no-progress"])
     tmp.mkdir(parents=True, exist_ok=True)

@@ -60,18 +60,15 @@ PRESETS: dict[str, dict[str, Any]] = {
     # rows score those models on each scenario's test windows), every set with the same optimiser steps
     # (45 epochs x 50 mini-batches of 32 = 2250 steps, constant lr 6e-3, no clipping: on emulator data this
     # scored best; warm-up + cosine at peak 3e-3 with clipping under-trained, docs/experiments.md). 3 runs: 5 do not fit in 20 minutes on 2 cores (about 13 CPU minutes per seed,
-    # docs/experiments.md). The GANs' recurrent nets cost about 0.1 s (TTGAN) / 0.2 s (TimeGAN)
-    # per step on one core, so 120 iterations per phase (24-step windows, TimeGAN's length) is what fits: far
-    # too few for good synthetic data.
+    # docs/experiments.md). Each GAN (TTGAN and TimeGAN per seed) trains with psg.train's `cpu` preset for a
+    # 1-minute wall-time budget (24-step windows, TimeGAN's length) and is sampled from its best checkpoint.
     "quick": dict(
         window=24, train_samples=9000, val_samples=900, test_samples=3000, stride=2, test_stride=4, runs=3,
         per_scenario=False,
         inference=dict(preset="quick", max_epochs=45, batches_per_epoch=50, batch_size=32, lr=6e-3, schedule="constant",
                        warmup_epochs=0.0, grad_clip=0.0, patience=8),
-        gan=dict(preset="tiny", iterations=120, batch_size=64, log_every=50, checkpoint_every=0,
-                 model_args=dict(hidden=24, d_model=32, n_blocks=1, n_heads=2, d_ff=64)),
-        timegan=dict(preset="tiny", iterations=120, batch_size=64, log_every=50, checkpoint_every=0,
-                     model_args=dict(hidden=24, d_model=32, n_blocks=1, n_heads=2, d_ff=64)),
+        gan=dict(preset="cpu", budget_minutes=1.0, log_every=50, checkpoint_every=0),
+        timegan=dict(preset="cpu", budget_minutes=1.0, log_every=50, checkpoint_every=0),
         predictive_epochs=10, predictive_iterations=300, tsne_points=300,
     ),
     # Seconds-long end-to-end run for the test suite; its numbers mean nothing.
