@@ -92,6 +92,13 @@ def test_seq_gaps_and_reset() -> None:
     assert dec.stats["seq_gaps"] == 1
 
 
+def test_duplicated_and_reordered_frames_are_not_dropped_frames() -> None:
+    dec = io.StreamDecoder()
+    dec.feed(b"".join(io.encode_message(sample(s)) for s in (10, 11, 11, 13, 12, 14)))
+    s = dec.stats
+    assert (s["duplicates"], s["reordered"], s["dropped_frames"]) == (1, 1, 0), s
+
+
 def test_decode_samples_returns_numpy_columns() -> None:
     stream = b"".join(io.encode_message(sample(s, base=900 + s)) for s in range(4))
     stream += io.encode_message({"type": "ACK", "seq": 4, "t_us": 1, "acked_seq": 1, "acked_type": 4})

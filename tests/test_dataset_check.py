@@ -139,3 +139,14 @@ def test_info_summary(ds):
     assert s["per_scenario"]["osc-tip"]["samples"] == 60
     out = dataset_cli("info", ds)
     assert out.returncode == 0 and "rand-tip" in out.stdout
+
+
+def test_info_counts_duplicated_and_reordered_frames_apart_from_drops(ds):
+    index = files.read_index(ds)
+    for e in index:
+        e.update(drops=1, duplicate_frames=2, reordered_frames=3)
+    files.write_index(ds, index)
+    s = json.loads(dataset_cli("info", ds, "--json").stdout)["per_scenario"]["osc-tip"]
+    assert (s["drops"], s["duplicate_frames"], s["reordered_frames"]) == (1, 2, 3)
+    out = dataset_cli("info", ds)
+    assert "arrived twice: 8, out of order: 12" in out.stdout

@@ -261,3 +261,24 @@ fn firmware_sim_frame() -> FrameOfData {
         ..FrameOfData::default()
     }
 }
+
+#[test]
+fn duplicated_and_reordered_frames_are_counted_as_such_and_never_become_the_latest() {
+    let fake = UdpSocket::bind("127.0.0.1:0").unwrap();
+    fake.set_read_timeout(Some(TIMEOUT)).unwrap();
+    let mut source =
+        NatNetSource::open(NatNetSourceConfig::new(fake.local_addr().unwrap())).unwrap();
+    let mut buf = [0u8; 1024];
+    let (_, host) = fake.recv_from(&mut buf).unwrap(); // CONNECT
+    for number in [5u32, 6, 6, 8, 7, 9] {
+        let mut frame = firmware_sim_frame();
+        frame.frame_number = number;
+        frame.labeled_markers[0].position[0] = number as f32 / 1000.0; // x in mm = frame number
+        let packet = encode_message(msg::FRAMEOFDATA, &frame.encode_payload()).unwrap();
+        fake.send_to(&packet, host).unwrap();
+    }
+    poll_until(&mut source, 9, |s| s.stats().packets == 6);
+    let s = source.stats();
+    assert_eq!((s.gaps, s.duplicates, s.reordered), (0, 1, 1), "{s:?}");
+    assert!((source.latest().unwrap().values[0] - 9.0).abs() < 1e-3);
+}

@@ -280,3 +280,30 @@ fn open_source_builds_both_sources_from_urls() {
         );
     }
 }
+
+#[test]
+fn duplicated_and_reordered_records_are_counted_as_such_and_never_become_the_latest() {
+    let sensor = UdpSocket::bind("127.0.0.1:0").unwrap();
+    sensor.set_read_timeout(Some(TIMEOUT)).unwrap();
+    let mut source = RdtSource::open(RdtSourceConfig::new(sensor.local_addr().unwrap())).unwrap();
+    let mut req = [0u8; 16];
+    let (_, host) = sensor.recv_from(&mut req).unwrap();
+    // seq 2 twice, 4 before 3, then 5; the force (N) tells which record is the latest.
+    for seq in [1u32, 2, 2, 4, 3, 5, 4] {
+        let record = RdtRecord {
+            rdt_sequence: seq,
+            ft_sequence: 10 * seq,
+            status: 0,
+            counts: [1_000_000 * seq as i32, 0, 0, 0, 0, 0],
+        };
+        sensor.send_to(&record.encode(), host).unwrap();
+    }
+    poll_until_packets(&mut source, 7, 3);
+    let s = source.stats();
+    assert_eq!((s.gaps, s.duplicates, s.reordered), (0, 2, 1), "{s:?}");
+    assert_eq!(
+        source.latest().unwrap().values[0],
+        5.0,
+        "a late record is not the latest"
+    );
+}

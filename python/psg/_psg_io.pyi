@@ -116,7 +116,7 @@ class StreamDecoder:
         """Feeds bytes and returns only the number of valid frames completed."""
     @property
     def stats(self) -> dict[str, int]:
-        """frames, bytes, crc_errors, malformed, seq_gaps, dropped_frames."""
+        """frames, bytes, crc_errors, malformed, seq_gaps, dropped_frames, duplicates, reordered."""
     @property
     def pending_len(self) -> int:
         """Bytes held of a frame whose delimiter has not arrived."""
@@ -236,6 +236,8 @@ class Sampler:
         thread (``virtual_sampler``) is turned off for good, and only ``set_duty`` commands
         duties again. A device FAULT that vented the board (watchdog, overpressure) or a
         reconnect latches the same way (``stats()["vent_latched"]``)."""
+    def tare(self) -> None:
+        """Tare (bias) the load cell at the next tick; counted in ``stats()["sources"][name]["tares"]``."""
     def read(self, timeout: float | None = None) -> SamplerBatch:
         """All rows since the last read (arrays handed over without a copy), waiting up to
         ``timeout`` s for one (None: until one arrives or the sampler stops); the GIL is

@@ -6,6 +6,7 @@
 //! same frames and the same [`DecoderStats`] as feeding it whole.
 use crate::error::FrameError;
 use crate::protocol::{cobs_decode_terminated, Frame, Header, DELIMITER, MAX_ENCODED, MAX_WIRE};
+use crate::sequence::{SeqOrder, SequenceCounter};
 
 /// Counters since the decoder was created.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -19,10 +20,15 @@ pub struct DecoderStats {
     /// Rejected frames other than CRC errors: bad COBS, bad length, version,
     /// type or payload, and runs of more than 63 bytes without a delimiter.
     pub malformed: u64,
-    /// Times a frame's `seq` was not the previous `seq + 1` (mod 2^16).
+    /// Forward jumps of `seq` by more than one (mod 2^16): see [`crate::sequence`].
     pub seq_gaps: u64,
-    /// Frames missing according to `seq`: the sum over gaps of `(seq − prev − 1) mod 2^16`.
+    /// Frames missing according to `seq`: numbers jumped over that did not
+    /// arrive late. A duplicate or a reordered frame is not missing.
     pub dropped_frames: u64,
+    /// Valid frames whose `seq` had already arrived.
+    pub duplicates: u64,
+    /// Valid frames that arrived after a higher `seq`.
+    pub reordered: u64,
 }
 
 /// What the decoder saw between two delimiters (for receivers that react to errors).
@@ -46,7 +52,8 @@ pub struct StreamDecoder {
     pending_len: usize,
     /// More than MAX_ENCODED bytes since the last delimiter: drop until the next one.
     discarding: bool,
-    last_seq: Option<u16>,
+    sequence: SequenceCounter,
+    last_order: Option<SeqOrder>,
     stats: DecoderStats,
 }
 
@@ -62,7 +69,8 @@ impl StreamDecoder {
             pending: [0; MAX_ENCODED],
             pending_len: 0,
             discarding: false,
-            last_seq: None,
+            sequence: SequenceCounter::new(16),
+            last_order: None,
             stats: DecoderStats::default(),
         }
     }
@@ -166,24 +174,29 @@ impl StreamDecoder {
     }
 
     fn track_seq(&mut self, seq: u16) {
-        if let Some(prev) = self.last_seq {
-            let missing = seq.wrapping_sub(prev).wrapping_sub(1);
-            if missing != 0 {
-                self.stats.seq_gaps += 1;
-                self.stats.dropped_frames += u64::from(missing);
-            }
-        }
-        self.last_seq = Some(seq);
+        self.last_order = Some(self.sequence.observe(u64::from(seq)));
+        let s = self.sequence.stats();
+        self.stats.seq_gaps = s.gaps;
+        self.stats.dropped_frames = s.missing;
+        self.stats.duplicates = s.duplicates;
+        self.stats.reordered = s.reordered;
     }
 
     pub fn stats(&self) -> DecoderStats {
         self.stats
     }
 
+    /// How the newest valid frame's `seq` related to the ones before it
+    /// (`None` before the first): a receiver keeps only frames that
+    /// [`SeqOrder::is_newest`].
+    pub fn last_order(&self) -> Option<SeqOrder> {
+        self.last_order
+    }
+
     /// Forgets the last `seq` (after a reconnect or device reset), so the next
     /// frame does not count as a gap. Counters are kept.
     pub fn reset_seq(&mut self) {
-        self.last_seq = None;
+        self.sequence.reset();
     }
 
     /// Drops a partially received frame (e.g. after a transport reconnect).

@@ -58,6 +58,10 @@ pub struct ExternalCounts {
     pub gaps: u64,
     /// Frames rejected by their checksum.
     pub crc_errors: u64,
+    /// Readings whose sequence number had already arrived.
+    pub duplicates: u64,
+    /// Readings that arrived after a higher sequence number.
+    pub reordered: u64,
 }
 
 /// What the reader left in the slot.
@@ -206,6 +210,8 @@ impl ExternalFeed {
         slot.stats.malformed += counts.malformed;
         slot.stats.gaps += counts.gaps;
         slot.stats.crc_errors += counts.crc_errors;
+        slot.stats.duplicates += counts.duplicates;
+        slot.stats.reordered += counts.reordered;
     }
 
     /// The reader lost its link: polls fail (rows flagged disconnected and
@@ -377,7 +383,7 @@ mod tests {
         feed.count(ExternalCounts {
             malformed: 2,
             gaps: 3,
-            crc_errors: 0,
+            ..ExternalCounts::default()
         });
         let stats = source.stats();
         assert_eq!(

@@ -18,6 +18,7 @@ pub mod protocol;
 pub mod psoc;
 pub mod sampler;
 pub mod sensors;
+pub mod sequence;
 pub mod source;
 pub mod sources;
 pub mod transport;

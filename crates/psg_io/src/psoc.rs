@@ -690,6 +690,9 @@ impl Source for PsocLink {
             gaps: d.dropped_frames,
             crc_errors: d.crc_errors,
             disconnects: self.counters.disconnects,
+            duplicates: d.duplicates,
+            reordered: d.reordered,
+            ..SourceStats::default()
         }
     }
 }

@@ -254,6 +254,7 @@ struct Buffered {
 enum Command {
     SetDuty(Vec<f64>),
     Vent,
+    Tare,
     Stop,
 }
 
@@ -502,6 +503,15 @@ impl SamplerHandle {
             .map_err(|_| SamplerError::NotRunning)
     }
 
+    /// Tare (bias) every source that can be tared, at the next tick: the load
+    /// cell's present load becomes its zero. Each sent bias counts in that
+    /// source's `tares`; call it with the fingers vented and at rest.
+    pub fn tare(&self) -> Result<(), SamplerError> {
+        self.commands
+            .send(Command::Tare)
+            .map_err(|_| SamplerError::NotRunning)
+    }
+
     /// Take every buffered row, waiting up to `timeout` for at least one
     /// (`None` = until a row arrives or the sampler stops). An empty batch
     /// means timeout or stopped.
@@ -709,6 +719,7 @@ impl Worker {
                     self.pending_duty = Some(DutyCommand::Set(d));
                 }
                 Ok(Command::Vent) => self.latch_vent(VentReason::Requested),
+                Ok(Command::Tare) => self.tare_sources(),
                 Ok(Command::Stop) | Err(TryRecvError::Disconnected) => return true,
                 Err(TryRecvError::Empty) => return false,
             }
@@ -854,6 +865,16 @@ impl Worker {
 
     fn note_error(&mut self, error: String) {
         self.errors.push(error);
+    }
+
+    /// Send each tareable source its bias command; failures are reported errors.
+    fn tare_sources(&mut self) {
+        let failed: Vec<String> = self
+            .sources
+            .iter_mut()
+            .filter_map(|s| s.tare().err().map(|e| format!("{}: tare: {e}", s.name())))
+            .collect();
+        self.errors.extend(failed);
     }
 
     /// Copy this tick's counters into the shared snapshot (no allocation

@@ -7,7 +7,8 @@
 //! #[derive(Clone, Debug)]
 //! pub struct Reading { pub host_ns: u64, pub device_us: Option<u64>, pub values: Vec<f64>, pub flags: u32 }
 //! #[derive(Clone, Debug, Default)]
-//! pub struct SourceStats { pub packets: u64, pub malformed: u64, pub gaps: u64, pub crc_errors: u64, pub disconnects: u64 }
+//! pub struct SourceStats { pub packets: u64, pub malformed: u64, pub gaps: u64, pub crc_errors: u64, pub disconnects: u64,
+//!                          pub duplicates: u64, pub reordered: u64, pub tares: u64 }
 //! pub trait Source: Send {
 //!     fn name(&self) -> &str;                 // "psoc", "loadcell", "mocap": column prefix
 //!     fn channels(&self) -> &[String];        // fixed for the source's lifetime
@@ -77,12 +78,19 @@ pub struct SourceStats {
     pub packets: u64,
     /// Packets rejected as malformed or truncated.
     pub malformed: u64,
-    /// Packets known lost (sequence gaps), counted in packets.
+    /// Packets known lost, counted in packets: sequence numbers jumped over
+    /// that did not arrive late (the rule is [`crate::sequence`]).
     pub gaps: u64,
     /// Packets rejected by their checksum.
     pub crc_errors: u64,
     /// Times the link was lost.
     pub disconnects: u64,
+    /// Packets whose sequence number had already arrived (not data, not lost).
+    pub duplicates: u64,
+    /// Packets that arrived after a higher sequence number (stale, not lost).
+    pub reordered: u64,
+    /// Tare (bias) commands sent to the sensor.
+    pub tares: u64,
 }
 
 /// One sensor stream.
@@ -97,6 +105,11 @@ pub trait Source: Send {
     fn latest(&self) -> Option<&Reading>;
     /// Input counters.
     fn stats(&self) -> SourceStats;
+    /// Zero the sensor at its present load (a load cell's software bias), if
+    /// it can be: `Ok(true)` = the command was sent (counted in `stats().tares`).
+    fn tare(&mut self) -> Result<bool, SourceError> {
+        Ok(false)
+    }
 }
 
 /// Why a source could not be opened or polled.

@@ -241,3 +241,70 @@ fn reset_seq_forgets_the_previous_frame() {
     dec.feed(&Frame::new(9, 0, Message::Heartbeat).to_wire(), |_| {});
     assert_eq!((dec.stats().seq_gaps, dec.stats().dropped_frames), (1, 1));
 }
+
+/// Frames with these `seq`s, in this order, through one decoder.
+fn decode_seqs(seqs: &[u16]) -> DecoderStats {
+    let stream: Vec<u8> = seqs
+        .iter()
+        .flat_map(|&s| Frame::new(s, 0, Message::Heartbeat).to_wire())
+        .collect();
+    decode_whole(&stream).1
+}
+
+#[test]
+fn a_duplicated_frame_is_a_duplicate_not_65535_dropped_frames() {
+    let s = decode_seqs(&[10, 11, 11, 12]);
+    assert_eq!(
+        (s.frames, s.duplicates, s.reordered, s.dropped_frames),
+        (4, 1, 0, 0)
+    );
+}
+
+#[test]
+fn a_reordered_pair_is_reordered_not_dropped() {
+    let s = decode_seqs(&[65534, 0, 65535, 1]);
+    assert_eq!((s.reordered, s.duplicates, s.dropped_frames), (1, 0, 0));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// Lose some frames, swap disjoint neighbours, repeat some: only the lost
+    /// ones (between the first and the last received) count as dropped.
+    #[test]
+    fn only_real_gaps_count_as_dropped(start in any::<u16>(),
+                                       keep in proptest::collection::vec(any::<bool>(), 2..200),
+                                       swaps in proptest::collection::vec(any::<bool>(), 200),
+                                       repeats in proptest::collection::vec(0u8..4, 200)) {
+        let mut kept: Vec<u16> = Vec::new();
+        let last = keep.len() - 1;
+        for (i, &k) in keep.iter().enumerate() {
+            if k || i == 0 || i == last {
+                kept.push(start.wrapping_add(i as u16));
+            }
+        }
+        let lost = keep.len() - kept.len();
+        let mut n_swaps = 0;
+        let mut i = 1; // the first frame stays first: it starts the count
+        while i + 1 < kept.len() {
+            if swaps[i] {
+                kept.swap(i, i + 1);
+                n_swaps += 1;
+            }
+            i += 2;
+        }
+        let mut order = Vec::new();
+        let mut n_dups = 0;
+        for (i, &s) in kept.iter().enumerate() {
+            order.push(s);
+            if repeats[i] == 0 {
+                order.push(s);
+                n_dups += 1;
+            }
+        }
+        let stats = decode_seqs(&order);
+        prop_assert_eq!(stats.dropped_frames, lost as u64);
+        prop_assert_eq!(stats.reordered, n_swaps as u64);
+        prop_assert_eq!(stats.duplicates, n_dups as u64);
+    }
+}

@@ -175,6 +175,25 @@ fn netft_can_gaps_come_from_the_sample_counter() {
     );
 }
 
+#[test]
+fn netft_can_duplicates_and_late_answers_are_counted_not_yielded_not_gaps() {
+    let mut asm = NetFtAssembler::new(0x100);
+    let mut yielded = Vec::new();
+    for sample in [7u16, 8, 8, 10, 9, 11] {
+        let s = psg_io::sources::netft_can::NetFtSample {
+            sample,
+            ..Default::default()
+        };
+        for (offset, bytes) in encode_short(&s) {
+            if let Some(got) = asm.feed(0x100 + offset, &bytes).unwrap() {
+                yielded.push(got.sample);
+            }
+        }
+    }
+    assert_eq!(yielded, [7, 8, 10, 11]);
+    assert_eq!((asm.gaps, asm.duplicates, asm.reordered), (0, 1, 1));
+}
+
 fn valid_frame() -> Vec<u8> {
     let bytes = data("issue3_natnet_frame_v41.bin");
     bytes[4..].to_vec()

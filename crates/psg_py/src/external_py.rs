@@ -66,12 +66,14 @@ impl PyExternalFeed {
     }
 
     /// Add to the reader's error counters (they show in the sampler's stats).
-    #[pyo3(signature = (*, malformed = 0, gaps = 0, crc_errors = 0))]
-    fn count(&self, malformed: u64, gaps: u64, crc_errors: u64) {
+    #[pyo3(signature = (*, malformed = 0, gaps = 0, crc_errors = 0, duplicates = 0, reordered = 0))]
+    fn count(&self, malformed: u64, gaps: u64, crc_errors: u64, duplicates: u64, reordered: u64) {
         self.inner.count(ExternalCounts {
             malformed,
             gaps,
             crc_errors,
+            duplicates,
+            reordered,
         });
     }
 
@@ -85,7 +87,7 @@ impl PyExternalFeed {
         self.inner.close();
     }
 
-    /// Counters: packets (pushes), malformed, gaps, crc_errors, disconnects.
+    /// Counters: packets (pushes), malformed, gaps, crc_errors, disconnects, duplicates, reordered.
     fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let s = self.inner.stats();
         let d = PyDict::new(py);
@@ -94,6 +96,8 @@ impl PyExternalFeed {
         d.set_item("gaps", s.gaps)?;
         d.set_item("crc_errors", s.crc_errors)?;
         d.set_item("disconnects", s.disconnects)?;
+        d.set_item("duplicates", s.duplicates)?;
+        d.set_item("reordered", s.reordered)?;
         Ok(d)
     }
 

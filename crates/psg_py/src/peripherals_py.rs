@@ -177,6 +177,18 @@ impl PyNetFtCanDecoder {
     fn gaps(&self) -> u64 {
         self.inner.gaps
     }
+
+    /// Samples whose sample# had already arrived (not returned).
+    #[getter]
+    fn duplicates(&self) -> u64 {
+        self.inner.duplicates
+    }
+
+    /// Samples that arrived after a higher sample# (not returned).
+    #[getter]
+    fn reordered(&self) -> u64 {
+        self.inner.reordered
+    }
 }
 
 /// A NatNet CONNECT datagram asking for protocol `major.minor`.

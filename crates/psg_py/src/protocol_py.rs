@@ -205,6 +205,8 @@ pub fn stats_to_dict<'py>(py: Python<'py>, s: &DecoderStats) -> PyResult<Bound<'
     d.set_item("malformed", s.malformed)?;
     d.set_item("seq_gaps", s.seq_gaps)?;
     d.set_item("dropped_frames", s.dropped_frames)?;
+    d.set_item("duplicates", s.duplicates)?;
+    d.set_item("reordered", s.reordered)?;
     Ok(d)
 }
 
@@ -401,7 +403,7 @@ impl PyStreamDecoder {
         })
     }
 
-    /// Counters: frames, bytes, crc_errors, malformed, seq_gaps, dropped_frames.
+    /// Counters: frames, bytes, crc_errors, malformed, seq_gaps, dropped_frames, duplicates, reordered.
     #[getter]
     fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         stats_to_dict(py, &self.inner.stats())

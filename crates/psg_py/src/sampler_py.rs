@@ -278,6 +278,12 @@ impl PySampler {
         self.handle()?.vent().map_err(|e| sampler_err(&e))
     }
 
+    /// Tare (bias) the load cell at the next tick: its present load becomes
+    /// its zero. Each bias sent counts in ``stats()["sources"][name]["tares"]``.
+    fn tare(&self) -> PyResult<()> {
+        self.handle()?.tare().map_err(|e| sampler_err(&e))
+    }
+
     /// Every row buffered since the last read, waiting up to `timeout`
     /// seconds for at least one (`None`: until one arrives or the sampler
     /// stops). Returns a dict of numpy arrays; empty arrays on timeout.
@@ -429,6 +435,9 @@ fn stats_to_dict<'py>(
         sd.set_item("gaps", st.gaps)?;
         sd.set_item("crc_errors", st.crc_errors)?;
         sd.set_item("disconnects", st.disconnects)?;
+        sd.set_item("duplicates", st.duplicates)?;
+        sd.set_item("reordered", st.reordered)?;
+        sd.set_item("tares", st.tares)?;
         per_source.set_item(name, sd)?;
     }
     d.set_item("crc_errors", crc)?;

@@ -34,7 +34,8 @@ class EpisodeResult:
     device_vent: str | None = None  # "watchdog" or "overpressure" when the board vented by itself
 
     def summary(self) -> dict[str, Any]:
-        keys = ("episode_index", "scenario", "behaviour", "sample_count", "complete", "end_reason", "vented", "drops", "overruns", "crc_errors", "rate_hz_achieved", "jitter_p99_ms")
+        keys = ("episode_index", "scenario", "behaviour", "sample_count", "complete", "end_reason", "vented", "drops", "overruns", "crc_errors",
+                "duplicate_frames", "reordered_frames", "rate_hz_achieved", "jitter_p99_ms")
         return {k: self.entry.get(k) for k in keys}
 
 
@@ -57,7 +58,9 @@ def sampler_counters(stats: Mapping[str, Any]) -> dict[str, float]:
         "overruns": float(stats.get("overruns", 0)),
         "dropped_rows": float(stats.get("dropped_rows", 0)),
         "crc_errors": float(sum(s.get("crc_errors", 0) for s in per)),
-        "gaps": float(sum(s.get("gaps", 0) for s in per)),
+        "gaps": float(sum(s.get("gaps", 0) for s in per)),  # frames really missing (docs/protocol.md)
+        "duplicates": float(sum(s.get("duplicates", 0) for s in per)),
+        "reordered": float(sum(s.get("reordered", 0) for s in per)),
         "malformed": float(sum(s.get("malformed", 0) for s in per)),
         "disconnects": float(sum(s.get("disconnects", 0) for s in per)),
         "p99_ms": float(stats.get("p99_ms", float("nan"))),
@@ -175,6 +178,8 @@ class EpisodeLoop:
             "overruns": int(d["overruns"]),
             "crc_errors": int(d["crc_errors"]),
             "malformed_frames": int(d["malformed"]),
+            "duplicate_frames": int(d["duplicates"]),  # arrived twice: neither data nor drops
+            "reordered_frames": int(d["reordered"]),  # arrived late: stale, not drops
             "disconnects": int(d["disconnects"]),
             "placeholder_rows": int(placeholders),
             "jitter_p99_ms": now["p99_ms"],

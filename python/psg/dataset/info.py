@@ -6,6 +6,10 @@ from typing import Any
 
 from . import files
 
+# Per-episode counters summed per scenario. Duplicated and reordered frames are not drops
+# (docs/protocol.md, "Sequence numbers"); episodes recorded before they were counted read 0.
+COUNTERS = ("drops", "overruns", "crc_errors", "duplicate_frames", "reordered_frames")
+
 
 def summary(root: str | Path) -> dict[str, Any]:
     """The facts ``python -m psg.dataset info`` prints, from the metadata files only (fast)."""
@@ -16,11 +20,11 @@ def summary(root: str | Path) -> dict[str, Any]:
     groups = info.get("groups") or {}
     per: dict[str, dict[str, Any]] = {}
     for e in index:
-        s = per.setdefault(str(e.get("scenario")), {"episodes": 0, "samples": 0, "incomplete": 0, "drops": 0, "overruns": 0, "crc_errors": 0})
+        s = per.setdefault(str(e.get("scenario")), {"episodes": 0, "samples": 0, "incomplete": 0, **dict.fromkeys(COUNTERS, 0)})
         s["episodes"] += 1
         s["samples"] += int(e["sample_count"])
         s["incomplete"] += 0 if e.get("complete") else 1
-        for k in ("drops", "overruns", "crc_errors"):
+        for k in COUNTERS:
             s[k] += int(e.get(k) or 0)
     total = sum(int(e["sample_count"]) for e in index)
     journals = sorted(p.name for p in (root / "journal").glob("*.psgj")) if (root / "journal").is_dir() else []
@@ -59,5 +63,8 @@ def render(s: dict[str, Any]) -> None:
     for name, v in s["per_scenario"].items():
         t.add_row(name, *(str(v[k]) for k in ("episodes", "samples", "incomplete", "drops", "overruns", "crc_errors")))
     con.print(t)
+    dup = sum(v["duplicate_frames"] for v in s["per_scenario"].values())
+    late = sum(v["reordered_frames"] for v in s["per_scenario"].values())
+    con.print(f"frames that arrived twice: {dup}, out of order: {late} (not drops: their data arrived)")
     if s["unrecovered_journals"]:
         con.print(f"[yellow]unrecovered journals: {s['unrecovered_journals']} (run `python -m psg.dataset recover`)[/yellow]")

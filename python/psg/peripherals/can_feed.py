@@ -39,6 +39,7 @@ class FeederStats:
     pushed: int = 0  # readings pushed
     timeouts: int = 0  # requests with no answer in time (counted as gaps in the feed)
     disconnects: int = 0  # times the bus was lost
+    tares: int = 0  # bias requests (0x04) sent to the box
     last_error: str | None = None  # the newest bus error, for the user
 
 
@@ -55,9 +56,10 @@ class CanLoadCellFeeder:
         self._open_cell = open_cell
         self._cell: CanLoadCell | None = None
         self._stop = threading.Event()
+        self._tare = threading.Event()  # set by tare(), served by the thread before its next request
         self._thread: threading.Thread | None = None
         self.stats = FeederStats()
-        self._seen = (0, 0)  # the cell's (malformed, gaps) already added to the feed
+        self._seen = (0, 0, 0, 0)  # the cell's (malformed, gaps, duplicates, reordered) already added to the feed
 
     def start(self) -> None:
         """Open the bus here, so that a missing server fails now (OSError or can.CanError),
@@ -65,6 +67,11 @@ class CanLoadCellFeeder:
         self._cell = self._open_cell(self.config)
         self._thread = threading.Thread(target=self._run, name="psg-can-feeder", daemon=True)
         self._thread.start()
+
+    def tare(self) -> None:
+        """Ask the thread to bias the box (request 0x04) before its next sample request;
+        ``stats.tares`` counts each bias sent."""
+        self._tare.set()
 
     def stop(self) -> None:
         """End the thread (within one read timeout), close the bus and the feed."""
@@ -81,7 +88,7 @@ class CanLoadCellFeeder:
             except Exception:  # a bus already broken
                 pass
             self._cell = None
-            self._seen = (0, 0)
+            self._seen = (0, 0, 0, 0)
 
     def _lost(self, error: Exception) -> None:
         self.stats.disconnects += 1
@@ -101,6 +108,10 @@ class CanLoadCellFeeder:
                     self._stop.wait(RECONNECT_S)  # retry pacing, not synchronisation
                     continue
             try:
+                if self._tare.is_set():
+                    self._tare.clear()
+                    self._cell.bias()
+                    self.stats.tares += 1
                 self._read_once(self._cell)
             except (can.CanError, OSError) as e:
                 self._lost(e)
@@ -123,10 +134,13 @@ class CanLoadCellFeeder:
         self.stats.pushed += 1
 
     def _count(self, cell: CanLoadCell) -> None:
-        """Add the decoder's new malformed frames and sample-counter gaps to the feed."""
-        malformed, gaps = cell.stats.malformed, cell.stats.gaps
-        self.feed.count(malformed=malformed - self._seen[0], gaps=gaps - self._seen[1])
-        self._seen = (malformed, gaps)
+        """Add the decoder's new malformed frames and sample-counter gaps, duplicates and late
+        answers to the feed. A late answer lowers the decoder's gap count; the feed only adds,
+        so the feed keeps the highest count seen (CAN does not reorder frames on one bus)."""
+        now = (cell.stats.malformed, cell.stats.gaps, cell.stats.duplicates, cell.stats.reordered)
+        new = tuple(max(0, n - s) for n, s in zip(now, self._seen))
+        self.feed.count(malformed=new[0], gaps=new[1], duplicates=new[2], reordered=new[3])
+        self._seen = tuple(max(n, s) for n, s in zip(now, self._seen))
 
     def __enter__(self) -> CanLoadCellFeeder:
         self.start()

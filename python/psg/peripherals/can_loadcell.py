@@ -111,7 +111,9 @@ class CanLoadCellStats:
 
     samples: int = 0  # samples decoded
     malformed: int = 0  # answer frames rejected by the decoder
-    gaps: int = 0  # samples skipped per the box's counter
+    gaps: int = 0  # samples missing per the box's counter (never arrived; not duplicates or late ones)
+    duplicates: int = 0  # answers whose sample# had already arrived (not returned)
+    reordered: int = 0  # answers older than one already returned (not returned)
     timeouts: int = 0  # reads that got no complete answer in time
     foreign_frames: int = 0  # frames for other IDs (ignored)
     late_frames: int = 0  # frames that arrived after their read timed out (discarded by drain)
@@ -162,6 +164,7 @@ class CanLoadCell:
             except ProtocolError:
                 got = None  # counted by the decoder; keep waiting for a good answer
             self.stats.malformed = self._decoder.malformed
+            self.stats.duplicates, self.stats.reordered = self._decoder.duplicates, self._decoder.reordered
             if got is None:
                 if msg.arbitration_id - self.config.base_id not in (5, 6):
                     self.stats.foreign_frames += 1

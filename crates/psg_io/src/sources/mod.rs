@@ -19,35 +19,15 @@ pub use rdt_source::{RdtSource, RdtSourceConfig};
 
 use std::net::{SocketAddr, ToSocketAddrs};
 
-use crate::source::SourceError;
+use crate::sequence::SequenceCounter;
+use crate::source::{SourceError, SourceStats};
 
-/// Tracks a u32 packet sequence number (RDT `rdt_sequence`, NatNet frame#) to count losses.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct SequenceTracker {
-    last: Option<u32>,
-}
-
-impl SequenceTracker {
-    /// Forget the history (after a new request the device restarts its count).
-    pub fn reset(&mut self) {
-        self.last = None;
-    }
-
-    /// Take in the next number; returns how many were skipped before it (0 in
-    /// order). A repeated or older number (reordering, or a restart) counts no
-    /// gap and resynchronises on it.
-    pub fn observe(&mut self, seq: u32) -> u64 {
-        let gap = match self.last {
-            // Up to half the sequence space ahead is "forward"; anything else is a restart.
-            Some(last) => match seq.wrapping_sub(last) {
-                ahead @ 1..=0x7FFF_FFFF => u64::from(ahead - 1),
-                _ => 0,
-            },
-            None => 0,
-        };
-        self.last = Some(seq);
-        gap
-    }
+/// Copies the sequence counters into a source's stats (`gaps` = frames really missing).
+pub(crate) fn sequence_into_stats(counter: &SequenceCounter, stats: &mut SourceStats) {
+    let s = counter.stats();
+    stats.gaps = s.missing;
+    stats.duplicates = s.duplicates;
+    stats.reordered = s.reordered;
 }
 
 /// Extends a wrapping u32 device counter to 64 bits.
@@ -192,16 +172,6 @@ impl SourceUrl {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn sequence_tracker_counts_gaps_across_the_wrap() {
-        let mut t = SequenceTracker::default();
-        assert_eq!(t.observe(u32::MAX - 1), 0);
-        assert_eq!(t.observe(u32::MAX), 0);
-        assert_eq!(t.observe(2), 2); // 0 and 1 lost
-        assert_eq!(t.observe(1), 0); // restart after a new request
-        assert_eq!(t.observe(5), 3);
-    }
 
     #[test]
     fn unwrap_extends_past_2_pow_32() {

@@ -14,7 +14,8 @@ use super::natnet::{
 };
 use super::natnet_frame::FrameOfData;
 use super::udp_client::{Received, UdpClient};
-use super::{SequenceTracker, SourceUrl};
+use super::{sequence_into_stats, SourceUrl};
+use crate::sequence::SequenceCounter;
 use crate::source::{flags, Reading, Source, SourceError, SourceStats};
 
 /// The source's name: the column prefix.
@@ -83,7 +84,7 @@ pub struct NatNetSource {
     channels: Vec<String>,
     server_info: Option<ServerInfo>,
     model_def: Option<ModelDef>,
-    frames: SequenceTracker,
+    frames: SequenceCounter,
     /// Receive buffer (a datagram can be up to 64 KiB).
     buf: Vec<u8>,
     latest: Option<Reading>,
@@ -111,7 +112,7 @@ impl NatNetSource {
             channels,
             server_info: None,
             model_def: None,
-            frames: SequenceTracker::default(),
+            frames: SequenceCounter::new(32),
             buf: vec![0u8; 65536],
             latest: None,
             stats: SourceStats::default(),
@@ -199,8 +200,12 @@ impl NatNetSource {
 
     fn take_frame(&mut self, frame: &FrameOfData, now_ns: u64) {
         self.stats.packets += 1;
-        self.stats.gaps += self.frames.observe(frame.frame_number);
+        let order = self.frames.observe(u64::from(frame.frame_number));
+        sequence_into_stats(&self.frames, &mut self.stats);
         self.link.heard(now_ns);
+        if !order.is_newest() {
+            return; // a duplicate or late frame: older than the reading we hold
+        }
         let per_model = usize::from(self.cfg.markers_per_model);
         let mut values = vec![f64::NAN; 3 * self.cfg.marker_count()];
         for m in &frame.labeled_markers {
@@ -261,6 +266,7 @@ impl Source for NatNetSource {
             // The server forgot us (restart, or we missed SERVERINFO): start over.
             self.last_connect_ns = Some(now_ns);
             self.server_info = None;
+            self.frames.reset(); // a restarted server numbers its frames afresh
             let _ = self.send(&encode_connect(Version::V4_1));
         }
         if now_ns.saturating_sub(*self.last_keepalive_ns.get_or_insert(now_ns))

@@ -13,6 +13,8 @@
 //! The 16-bit counts are scaled by counts-per-force / -torque of the box's
 //! CAN calibration (configurable; a new request aborts the one in progress).
 
+use crate::sequence::SequenceCounter;
+
 /// Request byte for one "short" (16-bit) sample.
 pub const REQUEST_SHORT: u8 = 0x02;
 /// Request byte for a software bias.
@@ -115,11 +117,15 @@ pub fn encode_short(sample: &NetFtSample) -> [(u32, [u8; 8]); 2] {
 pub struct NetFtAssembler {
     base_id: u32,
     first_half: Option<[i16; 4]>,
-    last_sample: Option<u16>,
+    sequence: SequenceCounter,
     /// Frames rejected (wrong length, second half without first).
     pub malformed: u64,
-    /// Samples skipped according to the sample counter.
+    /// Samples missing according to the sample counter (not duplicates or late ones).
     pub gaps: u64,
+    /// Samples whose sample# had already arrived (not yielded).
+    pub duplicates: u64,
+    /// Samples that arrived after a higher sample# (stale, not yielded).
+    pub reordered: u64,
 }
 
 impl NetFtAssembler {
@@ -128,9 +134,11 @@ impl NetFtAssembler {
         NetFtAssembler {
             base_id,
             first_half: None,
-            last_sample: None,
+            sequence: SequenceCounter::new(16),
             malformed: 0,
             gaps: 0,
+            duplicates: 0,
+            reordered: 0,
         }
     }
 
@@ -150,7 +158,8 @@ impl NetFtAssembler {
     }
 
     /// Feed one received frame. Frames of other IDs are ignored (`Ok(None)`);
-    /// the second answer frame completes a sample. A bad frame is counted in
+    /// the second answer frame completes a sample, unless its sample# is a
+    /// duplicate or late (counted, `Ok(None)`). A bad frame is counted in
     /// `malformed` and returned as the error, and never yields a sample.
     pub fn feed(&mut self, id: u32, data: &[u8]) -> Result<Option<NetFtSample>, NetFtCanError> {
         let offset = id.wrapping_sub(self.base_id);
@@ -181,13 +190,13 @@ impl NetFtAssembler {
         };
         let [fz, tz, status, sample] = words;
         let sample = sample as u16;
-        if let Some(last) = self.last_sample {
-            let ahead = sample.wrapping_sub(last);
-            if ahead != 0 && ahead < 0x8000 {
-                self.gaps += u64::from(ahead - 1);
-            }
+        let order = self.sequence.observe(u64::from(sample));
+        let counted = self.sequence.stats();
+        (self.gaps, self.duplicates, self.reordered) =
+            (counted.missing, counted.duplicates, counted.reordered);
+        if !order.is_newest() {
+            return Ok(None); // a repeated or late answer: not newer than the last one
         }
-        self.last_sample = Some(sample);
         Ok(Some(NetFtSample {
             counts: [fx, fy, fz, tx, ty, tz],
             status: status as u16,

@@ -13,7 +13,8 @@ use super::rdt::{
     RDT_PORT,
 };
 use super::udp_client::{Received, UdpClient};
-use super::{SequenceTracker, SourceUrl, Unwrap32};
+use super::{sequence_into_stats, SourceUrl, Unwrap32};
+use crate::sequence::SequenceCounter;
 use crate::source::{flags, Reading, Source, SourceError, SourceStats};
 
 /// Source-specific flag: the status word has bits set other than the overload bit.
@@ -69,7 +70,7 @@ pub struct RdtSource {
     cfg: RdtSourceConfig,
     link: UdpClient,
     channels: Vec<String>,
-    sequence: SequenceTracker,
+    sequence: SequenceCounter,
     ft_clock: Unwrap32,
     latest: Option<Reading>,
     stats: SourceStats,
@@ -85,7 +86,7 @@ impl RdtSource {
             cfg,
             link,
             channels: CHANNELS.iter().map(|c| c.to_string()).collect(),
-            sequence: SequenceTracker::default(),
+            sequence: SequenceCounter::new(32),
             ft_clock: Unwrap32::default(),
             latest: None,
             stats: SourceStats::default(),
@@ -103,7 +104,9 @@ impl RdtSource {
 
     /// Zero the sensor at its current load (software bias, command 0x0042).
     pub fn bias(&mut self) -> Result<(), SourceError> {
-        self.send(RdtCommand::Bias)
+        self.send(RdtCommand::Bias)?;
+        self.stats.tares += 1;
+        Ok(())
     }
 
     /// Ask the sensor to stop streaming (command 0x0000).
@@ -134,7 +137,11 @@ impl RdtSource {
 
     fn take_record(&mut self, record: &RdtRecord, now_ns: u64) {
         self.stats.packets += 1;
-        self.stats.gaps += self.sequence.observe(record.rdt_sequence);
+        let order = self.sequence.observe(u64::from(record.rdt_sequence));
+        sequence_into_stats(&self.sequence, &mut self.stats);
+        if !order.is_newest() {
+            return; // a duplicate or late record: older than the reading we hold
+        }
         let ticks = self.ft_clock.extend(record.ft_sequence);
         let mut reading_flags = 0;
         if record.overloaded() {
@@ -198,5 +205,9 @@ impl Source for RdtSource {
 
     fn stats(&self) -> SourceStats {
         self.stats.clone()
+    }
+
+    fn tare(&mut self) -> Result<bool, SourceError> {
+        self.bias().map(|()| true)
     }
 }
