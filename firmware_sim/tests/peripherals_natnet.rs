@@ -232,8 +232,9 @@ fn malformed_client_datagrams_are_counted() {
 fn malformed_datagrams_from_the_server_are_counted_never_trusted() {
     let fake = UdpSocket::bind("127.0.0.1:0").unwrap();
     fake.set_read_timeout(Some(TIMEOUT)).unwrap();
-    let mut source =
-        NatNetSource::open(NatNetSourceConfig::new(fake.local_addr().unwrap())).unwrap();
+    let mut cfg = NatNetSourceConfig::new(fake.local_addr().unwrap());
+    cfg.arrival_stamps = false; // polled on a made-up clock (9 ns): stamped with the poll time
+    let mut source = NatNetSource::open(cfg).unwrap();
     let mut buf = [0u8; 1024];
     let (_, host) = fake.recv_from(&mut buf).unwrap(); // CONNECT
     let frame = firmware_sim_frame();
@@ -281,4 +282,36 @@ fn duplicated_and_reordered_frames_are_counted_as_such_and_never_become_the_late
     let s = source.stats();
     assert_eq!((s.gaps, s.duplicates, s.reordered), (0, 1, 1), "{s:?}");
     assert!((source.latest().unwrap().values[0] - 9.0).abs() < 1e-3);
+}
+
+#[test]
+fn a_frame_is_stamped_on_arrival_so_its_age_counts_the_delay_before_the_poll() {
+    let fake = UdpSocket::bind("127.0.0.1:0").unwrap();
+    fake.set_read_timeout(Some(TIMEOUT)).unwrap();
+    let mut source =
+        NatNetSource::open(NatNetSourceConfig::new(fake.local_addr().unwrap())).unwrap();
+    let mut buf = [0u8; 1024];
+    let (_, host) = fake.recv_from(&mut buf).unwrap(); // CONNECT
+    let injected = Duration::from_millis(60);
+    // The kernel switches receive stamping on asynchronously the first time a host asks
+    // for it; a datagram that comes before is stamped when read (age ~0). So: the first
+    // of a few tries may miss, never all of them, and every stamp lies before its poll.
+    let mut ages = Vec::new();
+    for number in 1..=3u32 {
+        let mut frame = firmware_sim_frame();
+        frame.frame_number = number;
+        let packet = encode_message(msg::FRAMEOFDATA, &frame.encode_payload()).unwrap();
+        fake.send_to(&packet, host).unwrap();
+        assert!(source.wait(TIMEOUT).unwrap(), "the frame is in the socket");
+        std::thread::sleep(injected); // the injected delay before the sampler polls
+        let now = psg_io::clock::monotonic_ns();
+        source.poll(now).unwrap();
+        let arrived = source.latest().expect("a reading").host_ns;
+        assert!(arrived <= now);
+        ages.push(now - arrived);
+    }
+    assert!(
+        ages.iter().any(|&a| a >= injected.as_nanos() as u64),
+        "ages {ages:?} ns, injected {injected:?}"
+    );
 }

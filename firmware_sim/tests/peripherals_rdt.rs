@@ -54,7 +54,9 @@ fn poll_until_packets(source: &mut RdtSource, packets: u64, now_ns: u64) {
 fn virtual_time_records_reach_the_source_in_physical_units() {
     let snap = shared(snapshot(0.5, [1.5, -2.0, 12.25], [0.01, -0.2, 0.003]));
     let server = virtual_server(PacketLossConfig::default(), &snap);
-    let mut source = RdtSource::open(RdtSourceConfig::new(server.addr())).unwrap();
+    let mut cfg = RdtSourceConfig::new(server.addr());
+    cfg.arrival_stamps = false; // a virtual clock: the reading is stamped with the poll time
+    let mut source = RdtSource::open(cfg).unwrap();
     server.emit_for(&snap.lock().unwrap().clone());
     poll_until_packets(&mut source, 1, 7);
     let r = source.latest().unwrap();
@@ -305,5 +307,42 @@ fn duplicated_and_reordered_records_are_counted_as_such_and_never_become_the_lat
         source.latest().unwrap().values[0],
         5.0,
         "a late record is not the latest"
+    );
+}
+
+#[test]
+fn a_record_is_stamped_on_arrival_so_its_age_counts_the_delay_before_the_poll() {
+    let sensor = UdpSocket::bind("127.0.0.1:0").unwrap();
+    sensor.set_read_timeout(Some(TIMEOUT)).unwrap();
+    let mut source = RdtSource::open(RdtSourceConfig::new(sensor.local_addr().unwrap())).unwrap();
+    let mut req = [0u8; 16];
+    let (_, host) = sensor.recv_from(&mut req).unwrap();
+    let injected = Duration::from_millis(60);
+    // The kernel switches receive stamping on asynchronously the first time a host asks
+    // for it; a datagram that comes before is stamped when read (age ~0). So: the first
+    // of a few tries may miss, never all of them; stamps are ordered and before each poll.
+    let (mut ages, mut last) = (Vec::new(), 0);
+    for seq in 1..=3u32 {
+        let record = RdtRecord {
+            rdt_sequence: seq,
+            ft_sequence: seq,
+            status: 0,
+            counts: [0; 6],
+        };
+        let sent = psg_io::clock::monotonic_ns();
+        sensor.send_to(&record.encode(), host).unwrap();
+        assert!(source.wait(TIMEOUT).unwrap(), "the record is in the socket");
+        std::thread::sleep(injected); // the injected delay before the sampler polls
+        let now = psg_io::clock::monotonic_ns();
+        source.poll(now).unwrap();
+        let arrived = source.latest().expect("a reading").host_ns;
+        assert!(arrived > last && arrived <= now, "ordered, before the poll");
+        assert!(arrived + 1_000_000 >= sent, "not before it was sent");
+        last = arrived;
+        ages.push(now - arrived);
+    }
+    assert!(
+        ages.iter().any(|&a| a >= injected.as_nanos() as u64),
+        "ages {ages:?} ns, injected {injected:?}"
     );
 }

@@ -36,6 +36,9 @@ pub struct NatNetSourceConfig {
     pub reconnect_after_ns: u64,
     /// Report `Disconnected` after this long without a frame (sampler ns).
     pub silence_timeout_ns: u64,
+    /// Stamp readings with the datagram's kernel arrival time (`now − age`)
+    /// instead of the poll time. Off under a virtual clock.
+    pub arrival_stamps: bool,
 }
 
 impl NatNetSourceConfig {
@@ -48,6 +51,7 @@ impl NatNetSourceConfig {
             keepalive_every_ns: 500_000_000,
             reconnect_after_ns: 1_000_000_000,
             silence_timeout_ns: 2_000_000_000,
+            arrival_stamps: true,
         }
     }
 
@@ -163,8 +167,12 @@ impl NatNetSource {
     fn drain(&mut self, buf: &mut [u8], now_ns: u64) -> std::io::Result<bool> {
         loop {
             match self.link.recv(buf)? {
-                Received::Datagram(n) => {
-                    if let Err(e) = self.take_packet(&buf[..n], now_ns) {
+                Received::Datagram { len, age_ns } => {
+                    let arrived = match (self.cfg.arrival_stamps, age_ns) {
+                        (true, Some(age)) => now_ns.saturating_sub(age),
+                        _ => now_ns,
+                    };
+                    if let Err(e) = self.take_packet(&buf[..len], arrived) {
                         self.stats.malformed += 1;
                         self.last_error = Some(e);
                     }

@@ -39,6 +39,10 @@ pub struct RdtSourceConfig {
     pub rerequest_after_ns: u64,
     /// Report `Disconnected` after this long without a record (sampler ns).
     pub silence_timeout_ns: u64,
+    /// Stamp readings with the datagram's kernel arrival time (`now − age`)
+    /// instead of the poll time. Off under a virtual clock, where wall-clock
+    /// ages mean nothing.
+    pub arrival_stamps: bool,
 }
 
 impl RdtSourceConfig {
@@ -50,6 +54,7 @@ impl RdtSourceConfig {
             adc_rate_hz: DEFAULT_ADC_RATE_HZ,
             rerequest_after_ns: 500_000_000,
             silence_timeout_ns: 2_000_000_000,
+            arrival_stamps: true,
         }
     }
 
@@ -135,6 +140,7 @@ impl RdtSource {
         self.link.send(&request.encode(), &mut self.stats)
     }
 
+    /// Take one record that arrived at `now_ns` (sampler clock).
     fn take_record(&mut self, record: &RdtRecord, now_ns: u64) {
         self.stats.packets += 1;
         let order = self.sequence.observe(u64::from(record.rdt_sequence));
@@ -172,9 +178,13 @@ impl Source for RdtSource {
         let mut buf = [0u8; 2048];
         let refused = loop {
             match self.link.recv(&mut buf)? {
-                Received::Datagram(n) => match decode_records(&buf[..n]) {
+                Received::Datagram { len, age_ns } => match decode_records(&buf[..len]) {
                     Ok(records) => {
-                        records.iter().for_each(|r| self.take_record(r, now_ns));
+                        let arrived = match (self.cfg.arrival_stamps, age_ns) {
+                            (true, Some(age)) => now_ns.saturating_sub(age),
+                            _ => now_ns,
+                        };
+                        records.iter().for_each(|r| self.take_record(r, arrived));
                         self.link.heard(now_ns);
                     }
                     Err(e) => {
