@@ -223,7 +223,8 @@ def test_sigint_in_virtual_time_vents_and_saves(tmp_path):
 def test_disconnect_fault_saves_up_to_the_disconnect_and_exits_5(tmp_path):
     faults = json.dumps({"disconnect_at_s": 1.0, "reconnect_after_s": 60.0})
     with sim("--faults", faults) as (_, ep):
-        out = collect(*port_args(ep), "--scenario", "rand-free", "--samples", "300", "--out", tmp_path / "ds", "--quiet")
+        # --no-tare: the fault is timed from START, and a tare's settle wait would come first
+        out = collect(*port_args(ep), "--scenario", "rand-free", "--samples", "300", "--out", tmp_path / "ds", "--quiet", "--no-tare")
     assert out.returncode == EXIT_DISCONNECT, out.stderr
     (entry,) = index(tmp_path / "ds")
     assert entry["end_reason"] == "disconnect" and entry["complete"] is False
@@ -238,8 +239,10 @@ def test_reconnect_continues_in_a_new_episode(tmp_path):
     faults = json.dumps({"disconnect_at_s": 1.0, "reconnect_after_s": 0.5})
     with sim("--link", str(link), "--faults", faults) as (_, ep):
         out = collect("--port", link, "--loadcell", f"rdt://{ep['rdt']}", "--mocap", f"natnet://{ep['natnet']}",
-                      "--scenario", "osc-free", "--samples", "40", "--on-disconnect", "reconnect", "--out", tmp_path / "ds", "--quiet")
-    assert out.returncode == 0, out.stderr
+                      "--scenario", "osc-free", "--samples", "40", "--on-disconnect", "reconnect", "--out", tmp_path / "ds", "--quiet",
+                      "--no-tare")  # the fault is timed from START, before a tare would end
+    assert out.returncode == EXIT_DISCONNECT, out.stderr  # not 0: the first episode is incomplete
+    assert json.loads(out.stdout)["exit_code"] == EXIT_DISCONNECT
     first, second = index(tmp_path / "ds")
     assert first["end_reason"] == "disconnect" and not first["complete"]
     assert second["end_reason"] == "completed" and second["complete"]
@@ -348,7 +351,7 @@ def test_board_that_vents_itself_ends_the_episode_and_is_not_repressurised(tmp_p
     # must not lift the vent by commanding its pattern again: it saves, marks and exits 6.
     faults = json.dumps({"saturate_at_s": 1.5, "saturate_s": 30.0, "saturate_sensor": "pressure", "saturate_channel": 1})
     with sim("--faults", faults) as (_, ep):
-        out = collect(*port_args(ep), "--scenario", "rand-free", "--samples", "300", "--out", tmp_path / "ds", "--quiet")
+        out = collect(*port_args(ep), "--scenario", "rand-free", "--samples", "300", "--out", tmp_path / "ds", "--quiet", "--no-tare")
     assert out.returncode == 6, out.stderr
     (entry,) = index(tmp_path / "ds")
     assert entry["end_reason"] == "device vented (overpressure)" and entry["complete"] is False
@@ -359,3 +362,14 @@ def test_board_that_vents_itself_ends_the_episode_and_is_not_repressurised(tmp_p
     last = {k: e.quality[k].to_numpy()[-1] for k in ("duty_1", "duty_2", "duty_3", "flags")}
     assert last["duty_1"] == last["duty_2"] == last["duty_3"] == 0.0, last  # vented, and not re-commanded
     assert last["flags"] & FLAG_VENTED and last["flags"] & FLAG_DEVICE_FAULT, last
+
+
+def test_board_that_vents_itself_while_the_load_cell_is_tared_is_not_repressurised(tmp_path):
+    # The same fault 0.5 s in: it comes during the tare (the pressure's settle wait), before
+    # the episode. Nothing may re-command the board: exit 6, and no episode is written.
+    faults = json.dumps({"saturate_at_s": 0.5, "saturate_s": 30.0, "saturate_sensor": "pressure", "saturate_channel": 1})
+    with sim("--faults", faults) as (_, ep):
+        out = collect(*port_args(ep), "--scenario", "rand-free", "--samples", "300", "--out", tmp_path / "ds", "--quiet")
+    assert out.returncode == 6, out.stderr
+    assert "vented itself" in out.stderr and "before the episode" in out.stderr
+    assert json.loads(out.stdout)["episodes"] == []

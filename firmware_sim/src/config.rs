@@ -389,6 +389,11 @@ pub struct LoadCellConfig {
     pub bias_drift_nm_per_sqrt_s: f64,
     pub range_n: [f64; 3],
     pub range_nm: [f64; 3],
+    /// Power-up offset of Fx, Fy, Fz, N: what the untared sensor reads at no
+    /// load. Only a tare (RDT bias 0x0042, Net F/T CAN bias 0x04) removes it.
+    pub offset_n: [f64; 3],
+    /// Power-up offset of Tx, Ty, Tz, N·m.
+    pub offset_nm: [f64; 3],
 }
 
 impl Default for LoadCellConfig {
@@ -400,6 +405,9 @@ impl Default for LoadCellConfig {
             bias_drift_nm_per_sqrt_s: 0.0002,
             range_n: [500.0, 500.0, 900.0],
             range_nm: [20.0, 20.0, 20.0],
+            // |F| = 5.0 N at rest, as an untared real rig reads (realism.md).
+            offset_n: [1.2, -0.8, 4.79],
+            offset_nm: [0.02, -0.015, 0.005],
         }
     }
 }
@@ -715,6 +723,19 @@ impl SimConfig {
             l.range_nm.iter().all(|v| *v > 0.0),
             "every range must be > 0",
         )?;
+        for (key, offset) in [
+            ("load_cell.offset_n", l.offset_n),
+            ("load_cell.offset_nm", l.offset_nm),
+        ] {
+            let worst = offset.iter().copied().fold(0.0, |a: f64, v| {
+                if v.is_finite() {
+                    a.max(v.abs())
+                } else {
+                    f64::NAN
+                }
+            });
+            check(key, worst, worst.is_finite(), "every offset must be finite")?;
+        }
         let q = &self.faults;
         fraction("faults.corrupt_rate", q.corrupt_rate)?;
         fraction("faults.drop_rate", q.drop_rate)?;

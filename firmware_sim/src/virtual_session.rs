@@ -37,6 +37,9 @@ pub struct VirtualSessionOptions {
     pub loadcell: bool,
     /// Serve and read the mocap over NatNet/UDP.
     pub mocap: bool,
+    /// Tare the load cell before the first tick: the rig starts vented and
+    /// at rest, and the sensor takes the bias request with its first record.
+    pub tare: bool,
     /// The host's device session (calibration, pressure limit).
     pub psoc: PsocConfig,
 }
@@ -84,8 +87,15 @@ pub fn virtual_sampler(
             counts_per_torque: server_cfg.counts_per_torque,
         };
         client.adc_rate_hz = server_cfg.adc_rate_hz;
+        client.arrival_stamps = false; // virtual clock: wall-clock ages mean nothing
         rig.on_step(Box::new(move |snap| server.emit_for(snap)));
-        sources.push(Box::new(RdtSource::open(client)?));
+        let mut source = RdtSource::open(client)?;
+        if options.tare {
+            // Queued behind the streaming request; the sensor zeroes on the
+            // load of tick 0, so every record of the run is tared.
+            source.bias()?;
+        }
+        sources.push(Box::new(source));
     }
     if options.mocap {
         let mut server_cfg = cfg.natnet.clone();
@@ -97,6 +107,7 @@ pub fn virtual_sampler(
         let mut client = NatNetSourceConfig::new(server.addr());
         client.models = cfg.n_channels() as u16;
         client.markers_per_model = cfg.finger.markers as u16;
+        client.arrival_stamps = false;
         rig.on_step(Box::new(move |snap| server.emit_for(snap)));
         sources.push(Box::new(NatNetSource::open(client)?));
     }

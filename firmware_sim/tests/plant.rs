@@ -16,6 +16,13 @@ fn settle(rig: &mut Rig, duty: f64, seconds: f64) {
     rig.advance_to(until);
 }
 
+/// The load cell's reading less its power-up offset: what a tared sensor reads.
+fn tared_force(rig: &Rig) -> [f64; 3] {
+    let offset = SimConfig::default().load_cell.offset_n;
+    let f = rig.snapshot().force_n;
+    std::array::from_fn(|a| f[a] - offset[a])
+}
+
 fn divider_volts(rig: &Rig, ch: usize) -> f64 {
     5.0 * 47.0 / (47.0 + rig.flex_resistance_kohm(ch))
 }
@@ -41,7 +48,7 @@ fn pressure_flex_and_force_ranges_in_free_bending() {
             let v = divider_volts(&rig, ch);
             assert!((1.2..=2.2).contains(&v), "fully bent flex {v} V");
         }
-        let f = rig.snapshot().force_n;
+        let f = tared_force(&rig);
         assert!(
             f.iter().all(|c| c.abs() < 0.5),
             "free bending force ≈ 0: {f:?}"
@@ -73,9 +80,9 @@ fn tip_contact_stops_the_tips_and_builds_tens_of_newtons() {
     };
     let mut rig = Rig::new(&cfg, 3).unwrap();
     settle(&mut rig, 0.3, 3.0);
-    let low = rig.snapshot().force_n;
+    let low = tared_force(&rig);
     settle(&mut rig, 1.0, 5.0);
-    let high = rig.snapshot().force_n;
+    let high = tared_force(&rig);
     let magnitude = |f: [f64; 3]| (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
     assert!(
         magnitude(high) > 15.0 && magnitude(high) < 100.0,
@@ -98,7 +105,7 @@ fn tip_contact_stops_the_tips_and_builds_tens_of_newtons() {
     // Removing the bulb releases the force.
     rig.set_behaviour(Behaviour::Free);
     settle(&mut rig, 1.0, 1.0);
-    assert!(magnitude(rig.snapshot().force_n) < 0.5);
+    assert!(magnitude(tared_force(&rig)) < 0.5);
 }
 
 #[test]
@@ -382,7 +389,7 @@ fn unequal_fingers_push_the_bulb_sideways_away_from_the_strongest() {
         "pushed along finger 0's inward direction (−x): {uneven:?}"
     );
     // The load cell reads that resultant (plus its noise and drift).
-    let measured = rig.snapshot().force_n;
+    let measured = tared_force(&rig);
     assert!(
         (0..3).all(|a| (measured[a] - uneven[a]).abs() < 1.0),
         "{measured:?} vs {uneven:?}"

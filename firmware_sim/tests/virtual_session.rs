@@ -11,6 +11,10 @@ use psg_io::sampler::Batch;
 const TICKS: u64 = 200;
 
 fn session(seed: u64, behaviour: Behaviour) -> (Vec<String>, Batch) {
+    session_tared(seed, behaviour, true)
+}
+
+fn session_tared(seed: u64, behaviour: Behaviour, tare: bool) -> (Vec<String>, Batch) {
     let cfg = SimConfig {
         behaviour,
         ..SimConfig::default()
@@ -20,6 +24,7 @@ fn session(seed: u64, behaviour: Behaviour) -> (Vec<String>, Batch) {
         ticks: TICKS,
         loadcell: true,
         mocap: true,
+        tare,
         psoc: PsocConfig::default(),
     };
     let controller: psg_io::sampler::Controller =
@@ -92,4 +97,51 @@ fn same_seed_same_rows() {
     let bits = |x: &Batch| x.values.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(&a), bits(&b));
     assert_eq!(a.flags, b.flags);
+}
+
+/// |F| of each row with a load-cell reading.
+fn force_magnitude(columns: &[String], batch: &Batch) -> Vec<f64> {
+    let axes: Vec<Vec<f64>> = ["loadcell.fx_n", "loadcell.fy_n", "loadcell.fz_n"]
+        .iter()
+        .map(|c| column(columns, batch, c))
+        .collect();
+    (0..batch.len())
+        .map(|i| (axes[0][i].powi(2) + axes[1][i].powi(2) + axes[2][i].powi(2)).sqrt())
+        .filter(|f| f.is_finite())
+        .collect()
+}
+
+#[test]
+fn the_power_up_offset_reads_about_5_n_untared_and_a_tare_removes_it() {
+    let default_offset_n = SimConfig::default().load_cell.offset_n;
+    let (columns, raw) = session_tared(4, Behaviour::Free, false);
+    let untared = force_magnitude(&columns, &raw);
+    let offset = default_offset_n.iter().map(|v| v * v).sum::<f64>().sqrt();
+    assert!((offset - 5.0).abs() < 0.1, "default offset |F| {offset}");
+    // Free bending touches nothing: the reading is the offset plus noise (0.05 N per axis).
+    assert!(untared.len() > 150);
+    assert!(
+        untared.iter().all(|f| (f - offset).abs() < 0.5),
+        "untared |F| near {offset}"
+    );
+    let (columns, tared) = session_tared(4, Behaviour::Free, true);
+    let zeroed = force_magnitude(&columns, &tared);
+    assert!(zeroed.len() > 150);
+    let stats = |v: &[f64]| {
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        (mean, v.iter().copied().fold(0.0, f64::max))
+    };
+    eprintln!(
+        "free bending at rest, |F| mean / max over {} rows: untared {:.3} / {:.3} N, tared {:.3} / {:.3} N",
+        zeroed.len(),
+        stats(&untared).0,
+        stats(&untared).1,
+        stats(&zeroed).0,
+        stats(&zeroed).1
+    );
+    assert!(
+        zeroed.iter().all(|f| *f < 0.5),
+        "tared |F| within the noise of 0, max {}",
+        zeroed.iter().copied().fold(0.0, f64::max)
+    );
 }

@@ -238,7 +238,7 @@ fn run_virtual<'py>(
 /// the sampler stops by itself after `ticks` ticks
 /// (default `m * hold_ticks`). Read it like a real-time sampler.
 #[pyfunction]
-#[pyo3(signature = (duties, *, config=None, seed=0, robot="psg", behaviour="free", rate_hz=10.0, hold_ticks=1, ticks=None, loadcell=true, mocap=true, max_pressure_kpa=290.0, calibration=None))]
+#[pyo3(signature = (duties, *, config=None, seed=0, robot="psg", behaviour="free", rate_hz=10.0, hold_ticks=1, ticks=None, loadcell=true, mocap=true, max_pressure_kpa=290.0, calibration=None, tare=true))]
 #[allow(clippy::too_many_arguments)]
 fn virtual_sampler<'py>(
     py: Python<'py>,
@@ -254,6 +254,7 @@ fn virtual_sampler<'py>(
     mocap: bool,
     max_pressure_kpa: f64,
     calibration: Option<PathBuf>,
+    tare: bool,
 ) -> PyResult<PySampler> {
     let cfg = load_config(py, config, robot, behaviour, None)?;
     let schedule = duty_schedule(&duties, cfg.n_channels(), hold_ticks)?;
@@ -291,6 +292,7 @@ fn virtual_sampler<'py>(
         ticks,
         loadcell,
         mocap,
+        tare,
         psoc,
     };
     let sampler = py

@@ -1,5 +1,6 @@
 //! ATI Axia80 under the bulb: the resultant of the tip contact forces, with
-//! white noise and a random-walk bias drift, and the overload flag.
+//! its power-up offset (removed only by a tare), white noise, a random-walk
+//! bias drift, and the overload flag.
 use rand_chacha::ChaCha8Rng;
 
 use super::rng::gauss;
@@ -33,8 +34,10 @@ impl LoadCell {
         for a in 0..3 {
             self.bias_n[a] += gauss(rng, walk_n);
             self.bias_nm[a] += gauss(rng, walk_nm);
-            self.force_n[a] = force[a] + self.bias_n[a] + gauss(rng, self.cfg.noise_n);
-            self.torque_nm[a] = torque[a] + self.bias_nm[a] + gauss(rng, self.cfg.noise_nm);
+            self.force_n[a] =
+                force[a] + self.cfg.offset_n[a] + self.bias_n[a] + gauss(rng, self.cfg.noise_n);
+            self.torque_nm[a] =
+                torque[a] + self.cfg.offset_nm[a] + self.bias_nm[a] + gauss(rng, self.cfg.noise_nm);
         }
         // Axia80: bit 30 when a component exceeds 105 % of its range.
         self.overload = (0..3).any(|a| {

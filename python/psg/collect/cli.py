@@ -2,13 +2,18 @@
 
 Exit codes:
   0    every episode recorded completely
-  1    unexpected error (the message says what)
+  1    unexpected error (the message says what); or the load cell could not be tared (the
+       vented pressure did not settle in time, see --no-tare); or an episode ended early for
+       no reason below (the sampler stopped by itself): what was recorded is saved and marked
   2    usage error (bad flags)
   3    the port is missing or busy, or the bridge cannot open a source: nothing written
   4    the dataset directory cannot be used (exists without --resume, mismatch on
        resume, locked by another process, does not parse)
   5    the link was lost mid-episode: the episode is saved up to the disconnect and marked
+       incomplete. Also with --on-disconnect reconnect, even when the recording went on
+       in new episodes after the reconnect: not every episode is complete
   6    the board vented by itself (watchdog or overpressure FAULT): saved, marked, nothing re-commanded
+       (also when it did so while the load cell was being tared: nothing recorded then)
   130  stopped by SIGINT, 143 stopped by SIGTERM: the episode is vented and saved
 
 Load cell (--loadcell):
@@ -46,6 +51,7 @@ from .actuation import make_pattern
 from .display import LiveDisplay
 from .mapping import RowMapper
 from .session import EpisodeLoop, EpisodeResult, Stopper
+from .tare import DeviceVentedDuringTare, TareConfig, TareError, tare_loadcell
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_PORT, EXIT_DATASET, EXIT_DISCONNECT, EXIT_DEVICE_VENT = 0, 1, 2, 3, 4, 5, 6
 SCENARIOS = ("osc-free", "osc-tip", "rand-free", "rand-tip")
@@ -86,8 +92,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--period-max", type=float, default=60.0, help="oscillatory: longest cycle, s")
     p.add_argument("--hold-min", type=float, default=1.0, help="random: shortest hold of one level, s")
     p.add_argument("--hold-max", type=float, default=5.0, help="random: longest hold, s")
-    p.add_argument("--on-disconnect", choices=["exit", "reconnect"], default="exit", help="after a lost link: exit (code 5) or reconnect and go on in a new episode")
+    p.add_argument("--on-disconnect", choices=["exit", "reconnect"], default="exit",
+                   help="after a lost link: exit (code 5) or reconnect and go on in a new episode (the exit code is still 5)")
     p.add_argument("--reconnect-timeout", type=float, default=30.0, metavar="SECONDS", help="how long to keep trying to reconnect")
+    p.add_argument("--no-tare", action="store_true", help="do not tare the load cell at the start of each episode (by default: fingers "
+                   "vented, pressure still for 0.5 s, then the RDT or Net F/T CAN bias; recorded in the episode's 'tare')")
     p.add_argument("--quiet", action="store_true", help="no live display; print one JSON summary at the end")
     return p
 
@@ -233,6 +242,10 @@ class Rig:
     def end_episode(self, sampler: Any) -> None:
         """The session's sampler keeps running between episodes."""
 
+    def tare(self) -> dict[str, Any]:
+        """Vent, wait for still pressure and bias the load cell (see psg.collect.tare)."""
+        return tare_loadcell(self.sampler, TareConfig(enabled=not self.args.no_tare), can_feeder=self.can_feeder)
+
     def reconnect(self, timeout_s: float, stopper: Stopper) -> bool:
         try:
             self.sampler.stop()
@@ -288,7 +301,7 @@ class VirtualRig:
         a = self.args
         duties = np.array([pattern.duty_at(k / a.rate) for k in range(target)])
         kw: dict[str, Any] = {"seed": seed, "robot": self.robot.name, "behaviour": behaviour, "rate_hz": a.rate, "ticks": target,
-                              "loadcell": self.loadcell, "mocap": self.mocap, "max_pressure_kpa": a.max_pressure}
+                              "loadcell": self.loadcell, "mocap": self.mocap, "max_pressure_kpa": a.max_pressure, "tare": not a.no_tare}
         if a.calibration is not None:
             kw["calibration"] = str(a.calibration)
         try:
@@ -300,6 +313,12 @@ class VirtualRig:
 
     def end_episode(self, sampler: Any) -> None:
         sampler.stop()
+
+    def tare(self) -> dict[str, Any]:
+        """Each episode's fresh rig starts vented at rest; its RDT bias goes before the first tick."""
+        if self.args.no_tare or not self.loadcell:
+            return {"applied": False, "reason": "--no-tare" if self.args.no_tare else "no load cell"}
+        return {"applied": True, "method": "rdt_bias", "when": "before the first tick (virtual time: the rig starts vented, at rest)"}
 
     def reconnect(self, timeout_s: float, stopper: Stopper) -> bool:
         return False  # nothing to lose in memory
@@ -327,6 +346,7 @@ def record(args: argparse.Namespace, rig: Rig | VirtualRig, writer: DatasetWrite
     target = args.samples if args.samples is not None else (round(args.duration * args.rate) if args.duration is not None else 12000)
     scenarios = list(SCENARIOS) if args.scenario == "all" else [args.scenario]
     results: list[EpisodeResult] = []
+    lost_link = False  # an episode ended in a disconnect: the exit code says so even after a reconnect
     for k, scenario in enumerate(scenarios):
         actuation, behaviour = scenario.split("-")
         remaining = target
@@ -347,6 +367,7 @@ def record(args: argparse.Namespace, rig: Rig | VirtualRig, writer: DatasetWrite
                 "virtual_time": bool(args.virtual_time),
                 "max_pressure_kpa": args.max_pressure,
                 "unmapped_features": mapper.unmapped,
+                "tare": rig.tare(),
             }
             try:
                 res = EpisodeLoop(sampler, writer, mapper, pattern, args.rate, remaining, meta, display, stopper, live=rig.live).run()
@@ -358,11 +379,22 @@ def record(args: argparse.Namespace, rig: Rig | VirtualRig, writer: DatasetWrite
                 return results, EXIT_DEVICE_VENT
             if not res.disconnected:
                 break
+            lost_link = True
             if args.on_disconnect == "exit" or not rig.reconnect(args.reconnect_timeout, stopper):
                 return results, EXIT_DISCONNECT
-    if stopper.reason is not None:
-        return results, 128 + int(getattr(signal, stopper.reason, signal.SIGINT))
-    return results, EXIT_OK
+    return results, exit_code(results, stopper.reason, lost_link)
+
+
+def exit_code(results: list[EpisodeResult], stop_reason: str | None, lost_link: bool) -> int:
+    """The code of a recording that ran to its end (see the module doc): 0 only when every
+    episode is complete; a stop signal wins, then a lost link, then any other early end."""
+    if stop_reason is not None:
+        return 128 + int(getattr(signal, stop_reason, signal.SIGINT))
+    if lost_link:
+        return EXIT_DISCONNECT
+    if not all(r.entry.get("complete") for r in results):
+        return EXIT_ERROR
+    return EXIT_OK
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -387,10 +419,16 @@ def main(argv: list[str] | None = None) -> int:
             results, code = record(args, rig, writer, stopper, display)
     except PortError as e:
         error, code = str(e), EXIT_PORT
+    except TareError as e:
+        error, code = f"tare: {e}", EXIT_ERROR
+    except DeviceVentedDuringTare as e:
+        error, code = str(e), EXIT_DEVICE_VENT
     except DatasetError as e:
         error, code = str(e), EXIT_DATASET
     except ValueError as e:
         error, code = str(e), EXIT_USAGE
+    except Exception as e:  # noqa: BLE001  (exit code 1 with a message, never a bare traceback exit)
+        error, code = f"unexpected {type(e).__name__}: {e}", EXIT_ERROR
     finally:
         if rig is not None:
             rig.close()
