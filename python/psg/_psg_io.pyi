@@ -274,7 +274,7 @@ class ExternalFeed:
     def push(self, values: Sequence[float], *, saturated: bool = False, fault: bool = False) -> None:
         """One value per channel (NaN = missing). ConfigError (nothing stored) on a wrong
         count or an infinite value; DeviceDisconnected after ``close()``."""
-    def count(self, *, malformed: int = 0, gaps: int = 0, crc_errors: int = 0) -> None:
+    def count(self, *, malformed: int = 0, gaps: int = 0, crc_errors: int = 0, duplicates: int = 0, reordered: int = 0) -> None:
         """Add to the reader's error counters (shown in the sampler's per-source stats)."""
     def disconnected(self) -> None:
         """The reader lost its link: rows are flagged disconnected until the next push."""
@@ -355,6 +355,7 @@ def virtual_sampler(
     mocap: bool = True,  # the emulated Motive over NatNet/UDP on 127.0.0.1
     max_pressure_kpa: float = 290.0,
     calibration: str | os.PathLike[str] | None = None,
+    tare: bool = True,  # bias the load cell before the first tick (its power-up offset removed)
 ) -> Sampler:
     """A Sampler (not started) on a virtual-time rig, every source through its real
     byte path; the duties are commanded on the sampler thread (tick 0 is read vented).
@@ -405,6 +406,10 @@ class NetFtCanDecoder:
     def malformed(self) -> int: ...
     @property
     def gaps(self) -> int: ...
+    @property
+    def duplicates(self) -> int: ...
+    @property
+    def reordered(self) -> int: ...
 
 def natnet_connect(major: int = 4, minor: int = 1) -> bytes:
     """The SDK's CONNECT datagram ("Ping", requested version)."""
