@@ -181,3 +181,14 @@ def test_packed_episodes_share_one_file_and_check_validates_their_rows(tmp_path)
     index[2]["row_offset"] = 9  # rows that overlap episode 3's and leave a gap
     files.write_index(root, index)
     assert any("row_offset 9, expected 8" in str(x) for x in D.check(root))
+
+
+def test_info_counts_duplicated_and_reordered_frames_apart_from_drops(ds):
+    index = files.read_index(ds)
+    for e in index:
+        e.update(drops=1, duplicate_frames=2, reordered_frames=3)
+    files.write_index(ds, index)
+    s = json.loads(dataset_cli("info", ds, "--json").stdout)["per_scenario"]["osc-tip"]
+    assert (s["drops"], s["duplicate_frames"], s["reordered_frames"]) == (1, 2, 3)
+    out = dataset_cli("info", ds)
+    assert "arrived twice: 8, out of order: 12" in out.stdout

@@ -136,6 +136,8 @@ class DecoderStats(TypedDict):
     malformed: int  # frames rejected otherwise (COBS, length, type, field)
     seq_gaps: int  # gaps in the device's seq numbers
     dropped_frames: int  # frames known lost (seq gaps, counted in frames)
+    duplicates: int  # frames that arrived twice (not counted as lost)
+    reordered: int  # frames that arrived late, after a newer one (not counted as lost)
 
 @final
 class StreamDecoder:
@@ -240,6 +242,8 @@ class SourceStats(TypedDict):
     packets: int  # packets/frames accepted (pushes, for an ExternalFeed)
     malformed: int  # rejected as malformed or truncated
     gaps: int  # known lost (sequence gaps), counted in packets
+    duplicates: int  # packets that arrived twice
+    reordered: int  # packets that arrived after a newer one
     crc_errors: int  # rejected by their checksum
     disconnects: int  # times the link was lost
 
@@ -324,6 +328,8 @@ class Sampler:
         thread (``virtual_sampler``) is turned off for good, and only ``set_duty`` commands
         duties again. A device FAULT that vented the board (watchdog, overpressure) or a
         reconnect latches the same way (``stats()["vent_latched"]``)."""
+    def tare(self) -> None:
+        """Tare (bias) the load cell at the next tick; counted in ``stats()["sources"][name]["tares"]``."""
     def read(self, timeout: float | None = None) -> SamplerBatch:
         """All rows since the last read (arrays handed over without a copy), waiting up to
         ``timeout`` s for one (None: until one arrives or the sampler stops); the GIL is
@@ -356,7 +362,7 @@ class ExternalFeed:
     def push(self, values: Sequence[float], *, saturated: bool = False, fault: bool = False) -> None:
         """One value per channel (NaN = missing). ConfigError (nothing stored) on a wrong
         count or an infinite value; DeviceDisconnected after ``close()``."""
-    def count(self, *, malformed: int = 0, gaps: int = 0, crc_errors: int = 0) -> None:
+    def count(self, *, malformed: int = 0, gaps: int = 0, crc_errors: int = 0, duplicates: int = 0, reordered: int = 0) -> None:
         """Add to the reader's error counters (shown in the sampler's per-source stats)."""
     def disconnected(self) -> None:
         """The reader lost its link: rows are flagged disconnected until the next push."""
@@ -430,6 +436,7 @@ def virtual_sampler(
     mocap: bool = True,  # the emulated Motive over NatNet/UDP on 127.0.0.1
     max_pressure_kpa: float = 290.0,
     calibration: str | os.PathLike[str] | None = None,
+    tare: bool = True,  # bias the load cell before the first tick (its power-up offset removed)
 ) -> Sampler:
     """A Sampler (not started) on a virtual-time rig, every source through its real
     byte path; the duties are commanded on the sampler thread (tick 0 is read vented).
@@ -483,6 +490,10 @@ class NetFtCanDecoder:
     def malformed(self) -> int: ...
     @property
     def gaps(self) -> int: ...
+    @property
+    def duplicates(self) -> int: ...
+    @property
+    def reordered(self) -> int: ...
 
 def natnet_connect(major: int = 4, minor: int = 1) -> bytes:
     """The SDK's CONNECT datagram ("Ping", requested version)."""

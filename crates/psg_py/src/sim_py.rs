@@ -179,7 +179,7 @@ fn duty_schedule(
 /// (default `m * hold_ticks`). Read it like a real-time sampler. This is the
 /// one virtual-time entry point (`psg.sim.run_virtual` reads it to the end).
 #[pyfunction]
-#[pyo3(signature = (duties, *, config=None, seed=0, robot="psg", behaviour="free", faults=None, rate_hz=10.0, hold_ticks=1, ticks=None, loadcell=true, mocap=true, max_pressure_kpa=290.0, calibration=None))]
+#[pyo3(signature = (duties, *, config=None, seed=0, robot="psg", behaviour="free", faults=None, rate_hz=10.0, hold_ticks=1, ticks=None, loadcell=true, mocap=true, max_pressure_kpa=290.0, calibration=None, tare=true))]
 #[allow(clippy::too_many_arguments)]
 fn virtual_sampler<'py>(
     py: Python<'py>,
@@ -196,6 +196,7 @@ fn virtual_sampler<'py>(
     mocap: bool,
     max_pressure_kpa: f64,
     calibration: Option<PathBuf>,
+    tare: bool,
 ) -> PyResult<PySampler> {
     let cfg = load_config(py, config, robot, behaviour, faults)?;
     let schedule = duty_schedule(&duties, cfg.n_channels(), hold_ticks)?;
@@ -209,6 +210,7 @@ fn virtual_sampler<'py>(
         ticks,
         loadcell,
         mocap,
+        tare,
         psoc,
     };
     let controller = schedule.into_controller();

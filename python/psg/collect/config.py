@@ -45,6 +45,7 @@ class CollectConfig:
     on_disconnect: str  # "exit" (code 5) or "reconnect" after a lost link
     reconnect_timeout: float  # s to keep trying to reconnect (>= 0)
     quiet: bool  # no live display; one JSON summary at the end
+    no_tare: bool  # skip the load-cell tare (bias) at the start of each episode
 
     @classmethod
     def from_namespace(cls, a: argparse.Namespace) -> "CollectConfig":
@@ -90,4 +91,5 @@ class CollectConfig:
             period_min=float(a.period_min), period_max=float(a.period_max),
             hold_min=float(a.hold_min), hold_max=float(a.hold_max),
             on_disconnect=a.on_disconnect, reconnect_timeout=float(a.reconnect_timeout), quiet=bool(a.quiet),
+            no_tare=bool(a.no_tare),
         )

@@ -57,6 +57,15 @@ impl SamplerHandle {
             .map_err(|_| SamplerError::NotRunning)
     }
 
+    /// Tare (bias) every source that can be tared, at the next tick: the load
+    /// cell's present load becomes its zero. Each sent bias counts in that
+    /// source's `tares`; call it with the fingers vented and at rest.
+    pub fn tare(&self) -> Result<(), SamplerError> {
+        self.commands
+            .send(Command::Tare)
+            .map_err(|_| SamplerError::NotRunning)
+    }
+
     /// Take every buffered row, waiting up to `timeout` for at least one
     /// (`None` = until a row arrives or the sampler stops). An empty batch
     /// means timeout or stopped.

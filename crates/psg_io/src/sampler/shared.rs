@@ -22,6 +22,7 @@ pub(super) struct Buffered {
 pub(super) enum Command {
     SetDuty(Vec<f64>),
     Vent,
+    Tare,
     Stop,
 }
 

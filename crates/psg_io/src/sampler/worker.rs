@@ -161,6 +161,7 @@ impl Worker {
                     self.pending_duty = Some(DutyCommand::Set(d));
                 }
                 Ok(Command::Vent) => self.latch_vent(VentReason::Requested),
+                Ok(Command::Tare) => self.tare_sources(),
                 Ok(Command::Stop) | Err(TryRecvError::Disconnected) => return true,
                 Err(TryRecvError::Empty) => return false,
             }
@@ -306,6 +307,16 @@ impl Worker {
 
     fn note_error(&mut self, error: String) {
         self.errors.push(error);
+    }
+
+    /// Send each tareable source its bias command; failures are reported errors.
+    fn tare_sources(&mut self) {
+        let failed: Vec<String> = self
+            .sources
+            .iter_mut()
+            .filter_map(|s| s.tare().err().map(|e| format!("{}: tare: {e}", s.name())))
+            .collect();
+        self.errors.extend(failed);
     }
 
     /// Copy this tick's counters into the shared snapshot (no allocation

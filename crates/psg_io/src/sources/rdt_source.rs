@@ -13,8 +13,9 @@ use super::rdt::{
     RDT_PORT,
 };
 use super::udp_client::{Received, UdpClient};
-use super::{SequenceTracker, SourceUrl, Unwrap32};
+use super::{sequence_into_stats, SourceUrl, Unwrap32};
 use crate::loadcell::status_flags;
+use crate::sequence::SequenceCounter;
 use crate::source::{Reading, Source, SourceError, SourceStats};
 
 pub use crate::loadcell::FLAG_STATUS_ERROR;
@@ -37,6 +38,10 @@ pub struct RdtSourceConfig {
     pub rerequest_after_ns: u64,
     /// Report `Disconnected` after this long without a record (sampler ns).
     pub silence_timeout_ns: u64,
+    /// Stamp readings with the datagram's kernel arrival time (`now − age`)
+    /// instead of the poll time. Off under a virtual clock, where wall-clock
+    /// ages mean nothing.
+    pub arrival_stamps: bool,
 }
 
 impl RdtSourceConfig {
@@ -48,6 +53,7 @@ impl RdtSourceConfig {
             adc_rate_hz: DEFAULT_ADC_RATE_HZ,
             rerequest_after_ns: 500_000_000,
             silence_timeout_ns: 2_000_000_000,
+            arrival_stamps: true,
         }
     }
 
@@ -68,7 +74,7 @@ pub struct RdtSource {
     cfg: RdtSourceConfig,
     link: UdpClient,
     channels: Vec<String>,
-    sequence: SequenceTracker,
+    sequence: SequenceCounter,
     ft_clock: Unwrap32,
     latest: Option<Reading>,
     stats: SourceStats,
@@ -84,7 +90,7 @@ impl RdtSource {
             cfg,
             link,
             channels: CHANNELS.iter().map(|c| c.to_string()).collect(),
-            sequence: SequenceTracker::default(),
+            sequence: SequenceCounter::new(32),
             ft_clock: Unwrap32::default(),
             latest: None,
             stats: SourceStats::default(),
@@ -102,7 +108,9 @@ impl RdtSource {
 
     /// Zero the sensor at its current load (software bias, command 0x0042).
     pub fn bias(&mut self) -> Result<(), SourceError> {
-        self.send(RdtCommand::Bias)
+        self.send(RdtCommand::Bias)?;
+        self.stats.tares += 1;
+        Ok(())
     }
 
     /// Ask the sensor to stop streaming (command 0x0000).
@@ -131,9 +139,14 @@ impl RdtSource {
         self.link.send(&request.encode(), &mut self.stats)
     }
 
+    /// Take one record that arrived at `now_ns` (sampler clock).
     fn take_record(&mut self, record: &RdtRecord, now_ns: u64) {
         self.stats.packets += 1;
-        self.stats.gaps += self.sequence.observe(record.rdt_sequence);
+        let order = self.sequence.observe(u64::from(record.rdt_sequence));
+        sequence_into_stats(&self.sequence, &mut self.stats);
+        if !order.is_newest() {
+            return; // a duplicate or late record: older than the reading we hold
+        }
         let ticks = self.ft_clock.extend(record.ft_sequence);
         let reading_flags = status_flags(record.status, super::rdt::STATUS_OVERLOAD);
         self.latest = Some(Reading {
@@ -158,9 +171,13 @@ impl Source for RdtSource {
         let mut buf = [0u8; 2048];
         let refused = loop {
             match self.link.recv(&mut buf)? {
-                Received::Datagram(n) => match decode_records(&buf[..n]) {
+                Received::Datagram { len, age_ns } => match decode_records(&buf[..len]) {
                     Ok(records) => {
-                        records.iter().for_each(|r| self.take_record(r, now_ns));
+                        let arrived = match (self.cfg.arrival_stamps, age_ns) {
+                            (true, Some(age)) => now_ns.saturating_sub(age),
+                            _ => now_ns,
+                        };
+                        records.iter().for_each(|r| self.take_record(r, arrived));
                         self.link.heard(now_ns);
                     }
                     Err(e) => {
@@ -191,5 +208,9 @@ impl Source for RdtSource {
 
     fn stats(&self) -> SourceStats {
         self.stats.clone()
+    }
+
+    fn tare(&mut self) -> Result<bool, SourceError> {
+        self.bias().map(|()| true)
     }
 }
