@@ -9,6 +9,7 @@ Two checks need a fresh interpreter; this file is also their child process:
     python tests/_device_checks.py exact-resume DIR DEVICE
     python -m torch.distributed.run --standalone --nproc-per-node 1 tests/_device_checks.py torchrun-train DIR DEVICE
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -29,7 +30,8 @@ sys.path.insert(0, str(HERE.parent))  # _models_util, when run as a script
 from _models_util import labelled_levels  # noqa: E402
 from psg.gan import checkpoint  # noqa: E402
 from psg.gan import train as T  # noqa: E402
-from psg.gan.generate import load_run, main as generate_main  # noqa: E402
+from psg.gan.generate import load_run  # noqa: E402
+from psg.gan.generate import main as generate_main  # noqa: E402
 
 CHILD_TIMEOUT_S = 300
 
@@ -45,15 +47,21 @@ def _tensors_of(payload: dict) -> list[torch.Tensor]:
 def check_device_placement(tmp: Path, device: str) -> str:
     """Data, labels, weights and optimiser moments live on the device; a run there samples there."""
     want = torch.device(device).type
-    cfg = T.make_config("cttgan", "tiny", data="memory", out=str(tmp / "placement"), device=device, iterations=2,
-                        label_key="behaviour")
+    cfg = T.make_config(
+        "cttgan", "tiny", data="memory", out=str(tmp / "placement"), device=device, iterations=2, label_key="behaviour"
+    )
     trainer = T.Trainer(cfg, labelled_levels(seq_len=cfg.seq_len))
     assert trainer.x.device.type == want and trainer.c is not None and trainer.c.device.type == want
     assert {p.device.type for p in trainer.model.parameters()} == {want}
     Path(cfg.out).mkdir(parents=True)
     T.run(trainer, Path(cfg.out), progress=False)
-    moments = [v for opt in trainer.opts.values() for state in opt.state.values() for v in state.values()
-               if isinstance(v, torch.Tensor) and v.dim() > 0]  # Adam's exp_avg / exp_avg_sq (its step is a scalar)
+    moments = [
+        v
+        for opt in trainer.opts.values()
+        for state in opt.state.values()
+        for v in state.values()
+        if isinstance(v, torch.Tensor) and v.dim() > 0
+    ]  # Adam's exp_avg / exp_avg_sq (its step is a scalar)
     assert moments and {v.device.type for v in moments} == {want}
     gen = load_run(cfg.out, device=device)
     assert {p.device.type for p in gen.model.parameters()} == {want}
@@ -66,8 +74,9 @@ def check_device_placement(tmp: Path, device: str) -> str:
 
 def check_checkpoint_loads_on_cpu(tmp: Path, device: str) -> str:
     """A checkpoint written on the device loads on the CPU, samples the same windows, and resumes there."""
-    cfg = T.make_config("ttgan", "tiny", data="sines", out=str(tmp / "to_cpu"), device=device, iterations=4,
-                        checkpoint_every=0)
+    cfg = T.make_config(
+        "ttgan", "tiny", data="sines", out=str(tmp / "to_cpu"), device=device, iterations=4, checkpoint_every=0
+    )
     run = T.train(cfg, stop_at=6, progress=False)  # paused inside the supervised phase, with a checkpoint
     payload = checkpoint.load(run, map_location="cpu")
     assert {t.device.type for t in _tensors_of(payload)} == {"cpu"}
@@ -83,8 +92,13 @@ def check_checkpoint_loads_on_cpu(tmp: Path, device: str) -> str:
 def check_exact_resume(tmp: Path, device: str) -> str:
     """Paused and resumed on the device, a run ends bit-identical to the uninterrupted one (deterministic kernels)."""
     env = {**os.environ, "CUBLAS_WORKSPACE_CONFIG": ":4096:8"}  # what cuBLAS needs to be deterministic
-    proc = subprocess.run([sys.executable, str(HERE), "exact-resume", str(tmp / "resume"), device], env=env,
-                          capture_output=True, text=True, timeout=CHILD_TIMEOUT_S)
+    proc = subprocess.run(
+        [sys.executable, str(HERE), "exact-resume", str(tmp / "resume"), device],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=CHILD_TIMEOUT_S,
+    )
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
     return proc.stdout.strip().splitlines()[-1]
 
@@ -92,10 +106,21 @@ def check_exact_resume(tmp: Path, device: str) -> str:
 def check_torchrun_one_process(tmp: Path, device: str) -> str:
     """``torchrun --nproc-per-node 1`` trains through a process group (nccl on CUDA, gloo on CPU)."""
     out = tmp / "torchrun"
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "1", str(HERE),
-           "torchrun-train", str(out), device]
-    proc = subprocess.run(cmd, env={**os.environ, "OMP_NUM_THREADS": "1"}, capture_output=True, text=True,
-                          timeout=CHILD_TIMEOUT_S)
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--standalone",
+        "--nproc-per-node",
+        "1",
+        str(HERE),
+        "torchrun-train",
+        str(out),
+        device,
+    ]
+    proc = subprocess.run(
+        cmd, env={**os.environ, "OMP_NUM_THREADS": "1"}, capture_output=True, text=True, timeout=CHILD_TIMEOUT_S
+    )
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
     seen = json.loads((out / "process_group.json").read_text())
     want = "nccl" if device.startswith("cuda") else "gloo"
@@ -155,8 +180,22 @@ def _torchrun_child(tmp: Path, device: str) -> int:
             yield
 
     T._process_group = watched_group
-    rc = T.main(["ttgan", "--data", "sines", "--preset", "tiny", "--iterations", "2", "--device", device,
-                 "--out", str(tmp / "run"), "--no-progress"])
+    rc = T.main(
+        [
+            "ttgan",
+            "--data",
+            "sines",
+            "--preset",
+            "tiny",
+            "--iterations",
+            "2",
+            "--device",
+            device,
+            "--out",
+            str(tmp / "run"),
+            "--no-progress",
+        ]
+    )
     tmp.mkdir(parents=True, exist_ok=True)
     (tmp / "process_group.json").write_text(json.dumps(seen))
     return rc

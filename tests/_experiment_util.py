@@ -1,4 +1,5 @@
 """A small single-finger-shaped (PSF) data set with learnable physics, for the experiment tests."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,11 +9,21 @@ import numpy as np
 from psg.dataset import write_dataset
 
 NAMES = ["pressure", "flex", "force_x", "force_y", "m1_x", "m1_y", "m2_x", "m2_y"]
-UNITS = {"pressure": "kPa", "flex": "V", "force_x": "N", "force_y": "N",
-         "m1_x": "mm", "m1_y": "mm", "m2_x": "mm", "m2_y": "mm"}
-GROUPS = {"inputs": ["pressure", "flex"], "targets": {"force": ["force_x", "force_y"],
-                                                      "markers": ["m1_x", "m1_y", "m2_x", "m2_y"]},
-          "labels": ["scenario", "behaviour"]}
+UNITS = {
+    "pressure": "kPa",
+    "flex": "V",
+    "force_x": "N",
+    "force_y": "N",
+    "m1_x": "mm",
+    "m1_y": "mm",
+    "m2_x": "mm",
+    "m2_y": "mm",
+}
+GROUPS = {
+    "inputs": ["pressure", "flex"],
+    "targets": {"force": ["force_x", "force_y"], "markers": ["m1_x", "m1_y", "m2_x", "m2_y"]},
+    "labels": ["scenario", "behaviour"],
+}
 
 
 def finger_episode(rng: np.random.Generator, n: int, oscillating: bool, contact: bool) -> np.ndarray:
@@ -37,12 +48,17 @@ INPUT_GAP = (slice(100, 101), 1)  # one missing flex sample (test part): the win
 FORCE_GAP = (slice(110, 112), 2)  # a stale load cell (force_x) for 2 steps in the test part: masked in NRMSE
 
 
-def write_finger_dataset(root: Path, samples: int = 120, seed: int = 0, labelled: bool = True,
-                         gaps: bool = False) -> Path:
+def write_finger_dataset(
+    root: Path, samples: int = 120, seed: int = 0, labelled: bool = True, gaps: bool = False
+) -> Path:
     rng = np.random.default_rng(seed)
     episodes, metas = [], []
-    for scenario, osc, contact in (("osc_tip", True, True), ("osc_free", True, False),
-                                   ("rand_tip", False, True), ("rand_free", False, False)):
+    for scenario, osc, contact in (
+        ("osc_tip", True, True),
+        ("osc_free", True, False),
+        ("rand_tip", False, True),
+        ("rand_free", False, False),
+    ):
         ep = finger_episode(rng, samples, osc, contact)
         if gaps:
             ep[MARKER_GAP] = np.nan

@@ -3,6 +3,7 @@
 No third-party data: the arrays are seeded noise plus a column code (``100 * column``)
 so that a swapped or transposed axis shows up as a wrong value, never as a pass.
 """
+
 from __future__ import annotations
 
 import subprocess
@@ -14,6 +15,7 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import scipy.io
+
 from _dataset_util import dataset_cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -143,8 +145,12 @@ def psf_file_tables() -> str:
 
 def psf_csv_map() -> str:
     """The PSF example map rewritten for a CSV whose markers are columns X_markers_1 .. _8."""
-    features = ['[dataset]\nfps = 10.0\n']
-    for name, src, unit, group in [("pressure", "Pressure", "kPa", "inputs"), ("flex", "Flex", "V", "inputs"), ("force", "Force", "N", "targets.force")]:
+    features = ["[dataset]\nfps = 10.0\n"]
+    for name, src, unit, group in [
+        ("pressure", "Pressure", "kPa", "inputs"),
+        ("flex", "Flex", "V", "inputs"),
+        ("force", "Force", "N", "targets.force"),
+    ]:
         features.append(f'[[feature]]\nname = "{name}"\nsource = "{src}"\nunit = "{unit}"\ngroup = "{group}"\n')
     for axis in "xy":
         for i in range(1, 9):

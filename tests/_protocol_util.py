@@ -1,5 +1,6 @@
 """Protocol v1 frames made with independent oracles (``struct`` and the PyPI ``cobs`` and
 ``crc`` packages), never with the Rust codec under test; layout in docs/protocol.md."""
+
 from __future__ import annotations
 
 import struct

@@ -1,4 +1,5 @@
 """Jitter, scaling, rotation and time warp: shapes, seeds, statistics, monotone warps."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -132,7 +133,7 @@ def test_interpolation_helpers_match_numpy_interp():
     values = rng.normal(size=(offsets[-1], 2))
     out = A.resample_flat(values, offsets, 50)
     for k, n in enumerate(lengths):
-        seg = values[offsets[k]:offsets[k + 1]]
+        seg = values[offsets[k] : offsets[k + 1]]
         grid = np.linspace(0, 49, n) if n > 1 else np.zeros(1)
         expect = np.stack([np.interp(t, grid, seg[:, c]) for c in range(2)], -1)
         np.testing.assert_allclose(out[k], expect, atol=1e-12)

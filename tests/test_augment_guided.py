@@ -1,4 +1,5 @@
 """RGW and SPAWNER: partner choice, consistency of inputs and targets, determinism."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -42,8 +43,9 @@ def test_overlapping_windows_of_one_episode_are_never_partners():
         partner = A.pick_partners(labels, np.random.default_rng(seed), rule)
         assert (partner >= 0).all()
         assert not rule(np.arange(12), partner).any()
-    lonely = A.pick_partners(np.zeros(3, dtype=int), np.random.default_rng(0),
-                             A.guided.overlap_rule(np.zeros(3), np.array([0, 1, 2]), 50))
+    lonely = A.pick_partners(
+        np.zeros(3, dtype=int), np.random.default_rng(0), A.guided.overlap_rule(np.zeros(3), np.array([0, 1, 2]), 50)
+    )
     np.testing.assert_array_equal(lonely, [-1, -1, -1])
 
 

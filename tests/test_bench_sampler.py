@@ -1,4 +1,5 @@
 """``python -m psg.bench sampler --json`` prints one JSON object with the documented keys."""
+
 from __future__ import annotations
 
 import json

@@ -1,4 +1,5 @@
 """The protocol and calibration bindings: behaviour, arrays and exceptions."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -11,17 +12,39 @@ from psg import _psg_io as io
 
 DEFAULT_TOML = Path(__file__).resolve().parents[1] / "crates" / "psg_io" / "calibration" / "default.toml"
 
-INFO = {"fw_version": (1, 0, 0), "protocol_version": 1, "adc_bits": 12, "pwm_bits": 16, "n_channels": 3,
-        "adc_vref_mv": 5000, "supply_divider_milli": 2000, "pwm_high_mv": 10000, "max_rate_hz": 1000,
-        "watchdog_ms": 500, "overpressure_counts": 3944, "serial": 42}
+INFO = {
+    "fw_version": (1, 0, 0),
+    "protocol_version": 1,
+    "adc_bits": 12,
+    "pwm_bits": 16,
+    "n_channels": 3,
+    "adc_vref_mv": 5000,
+    "supply_divider_milli": 2000,
+    "pwm_high_mv": 10000,
+    "max_rate_hz": 1000,
+    "watchdog_ms": 500,
+    "overpressure_counts": 3944,
+    "serial": 42,
+}
 
 
 def sample(seq: int, n: int = 3, base: int = 1000) -> dict:
-    return {"type": "SAMPLE", "seq": seq, "t_us": (100_000 * seq) % 2**32, "n_channels": n, "flags": 0, "supply": 2048,
-            "pressure": [base + c for c in range(n)], "flex": [2500] * n, "monitor": [819] * n, "duty": [0] * n}
+    return {
+        "type": "SAMPLE",
+        "seq": seq,
+        "t_us": (100_000 * seq) % 2**32,
+        "n_channels": n,
+        "flags": 0,
+        "supply": 2048,
+        "pressure": [base + c for c in range(n)],
+        "flex": [2500] * n,
+        "monitor": [819] * n,
+        "duty": [0] * n,
+    }
 
 
 # --- exceptions ---------------------------------------------------------------
+
 
 def test_exception_hierarchy() -> None:
     assert issubclass(io.PsgError, Exception)
@@ -51,7 +74,7 @@ def test_encoders_refuse_invalid_messages() -> None:
         io.encode_set_duty(1, 0, [70000])
     with pytest.raises(io.ProtocolError, match="too long"):
         io.encode_frame(1, 0, 0x82, bytes(53))
-    with pytest.raises(io.ProtocolError, match="missing field \"rate_hz\""):
+    with pytest.raises(io.ProtocolError, match='missing field "rate_hz"'):
         io.encode_message({"type": "START", "seq": 1, "t_us": 0})
     with pytest.raises(io.ProtocolError, match="unknown message type"):
         io.encode_message({"type": "PING", "seq": 1, "t_us": 0})
@@ -63,6 +86,7 @@ def test_encoders_refuse_invalid_messages() -> None:
 
 # --- stream decoder -----------------------------------------------------------
 
+
 def test_set_duty_helper_matches_the_generic_encoder() -> None:
     m = {"type": "SET_DUTY", "seq": 9, "t_us": 77, "duty": [0, 32768, 65535]}
     assert io.encode_set_duty(9, 77, [0, 32768, 65535]) == io.encode_message(m)
@@ -71,12 +95,17 @@ def test_set_duty_helper_matches_the_generic_encoder() -> None:
 
 def test_feed_split_anywhere_and_garbage_resync() -> None:
     frames = [sample(s) for s in range(5)]
-    stream = b"\x13\x37garbage\x00" + b"".join(io.encode_message(f) for f in frames[:3]) + b"\xff" * 100 + b"\x00" \
+    stream = (
+        b"\x13\x37garbage\x00"
+        + b"".join(io.encode_message(f) for f in frames[:3])
+        + b"\xff" * 100
+        + b"\x00"
         + b"".join(io.encode_message(f) for f in frames[3:])
+    )
     dec = io.StreamDecoder()
     got = []
     for i in range(0, len(stream), 7):
-        got += dec.feed(stream[i:i + 7])
+        got += dec.feed(stream[i : i + 7])
     assert got == frames
     s = dec.stats
     assert s["frames"] == 5 and s["bytes"] == len(stream) and s["malformed"] + s["crc_errors"] == 2
@@ -127,6 +156,7 @@ def test_arbitrary_bytes_never_raise() -> None:
 
 
 # --- calibration --------------------------------------------------------------
+
 
 def test_calibration_file_and_default_agree() -> None:
     cal = io.Calibration.from_path(DEFAULT_TOML)
@@ -184,13 +214,16 @@ def test_capture_atmospheric_and_shape_errors() -> None:
         cal.convert(INFO, supply, pressure, np.zeros((2, 2), np.uint16), pressure, pressure)
     with pytest.raises(io.ConfigError, match="calibration has 1 channels but the board reports 3"):
         io.Calibration.default_gripper(1).convert(INFO, supply, pressure, pressure, pressure, pressure)
-    with pytest.raises(io.ProtocolError, match="missing field \"serial\""):
+    with pytest.raises(io.ProtocolError, match='missing field "serial"'):
         cal.convert({k: v for k, v in INFO.items() if k != "serial"}, supply, pressure, pressure, pressure, pressure)
 
 
 def test_decode_samples_pads_a_stream_whose_channel_count_changes() -> None:
-    stream = io.encode_message(sample(1, n=1, base=10)) + io.encode_message(sample(2, n=3, base=20)) \
+    stream = (
+        io.encode_message(sample(1, n=1, base=10))
+        + io.encode_message(sample(2, n=3, base=20))
         + io.encode_message(sample(3, n=2, base=30))
+    )
     out = io.StreamDecoder().decode_samples(stream)
     np.testing.assert_array_equal(out["pressure"], [[10, 0, 0], [20, 21, 22], [30, 31, 0]])
     np.testing.assert_array_equal(out["flex"], [[2500, 0, 0], [2500, 2500, 2500], [2500, 2500, 0]])

@@ -1,6 +1,7 @@
 """The sampler binding against a protocol-v1 device written here in plain Python
 (struct + the ``cobs`` and ``crc`` packages, independent of the Rust codec), served on
 a real pty exactly as the PSoC's /dev/ttyACM0 would be."""
+
 from __future__ import annotations
 
 import os
@@ -11,9 +12,9 @@ import time
 
 import numpy as np
 import pytest
-from _protocol_util import CRC, oracle_frame
 from cobs import cobs
 
+from _protocol_util import CRC, oracle_frame
 from psg import _psg_io as m
 
 GET_INFO, START, STOP, SET_DUTY, HEARTBEAT, VENT = 1, 2, 3, 4, 5, 6
@@ -182,7 +183,18 @@ def test_rows_shapes_dtypes_and_commands(psoc):
     wait_until(lambda: HEARTBEAT in psoc.types(), step=lambda: s.read(timeout=0.05))
 
     stats = s.stats()
-    for key in ("p50_ms", "p99_ms", "max_ms", "overruns", "dropped_rows", "crc_errors", "malformed", "seq_gaps", "faults", "sources"):
+    for key in (
+        "p50_ms",
+        "p99_ms",
+        "max_ms",
+        "overruns",
+        "dropped_rows",
+        "crc_errors",
+        "malformed",
+        "seq_gaps",
+        "faults",
+        "sources",
+    ):
         assert key in stats
     assert stats["clamped"] == 1 and stats["crc_errors"] == 0
     s.stop()

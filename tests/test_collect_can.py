@@ -3,6 +3,7 @@ emulator (``python -m psg.sim``) in its own process, python-can's stock socketca
 in psg-collect's (real TCP), the frames decoded in Rust and pushed into the running sampler.
 A CAN peer that goes silent leaves the forces missing and flagged stale, never carried
 forward. Every wait is on a process's output or exit, or on the relay's byte counts."""
+
 from __future__ import annotations
 
 import json
@@ -11,11 +12,21 @@ import threading
 from typing import Any
 
 import numpy as np
-from test_collect_e2e import assert_contact_matches, check_ok, collect, collect_bg, finish, index, set_behaviour, sim, wait_recording
 
 import psg.dataset as D
-from psg.dataset.schema import FLAG_MISSING, source_stale_flag
 from psg.dataset.features import FEATURE_NAMES, FORCE_NAMES
+from psg.dataset.schema import FLAG_MISSING, source_stale_flag
+from test_collect_e2e import (
+    assert_contact_matches,
+    check_ok,
+    collect,
+    collect_bg,
+    finish,
+    index,
+    set_behaviour,
+    sim,
+    wait_recording,
+)
 
 EXIT_PORT = 3
 FORCES = [FEATURE_NAMES.index(n) for n in FORCE_NAMES]
@@ -75,8 +86,21 @@ class SilenceableRelay:
 def test_can_loadcell_records_forces_through_python_can_socketcand(tmp_path):
     with sim("--seed", "3") as (proc, ep):
         set_behaviour(proc, "tip")
-        out = collect("--port", ep["psoc"], "--loadcell", can_url(ep), "--mocap", f"natnet://{ep['natnet']}",
-                      "--scenario", "osc-tip", "--duration", "1.5", "--out", tmp_path / "ds", "--quiet")
+        out = collect(
+            "--port",
+            ep["psoc"],
+            "--loadcell",
+            can_url(ep),
+            "--mocap",
+            f"natnet://{ep['natnet']}",
+            "--scenario",
+            "osc-tip",
+            "--duration",
+            "1.5",
+            "--out",
+            tmp_path / "ds",
+            "--quiet",
+        )
     assert out.returncode == 0, out.stderr
     check_ok(tmp_path / "ds")
     (e,) = D.load(tmp_path / "ds").episodes
@@ -93,8 +117,18 @@ def test_can_loadcell_records_forces_through_python_can_socketcand(tmp_path):
 
 
 def test_can_loadcell_with_emulate_defaults_to_the_emulators_socketcand(tmp_path):
-    out = collect("--emulate", "--loadcell", "can:socketcand:can0", "--scenario", "osc-tip", "--duration", "1.5",
-                  "--out", tmp_path / "ds", "--quiet")
+    out = collect(
+        "--emulate",
+        "--loadcell",
+        "can:socketcand:can0",
+        "--scenario",
+        "osc-tip",
+        "--duration",
+        "1.5",
+        "--out",
+        tmp_path / "ds",
+        "--quiet",
+    )
     assert out.returncode == 0, out.stderr
     check_ok(tmp_path / "ds")
     (e,) = D.load(tmp_path / "ds").episodes
@@ -106,8 +140,20 @@ def test_a_silent_can_peer_leaves_the_forces_missing_and_stale(tmp_path):
     with sim("--behaviour", "tip") as (_, ep):
         relay = SilenceableRelay(ep["socketcand"])
         try:
-            proc = collect_bg("--port", ep["psoc"], "--loadcell", can_url(ep, relay.addr), "--mocap", "none",
-                              "--scenario", "osc-tip", "--samples", "40", "--out", tmp_path / "ds")
+            proc = collect_bg(
+                "--port",
+                ep["psoc"],
+                "--loadcell",
+                can_url(ep, relay.addr),
+                "--mocap",
+                "none",
+                "--scenario",
+                "osc-tip",
+                "--samples",
+                "40",
+                "--out",
+                tmp_path / "ds",
+            )
             try:
                 assert relay.answered.wait(30), "python-can never got answers through the relay"
                 lines = wait_recording(proc)
@@ -142,11 +188,33 @@ def test_unreachable_or_malformed_can_loadcell_exits_3_and_writes_nothing(tmp_pa
         closed.bind(("127.0.0.1", 0))
         port = closed.getsockname()[1]
         closed.close()  # nothing listens here now
-        out = collect("--port", ep["psoc"], "--loadcell", f"can:socketcand:can0@127.0.0.1:{port}", "--mocap", "none",
-                      "--scenario", "osc-free", "--samples", "5", "--out", tmp_path / "ds", "--quiet")
+        out = collect(
+            "--port",
+            ep["psoc"],
+            "--loadcell",
+            f"can:socketcand:can0@127.0.0.1:{port}",
+            "--mocap",
+            "none",
+            "--scenario",
+            "osc-free",
+            "--samples",
+            "5",
+            "--out",
+            tmp_path / "ds",
+            "--quiet",
+        )
         assert out.returncode == EXIT_PORT, out.stderr
         assert "cannot open the python-can bus" in out.stderr and f"127.0.0.1:{port}" in out.stderr
         assert json.loads(out.stdout)["exit_code"] == EXIT_PORT
-        bad = collect("--port", ep["psoc"], "--loadcell", "can:socketcand:can0", "--scenario", "osc-free", "--out", tmp_path / "ds")
+        bad = collect(
+            "--port",
+            ep["psoc"],
+            "--loadcell",
+            "can:socketcand:can0",
+            "--scenario",
+            "osc-free",
+            "--out",
+            tmp_path / "ds",
+        )
         assert bad.returncode == EXIT_PORT and "needs the server" in bad.stderr
     assert not (tmp_path / "ds").exists()

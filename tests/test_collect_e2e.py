@@ -2,6 +2,7 @@
 process reached over the pty (PSoC), RDT/UDP (load cell) and NatNet/UDP (mocap); the
 virtual-time path through the same byte protocols; signals, disconnects, resume,
 determinism. Every wait is on a process's output or exit, never a sleep."""
+
 from __future__ import annotations
 
 import json
@@ -19,8 +20,8 @@ import numpy as np
 import pytest
 
 import psg.dataset as D
-from psg.dataset.schema import FLAG_DEVICE_FAULT, FLAG_MISSING, FLAG_VENTED
 from psg.dataset.features import FEATURE_NAMES, FLEX_NAMES, FORCE_NAMES, MARKER_NAMES, PRESSURE_NAMES
+from psg.dataset.schema import FLAG_DEVICE_FAULT, FLAG_MISSING, FLAG_VENTED
 
 SCENARIOS = ("osc-free", "osc-tip", "rand-free", "rand-tip")
 EXIT_PORT, EXIT_DATASET, EXIT_DISCONNECT = 3, 4, 5
@@ -52,8 +53,13 @@ class Lines:
 @contextmanager
 def sim(*args: str) -> Iterator[tuple[subprocess.Popen, dict[str, Any]]]:
     """``python -m psg.sim`` in its own process; yields it and its endpoints line."""
-    proc = subprocess.Popen([sys.executable, "-m", "psg.sim", *args], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "psg.sim", *args],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     proc.lines = Lines(proc.stdout)  # type: ignore[attr-defined]
     try:
         endpoints = json.loads(proc.lines.next(30, "endpoints line"))  # type: ignore[attr-defined]
@@ -89,18 +95,31 @@ def set_behaviour(proc: subprocess.Popen, behaviour: str) -> None:
 
 def port_args(ep: dict[str, Any]) -> list[str]:
     """The psg-collect arguments psg.sim prints for pasting (its "collect_args"), as a user would paste them."""
-    assert ep["collect_args"] == ["--port", ep["psoc"], "--loadcell", f"rdt://{ep['rdt']}", "--mocap", f"natnet://{ep['natnet']}"]
+    assert ep["collect_args"] == [
+        "--port",
+        ep["psoc"],
+        "--loadcell",
+        f"rdt://{ep['rdt']}",
+        "--mocap",
+        f"natnet://{ep['natnet']}",
+    ]
     return list(ep["collect_args"])
 
 
 def collect(*args: Any, timeout: float = 90) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "psg.collect", *map(str, args)], capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "psg.collect", *map(str, args)], capture_output=True, text=True, timeout=timeout
+    )
 
 
 def collect_bg(*args: Any) -> subprocess.Popen:
     """A recording psg-collect (live display on, so it announces the first journaled rows on stderr)."""
-    return subprocess.Popen([sys.executable, "-m", "psg.collect", *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "psg.collect", *map(str, args)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def wait_recording(proc: subprocess.Popen) -> Lines:
@@ -127,7 +146,9 @@ def index(root: Path) -> list[dict[str, Any]]:
 
 
 def check_ok(root: Path) -> None:
-    out = subprocess.run([sys.executable, "-m", "psg.dataset", "check", str(root)], capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [sys.executable, "-m", "psg.dataset", "check", str(root)], capture_output=True, text=True, timeout=60
+    )
     assert out.returncode == 0, out.stdout + out.stderr
 
 
@@ -159,7 +180,9 @@ def test_every_scenario_real_time_against_the_emulator_process(tmp_path):
     with sim("--seed", "3") as (proc, ep):
         for scenario in SCENARIOS:
             set_behaviour(proc, scenario.split("-")[1])
-            out = collect(*port_args(ep), "--scenario", scenario, "--duration", "1.5", "--out", tmp_path / scenario, "--quiet")
+            out = collect(
+                *port_args(ep), "--scenario", scenario, "--duration", "1.5", "--out", tmp_path / scenario, "--quiet"
+            )
             assert out.returncode == 0, out.stderr
             summary = json.loads(out.stdout)
             assert [e["scenario"] for e in summary["episodes"]] == [scenario]
@@ -175,8 +198,12 @@ def test_every_scenario_real_time_against_the_emulator_process(tmp_path):
             ts = q["timestamp"].to_numpy()
             assert np.allclose(np.diff(ts), 0.1, atol=0.05)  # 10 Hz on the host clock (loose: the CI machine is loaded)
             assert np.all(np.diff(q["device_time_us"].to_numpy()) > 0)
-            assert np.nanmax(q["age_loadcell_ms"].to_numpy()) < 500 and np.nanmax(q["age_mocap_ms"].to_numpy()) < 500  # fresh, not stale
-            duty = q["duty_1"].to_numpy()[2:]  # the first command goes out with the first ticks: rows before read vented
+            assert (
+                np.nanmax(q["age_loadcell_ms"].to_numpy()) < 500 and np.nanmax(q["age_mocap_ms"].to_numpy()) < 500
+            )  # fresh, not stale
+            duty = q["duty_1"].to_numpy()[
+                2:
+            ]  # the first command goes out with the first ticks: rows before read vented
             assert 0.5 - 1e-6 <= duty.min() and duty.max() <= 0.78 + 1e-6
 
 
@@ -204,7 +231,9 @@ def test_signal_vents_saves_and_exits_128_plus_signal(tmp_path, sig):
 
 
 def test_sigint_in_virtual_time_vents_and_saves(tmp_path):
-    proc = collect_bg("--emulate", "--virtual-time", "--scenario", "rand-tip", "--samples", "200000", "--out", tmp_path / "ds")
+    proc = collect_bg(
+        "--emulate", "--virtual-time", "--scenario", "rand-tip", "--samples", "200000", "--out", tmp_path / "ds"
+    )
     try:
         lines = wait_recording(proc)
         proc.send_signal(signal.SIGINT)
@@ -226,7 +255,17 @@ def test_disconnect_fault_saves_up_to_the_disconnect_and_exits_5(tmp_path):
     faults = json.dumps({"disconnect_at_s": 1.0, "reconnect_after_s": 60.0})
     with sim("--faults", faults) as (_, ep):
         # --no-tare: the fault is timed from START, and a tare's settle wait would come first
-        out = collect(*port_args(ep), "--scenario", "rand-free", "--samples", "300", "--out", tmp_path / "ds", "--quiet", "--no-tare")
+        out = collect(
+            *port_args(ep),
+            "--scenario",
+            "rand-free",
+            "--samples",
+            "300",
+            "--out",
+            tmp_path / "ds",
+            "--quiet",
+            "--no-tare",
+        )
     assert out.returncode == EXIT_DISCONNECT, out.stderr
     (entry,) = index(tmp_path / "ds")
     assert entry["end_reason"] == "disconnect" and entry["complete"] is False
@@ -240,9 +279,24 @@ def test_reconnect_continues_in_a_new_episode(tmp_path):
     link = tmp_path / "ttyPSG"  # the stable path the emulator keeps pointing at its current pty
     faults = json.dumps({"disconnect_at_s": 1.0, "reconnect_after_s": 0.5})
     with sim("--link", str(link), "--faults", faults) as (_, ep):
-        out = collect("--port", link, "--loadcell", f"rdt://{ep['rdt']}", "--mocap", f"natnet://{ep['natnet']}",
-                      "--scenario", "osc-free", "--samples", "40", "--on-disconnect", "reconnect", "--out", tmp_path / "ds", "--quiet",
-                      "--no-tare")  # the fault is timed from START, before a tare would end
+        out = collect(
+            "--port",
+            link,
+            "--loadcell",
+            f"rdt://{ep['rdt']}",
+            "--mocap",
+            f"natnet://{ep['natnet']}",
+            "--scenario",
+            "osc-free",
+            "--samples",
+            "40",
+            "--on-disconnect",
+            "reconnect",
+            "--out",
+            tmp_path / "ds",
+            "--quiet",
+            "--no-tare",
+        )  # the fault is timed from START, before a tare would end
     assert out.returncode == EXIT_DISCONNECT, out.stderr  # not 0: the first episode is incomplete
     assert json.loads(out.stdout)["exit_code"] == EXIT_DISCONNECT
     first, second = index(tmp_path / "ds")
@@ -283,7 +337,19 @@ def test_port_that_is_not_a_device_exits_3_and_writes_nothing(tmp_path):
 
 
 def test_virtual_time_all_scenarios_full_byte_path(tmp_path):
-    out = collect("--emulate", "--virtual-time", "--scenario", "all", "--samples", "300", "--seed", "5", "--out", tmp_path / "ds", "--quiet")
+    out = collect(
+        "--emulate",
+        "--virtual-time",
+        "--scenario",
+        "all",
+        "--samples",
+        "300",
+        "--seed",
+        "5",
+        "--out",
+        tmp_path / "ds",
+        "--quiet",
+    )
     assert out.returncode == 0, out.stderr
     lines = out.stdout.strip().splitlines()
     assert len(lines) == 1 and out.stderr == ""  # --quiet: one JSON summary, nothing else
@@ -312,10 +378,24 @@ def test_virtual_time_all_scenarios_full_byte_path(tmp_path):
 
 def test_virtual_time_same_seed_same_values(tmp_path):
     def run(name: str, seed: int) -> np.ndarray:
-        out = collect("--emulate", "--virtual-time", "--scenario", "rand-tip", "--samples", "200", "--seed", seed, "--out", tmp_path / name, "--quiet")
+        out = collect(
+            "--emulate",
+            "--virtual-time",
+            "--scenario",
+            "rand-tip",
+            "--samples",
+            "200",
+            "--seed",
+            seed,
+            "--out",
+            tmp_path / name,
+            "--quiet",
+        )
         assert out.returncode == 0, out.stderr
         (e,) = D.load(tmp_path / name).episodes
-        return np.concatenate([e.data, np.stack([e.quality[c].to_numpy().astype(float) for c in ("device_time_us", "flags")], 1)], 1)
+        return np.concatenate(
+            [e.data, np.stack([e.quality[c].to_numpy().astype(float) for c in ("device_time_us", "flags")], 1)], 1
+        )
 
     a, b, c = run("a", 7), run("b", 7), run("c", 8)
     np.testing.assert_array_equal(a, b)  # NaN (occlusions) in the same places too
@@ -340,7 +420,12 @@ def test_resume_continues_numbering_and_refuses_a_mismatch(tmp_path):
 
 
 def test_bench_collect_json_measures_cpu_against_a_separate_emulator():
-    out = subprocess.run([sys.executable, "-m", "psg.bench", "collect", "--json", "--cpu-seconds", "3"], capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-m", "psg.bench", "collect", "--json", "--cpu-seconds", "3"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     r = json.loads(out.stdout)
     assert r["cpu_note"] is None, r["cpu_note"]
@@ -351,9 +436,21 @@ def test_bench_collect_json_measures_cpu_against_a_separate_emulator():
 def test_board_that_vents_itself_ends_the_episode_and_is_not_repressurised(tmp_path):
     # A saturated pressure reading trips the board's OVERPRESSURE vent 1.5 s in; psg-collect
     # must not lift the vent by commanding its pattern again: it saves, marks and exits 6.
-    faults = json.dumps({"saturate_at_s": 1.5, "saturate_s": 30.0, "saturate_sensor": "pressure", "saturate_channel": 1})
+    faults = json.dumps(
+        {"saturate_at_s": 1.5, "saturate_s": 30.0, "saturate_sensor": "pressure", "saturate_channel": 1}
+    )
     with sim("--faults", faults) as (_, ep):
-        out = collect(*port_args(ep), "--scenario", "rand-free", "--samples", "300", "--out", tmp_path / "ds", "--quiet", "--no-tare")
+        out = collect(
+            *port_args(ep),
+            "--scenario",
+            "rand-free",
+            "--samples",
+            "300",
+            "--out",
+            tmp_path / "ds",
+            "--quiet",
+            "--no-tare",
+        )
     assert out.returncode == 6, out.stderr
     (entry,) = index(tmp_path / "ds")
     assert entry["end_reason"] == "device vented (overpressure)" and entry["complete"] is False
@@ -369,9 +466,13 @@ def test_board_that_vents_itself_ends_the_episode_and_is_not_repressurised(tmp_p
 def test_board_that_vents_itself_while_the_load_cell_is_tared_is_not_repressurised(tmp_path):
     # The same fault 0.5 s in: it comes during the tare (the pressure's settle wait), before
     # the episode. Nothing may re-command the board: exit 6, and no episode is written.
-    faults = json.dumps({"saturate_at_s": 0.5, "saturate_s": 30.0, "saturate_sensor": "pressure", "saturate_channel": 1})
+    faults = json.dumps(
+        {"saturate_at_s": 0.5, "saturate_s": 30.0, "saturate_sensor": "pressure", "saturate_channel": 1}
+    )
     with sim("--faults", faults) as (_, ep):
-        out = collect(*port_args(ep), "--scenario", "rand-free", "--samples", "300", "--out", tmp_path / "ds", "--quiet")
+        out = collect(
+            *port_args(ep), "--scenario", "rand-free", "--samples", "300", "--out", tmp_path / "ds", "--quiet"
+        )
     assert out.returncode == 6, out.stderr
     assert "vented itself" in out.stderr and "before the episode" in out.stderr
     assert json.loads(out.stdout)["episodes"] == []

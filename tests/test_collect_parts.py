@@ -1,4 +1,5 @@
 """psg-collect without the bridge: actuation patterns, the sampler-row mapping, bad-input exits."""
+
 from __future__ import annotations
 
 import json
@@ -10,8 +11,8 @@ import pytest
 
 from psg.collect.actuation import OscillatoryPattern, RandomPattern, make_pattern
 from psg.collect.mapping import SAMPLER_AFTER_OVERRUN, SAMPLER_STALE_SOURCE_BASE, RowMapper, gripper_sources
-from psg.dataset.schema import FLAG_MISSING, FLAG_OVERRUN, FLAG_TICK_DROPPED, source_stale_flag
 from psg.dataset.features import FEATURE_NAMES, GRIPPER
+from psg.dataset.schema import FLAG_MISSING, FLAG_OVERRUN, FLAG_TICK_DROPPED, source_stale_flag
 
 
 def test_random_pattern_is_seeded_bounded_held_and_independent_per_finger():
@@ -42,7 +43,11 @@ def test_oscillatory_pattern_is_gradual_same_for_all_fingers_in_limits():
 
 
 def _columns(with_mocap: bool = False) -> list[str]:
-    cols = [f"psoc.pressure{i}_kpa" for i in range(3)] + [f"psoc.flex{i}_v" for i in range(3)] + [f"psoc.cmd_duty{i}" for i in range(3)]
+    cols = (
+        [f"psoc.pressure{i}_kpa" for i in range(3)]
+        + [f"psoc.flex{i}_v" for i in range(3)]
+        + [f"psoc.cmd_duty{i}" for i in range(3)]
+    )
     cols += ["loadcell.fx_n", "loadcell.fy_n", "loadcell.fz_n", "loadcell.tx_nm"]
     if with_mocap:
         cols += ["mocap." + n.removeprefix("marker_") + "_mm" for n in FEATURE_NAMES if n.startswith("marker_")]
@@ -94,11 +99,15 @@ def test_mapping_fills_skipped_ticks_and_blanks_stale_sources():
 
 
 def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "psg.collect", *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "psg.collect", *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=60
+    )
 
 
 def test_missing_port_exits_3_and_writes_nothing(tmp_path):
-    out = _cli("--port", tmp_path / "ttyACM9", "--scenario", "osc-free", "--samples", "5", "--out", tmp_path / "ds", "--quiet")
+    out = _cli(
+        "--port", tmp_path / "ttyACM9", "--scenario", "osc-free", "--samples", "5", "--out", tmp_path / "ds", "--quiet"
+    )
     assert out.returncode == 3
     assert "does not exist" in out.stderr
     assert json.loads(out.stdout)["exit_code"] == 3

@@ -1,5 +1,6 @@
 """psg-collect's load-cell tare (the emulator's load cell powers up with a ~5 N offset) and
 its exit codes, each code against the --help text. Real processes on the emulator."""
+
 from __future__ import annotations
 
 import json
@@ -10,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 import psg.dataset as D
 from psg.collect import cli
 from psg.dataset.features import FORCE_NAMES
@@ -18,7 +20,13 @@ NOISE_BOUND_N = 0.5  # |F| bound at rest when tared: the emulated sensor's noise
 
 
 def collect(*args: Any, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "psg.collect", *map(str, args)], capture_output=True, text=True, timeout=timeout, check=False)
+    return subprocess.run(
+        [sys.executable, "-m", "psg.collect", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
 
 
 def force_magnitude(root: Path) -> tuple[np.ndarray, dict[str, Any]]:
@@ -78,7 +86,9 @@ def test_every_exit_code_of_the_code_is_in_the_help_and_back():
 def test_unexpected_error_exits_1_with_a_message_not_a_traceback(tmp_path):
     not_a_dir = tmp_path / "file"
     not_a_dir.write_text("x")
-    out = collect("--emulate", "--virtual-time", "--scenario", "osc-free", "--samples", "5", "--out", not_a_dir / "ds", "--quiet")
+    out = collect(
+        "--emulate", "--virtual-time", "--scenario", "osc-free", "--samples", "5", "--out", not_a_dir / "ds", "--quiet"
+    )
     assert out.returncode == cli.EXIT_ERROR, out.stderr
     assert "psg-collect: error:" in out.stderr and "Traceback" not in out.stderr
     assert json.loads(out.stdout)["exit_code"] == cli.EXIT_ERROR

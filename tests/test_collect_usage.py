@@ -1,6 +1,7 @@
 """psg-collect's usage errors: each bad argument exits 2 with a message naming it, and
 nothing is written (the --out directory does not appear). Validation happens once, in
 ``CollectConfig``, before any port, emulator or dataset is opened."""
+
 from __future__ import annotations
 
 import pytest
@@ -10,27 +11,30 @@ from psg.collect.cli import main, parse_config
 BASE = ["--emulate", "--virtual-time", "--scenario", "osc-free"]
 
 
-@pytest.mark.parametrize("extra, words", [
-    (["--duration", "0.01"], "--duration 0.01 s at --rate 10 Hz"),  # less than one sample
-    (["--duration", "0"], "--duration"),
-    (["--duration", "-5"], "--duration"),
-    (["--duration", "nan"], "'nan' is not a finite number"),
-    (["--duration", "inf"], "'inf' is not a finite number"),
-    (["--samples", "0"], "--samples must be at least 1"),
-    (["--rate", "nan"], "'nan' is not a finite number"),
-    (["--rate", "0"], "--rate must be in"),
-    (["--rate", "5000"], "--rate must be in"),
-    (["--samples", "5", "--rate", "0.5", "--duration", "1"], "not allowed with argument"),
-    (["--samples", "5", "--max-pressure", "-1"], "--max-pressure must be positive"),
-    (["--samples", "5", "--max-pressure", "inf"], "'inf' is not a finite number"),
-    (["--samples", "5", "--duty-min", "0.9"], "--duty-min <= --duty-max"),
-    (["--samples", "5", "--duty-max", "1.5"], "--duty-max <= 1"),
-    (["--samples", "5", "--period-min", "0"], "--period-min"),
-    (["--samples", "5", "--hold-min", "9"], "--hold-min <= --hold-max"),
-    (["--samples", "5", "--reconnect-timeout", "-1"], "--reconnect-timeout"),
-    (["--samples", "5", "--seed", "-1"], "--seed must be in"),
-    (["--samples", "5", "--calibration", "no-such.toml"], "--calibration no-such.toml: no such file"),
-])
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--duration", "0.01"], "--duration 0.01 s at --rate 10 Hz"),  # less than one sample
+        (["--duration", "0"], "--duration"),
+        (["--duration", "-5"], "--duration"),
+        (["--duration", "nan"], "'nan' is not a finite number"),
+        (["--duration", "inf"], "'inf' is not a finite number"),
+        (["--samples", "0"], "--samples must be at least 1"),
+        (["--rate", "nan"], "'nan' is not a finite number"),
+        (["--rate", "0"], "--rate must be in"),
+        (["--rate", "5000"], "--rate must be in"),
+        (["--samples", "5", "--rate", "0.5", "--duration", "1"], "not allowed with argument"),
+        (["--samples", "5", "--max-pressure", "-1"], "--max-pressure must be positive"),
+        (["--samples", "5", "--max-pressure", "inf"], "'inf' is not a finite number"),
+        (["--samples", "5", "--duty-min", "0.9"], "--duty-min <= --duty-max"),
+        (["--samples", "5", "--duty-max", "1.5"], "--duty-max <= 1"),
+        (["--samples", "5", "--period-min", "0"], "--period-min"),
+        (["--samples", "5", "--hold-min", "9"], "--hold-min <= --hold-max"),
+        (["--samples", "5", "--reconnect-timeout", "-1"], "--reconnect-timeout"),
+        (["--samples", "5", "--seed", "-1"], "--seed must be in"),
+        (["--samples", "5", "--calibration", "no-such.toml"], "--calibration no-such.toml: no such file"),
+    ],
+)
 def test_bad_argument_exits_2_names_it_and_writes_nothing(tmp_path, capsys, extra, words):
     out = tmp_path / "ds"
     with pytest.raises(SystemExit) as exc:
@@ -74,8 +78,23 @@ def test_refused_tcp_port_exits_3_with_a_listener_hint_and_writes_nothing(tmp_pa
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     out = tmp_path / "ds"
-    code = main(["--port", f"socket://127.0.0.1:{port}", "--loadcell", "none", "--mocap", "none",
-                 "--scenario", "osc-free", "--samples", "5", "--quiet", "--out", str(out)])
+    code = main(
+        [
+            "--port",
+            f"socket://127.0.0.1:{port}",
+            "--loadcell",
+            "none",
+            "--mocap",
+            "none",
+            "--scenario",
+            "osc-free",
+            "--samples",
+            "5",
+            "--quiet",
+            "--out",
+            str(out),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 3
     assert "connection refused" in err and "port scanners" not in err and "plugged" not in err, err

@@ -4,6 +4,7 @@ The ``cuda`` variants are marked ``cuda`` (``pytest -m cuda``, run by ``scripts/
 where torch sees no CUDA device. The ``cpu`` variants run the same checks in the ordinary suite, so the
 checks themselves are proven wherever the suite runs. The bodies are in ``_device_checks.py``.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -13,8 +14,13 @@ import torch
 
 from _device_checks import CHECKS
 
-ON_CUDA = pytest.param("cuda", marks=[pytest.mark.cuda, pytest.mark.skipif(
-    not torch.cuda.is_available(), reason="no CUDA device (torch.cuda.is_available() is False)")])
+ON_CUDA = pytest.param(
+    "cuda",
+    marks=[
+        pytest.mark.cuda,
+        pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device (torch.cuda.is_available() is False)"),
+    ],
+)
 DEVICES = [ON_CUDA, "cpu"]
 
 
@@ -36,4 +42,3 @@ def test_resume_on_the_device_is_exact(tmp_path: Path, device: str) -> None:
 @pytest.mark.parametrize("device", DEVICES)
 def test_torchrun_with_one_process_forms_a_process_group(tmp_path: Path, device: str) -> None:
     CHECKS["torchrun_one_process"](tmp_path, device)
-

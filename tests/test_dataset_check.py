@@ -1,4 +1,5 @@
 """``check`` finds corrupted, truncated and inconsistent datasets and says where."""
+
 from __future__ import annotations
 
 import json
@@ -7,9 +8,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from _dataset_util import dataset_cli, synthetic
 
 import psg.dataset as D
+from _dataset_util import dataset_cli, synthetic
 from psg.dataset import files
 
 EP1 = "data/episode_000001.parquet"
@@ -147,11 +148,17 @@ def test_info_on_a_healthy_dataset_reports_no_problem(ds):
     assert json.loads(dataset_cli("info", ds, "--json").stdout)["problems"] == []
 
 
-@pytest.mark.parametrize("damage, words", [
-    (lambda ds: (ds / EP1).write_bytes((ds / EP1).read_bytes()[:200]), "sha256 does not match"),
-    (lambda ds: (ds / EP1).unlink(), "missing"),
-    (lambda ds: (ds / "data/episode_000009.parquet").write_bytes((ds / EP1).read_bytes()), "not in meta/episodes.jsonl"),
-])
+@pytest.mark.parametrize(
+    "damage, words",
+    [
+        (lambda ds: (ds / EP1).write_bytes((ds / EP1).read_bytes()[:200]), "sha256 does not match"),
+        (lambda ds: (ds / EP1).unlink(), "missing"),
+        (
+            lambda ds: (ds / "data/episode_000009.parquet").write_bytes((ds / EP1).read_bytes()),
+            "not in meta/episodes.jsonl",
+        ),
+    ],
+)
 def test_info_on_a_broken_dataset_says_check_is_needed_and_exits_1(ds, damage, words):
     damage(ds)
     out = dataset_cli("info", ds)
@@ -169,9 +176,16 @@ def test_info_with_a_journal_left_by_a_crash_says_recover(ds):
 
 def test_packed_episodes_share_one_file_and_check_validates_their_rows(tmp_path):
     arrays = [np.full((4, 2), float(k)) for k in range(5)]
-    root = D.write_dataset(tmp_path / "p", arrays, ["p", "f"], {"p": "kPa", "f": "N"}, 10.0,
-                           [{"scenario": f"s{k % 2}"} for k in range(5)], groups={"inputs": ["p"], "targets": {"f": ["f"]}},
-                           packed=True)
+    root = D.write_dataset(
+        tmp_path / "p",
+        arrays,
+        ["p", "f"],
+        {"p": "kPa", "f": "N"},
+        10.0,
+        [{"scenario": f"s{k % 2}"} for k in range(5)],
+        groups={"inputs": ["p"], "targets": {"f": ["f"]}},
+        packed=True,
+    )
     assert [p.name for p in (root / "data").iterdir()] == ["packed_000000-000004.parquet"]
     assert D.check(root) == []
     ds = D.load(root, verify=True)

@@ -1,4 +1,5 @@
 """Crash safety: a real recorder process killed with SIGKILL, torn journals, interrupted joins, resume."""
+
 from __future__ import annotations
 
 import os
@@ -11,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from _dataset_util import dataset_cli, open_writer, record_rows
 
 import psg.dataset as D
+from _dataset_util import dataset_cli, open_writer, record_rows
 from psg.dataset import files
 
 REPO = Path(__file__).resolve().parents[1]
@@ -159,7 +160,15 @@ def test_resume_refuses_a_mismatch(tmp_path, kwargs, field):
 
 def test_resume_refuses_other_features(tmp_path):
     root = tmp_path / "ds"
-    D.write_dataset(root, [np.zeros((3, 2))], ["p", "f"], {"p": "kPa", "f": "N"}, 10.0, [{}], groups={"inputs": ["p"], "targets": ["f"]})
+    D.write_dataset(
+        root,
+        [np.zeros((3, 2))],
+        ["p", "f"],
+        {"p": "kPa", "f": "N"},
+        10.0,
+        [{}],
+        groups={"inputs": ["p"], "targets": ["f"]},
+    )
     with pytest.raises(D.DatasetMismatchError, match="feature_names"):
         open_writer(root, resume=True, calibration_hash=None)
 

@@ -1,4 +1,5 @@
 """Export to the LeRobot v3.0 layout and to CSV."""
+
 from __future__ import annotations
 
 import csv
@@ -6,8 +7,8 @@ import json
 
 import numpy as np
 import pyarrow.parquet as pq
-from _dataset_util import dataset_cli, open_writer, record_rows, synthetic
 
+from _dataset_util import dataset_cli, open_writer, record_rows, synthetic
 from psg.dataset.features import FEATURE_NAMES
 
 

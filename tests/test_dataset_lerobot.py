@@ -7,17 +7,19 @@ To run it (README, "Exporting to LeRobot")::
     .venv-lerobot/bin/pip install -e . lerobot pytest pytest-timeout
     .venv-lerobot/bin/python -m pytest -ra tests/test_dataset_lerobot.py
 """
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from _dataset_util import dataset_cli, open_writer, record_rows
 
 import psg.dataset as D
+from _dataset_util import dataset_cli, open_writer, record_rows
 
 lerobot_dataset = pytest.importorskip(
     "lerobot.datasets.lerobot_dataset",
-    reason="lerobot is not installed here: see this file's docstring for the separate environment that runs it")
+    reason="lerobot is not installed here: see this file's docstring for the separate environment that runs it",
+)
 
 
 def test_lerobot_reads_the_export(tmp_path, monkeypatch):
@@ -37,6 +39,7 @@ def test_lerobot_reads_the_export(tmp_path, monkeypatch):
         item = ds[20 * episode + row]
         assert int(item["episode_index"]) == episode and int(item["frame_index"]) == row
         assert item["task"] == ("osc-free", "rand-tip")[episode]
-        np.testing.assert_allclose(item["observation.state"].numpy(), ours.episodes[episode].data[row].astype(np.float32),
-                                   equal_nan=True)
+        np.testing.assert_allclose(
+            item["observation.state"].numpy(), ours.episodes[episode].data[row].astype(np.float32), equal_nan=True
+        )
         assert float(item["timestamp"]) == pytest.approx(row / 10)

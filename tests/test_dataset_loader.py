@@ -1,11 +1,12 @@
 """Loading for training: split per scenario, windows, MinMax scaling, selection."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from _dataset_util import SCENARIOS, synthetic
 
 import psg.dataset as D
+from _dataset_util import SCENARIOS, synthetic
 
 
 @pytest.fixture

@@ -4,6 +4,7 @@ dtw-python is GPL-3: it is imported here and nowhere in the package. Its
 ``symmetric1`` step pattern with a Sakoe-Chiba window and Euclidean cost is the
 reference's symmetric DTW (augmentation sheet, sections 3 and 6).
 """
+
 from __future__ import annotations
 
 import math
@@ -22,8 +23,14 @@ def _walks(rng: np.random.Generator, n: int, length: int, channels: int) -> np.n
 
 def _oracle(prototype: np.ndarray, sample: np.ndarray, window: int):
     # dtw-python aligns x (query) to y (reference): index1 walks x, index2 walks y.
-    res = oracle_dtw(sample, prototype, step_pattern=symmetric1, window_type="sakoechiba",
-                     window_args={"window_size": window}, dist_method="euclidean")
+    res = oracle_dtw(
+        sample,
+        prototype,
+        step_pattern=symmetric1,
+        window_type="sakoechiba",
+        window_args={"window_size": window},
+        dist_method="euclidean",
+    )
     return res.distance, res.index2, res.index1
 
 
@@ -53,8 +60,8 @@ def test_batch_equals_single_calls_and_flattens_paths():
     for k in range(25):
         d, p_idx, s_idx = dtw(protos[k], samples[k], return_path=True)
         assert dist[k] == d
-        np.testing.assert_array_equal(p_flat[offsets[k]:offsets[k + 1]], p_idx)
-        np.testing.assert_array_equal(s_flat[offsets[k]:offsets[k + 1]], s_idx)
+        np.testing.assert_array_equal(p_flat[offsets[k] : offsets[k + 1]], p_idx)
+        np.testing.assert_array_equal(s_flat[offsets[k] : offsets[k + 1]], s_idx)
 
 
 def test_univariate_float32_and_strided_inputs_are_accepted():

@@ -1,6 +1,7 @@
 """Every exception class psg defines derives from ``psg.PsgError`` and keeps the built-in base
 its callers catch. Found by reading every module of the package (``ast``), so a new exception
 class that forgets the root fails here without being listed."""
+
 from __future__ import annotations
 
 import ast
@@ -20,7 +21,11 @@ def _classes() -> dict[str, tuple[str, list[str]]]:
         module = ".".join(path.relative_to(PACKAGE.parent).with_suffix("").parts).removesuffix(".__init__")
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ClassDef):
-                bases = [b.id if isinstance(b, ast.Name) else b.attr for b in node.bases if isinstance(b, (ast.Name, ast.Attribute))]
+                bases = [
+                    b.id if isinstance(b, ast.Name) else b.attr
+                    for b in node.bases
+                    if isinstance(b, (ast.Name, ast.Attribute))
+                ]
                 out[node.name] = (module, bases)
     return out
 
@@ -39,7 +44,9 @@ def _exception_classes() -> dict[str, tuple[str, list[str]]]:
 
 def test_the_scan_finds_the_known_exception_classes() -> None:
     found = _exception_classes()
-    assert {"DatasetError", "DataError", "CheckpointError", "PortError", "JournalError", "PickleRefusedError"} <= set(found)
+    assert {"DatasetError", "DataError", "CheckpointError", "PortError", "JournalError", "PickleRefusedError"} <= set(
+        found
+    )
 
 
 def test_every_psg_exception_derives_from_psg_error() -> None:

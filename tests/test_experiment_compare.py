@@ -1,4 +1,5 @@
 """Paired comparisons: the t-interval over seeds and the verdict read from it, on constructed cases."""
+
 from __future__ import annotations
 
 import numpy as np

@@ -1,12 +1,12 @@
 """The report says what actually trained, and its figures name what they show (issue 16, items 17-19)."""
+
 from __future__ import annotations
 
 from pathlib import Path
 
+from _experiment_util import write_finger_dataset
 from psg.experiment import make_config, run_experiment
 from psg.experiment.synth import describe_generator
-
-from _experiment_util import write_finger_dataset
 
 
 def test_the_generator_line_gives_the_resolved_settings_not_the_preset_names() -> None:

@@ -1,6 +1,7 @@
 """Ctrl-C and SIGTERM during ``python -m psg.experiment``: one line, exit 130/143, the finished runs kept
 under REPORT_DIR/.resume; the same command again resumes, skipping them, and removes the store when the
 report is written. A real process and a real signal; the waits are on the run's own files."""
+
 from __future__ import annotations
 
 import signal
@@ -29,8 +30,20 @@ def _wait_for(pattern: str, root: Path, proc: subprocess.Popen, timeout: float =
 def test_interrupted_experiment_keeps_finished_runs_and_resumes(tmp_path: Path, sig, code) -> None:
     data = write_finger_dataset(tmp_path / "ds")
     out = tmp_path / "report"
-    cmd = [sys.executable, "-m", "psg.experiment", "compensation", "--data", str(data), "--preset", "tiny",
-           "--runs", "1", "--out", str(out)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "psg.experiment",
+        "compensation",
+        "--data",
+        str(data),
+        "--preset",
+        "tiny",
+        "--runs",
+        "1",
+        "--out",
+        str(out),
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _wait_for(".resume/scores/*.json", out, proc)  # the first condition is finished and saved
     proc.send_signal(sig)

@@ -1,4 +1,5 @@
 """``python -m psg.experiment`` end to end on a tiny single-finger-shaped data set (issue 6 and 7)."""
+
 from __future__ import annotations
 
 import json
@@ -6,10 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from _experiment_util import write_finger_dataset
 from psg.experiment import make_config, run_experiment
 from psg.experiment.__main__ import main
-
-from _experiment_util import write_finger_dataset
 
 
 @pytest.fixture(scope="module")
@@ -72,15 +72,19 @@ def test_experiment_a_writes_tables_figures_and_every_number(tiny_a):
     assert "by_scenario" in overall and "comparisons" in overall["by_scenario"]["osc_tip"]
     # tiny trains on Overall only; each scenario gets the Overall models' scores on its own test windows, and a
     # force that is only sensor noise (free bending) is flagged next to its number instead of given a verdict.
-    free = text[text.index("## osc_free: the Overall models"):text.index("## rand_tip")]
+    free = text[text.index("## osc_free: the Overall models") : text.index("## rand_tip")]
     assert "| Complete |" in free and " ⚠ |" in free and "no verdict Mixed vs Half on force" in free
     assert "ground truth of `force`" in free and "essentially noise" in free
-    tip = text[text.index("## osc_tip: the Overall models"):text.index("## osc_free")]
+    tip = text[text.index("## osc_tip: the Overall models") : text.index("## osc_free")]
     assert "essentially noise" not in tip.split("ground truth of `markers`")[0]
     by_scenario = res["result"]["groups"]["Overall"]["by_scenario"]
-    assert not by_scenario["osc_free"]["truth"]["force"]["meaningful"] and by_scenario["osc_tip"]["truth"]["force"]["meaningful"]
-    assert by_scenario["osc_free"]["table"]["Half"]["force"]["values"] == [r["nrmse_by_scenario"]["osc_free"]["force"]
-                                                                           for r in runs if r["condition"] == "Half"]
+    assert (
+        not by_scenario["osc_free"]["truth"]["force"]["meaningful"]
+        and by_scenario["osc_tip"]["truth"]["force"]["meaningful"]
+    )
+    assert by_scenario["osc_free"]["table"]["Half"]["force"]["values"] == [
+        r["nrmse_by_scenario"]["osc_free"]["force"] for r in runs if r["condition"] == "Half"
+    ]
 
 
 def test_compensation_and_b_run_and_report(finger, tmp_path):
@@ -90,14 +94,16 @@ def test_compensation_and_b_run_and_report(finger, tmp_path):
     b = run_experiment("b", finger, cfg, tmp_path / "b", log=_quiet).read_text()
     assert "## Skew: 50 % of `free` removed" in b and "## Skew: 50 % of `tip` removed" in b
     assert "| Mixed-CTTGAN |" in b and "| Mixed-TTGAN |" in b and "| Skewed |" in b
-    free_only = b[b.index("Test windows of `free` only"):b.index("## Skew: 50 % of `tip`")]
+    free_only = b[b.index("Test windows of `free` only") : b.index("## Skew: 50 % of `tip`")]
     assert "no verdict Mixed-CTTGAN vs Skewed on force" in free_only
     res = json.loads((tmp_path / "b" / "results.json").read_text())["result"]
     assert {c["b"] for c in res["skews"]["tip"]["comparisons"]} == {"Skewed", "Mixed-TTGAN"}
     assert res["windows"]["dropped_missing_input"] > 0
     comp_res = json.loads((tmp_path / "c" / "results.json").read_text())["result"]
     assert {(c["a"], c["b"], c["fraction"]) for c in comp_res["comparisons"]} == {
-        ("Compensated", "Original-only", 0.5), ("Compensated", "Complete", 0.5)}
+        ("Compensated", "Original-only", 0.5),
+        ("Compensated", "Complete", 0.5),
+    }
 
 
 def test_b_without_behaviour_labels_says_so(tmp_path, capsys):
@@ -137,6 +143,8 @@ def test_merging_single_seed_results_gives_the_same_tables_and_comparisons(tiny_
 
 def test_unknown_augmentation_is_refused_before_any_work(finger, tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
-        main(["a", "--data", str(finger), "--preset", "tiny", "--augmentations", "jitter,warp9", "--out", str(tmp_path)])
+        main(
+            ["a", "--data", str(finger), "--preset", "tiny", "--augmentations", "jitter,warp9", "--out", str(tmp_path)]
+        )
     assert e.value.code == 2 and "unknown augmentation(s) ['warp9']" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())

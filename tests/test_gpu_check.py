@@ -1,4 +1,5 @@
 """scripts/gpu-check.sh --device cpu --minutes 1: the GPU check's every step, at tiny sizes, without the native module."""
+
 from __future__ import annotations
 
 import json
@@ -22,10 +23,21 @@ def test_gpu_check_runs_every_step_on_cpu_within_its_budget(tmp_path: Path) -> N
     stale = tmp_path / "gpu-check" / "work" / "quality_run" / "checkpoints"  # what an earlier run left behind
     stale.mkdir(parents=True)
     (stale / "last.pt").write_text("an earlier run")
-    env = {**os.environ, "OUT": str(tmp_path), "PYTHON": sys.executable, "OMP_NUM_THREADS": "1",
-           "PYTHONPATH": os.pathsep.join(filter(None, [str(blocker), os.environ.get("PYTHONPATH")]))}
-    proc = subprocess.run(["bash", str(REPO / "scripts" / "gpu-check.sh"), "--device", "cpu", "--minutes", "1"],
-                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
+    env = {
+        **os.environ,
+        "OUT": str(tmp_path),
+        "PYTHON": sys.executable,
+        "OMP_NUM_THREADS": "1",
+        "PYTHONPATH": os.pathsep.join(filter(None, [str(blocker), os.environ.get("PYTHONPATH")])),
+    }
+    proc = subprocess.run(
+        ["bash", str(REPO / "scripts" / "gpu-check.sh"), "--device", "cpu", "--minutes", "1"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     lines = proc.stdout.strip().splitlines()
     report = json.loads(lines[-1])  # the last line is the JSON report...
     assert report == json.loads((tmp_path / "gpu-check" / "gpu-check.json").read_text())  # ...also kept in $OUT

@@ -1,11 +1,12 @@
 """A bad map is rejected before anything is written, naming the map key and the file's real variables."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from _import_util import PSC_MAP, PSF_MAP, cli, psc_arrays, psf_arrays, write_mat_v5, write_mat_v73, write_npz
 
 import psg.dataset as D
+from _import_util import PSC_MAP, PSF_MAP, cli, psc_arrays, psf_arrays, write_mat_v5, write_mat_v73, write_npz
 from psg.dataset.import_ import MapError, SourceFileError, import_recordings, parse_map
 
 PSF_VARIABLES = ["Flex (40, 1)", "Force (40, 1)", "Pressure (40, 1)", "X_markers (40, 8)", "Y_markers (40, 8)"]
@@ -35,7 +36,9 @@ def _names_real_variables(err: MapError, expected=PSF_VARIABLES):
 
 
 def test_unknown_variable(tmp_path):
-    err = _import_fails(tmp_path, psf_arrays(), _psf_map(tmp_path, lambda s: s.replace('source = "Force"', 'source = "Forces"')))
+    err = _import_fails(
+        tmp_path, psf_arrays(), _psf_map(tmp_path, lambda s: s.replace('source = "Force"', 'source = "Forces"'))
+    )
     assert err.key == "feature#3.source" and err.field == "feature#3.source"
     assert "unknown variable 'Forces'" in str(err) and "did you mean 'Force'" in str(err)
     assert str(PSF_MAP.name) in str(err)  # the map file is named
@@ -70,7 +73,16 @@ def test_placeholders_do_not_match_the_array(tmp_path):
     p.write_text(PSC_MAP.read_text().replace('name = "marker_{i}_{j}_y"', 'name = "marker_{i}_y"'))
     err = _import_fails(tmp_path, psc_arrays(), p, name="psc_osc.mat", write=write_mat_v73)
     assert err.key == "feature#4.name" and "2 axes (3, 6)" in str(err)
-    _names_real_variables(err, ["Flex (30, 3)", "Pressure_voltage (30, 3)", "X_markers (30, 3, 6)", "Y_markers (30, 3, 6)", "Z_markers (30, 3, 6)"])
+    _names_real_variables(
+        err,
+        [
+            "Flex (30, 3)",
+            "Pressure_voltage (30, 3)",
+            "X_markers (30, 3, 6)",
+            "Y_markers (30, 3, 6)",
+            "Z_markers (30, 3, 6)",
+        ],
+    )
 
 
 def test_mixed_lengths(tmp_path):
@@ -85,7 +97,11 @@ def test_nan_is_rejected_by_default(tmp_path):
     a = psf_arrays()
     a["Y_markers"][[5, 9], 3] = np.nan
     err = _import_fails(tmp_path, a, PSF_MAP)
-    assert err.key == "feature#5.source" and "NaN in 2 samples (first at sample 5)" in str(err) and 'on_nan = "missing"' in str(err)
+    assert (
+        err.key == "feature#5.source"
+        and "NaN in 2 samples (first at sample 5)" in str(err)
+        and 'on_nan = "missing"' in str(err)
+    )
     _names_real_variables(err)
 
 
@@ -108,7 +124,9 @@ def test_cell_array_and_text_cannot_be_features(tmp_path):
 
 def test_label_that_varies_within_a_file(tmp_path):
     a = {**psf_arrays(), "Trial": np.arange(40.0).reshape(40, 1)}
-    edit = lambda s: s.replace("[[file]]", '[[feature]]\nname = "trial"\nsource = "Trial"\ngroup = "labels"\n\n[[file]]', 1)
+    edit = lambda s: s.replace(
+        "[[file]]", '[[feature]]\nname = "trial"\nsource = "Trial"\ngroup = "labels"\n\n[[file]]', 1
+    )
     err = _import_fails(tmp_path, a, _psf_map(tmp_path, edit))
     assert err.key == "feature#6.source" and "found 40" in str(err)
     _names_real_variables(err, PSF_VARIABLES + ["Trial (40, 1)"])
@@ -120,13 +138,20 @@ def test_files_with_different_shapes(tmp_path):
     paths = [write_mat_v5(tmp_path / "psf_osc_free.mat", a), write_mat_v5(tmp_path / "psf_osc_tip.mat", b)]
     with pytest.raises(MapError) as info:
         import_recordings(paths, PSF_MAP, tmp_path / "out")
-    assert info.value.key == "feature#5.source" and "psf_osc_tip.mat maps to 17 features but psf_osc_free.mat to 19" in str(info.value)
+    assert (
+        info.value.key == "feature#5.source"
+        and "psf_osc_tip.mat maps to 17 features but psf_osc_free.mat to 19" in str(info.value)
+    )
     assert not (tmp_path / "out").exists()
 
 
 def test_file_matching_no_rule(tmp_path):
     err = _import_fails(tmp_path, psf_arrays(), PSF_MAP, name="psf_session3.mat")
-    assert err.key == "file.path_glob" and "psf_session3.mat matches no [[file]] path_glob" in str(err) and "'*osc*free*'" in str(err)
+    assert (
+        err.key == "file.path_glob"
+        and "psf_session3.mat matches no [[file]] path_glob" in str(err)
+        and "'*osc*free*'" in str(err)
+    )
 
 
 # --- the map on its own ------------------------------------------------------------------------
@@ -142,18 +167,51 @@ FEATURES = '[[feature]]\nname = "p"\nsource = "P"\nunit = "kPa"\ngroup = "inputs
         ("[dataset]\nfps = '10'\n" + FEATURES, "dataset.fps", "finite number"),
         ("[dataset]\nfps = 10\nfsp = 3\n" + FEATURES, "dataset.fsp", "unknown key"),
         ("[dataset]\nfps = 10\non_nan = 'zero'\n" + FEATURES, "dataset.on_nan", "'error', 'missing'"),
-        ("[dataset]\nfps = 10\n" + FEATURES.replace('group = "inputs"', 'group = "input"'), "feature#1.group", "unknown group 'input'"),
-        ("[dataset]\nfps = 10\n" + FEATURES.replace('"targets.force"', '"targets"'), "feature#2.group", "targets.<sub-group>"),
+        (
+            "[dataset]\nfps = 10\n" + FEATURES.replace('group = "inputs"', 'group = "input"'),
+            "feature#1.group",
+            "unknown group 'input'",
+        ),
+        (
+            "[dataset]\nfps = 10\n" + FEATURES.replace('"targets.force"', '"targets"'),
+            "feature#2.group",
+            "targets.<sub-group>",
+        ),
         ("[dataset]\nfps = 10\n" + FEATURES.replace('source = "P"', 'sorce = "P"'), "feature#1.sorce", "unknown key"),
         ("[dataset]\nfps = 10\n" + FEATURES.replace('unit = "N"\n', ""), "feature#2.unit", "every feature has a unit"),
-        ("[dataset]\nfps = 10\n" + FEATURES.replace('name = "p"', 'name = "p_{n}"'), "feature#1.name", "unknown placeholder {n}"),
+        (
+            "[dataset]\nfps = 10\n" + FEATURES.replace('name = "p"', 'name = "p_{n}"'),
+            "feature#1.name",
+            "unknown placeholder {n}",
+        ),
         ("[dataset]\nfps = 10\n" + FEATURES.replace('name = "p"', 'name = "p_{j}"'), "feature#1.name", "in that order"),
-        ("[dataset]\nfps = 10\n" + FEATURES.replace('name = "p"', 'name = "timestamp"'), "feature#1.name", "quality column"),
-        ("[dataset]\nfps = 10\n" + FEATURES.replace('index', 'x').replace('source = "P"', 'source = "P"\nindex = "0"'), "feature#1.index", "list of integers"),
-        ("[dataset]\nfps = 10\n" + FEATURES.replace('"targets.force"', '"inputs"'), "feature.group", "no feature has group 'targets'"),
+        (
+            "[dataset]\nfps = 10\n" + FEATURES.replace('name = "p"', 'name = "timestamp"'),
+            "feature#1.name",
+            "quality column",
+        ),
+        (
+            "[dataset]\nfps = 10\n"
+            + FEATURES.replace("index", "x").replace('source = "P"', 'source = "P"\nindex = "0"'),
+            "feature#1.index",
+            "list of integers",
+        ),
+        (
+            "[dataset]\nfps = 10\n" + FEATURES.replace('"targets.force"', '"inputs"'),
+            "feature.group",
+            "no feature has group 'targets'",
+        ),
         ("[dataset]\nfps = 10\n" + FEATURES + '[[file]]\nscenario = "a"\n', "file#1.path_glob", "missing"),
-        ("[dataset]\nfps = 10\n" + FEATURES + '[[file]]\npath_glob = "*"\nsample_count = 3\n', "file#1.sample_count", "unknown key"),
-        ("[dataset]\nfps = 10\n" + FEATURES + '[[file]]\npath_glob = "*"\nlabels = { file = "x" }\n', "file#1.labels.file", "writes itself"),
+        (
+            "[dataset]\nfps = 10\n" + FEATURES + '[[file]]\npath_glob = "*"\nsample_count = 3\n',
+            "file#1.sample_count",
+            "unknown key",
+        ),
+        (
+            "[dataset]\nfps = 10\n" + FEATURES + '[[file]]\npath_glob = "*"\nlabels = { file = "x" }\n',
+            "file#1.labels.file",
+            "writes itself",
+        ),
         ("[dataset\nfps = 10\n", None, "not valid TOML"),
     ],
 )
@@ -199,7 +257,11 @@ def test_cli_reports_the_error_and_exits_1(tmp_path):
     rec = write_npz(tmp_path / "psf_osc_free.npz", {k: v for k, v in psf_arrays().items() if k != "Force"})
     r = cli("import", rec, "--map", PSF_MAP, "--out", tmp_path / "out")
     assert r.returncode == 1 and r.stdout == ""
-    assert "field 'feature#3.source'" in r.stderr and "unknown variable 'Force'" in r.stderr and "X_markers (40, 8)" in r.stderr
+    assert (
+        "field 'feature#3.source'" in r.stderr
+        and "unknown variable 'Force'" in r.stderr
+        and "X_markers (40, 8)" in r.stderr
+    )
     assert not (tmp_path / "out").exists()
     r = cli("import", rec, "--map", tmp_path / "nope.toml", "--out", tmp_path / "out")
     assert r.returncode == 1 and "cannot read the map" in r.stderr
@@ -207,7 +269,9 @@ def test_cli_reports_the_error_and_exits_1(tmp_path):
 
 def test_label_given_twice_and_label_keys_that_differ(tmp_path):
     a = {**psf_arrays(), "Scenario": "osc-free"}
-    edit = lambda s: s.replace("[[file]]", '[[feature]]\nname = "scenario"\nsource = "Scenario"\ngroup = "labels"\n\n[[file]]', 1)
+    edit = lambda s: s.replace(
+        "[[file]]", '[[feature]]\nname = "scenario"\nsource = "Scenario"\ngroup = "labels"\n\n[[file]]', 1
+    )
     err = _import_fails(tmp_path, a, _psf_map(tmp_path, edit))
     assert err.key == "file#1.scenario" and "given by both [[file]] and a label feature" in str(err)
 
@@ -218,10 +282,13 @@ def test_label_given_twice_and_label_keys_that_differ(tmp_path):
     assert info.value.key == "file" and "psf_osc_tip.mat has labels ['behaviour', 'day', 'scenario']" in str(info.value)
 
 
-@pytest.mark.parametrize("name, words", [
-    ("psf_osc_free.csv", "not a text CSV file: byte"),
-    ("psf_osc_free.npy", "not a NumPy .npy file"),
-])
+@pytest.mark.parametrize(
+    "name, words",
+    [
+        ("psf_osc_free.csv", "not a text CSV file: byte"),
+        ("psf_osc_free.npy", "not a NumPy .npy file"),
+    ],
+)
 def test_random_bytes_are_named_and_never_met_with_unpickling_advice(tmp_path, name, words):
     rec = tmp_path / name
     rec.write_bytes(bytes(np.random.default_rng(1).integers(0, 256, 3000, dtype=np.uint8)) + b"\xde\xad")

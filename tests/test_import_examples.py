@@ -1,12 +1,24 @@
 """The two worked examples of docs/import.md, run with exactly the shipped map files."""
+
 from __future__ import annotations
 
 import json
 
 import numpy as np
-from _import_util import PSC_MAP, PSF_MAP, PSF_SCENARIOS, ROOT, cli, psc_arrays, psf_arrays, psf_expected, write_mat_v5, write_mat_v73
 
 import psg.dataset as D
+from _import_util import (
+    PSC_MAP,
+    PSF_MAP,
+    PSF_SCENARIOS,
+    ROOT,
+    cli,
+    psc_arrays,
+    psf_arrays,
+    psf_expected,
+    write_mat_v5,
+    write_mat_v73,
+)
 
 DOC = ROOT / "docs" / "import.md"
 
@@ -26,7 +38,10 @@ def test_psf_example(tmp_path):
     assert r.returncode == 0, r.stderr
     assert cli("check", out).returncode == 0
     ds = D.load(out)
-    assert len(ds.groups["inputs"]) == 2 and {k: len(v) for k, v in ds.groups["targets"].items()} == {"force": 1, "markers": 16}
+    assert len(ds.groups["inputs"]) == 2 and {k: len(v) for k, v in ds.groups["targets"].items()} == {
+        "force": 1,
+        "markers": 16,
+    }
     assert ds.scenarios == ["osc-free", "osc-tip", "rand-free", "rand-tip"]
     for ep, a in zip(ds.episodes, recordings.values()):
         for name, column in psf_expected(a).items():
@@ -49,7 +64,15 @@ def test_psc_example(tmp_path):
     ds = D.load(out)
     assert ds.groups["inputs"] == ["flex_1", "flex_2", "flex_3", "pressure_1", "pressure_2", "pressure_3"]
     markers = ds.groups["targets"]["markers"]
-    assert len(markers) == 54 and markers[:7] == ["marker_1_1_x", "marker_1_2_x", "marker_1_3_x", "marker_1_4_x", "marker_1_5_x", "marker_1_6_x", "marker_2_1_x"]
+    assert len(markers) == 54 and markers[:7] == [
+        "marker_1_1_x",
+        "marker_1_2_x",
+        "marker_1_3_x",
+        "marker_1_4_x",
+        "marker_1_5_x",
+        "marker_1_6_x",
+        "marker_2_1_x",
+    ]
     assert ds.groups["labels"] == ["scenario", "behaviour", "actuation"]
     assert [e.meta["actuation"] for e in ds.episodes] == ["oscillatory", "random"]
     assert len(D.select(ds, actuation="random").episodes) == 1
@@ -60,5 +83,7 @@ def test_psc_example(tmp_path):
         for i in range(3):
             for j in range(6):
                 for axis in "xyz":
-                    np.testing.assert_allclose(col(f"marker_{i + 1}_{j + 1}_{axis}"), a[f"{axis.upper()}_markers"][:, i, j])
+                    np.testing.assert_allclose(
+                        col(f"marker_{i + 1}_{j + 1}_{axis}"), a[f"{axis.upper()}_markers"][:, i, j]
+                    )
         assert ep.meta["source_format"] == "mat-v7.3"

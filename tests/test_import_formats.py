@@ -1,8 +1,11 @@
 """Import round trip for every format: values, units, groups, labels; `check` passes; `load` reads it."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
+
+import psg.dataset as D
 from _import_util import (
     PSF_MAP,
     PSF_SCENARIOS,
@@ -17,13 +20,14 @@ from _import_util import (
     write_npz,
     write_parquet,
 )
-
-import psg.dataset as D
 from psg.dataset.import_ import import_recordings
 
 PSF_GROUPS = {
     "inputs": ["pressure", "flex"],
-    "targets": {"force": ["force"], "markers": [f"marker_{i:02d}_x" for i in range(1, 9)] + [f"marker_{i:02d}_y" for i in range(1, 9)]},
+    "targets": {
+        "force": ["force"],
+        "markers": [f"marker_{i:02d}_x" for i in range(1, 9)] + [f"marker_{i:02d}_y" for i in range(1, 9)],
+    },
     "labels": ["scenario", "behaviour"],
 }
 
@@ -43,7 +47,12 @@ def _assert_psf_dataset(root, recordings, fmt):
     assert checked.returncode == 0, checked.stderr
     ds = D.load(root, verify=True)
     assert ds.fps == 10.0 and ds.groups == PSF_GROUPS
-    assert ds.units["pressure"] == "kPa" and ds.units["flex"] == "V" and ds.units["force"] == "N" and ds.units["marker_08_y"] == "mm"
+    assert (
+        ds.units["pressure"] == "kPa"
+        and ds.units["flex"] == "V"
+        and ds.units["force"] == "N"
+        and ds.units["marker_08_y"] == "mm"
+    )
     assert [e.scenario for e in ds.episodes] == ["osc-free", "osc-tip", "rand-free", "rand-tip"]
     assert [e.behaviour for e in ds.episodes] == ["free", "tip", "free", "tip"]
     for ep, arrays in zip(ds.episodes, recordings):

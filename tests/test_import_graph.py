@@ -46,7 +46,9 @@ def _py_graph() -> dict[str, set[str]]:
                     base_name = ".".join(base + ([node.module] if node.module else []))
                 else:
                     base_name = node.module or ""
-                targets = [f"{base_name}.{a.name}" if f"{base_name}.{a.name}" in mods else base_name for a in node.names]
+                targets = [
+                    f"{base_name}.{a.name}" if f"{base_name}.{a.name}" in mods else base_name for a in node.names
+                ]
             for t in targets:
                 while t and t not in mods:  # `import a.b.c` of a name inside a module
                     t = t.rpartition(".")[0]

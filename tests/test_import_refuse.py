@@ -1,12 +1,13 @@
 """Pickles are never loaded: .pkl/.pickle, pickled .npy/.npz contents and disguised pickles are refused."""
+
 from __future__ import annotations
 
 import pickle
 
 import numpy as np
 import pytest
-from _import_util import PSF_MAP, cli, psf_arrays
 
+from _import_util import PSF_MAP, cli, psf_arrays
 from psg.dataset.import_ import PickleRefusedError, import_recordings, read_recording
 
 

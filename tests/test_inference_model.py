@@ -1,12 +1,13 @@
 """Inference model and its training loop: shapes from groups, heads, presets, early stopping."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import torch
 
-from psg.models.inference import PRESETS, InferenceConfig, InferenceModel
 from psg.experiment.inference import InferenceTrainConfig, predict, train_inference
+from psg.models.inference import PRESETS, InferenceConfig, InferenceModel
 
 GROUPS = {"inputs": ["p", "f"], "targets": {"force": ["F1", "F2"], "markers": ["mx", "my", "mz"]}}
 
@@ -49,8 +50,9 @@ def _toy(n: int = 160, length: int = 20, seed: int = 0) -> np.ndarray:
 def test_training_learns_is_seeded_and_stops_early():
     w = _toy()
     cols = {"force": [2, 3], "markers": [4, 5, 6]}
-    cfg = InferenceTrainConfig(preset="quick", model_args={"hidden": 16}, max_epochs=25, batch_size=32, lr=1e-2,
-                               patience=3, seed=1, threads=1)
+    cfg = InferenceTrainConfig(
+        preset="quick", model_args={"hidden": 16}, max_epochs=25, batch_size=32, lr=1e-2, patience=3, seed=1, threads=1
+    )
     r1 = train_inference(w, [0, 1], cols, cfg)
     r2 = train_inference(w, [0, 1], cols, cfg)
     assert [h["val_loss"] for h in r1.history] == [h["val_loss"] for h in r2.history]
@@ -61,9 +63,14 @@ def test_training_learns_is_seeded_and_stops_early():
     pred = predict(r1.model, w[:, :, [0, 1]])
     assert pred.shape == (160, 20, 5)
     # Early stopping: with a learning rate far too high the validation loss stops improving at once.
-    r3 = train_inference(w[:40], [0, 1], cols, InferenceTrainConfig(preset="quick", model_args={"hidden": 8},
-                                                                    max_epochs=100, patience=2, lr=3.0, seed=2,
-                                                                    threads=1))
+    r3 = train_inference(
+        w[:40],
+        [0, 1],
+        cols,
+        InferenceTrainConfig(
+            preset="quick", model_args={"hidden": 8}, max_epochs=100, patience=2, lr=3.0, seed=2, threads=1
+        ),
+    )
     assert len(r3.history) < 100 and r3.best_epoch == len(r3.history) - 2
 
 
@@ -92,8 +99,9 @@ def test_batches_per_epoch_gives_every_set_the_same_steps():
     assert len(set(first_pass)) == len(first_pass) == 48
     assert sum(len(b) for b in _epoch_batches(small, 16, 0, gen)) == 50  # 0 = one whole pass, last batch partial
     w = _toy(n=40)
-    cfg = InferenceTrainConfig(preset="quick", model_args={"hidden": 8}, max_epochs=2, batch_size=8,
-                               batches_per_epoch=7, seed=0, threads=1)
+    cfg = InferenceTrainConfig(
+        preset="quick", model_args={"hidden": 8}, max_epochs=2, batch_size=8, batches_per_epoch=7, seed=0, threads=1
+    )
     assert len(train_inference(w, [0, 1], {"force": [2]}, cfg).history) == 2
 
 
@@ -122,8 +130,9 @@ def test_training_with_masked_targets_and_a_given_validation_set():
     w[::3, 5:9, 4] = np.nan  # every third window misses a marker for 4 steps
     cols = {"force": [2, 3], "markers": [4, 5, 6]}
     val = _toy(n=20, seed=5)
-    cfg = InferenceTrainConfig(preset="quick", model_args={"hidden": 8}, max_epochs=4, batch_size=16, lr=1e-2,
-                               seed=0, threads=1)
+    cfg = InferenceTrainConfig(
+        preset="quick", model_args={"hidden": 8}, max_epochs=4, batch_size=16, lr=1e-2, seed=0, threads=1
+    )
     r = train_inference(w, [0, 1], cols, cfg, val=val)
     assert len(r.history) == 4 and all(np.isfinite(h["val_loss"]) and np.isfinite(h["train_loss"]) for h in r.history)
     assert all(torch.isfinite(p).all() for p in r.model.parameters())

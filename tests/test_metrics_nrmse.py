@@ -1,4 +1,5 @@
 """NRMSE on arrays whose answer is known by hand."""
+
 from __future__ import annotations
 
 import numpy as np

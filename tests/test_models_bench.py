@@ -1,4 +1,5 @@
 """The GAN speed benchmark runs and prints one JSON object keyed by model and preset."""
+
 from __future__ import annotations
 
 import json
@@ -17,4 +18,6 @@ def test_gan_bench_json_is_keyed_by_model_and_preset(capsys: pytest.CaptureFixtu
         assert all(r[f"{p}_steps_per_s"] > 0 for p in ("embedding", "supervised", "joint"))
         for variant in ("reference", "fast"):  # both step variants, side by side
             assert all(r[variant][f"{p}_steps_per_s"] > 0 for p in ("embedding", "supervised", "joint"))
-        assert r["speedup"]["joint"] == pytest.approx(r["fast"]["joint_steps_per_s"] / r["reference"]["joint_steps_per_s"])
+        assert r["speedup"]["joint"] == pytest.approx(
+            r["fast"]["joint_steps_per_s"] / r["reference"]["joint_steps_per_s"]
+        )

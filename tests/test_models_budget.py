@@ -1,4 +1,5 @@
 """Training that stops at quality: the wall-time budget, held-out early stop, best.pt, and resuming it."""
+
 from __future__ import annotations
 
 import csv
@@ -22,8 +23,17 @@ def _rows(run_dir: Path) -> list[dict[str, str]]:
 
 def test_budget_stops_every_phase_within_the_budget(tmp_path: Path) -> None:
     minutes = 0.05  # 3 s; the iterations alone would take hours
-    cfg = T.make_config("ttgan", "tiny", data="sines", out=str(tmp_path / "b"), iterations=10**7,
-                        budget_minutes=minutes, quality_every=20, checkpoint_every=0, log_every=50)
+    cfg = T.make_config(
+        "ttgan",
+        "tiny",
+        data="sines",
+        out=str(tmp_path / "b"),
+        iterations=10**7,
+        budget_minutes=minutes,
+        quality_every=20,
+        checkpoint_every=0,
+        log_every=50,
+    )
     run = T.train(cfg, progress=False)
     summary = json.loads((run / "summary.json").read_text())
     assert summary["stopped"] == {"embedding": "budget", "supervised": "budget", "joint": "budget"}
@@ -41,8 +51,19 @@ def test_budget_stops_every_phase_within_the_budget(tmp_path: Path) -> None:
 
 def test_plateau_ends_the_first_phases_early(tmp_path: Path) -> None:
     # lr ~ 0: the held-out loss cannot improve, so each phase ends after 1 + patience checks (step 6).
-    cfg = T.make_config("timegan", "tiny", data="sines", out=str(tmp_path / "p"), iterations=400, holdout=0.1,
-                        early_stop=True, val_every=2, patience=2, checkpoint_every=0, lr=1e-12)
+    cfg = T.make_config(
+        "timegan",
+        "tiny",
+        data="sines",
+        out=str(tmp_path / "p"),
+        iterations=400,
+        holdout=0.1,
+        early_stop=True,
+        val_every=2,
+        patience=2,
+        checkpoint_every=0,
+        lr=1e-12,
+    )
     run = T.train(cfg, stop_at=15, progress=False)
     summary = json.loads((run / "summary.json").read_text())
     assert summary["stopped"] == {"embedding": "plateau", "supervised": "plateau", "joint": ""}
@@ -52,8 +73,17 @@ def test_plateau_ends_the_first_phases_early(tmp_path: Path) -> None:
 
 
 def _quality_cfg(out: Path, **kw) -> T.TrainConfig:
-    return T.make_config("timegan", "tiny", data="sines", out=str(out), iterations=12, holdout=0.2,
-                         quality_every=2, checkpoint_every=0, **kw)
+    return T.make_config(
+        "timegan",
+        "tiny",
+        data="sines",
+        out=str(out),
+        iterations=12,
+        holdout=0.2,
+        quality_every=2,
+        checkpoint_every=0,
+        **kw,
+    )
 
 
 def test_best_checkpoint_holds_the_best_score_and_survives_resume(tmp_path: Path) -> None:

@@ -1,4 +1,5 @@
 """Checkpoints load with weights_only=True; anything needing arbitrary unpickling is refused."""
+
 from __future__ import annotations
 
 import os

@@ -1,4 +1,5 @@
 """Benchmark and file data for the generative models, TimeGAN's preprocessing, and psg data sets."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -18,8 +19,11 @@ def test_sines_follow_timegan() -> None:
     assert ws.windows.min() >= 0.45 and ws.windows.max() <= 1.0  # (sin + 1) / 2 with arguments in [0, 2.4]
 
 
-@pytest.mark.skipif(not stocks_csv().is_file(), reason=f"the Stocks CSV is not shipped and not at {stocks_csv()}: "
-                    "set PSG_STOCKS_CSV to run this test (README, 'Synthetic data')")
+@pytest.mark.skipif(
+    not stocks_csv().is_file(),
+    reason=f"the Stocks CSV is not shipped and not at {stocks_csv()}: "
+    "set PSG_STOCKS_CSV to run this test (README, 'Synthetic data')",
+)
 def test_stocks_windows_are_timegans() -> None:
     ws = load_windows("stocks", 24)
     assert ws.windows.shape == (3685 - 24, 24, 6)  # starts 0 .. N - T - 1
@@ -61,8 +65,9 @@ def test_cttgan_trains_on_a_psg_data_set_with_behaviour_labels(tmp_path: Path) -
     root, _ = synthetic(tmp_path / "ds", lengths=(20, 20, 20, 20))
     ws = load_windows(str(root), 8, label_key="behaviour")
     assert ws.label_names == ["free", "tip"] and ws.windows.shape[1] == 8 and ws.fps == 10.0
-    cfg = T.make_config("cttgan", "tiny", data=str(root), out=str(tmp_path / "run"), iterations=1,
-                        label_key="behaviour")
+    cfg = T.make_config(
+        "cttgan", "tiny", data=str(root), out=str(tmp_path / "run"), iterations=1, label_key="behaviour"
+    )
     gen = load_run(T.train(cfg, progress=False))
     assert gen.data["label_names"] == ["free", "tip"] and gen.data["groups"]["inputs"]
     with pytest.raises(DataError, match="no 'colour'"):

@@ -1,4 +1,5 @@
 """The fused joint iteration is the reference one, faster: same losses and weights on a fixed seed."""
+
 from __future__ import annotations
 
 import pytest
@@ -18,8 +19,9 @@ def test_fast_joint_iteration_matches_the_reference(model: str, threshold: float
         data, seq_len = load_windows("sines", 8), 8
     runs = {}
     for fast in (False, True):
-        cfg = T.make_config(model, "tiny", data="memory", out="", seq_len=seq_len, iterations=4, fast_step=fast,
-                            d_threshold=threshold)
+        cfg = T.make_config(
+            model, "tiny", data="memory", out="", seq_len=seq_len, iterations=4, fast_step=fast, d_threshold=threshold
+        )
         tr = T.Trainer(cfg, data)
         losses = [tr.step()[2] for _ in range(12)]  # 4 embedding, 4 supervised, 4 joint steps
         runs[fast] = losses, tr.model.state_dict()

@@ -1,4 +1,5 @@
 """Sampling: physical units (inverse scaling), labels, and output that psg.dataset reads back."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,9 +9,9 @@ import pytest
 import torch
 
 import psg.dataset as psgds
+from _models_util import labelled_levels
 from psg.gan import train as T
 from psg.gan.generate import LabelError, load_run, main, sample
-from _models_util import labelled_levels
 
 
 @pytest.fixture(scope="module")
@@ -48,8 +49,9 @@ def test_generated_data_set_is_read_by_the_same_loader(csv_run: tuple[Path, np.n
     assert np.load(tmp_path / "syn.npy").shape == (7, 8, 3)
 
 
-def test_conditional_samples_carry_their_label_and_bad_labels_are_refused(tmp_path: Path,
-                                                                           csv_run: tuple[Path, np.ndarray]) -> None:
+def test_conditional_samples_carry_their_label_and_bad_labels_are_refused(
+    tmp_path: Path, csv_run: tuple[Path, np.ndarray]
+) -> None:
     cfg = T.make_config("cttgan", "tiny", data="memory", out=str(tmp_path / "c"), iterations=1, seq_len=6)
     run = T.train(cfg, data=labelled_levels(n=40), progress=False)
     assert main([str(run), "--n", "3", "--label", "high", "--out", str(tmp_path / "syn")]) == 0

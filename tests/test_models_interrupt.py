@@ -1,6 +1,7 @@
 """Ctrl-C and SIGTERM during ``python -m psg.train``: the step under way finishes, a checkpoint of it is
 saved, one line says how to resume, and the exit code is 128 + the signal. A real process, a real signal;
 the test waits on the run's own output (losses.csv rows), never on a sleep."""
+
 from __future__ import annotations
 
 import os
@@ -32,9 +33,29 @@ def _wait_for_rows(path: Path, rows: int, proc: subprocess.Popen, timeout: float
 def test_signal_saves_a_checkpoint_says_how_to_resume_and_exits_128_plus_signal(tmp_path: Path, sig, code) -> None:
     run = tmp_path / "run"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen([sys.executable, "-m", "psg.train", "timegan", "--data", "sines", "--preset", "tiny",
-                             "--iterations", "100000", "--checkpoint-every", "0", "--no-progress", "--out", str(run)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "psg.train",
+            "timegan",
+            "--data",
+            "sines",
+            "--preset",
+            "tiny",
+            "--iterations",
+            "100000",
+            "--checkpoint-every",
+            "0",
+            "--no-progress",
+            "--out",
+            str(run),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     _wait_for_rows(run / "losses.csv", 3, proc)
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=120)

@@ -1,4 +1,5 @@
 """Windows with gaps (NaN): finite losses, and the gap's values never reach a gradient."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -55,8 +56,16 @@ def test_trainer_trains_on_gapped_windows(tmp_path) -> None:
     w = data.windows[:200].copy()
     w[::3, 2:5, 1] = np.nan  # a third of the windows have a gap
     gapped = WindowSet(w, data.feature_names, source="gapped", gaps=True)
-    cfg = T.make_config("ttgan", "tiny", data="memory", out=str(tmp_path / "g"), iterations=3, holdout=0.1,
-                        quality_every=1, checkpoint_every=0)
+    cfg = T.make_config(
+        "ttgan",
+        "tiny",
+        data="memory",
+        out=str(tmp_path / "g"),
+        iterations=3,
+        holdout=0.1,
+        quality_every=1,
+        checkpoint_every=0,
+    )
     tr = T.Trainer(cfg, gapped)
     assert tr.m is not None and not torch.isnan(tr.x).any()
     for _ in range(9):

@@ -1,4 +1,5 @@
 """The metric implementations on cases whose answer is known."""
+
 from __future__ import annotations
 
 import json
@@ -32,7 +33,8 @@ def test_predictive_scores_prefer_the_real_distribution(sines, noise) -> None:
     wrong = metrics.predictive_score_timegan(sines, noise, iterations=300, seed=0)
     assert same < wrong
     assert metrics.predictive_score_ttgan(sines, sines, epochs=8, seed=0) < metrics.predictive_score_ttgan(
-        sines, noise, epochs=8, seed=0)
+        sines, noise, epochs=8, seed=0
+    )
     with pytest.raises(ValueError, match="F >= 2"):
         metrics.predictive_score_timegan(sines[..., :1], sines[..., :1], iterations=1)
 
@@ -60,8 +62,24 @@ def test_plots_are_written(sines, noise, tmp_path: Path) -> None:
 def test_evaluate_cli_prints_one_json_object(sines, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     np.save(tmp_path / "syn.npy", sines[:200])
     np.save(tmp_path / "real.npy", sines[200:])
-    assert evaluate_main(["--real", str(tmp_path / "real.npy"), "--synthetic", str(tmp_path / "syn.npy"),
-                          "--runs", "2", "--disc-iterations", "5", "--pred-iterations", "5", "--json"]) == 0
+    assert (
+        evaluate_main(
+            [
+                "--real",
+                str(tmp_path / "real.npy"),
+                "--synthetic",
+                str(tmp_path / "syn.npy"),
+                "--runs",
+                "2",
+                "--disc-iterations",
+                "5",
+                "--pred-iterations",
+                "5",
+                "--json",
+            ]
+        )
+        == 0
+    )
     res = json.loads(capsys.readouterr().out)
     for key in ("discriminative", "predictive"):
         assert set(res[key]) >= {"mean", "std"} and len(res[key]["values"]) == 2
@@ -71,12 +89,17 @@ def test_evaluate_cli_prints_one_json_object(sines, tmp_path: Path, capsys: pyte
     assert "steps long" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("args, words", [
-    (["--runs", "0"], "--runs: must be at least 1"),
-    (["--runs", "-2"], "--runs: must be at least 1"),
-    (["--seq-len", "0"], "--seq-len: must be at least 1"),
-])
-def test_evaluate_counts_below_one_are_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str], args, words) -> None:
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--runs", "0"], "--runs: must be at least 1"),
+        (["--runs", "-2"], "--runs: must be at least 1"),
+        (["--seq-len", "0"], "--seq-len: must be at least 1"),
+    ],
+)
+def test_evaluate_counts_below_one_are_usage_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args, words
+) -> None:
     with pytest.raises(SystemExit) as exc:
         evaluate_main(["--real", "sines", "--synthetic", "sines", *args])
     assert exc.value.code == 2 and words in capsys.readouterr().err

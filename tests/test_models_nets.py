@@ -1,4 +1,5 @@
 """Shapes, finite losses and the TimeGAN objective's details, for every model (tiny configs)."""
+
 from __future__ import annotations
 
 import pytest
@@ -35,7 +36,15 @@ def test_every_loss_is_finite_and_sampling_has_the_data_shape(name: str, cell: s
 def test_ttgan_paper_defaults() -> None:
     m = build_model("ttgan", n_features=6)
     cfg = m.cfg
-    assert (cfg.d_model, cfg.n_blocks, cfg.n_heads, cfg.d_ff, cfg.hidden, cfg.cell, cfg.seq_len) == (256, 3, 8, 512, 24, "gru", 50)
+    assert (cfg.d_model, cfg.n_blocks, cfg.n_heads, cfg.d_ff, cfg.hidden, cfg.cell, cfg.seq_len) == (
+        256,
+        3,
+        8,
+        512,
+        24,
+        "gru",
+        50,
+    )
     assert len(m.embedder.blocks) == 3 and m.supervisor.rnn.num_layers == 2 and m.generator.rnn.num_layers == 3
 
 

@@ -1,4 +1,5 @@
 """Training loop: tiny runs of every model, exact resume, D gating, the CLI, conditional sampling."""
+
 from __future__ import annotations
 
 import csv
@@ -69,11 +70,31 @@ def test_discriminator_is_stepped_only_above_the_threshold(tmp_path: Path) -> No
 
 def test_cli_trains_and_reports_bad_input_clearly(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "cli"
-    assert T.main(["timegan", "--data", "sines", "--preset", "tiny", "--iterations", "1", "--out", str(out),
-                   "--no-progress", "--cell", "lstm"]) == 0
+    assert (
+        T.main(
+            [
+                "timegan",
+                "--data",
+                "sines",
+                "--preset",
+                "tiny",
+                "--iterations",
+                "1",
+                "--out",
+                str(out),
+                "--no-progress",
+                "--cell",
+                "lstm",
+            ]
+        )
+        == 0
+    )
     assert load_run(out).model.cfg.cell == "lstm"
     assert T.main(["--resume", str(out), "--no-progress"]) == 0  # already finished: a no-op, still fine
-    assert T.main(["ttgan", "--data", str(tmp_path / "missing.csv"), "--preset", "tiny", "--out", str(tmp_path / "x")]) == 2
+    assert (
+        T.main(["ttgan", "--data", str(tmp_path / "missing.csv"), "--preset", "tiny", "--out", str(tmp_path / "x")])
+        == 2
+    )
     assert "CSV file not found" in capsys.readouterr().err
     assert T.main(["cttgan", "--data", "sines", "--preset", "tiny", "--out", str(tmp_path / "y")]) == 2
     assert "needs labelled windows" in capsys.readouterr().err
@@ -81,8 +102,16 @@ def test_cli_trains_and_reports_bad_input_clearly(tmp_path: Path, capsys: pytest
 
 def test_conditional_sampling_honours_the_label(tmp_path: Path) -> None:
     data = labelled_levels()
-    cfg = T.make_config("cttgan", "tiny", data="memory", out=str(tmp_path / "c"), iterations=60, seq_len=6,
-                        checkpoint_every=0, log_every=20)
+    cfg = T.make_config(
+        "cttgan",
+        "tiny",
+        data="memory",
+        out=str(tmp_path / "c"),
+        iterations=60,
+        seq_len=6,
+        checkpoint_every=0,
+        log_every=20,
+    )
     gen = load_run(T.train(cfg, data=data, progress=False))
     low = gen.sample_labelled(200, "low", seed=1)[0][..., 0]
     high = gen.sample_labelled(200, "high", seed=1)[0][..., 0]

@@ -3,6 +3,7 @@
 Each check runs in a fresh interpreter in which ``import psg._psg_io`` fails
 (``sys.modules["psg._psg_io"] = None``), as it does where the extension was never built.
 """
+
 from __future__ import annotations
 
 import json
@@ -20,20 +21,40 @@ from psg._native import NativeModuleMissing, needs_native
 REPO = Path(__file__).resolve().parents[1]
 BLOCK = 'import sys; sys.modules["psg._psg_io"] = None  # as if the extension were never built\n'
 # `python -m MODULE ARGS...`, with the native module blocked first.
-RUN_MODULE = BLOCK + 'import runpy; m = sys.argv[1]; sys.argv = sys.argv[1:]; runpy.run_module(m, run_name="__main__", alter_sys=True)'
+RUN_MODULE = (
+    BLOCK
+    + 'import runpy; m = sys.argv[1]; sys.argv = sys.argv[1:]; runpy.run_module(m, run_name="__main__", alter_sys=True)'
+)
 
 
 def _python(code: str, *args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO / "python"), os.environ.get("PYTHONPATH", "")]),
-           "OMP_NUM_THREADS": "1", **(env or {})}
-    return subprocess.run([sys.executable, "-c", code, *args], cwd=REPO, env=env, capture_output=True, text=True,
-                          timeout=240)
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(REPO / "python"), os.environ.get("PYTHONPATH", "")]),
+        "OMP_NUM_THREADS": "1",
+        **(env or {}),
+    }
+    return subprocess.run(
+        [sys.executable, "-c", code, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=240
+    )
 
 
 def test_train_runs_with_the_native_module_blocked(tmp_path: Path) -> None:
     run = tmp_path / "run"
-    proc = _python(RUN_MODULE, "psg.train", "ttgan", "--data", "sines", "--preset", "tiny", "--iterations", "2",
-                   "--out", str(run), "--no-progress")
+    proc = _python(
+        RUN_MODULE,
+        "psg.train",
+        "ttgan",
+        "--data",
+        "sines",
+        "--preset",
+        "tiny",
+        "--iterations",
+        "2",
+        "--out",
+        str(run),
+        "--no-progress",
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary = json.loads((run / "summary.json").read_text())
     assert summary["finished"] and summary["steps_done"] == 6
@@ -41,7 +62,9 @@ def test_train_runs_with_the_native_module_blocked(tmp_path: Path) -> None:
 
 
 # Generation, evaluation and every kind of --data, in one blocked interpreter (one torch import).
-_STACK = BLOCK + r'''
+_STACK = (
+    BLOCK
+    + r"""
 import json, runpy, sys
 from pathlib import Path
 
@@ -80,7 +103,8 @@ except ImportError as exc:
     out["rgw_error"] = [type(exc).__name__, str(exc)]
 out["native_still_blocked"] = sys.modules["psg._psg_io"] is None
 print("RESULT " + json.dumps(out))
-'''
+"""
+)
 
 
 def test_generate_evaluate_data_and_metrics_run_with_the_native_module_blocked(tmp_path: Path) -> None:

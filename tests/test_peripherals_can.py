@@ -1,6 +1,7 @@
 """python-can's stock ``socketcand`` client reads the emulated load cell over a
 real TCP connection; the Rust decoder turns the Net F/T CAN frames into forces.
 The servers run in their own (Rust) threads, the client in the test's."""
+
 from __future__ import annotations
 
 import struct

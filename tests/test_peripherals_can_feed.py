@@ -2,6 +2,7 @@
 client reads the emulated box over real TCP, a CanLoadCellFeeder thread pushes each wrench
 into an ExternalFeed, and the Rust sampler fuses it with the PSoC (a real pty) at its
 ticks. Plus the ``can:`` URL forms psg-collect accepts. Every wait is on sampler rows."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -41,8 +42,8 @@ def test_can_readings_are_fused_fresh_then_flagged_when_the_reader_stops(emulato
     with Sampler(emulator["psoc"], rate_hz=20.0, loadcell=feed) as sampler:
         cols = list(sampler.columns)
         fx = cols.index("loadcell.fx_n")
-        assert cols[fx:fx + 6] == [f"loadcell.{c}" for c in LOADCELL_CHANNELS]
-        fresh = _read_until(sampler, lambda v, f: np.isfinite(v[fx:fx + 6]).all() and not f & LOADCELL_STALE)
+        assert cols[fx : fx + 6] == [f"loadcell.{c}" for c in LOADCELL_CHANNELS]
+        fresh = _read_until(sampler, lambda v, f: np.isfinite(v[fx : fx + 6]).all() and not f & LOADCELL_STALE)
         last = -1
         assert fresh["ages_ms"][last, 1] < 500.0  # requested at 100 Hz: recent (loose bound: a loaded machine)
         feeder.stop()  # the reader ends: its feed closes
@@ -71,11 +72,22 @@ def test_a_feed_refuses_bad_pushes_and_bad_sources() -> None:
 @pytest.mark.parametrize(
     ("url", "kw", "expect"),
     [
-        ("can:socketcand:can0@127.0.0.1:4000", {}, dict(interface="socketcand", channel="can0", host="127.0.0.1", port=4000)),
+        (
+            "can:socketcand:can0@127.0.0.1:4000",
+            {},
+            dict(interface="socketcand", channel="can0", host="127.0.0.1", port=4000),
+        ),
         ("can:socketcand:vcan1@localhost", {}, dict(host="localhost", port=29536, channel="vcan1")),
-        ("can:socketcand:can0?base_id=0x200&cpf=64&cpt=500&rate=25", {"endpoint": "127.0.0.1:5"},
-         dict(port=5, base_id=0x200, counts_per_force=64.0, counts_per_torque=500.0, request_rate_hz=25.0)),
-        ("can:socketcand", {"endpoint": "127.0.0.1:7", "channel": "can9", "base_id": 0x10}, dict(port=7, channel="can9", base_id=0x10)),
+        (
+            "can:socketcand:can0?base_id=0x200&cpf=64&cpt=500&rate=25",
+            {"endpoint": "127.0.0.1:5"},
+            dict(port=5, base_id=0x200, counts_per_force=64.0, counts_per_torque=500.0, request_rate_hz=25.0),
+        ),
+        (
+            "can:socketcand",
+            {"endpoint": "127.0.0.1:7", "channel": "can9", "base_id": 0x10},
+            dict(port=7, channel="can9", base_id=0x10),
+        ),
         ("can:socketcan:can0", {}, dict(interface="socketcan", channel="can0")),
     ],
 )

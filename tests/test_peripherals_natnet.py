@@ -1,6 +1,7 @@
 """NatNet 4.1 unicast against the emulated Motive (its own Rust thread): a
 plain Python UDP client does CONNECT → SERVERINFO, MODELDEF and reads frames;
 the Rust decoder parses them, ``struct`` cross-checks the header fields."""
+
 from __future__ import annotations
 
 import socket

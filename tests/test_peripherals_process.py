@@ -2,6 +2,7 @@
 emulator runs as a subprocess, the clients here speak to it over real UDP and
 TCP on 127.0.0.1. UDP loss is injected through its config file and shows up
 as sequence gaps the client counts itself."""
+
 from __future__ import annotations
 
 import json
@@ -40,7 +41,10 @@ def sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict]:
     cfg.write_text(LOSS_TOML)
     proc = subprocess.Popen(
         [sys.executable, "-m", "psg.sim", "--config", str(cfg), "--seed", "3"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         with selectors.DefaultSelector() as sel:
@@ -59,7 +63,9 @@ def sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict]:
 
 def test_python_can_reads_the_emulator_process(sim: dict) -> None:
     host, port = _addr(sim["socketcand"])
-    with CanLoadCell(CanLoadCellConfig(host=host, port=port, base_id=sim["can_base_id"], channel=sim["can_bus"])) as cell:
+    with CanLoadCell(
+        CanLoadCellConfig(host=host, port=port, base_id=sim["can_base_id"], channel=sim["can_bus"])
+    ) as cell:
         samples = [cell.read(timeout_s=2.0) for _ in range(5)]
     assert all(math.isfinite(v) for s in samples for v in s.wrench)
     assert [s.sample for s in samples] == [(samples[0].sample + k) % 65536 for k in range(5)]

@@ -1,5 +1,6 @@
 """A Python RDT client over real UDP against the emulated Axia80 (its own
 Rust thread), checked against ``struct`` straight from the ATI layout."""
+
 from __future__ import annotations
 
 import socket

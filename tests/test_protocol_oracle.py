@@ -3,23 +3,35 @@
 Frames made by Rust must decode and verify with them, and frames built with them
 (plus ``struct``) must decode in Rust, field for field.
 """
+
 from __future__ import annotations
 
 import struct
 from pathlib import Path
 
 import pytest
-from _protocol_util import CRC, oracle_frame
 from cobs import cobs
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from _protocol_util import CRC, oracle_frame
 from psg import _psg_io as io
 
 GOLDEN = Path(__file__).resolve().parents[1] / "crates" / "psg_io" / "tests" / "data" / "golden_v1.txt"
 
-TYPES = {"GET_INFO": 0x01, "START": 0x02, "STOP": 0x03, "SET_DUTY": 0x04, "HEARTBEAT": 0x05, "VENT": 0x06,
-         "INFO": 0x81, "SAMPLE": 0x82, "ACK": 0x83, "NACK": 0x84, "FAULT": 0x85}
+TYPES = {
+    "GET_INFO": 0x01,
+    "START": 0x02,
+    "STOP": 0x03,
+    "SET_DUTY": 0x04,
+    "HEARTBEAT": 0x05,
+    "VENT": 0x06,
+    "INFO": 0x81,
+    "SAMPLE": 0x82,
+    "ACK": 0x83,
+    "NACK": 0x84,
+    "FAULT": 0x85,
+}
 
 
 def oracle_decode(wire: bytes) -> tuple[int, int, int, int, bytes]:
@@ -47,14 +59,28 @@ def messages(draw) -> dict:
     elif kind == "SET_DUTY":
         m["duty"] = draw(st.lists(u16, min_size=1, max_size=6))
     elif kind == "INFO":
-        m.update(fw_version=tuple(draw(st.lists(u8, min_size=3, max_size=3))), protocol_version=draw(u8), adc_bits=draw(u8),
-                 pwm_bits=draw(u8), n_channels=draw(u8), adc_vref_mv=draw(u16), supply_divider_milli=draw(u16),
-                 pwm_high_mv=draw(u16), max_rate_hz=draw(u16), watchdog_ms=draw(u16), overpressure_counts=draw(u16),
-                 serial=draw(u32))
+        m.update(
+            fw_version=tuple(draw(st.lists(u8, min_size=3, max_size=3))),
+            protocol_version=draw(u8),
+            adc_bits=draw(u8),
+            pwm_bits=draw(u8),
+            n_channels=draw(u8),
+            adc_vref_mv=draw(u16),
+            supply_divider_milli=draw(u16),
+            pwm_high_mv=draw(u16),
+            max_rate_hz=draw(u16),
+            watchdog_ms=draw(u16),
+            overpressure_counts=draw(u16),
+            serial=draw(u32),
+        )
     elif kind == "SAMPLE":
         n = draw(st.integers(1, 6))
-        m.update(n_channels=n, flags=draw(u8), supply=draw(u16),
-                 **{k: draw(st.lists(u16, min_size=n, max_size=n)) for k in ("pressure", "flex", "monitor", "duty")})
+        m.update(
+            n_channels=n,
+            flags=draw(u8),
+            supply=draw(u16),
+            **{k: draw(st.lists(u16, min_size=n, max_size=n)) for k in ("pressure", "flex", "monitor", "duty")},
+        )
     elif kind == "ACK":
         m.update(acked_seq=draw(u16), acked_type=draw(u8))
     elif kind == "NACK":
@@ -72,12 +98,27 @@ def expected_payload(m: dict) -> bytes:
     if kind == "SET_DUTY":
         return struct.pack(f"<{len(m['duty'])}H", *m["duty"])
     if kind == "INFO":
-        return struct.pack("<3BBBBBBHHHHHHI", *m["fw_version"], m["protocol_version"], m["adc_bits"], m["pwm_bits"],
-                           m["n_channels"], 0, m["adc_vref_mv"], m["supply_divider_milli"], m["pwm_high_mv"],
-                           m["max_rate_hz"], m["watchdog_ms"], m["overpressure_counts"], m["serial"])
+        return struct.pack(
+            "<3BBBBBBHHHHHHI",
+            *m["fw_version"],
+            m["protocol_version"],
+            m["adc_bits"],
+            m["pwm_bits"],
+            m["n_channels"],
+            0,
+            m["adc_vref_mv"],
+            m["supply_divider_milli"],
+            m["pwm_high_mv"],
+            m["max_rate_hz"],
+            m["watchdog_ms"],
+            m["overpressure_counts"],
+            m["serial"],
+        )
     if kind == "SAMPLE":
         n = m["n_channels"]
-        return struct.pack(f"<BBH{4 * n}H", n, m["flags"], m["supply"], *m["pressure"], *m["flex"], *m["monitor"], *m["duty"])
+        return struct.pack(
+            f"<BBH{4 * n}H", n, m["flags"], m["supply"], *m["pressure"], *m["flex"], *m["monitor"], *m["duty"]
+        )
     if kind == "ACK":
         return struct.pack("<HB", m["acked_seq"], m["acked_type"])
     if kind == "NACK":
@@ -132,11 +173,14 @@ def test_golden_vectors_verify_with_the_oracles_and_decode_in_rust() -> None:
     assert seen == set(TYPES), "a golden vector for every message type"
 
 
-@pytest.mark.parametrize("version,msg_type,payload,why", [
-    (2, 0x05, b"", "version"),
-    (1, 0x07, b"", "unknown message type"),
-    (1, 0x02, b"\x0a", "payload of 1 bytes"),
-])
+@pytest.mark.parametrize(
+    "version,msg_type,payload,why",
+    [
+        (2, 0x05, b"", "version"),
+        (1, 0x07, b"", "unknown message type"),
+        (1, 0x02, b"\x0a", "payload of 1 bytes"),
+    ],
+)
 def test_oracle_made_invalid_frames_raise_protocol_error(version: int, msg_type: int, payload: bytes, why: str) -> None:
     wire = oracle_frame(msg_type, 1, 2, payload, version=version)
     assert io.encode_frame(1, 2, msg_type, payload, version=version) == wire

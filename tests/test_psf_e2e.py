@@ -3,6 +3,7 @@ the emulator's ``robot = "psf"`` → ``psg-collect --robot psf`` (virtual time, 
 against ``python -m psg.sim --robot psf`` in its own process, the robot recognised from
 INFO's channel count) → ``psg.dataset check`` → the loader with the declared groups →
 ``psg.experiment`` on the tiny preset. Real processes and byte paths throughout."""
+
 from __future__ import annotations
 
 import json
@@ -10,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_collect_e2e import check_ok, collect, port_args, sim
 
 import psg.dataset as D
-from psg.dataset.features import SINGLE_FINGER
 from psg.collect.robots import RobotError, robot, robot_for_device, sampler_sources
+from psg.dataset.features import SINGLE_FINGER
+from test_collect_e2e import check_ok, collect, port_args, sim
 
 SCENARIOS = ("osc-free", "osc-tip", "rand-free", "rand-tip")
 FORCE = ["force_x", "force_z"]  # the finger bends in the x-z plane: Fx and Fz, no Fy
@@ -34,7 +35,9 @@ def experiment(capsys, *args: str) -> tuple[int, str, str]:
 def psf_virtual(tmp_path_factory) -> Path:
     """Four PSF episodes recorded in virtual time (120 samples each: the tiny preset's 80 + 30)."""
     out = tmp_path_factory.mktemp("psf") / "ds"
-    r = collect("--emulate", "--robot", "psf", "--virtual-time", "--scenario", "all", "--samples", 120, "--out", out, "--quiet")
+    r = collect(
+        "--emulate", "--robot", "psf", "--virtual-time", "--scenario", "all", "--samples", 120, "--out", out, "--quiet"
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     return out
 
@@ -83,7 +86,9 @@ def test_virtual_time_psf_dataset_checks_and_loads_with_its_groups(psf_virtual):
 
 
 def test_experiment_a_tiny_on_psf_names_its_groups(psf_virtual, tmp_path, capsys):
-    code, _, err = experiment(capsys, "a", "--data", str(psf_virtual), "--preset", "tiny", "--runs", "1", "--out", str(tmp_path / "R"))
+    code, _, err = experiment(
+        capsys, "a", "--data", str(psf_virtual), "--preset", "tiny", "--runs", "1", "--out", str(tmp_path / "R")
+    )
     assert code == 0, err[-3000:]
     report = (tmp_path / "R" / "report.md").read_text()
     assert "inputs = 2 features (flex_1, pressure_1)" in report
@@ -94,8 +99,15 @@ def test_experiment_a_tiny_on_psf_names_its_groups(psf_virtual, tmp_path, capsys
 
 def test_experiment_b_without_behaviour_labels_says_so(psf_virtual, tmp_path, capsys):
     ds = D.load(psf_virtual)  # the same PSF data, re-written with scenario labels only
-    root = D.write_dataset(tmp_path / "nobeh", [e.data for e in ds.episodes], ds.feature_names, ds.units, ds.fps,
-                           [{"scenario": e.meta["scenario"]} for e in ds.episodes], groups=ds.groups)
+    root = D.write_dataset(
+        tmp_path / "nobeh",
+        [e.data for e in ds.episodes],
+        ds.feature_names,
+        ds.units,
+        ds.fps,
+        [{"scenario": e.meta["scenario"]} for e in ds.episodes],
+        groups=ds.groups,
+    )
     code, out, err = experiment(capsys, "b", "--data", str(root), "--preset", "tiny", "--out", str(tmp_path / "R"))
     assert code == 2, out + err
     assert "'behaviour' label" in err and "this data set has none" in err
@@ -104,8 +116,20 @@ def test_experiment_b_without_behaviour_labels_says_so(psf_virtual, tmp_path, ca
 def test_real_time_psf_against_the_sim_process(tmp_path):
     with sim("--robot", "psf", "--behaviour", "tip", "--seed", "3") as (proc, ep):
         assert ep["n_channels"] == 1 and ep["robot"] == "psf"
-        wrong = collect(*port_args(ep), "--robot", "psg", "--scenario", "osc-tip", "--samples", 5, "--rate", 20,
-                        "--out", tmp_path / "wrong", "--quiet")
+        wrong = collect(
+            *port_args(ep),
+            "--robot",
+            "psg",
+            "--scenario",
+            "osc-tip",
+            "--samples",
+            5,
+            "--rate",
+            20,
+            "--out",
+            tmp_path / "wrong",
+            "--quiet",
+        )
         assert wrong.returncode == 2 and "INFO reports 1" in wrong.stderr, wrong.stderr
         assert not (tmp_path / "wrong").exists()  # refused before the dataset was created
         out = tmp_path / "rt"

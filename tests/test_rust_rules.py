@@ -1,6 +1,7 @@
 """The rules Rust defines once and Python reads (``psg._psg_io`` exports) agree with the Python
 code built on them and with what the bridge really produces: a rule changed on one side fails
 here. Real sampler columns come from a virtual-time rig through its real byte paths."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -56,7 +57,9 @@ def test_the_vent_bit_python_reads_is_the_one_the_sampler_sets() -> None:
 
 def test_the_load_cell_channels_are_the_rdt_sources_columns() -> None:
     sampler = native.virtual_sampler(np.full((2, 3), 0.3), mocap=False)
-    assert [c for c in sampler.columns if c.startswith("loadcell.")] == [f"loadcell.{c}" for c in native.LOADCELL_CHANNELS]
+    assert [c for c in sampler.columns if c.startswith("loadcell.")] == [
+        f"loadcell.{c}" for c in native.LOADCELL_CHANNELS
+    ]
 
 
 def test_the_can_decoder_applies_the_status_rule() -> None:

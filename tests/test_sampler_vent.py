@@ -2,6 +2,7 @@
 ``psg._psg_io.virtual_sampler``) can never re-pressurise the gripper after ``vent()``;
 only an explicit ``set_duty`` commands duties again. Through the full byte path:
 firmware SAMPLE frames over the in-memory transport, every wait on the sampler's rows."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -55,6 +56,6 @@ def test_vent_beats_the_schedule_and_set_duty_lifts_the_latch() -> None:
     # The device applies the vent with its next sample; from then on it never re-pressurises.
     applied = after[2:, duty]
     assert (applied == 0).all(), f"applied duty rose again after the vent: max {applied.max()}"
-    assert (vented["flags"][first + 2:] & SAMPLER_VENTED != 0).all()
+    assert (vented["flags"][first + 2 :] & SAMPLER_VENTED != 0).all()
     # After set_duty: the user's 0.2, never the schedule's 0.4.
     assert (resumed["values"][:, duty] < 0.2 + 1e-4).all()

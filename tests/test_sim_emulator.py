@@ -2,6 +2,7 @@
 the real pty: raw protocol with pyserial (frames built with the independent
 ``cobs``/``crc`` packages) and the host Sampler; every PSoC-stream fault mode
 end to end; determinism under a seed."""
+
 from __future__ import annotations
 
 import json
@@ -18,8 +19,9 @@ from typing import Any
 
 import pytest
 import serial
-from _protocol_util import CRC, oracle_frame
 from cobs import cobs
+
+from _protocol_util import CRC, oracle_frame
 
 GET_INFO, START, STOP, SET_DUTY, HEARTBEAT = 0x01, 0x02, 0x03, 0x04, 0x05
 INFO, SAMPLE, ACK, NACK, FAULT = 0x81, 0x82, 0x83, 0x84, 0x85
@@ -43,8 +45,13 @@ def parse(wire: bytes) -> list[tuple[int, int, bytes]]:
 @contextmanager
 def sim(*args: str) -> Iterator[dict[str, Any]]:
     """Start ``python -m psg.sim`` and yield its endpoints; SIGINT on exit, which must end it."""
-    proc = subprocess.Popen([sys.executable, "-m", "psg.sim", *args], stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "psg.sim", *args],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         ready, _, _ = select.select([proc.stdout], [], [], 30)
         assert ready, "psg.sim printed nothing within 30 s"
@@ -74,8 +81,9 @@ def read_for(port: serial.Serial, seconds: float) -> bytes:
     return bytes(out)
 
 
-def read_until(port: serial.Serial, done: Callable[[list[tuple[int, int, bytes]]], bool],
-               timeout: float = 10.0) -> list[tuple[int, int, bytes]]:
+def read_until(
+    port: serial.Serial, done: Callable[[list[tuple[int, int, bytes]]], bool], timeout: float = 10.0
+) -> list[tuple[int, int, bytes]]:
     """The valid frames read until ``done(frames)`` holds; fails after ``timeout`` s."""
     deadline = time.monotonic() + timeout
     wire = bytearray()
@@ -92,7 +100,9 @@ def test_endpoints_and_raw_protocol_over_the_pty() -> None:
         assert ep["psoc"].startswith("/dev/pts/")
         assert all(ep[k].startswith("127.0.0.1:") for k in ("rdt", "socketcand", "natnet"))
         with serial.Serial(ep["psoc"], timeout=0.05) as port:
-            port.write(oracle_frame(GET_INFO, 0) + oracle_frame(0x42, 1) + oracle_frame(START, 2, payload=struct.pack("<H", 0)))
+            port.write(
+                oracle_frame(GET_INFO, 0) + oracle_frame(0x42, 1) + oracle_frame(START, 2, payload=struct.pack("<H", 0))
+            )
             frames = read_until(port, lambda f: len(f) >= 3)
             types = [f[0] for f in frames]
             assert types == [INFO, NACK, NACK], frames
@@ -140,11 +150,14 @@ def test_sampler_over_the_pty_sees_the_rig_respond() -> None:
     assert stats["crc_errors"] == 0 and stats["malformed"] == 0 and stats["seq_gaps"] == 0, stats
 
 
-@pytest.mark.parametrize("fault,check", [
-    ({"corrupt_rate": 0.002}, lambda s: s["crc_errors"] + s["malformed"] > 0),
-    ({"drop_rate": 0.002}, lambda s: s["malformed"] + s["crc_errors"] > 0 and s["seq_gaps"] > 0),
-    ({"stall_at_s": 0.3, "stall_s": 0.8}, lambda s: s["seq_gaps"] >= 1),
-])
+@pytest.mark.parametrize(
+    "fault,check",
+    [
+        ({"corrupt_rate": 0.002}, lambda s: s["crc_errors"] + s["malformed"] > 0),
+        ({"drop_rate": 0.002}, lambda s: s["malformed"] + s["crc_errors"] > 0 and s["seq_gaps"] > 0),
+        ({"stall_at_s": 0.3, "stall_s": 0.8}, lambda s: s["seq_gaps"] >= 1),
+    ],
+)
 def test_stream_faults_are_counted_by_the_host(fault: dict[str, Any], check: Any) -> None:
     with sim("--seed", "3", "--faults", json.dumps(fault)) as ep:
         data, stats = sampler_run(ep["psoc"], 2.0)
@@ -229,6 +242,7 @@ def test_single_finger_robot_reports_one_channel() -> None:
 
 
 def test_bad_config_is_refused_with_the_key() -> None:
-    proc = subprocess.run([sys.executable, "-m", "psg.sim", "--faults", '{"drop_rate": 3}'],
-                          capture_output=True, text=True, timeout=30)
+    proc = subprocess.run(
+        [sys.executable, "-m", "psg.sim", "--faults", '{"drop_rate": 3}'], capture_output=True, text=True, timeout=30
+    )
     assert proc.returncode == 2 and "faults.drop_rate" in proc.stderr

@@ -1,6 +1,7 @@
 """Virtual time through the full byte path (firmware frames -> in-memory
 transport -> host PsocLink + sampler): exact replay under a seed, realistic
 signals, Tip Contact force, bad arguments refused."""
+
 from __future__ import annotations
 
 import numpy as np

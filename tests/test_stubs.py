@@ -5,6 +5,7 @@ default). A binding changed without its stub fails here.
 Stubtest-like but self-contained (no mypy): the stub is read with ``ast``, the module
 with ``inspect`` (PyO3's ``__text_signature__``).
 """
+
 from __future__ import annotations
 
 import ast
@@ -18,8 +19,11 @@ from psg import _psg_io as native
 STUB = Path(native.__file__).with_name("_psg_io.pyi")
 TREE = ast.parse(STUB.read_text())
 # Names that exist only for type checkers (a TypedDict describing a returned dict).
-TYPING_ONLY = {node.name for node in TREE.body if isinstance(node, ast.ClassDef)
-               and any(isinstance(b, ast.Name) and b.id == "TypedDict" for b in node.bases)}
+TYPING_ONLY = {
+    node.name
+    for node in TREE.body
+    if isinstance(node, ast.ClassDef) and any(isinstance(b, ast.Name) and b.id == "TypedDict" for b in node.bases)
+}
 
 
 def _public(names) -> set[str]:
@@ -66,9 +70,13 @@ def _stub_params(fn: ast.FunctionDef, drop_first: bool) -> list[tuple[str, str, 
 
 
 def _runtime_params(obj, drop_self: bool = False) -> list[tuple[str, str, object]]:
-    kinds = {inspect.Parameter.POSITIONAL_ONLY: "positional", inspect.Parameter.POSITIONAL_OR_KEYWORD: "positional",
-             inspect.Parameter.VAR_POSITIONAL: "var_positional", inspect.Parameter.KEYWORD_ONLY: "keyword_only",
-             inspect.Parameter.VAR_KEYWORD: "var_keyword"}
+    kinds = {
+        inspect.Parameter.POSITIONAL_ONLY: "positional",
+        inspect.Parameter.POSITIONAL_OR_KEYWORD: "positional",
+        inspect.Parameter.VAR_POSITIONAL: "var_positional",
+        inspect.Parameter.KEYWORD_ONLY: "keyword_only",
+        inspect.Parameter.VAR_KEYWORD: "var_keyword",
+    }
     sig = inspect.signature(obj)
     params = [(p.name, kinds[p.kind], p.default) for p in sig.parameters.values()]
     return params[1:] if drop_self else params
@@ -106,7 +114,11 @@ def _signatures():
                     continue
                 static = any(isinstance(d, ast.Name) and d.id == "staticmethod" for d in member.decorator_list)
                 method = getattr(cls, member.name)
-                yield f"{name}.{member.name}", _stub_params(member, drop_first=not static), _runtime_params(method, not static)
+                yield (
+                    f"{name}.{member.name}",
+                    _stub_params(member, drop_first=not static),
+                    _runtime_params(method, not static),
+                )
 
 
 def test_the_stub_names_exactly_the_public_names_of_the_module() -> None:
@@ -119,18 +131,29 @@ def test_the_stub_names_exactly_the_public_names_of_the_module() -> None:
 def test_stub_classes_have_the_public_members_of_the_native_classes() -> None:
     problems = []
     for name, node in STUB_TOP.items():
-        if not isinstance(node, ast.ClassDef) or name in TYPING_ONLY or issubclass(getattr(native, name), BaseException):
+        if (
+            not isinstance(node, ast.ClassDef)
+            or name in TYPING_ONLY
+            or issubclass(getattr(native, name), BaseException)
+        ):
             continue
         runtime = _public(vars(getattr(native, name)))
         stub = _public(_stub_defs(node.body))
         if runtime != stub:
-            problems.append(f"{name}: missing in stub {sorted(runtime - stub)}, not at runtime {sorted(stub - runtime)}")
+            problems.append(
+                f"{name}: missing in stub {sorted(runtime - stub)}, not at runtime {sorted(stub - runtime)}"
+            )
     assert problems == []
 
 
 def _native_classes() -> list[ast.ClassDef]:
-    return [node for name, node in STUB_TOP.items() if isinstance(node, ast.ClassDef) and name not in TYPING_ONLY
-            and not issubclass(getattr(native, name), BaseException)]
+    return [
+        node
+        for name, node in STUB_TOP.items()
+        if isinstance(node, ast.ClassDef)
+        and name not in TYPING_ONLY
+        and not issubclass(getattr(native, name), BaseException)
+    ]
 
 
 @pytest.mark.parametrize("node", _native_classes(), ids=lambda n: n.name)
@@ -143,7 +166,9 @@ def test_native_classes_are_final_and_built_by_new(node: ast.ClassDef) -> None:
     assert "__init__" not in methods, "write the constructor as __new__(cls, ...)"
 
 
-@pytest.mark.parametrize(("name", "stub", "runtime"), list(_signatures()), ids=lambda v: v if isinstance(v, str) else "")
+@pytest.mark.parametrize(
+    ("name", "stub", "runtime"), list(_signatures()), ids=lambda v: v if isinstance(v, str) else ""
+)
 def test_signatures_match(name: str, stub: list, runtime: list) -> None:
     assert _same(stub, runtime), f"stub {stub}\nruntime {runtime}"
 
@@ -152,13 +177,16 @@ def test_signatures_match(name: str, stub: list, runtime: list) -> None:
 def _typed_dict_keys(name: str) -> tuple[set[str], set[str]]:
     """(required, optional) keys of the stub's TypedDict ``name``."""
     node = STUB_TOP[name]
-    total = not any(k.arg == "total" and isinstance(k.value, ast.Constant) and k.value.value is False
-                    for k in node.keywords)
+    total = not any(
+        k.arg == "total" and isinstance(k.value, ast.Constant) and k.value.value is False for k in node.keywords
+    )
     required, optional = set(), set()
     for item in node.body:
         if isinstance(item, ast.AnnAssign) and isinstance(item.target, ast.Name):
             ann = item.annotation
-            not_required = isinstance(ann, ast.Subscript) and isinstance(ann.value, ast.Name) and ann.value.id == "NotRequired"
+            not_required = (
+                isinstance(ann, ast.Subscript) and isinstance(ann.value, ast.Name) and ann.value.id == "NotRequired"
+            )
             (optional if not_required or not total else required).add(item.target.id)
     return required, optional
 

@@ -1,5 +1,6 @@
 """``psg.models.threads.torch_threads``: the one place the torch thread count is set for a block
 and put back, also when the block raises."""
+
 from __future__ import annotations
 
 import pytest

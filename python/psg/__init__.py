@@ -2,13 +2,14 @@
 
 The native bridge lives in the private module :mod:`psg._psg_io` (Rust, PyO3).
 """
-from importlib.metadata import PackageNotFoundError, version as _version
+
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _version
 
 try:
     __version__ = _version("psg")
 except PackageNotFoundError:  # running from a source tree without install
     __version__ = "0.0.0+unknown"
-
 
 
 class PsgError(Exception):

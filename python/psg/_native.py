@@ -9,14 +9,16 @@ use it, inside :func:`needs_native`, so a missing or stale build names what to d
     with needs_native("random guided warping (DTW)"):
         from psg._psg_io import dtw_batch
 """
+
 from __future__ import annotations
 
 from contextlib import contextmanager
 from typing import Iterator
 
 NATIVE_MODULE = "psg._psg_io"
-INSTALL_HINT = ("build it from the source tree with `pip install -e .` or `make dev` "
-                "(both need a Rust toolchain; see README.md)")
+INSTALL_HINT = (
+    "build it from the source tree with `pip install -e .` or `make dev` (both need a Rust toolchain; see README.md)"
+)
 
 
 class NativeModuleMissing(ImportError):
@@ -52,8 +54,11 @@ def needs_native(what: str) -> Iterator[None]:
         if sys.modules.get(NATIVE_MODULE) is not None:  # the module loaded, but lacks a name: an old build
             raise NativeModuleMissing(
                 f"{what} needs a newer build of the native extension {NATIVE_MODULE} than the one installed "
-                f"({exc}); rebuild it: {INSTALL_HINT}", name=NATIVE_MODULE) from None
+                f"({exc}); rebuild it: {INSTALL_HINT}",
+                name=NATIVE_MODULE,
+            ) from None
         raise NativeModuleMissing(
             f"{what} needs the native extension {NATIVE_MODULE}, which is not available here ({exc}); "
             f"{INSTALL_HINT}. Training, generation, evaluation and the metrics do not need it.",
-            name=NATIVE_MODULE) from None
+            name=NATIVE_MODULE,
+        ) from None

@@ -2,6 +2,7 @@
 
 Each area keeps its own section headed ``# --- <area> ---``; edit only yours.
 """
+
 from __future__ import annotations
 
 import os
@@ -51,7 +52,6 @@ def dtw_batch(
 # Raised by every part of the native module. PsgError is psg.PsgError, the root of
 # every psg exception (the Python layers' too). DeviceTimeout is also a TimeoutError,
 # DeviceDisconnected a ConnectionError, ConfigError and SafetyError ValueErrors.
-
 
 class ProtocolError(PsgError):
     """A frame or reply that violates protocol v1 (bad CRC, malformed, NACK)."""
@@ -312,7 +312,8 @@ class Sampler:
         mocap: str | ExternalFeed | None = None,  # natnet://HOST[:PORT], or a feed
         buffer_rows: int = 100_000,  # rows kept for read(); beyond, new rows are dropped and counted
         heartbeat: bool = True,
-        realtime_priority: int | None = None,  # opt-in SCHED_FIFO 1-99 for the sampler thread; refused quietly without privilege
+        realtime_priority: int
+        | None = None,  # opt-in SCHED_FIFO 1-99 for the sampler thread; refused quietly without privilege
     ) -> Sampler: ...
     @staticmethod
     def synthetic(
@@ -362,7 +363,9 @@ class ExternalFeed:
     def push(self, values: Sequence[float], *, saturated: bool = False, fault: bool = False) -> None:
         """One value per channel (NaN = missing). ConfigError (nothing stored) on a wrong
         count or an infinite value; DeviceDisconnected after ``close()``."""
-    def count(self, *, malformed: int = 0, gaps: int = 0, crc_errors: int = 0, duplicates: int = 0, reordered: int = 0) -> None:
+    def count(
+        self, *, malformed: int = 0, gaps: int = 0, crc_errors: int = 0, duplicates: int = 0, reordered: int = 0
+    ) -> None:
         """Add to the reader's error counters (shown in the sampler's per-source stats)."""
     def disconnected(self) -> None:
         """The reader lost its link: rows are flagged disconnected until the next push."""
@@ -444,8 +447,15 @@ def virtual_sampler(
     ``psg.sim.run_virtual`` for every row at once. A bad shape or ``hold_ticks`` raises
     ConfigError, an unsafe row SafetyError naming it."""
 
-def plant_run(steps: int, *, config: str | os.PathLike[str] | None = None, seed: int = 0,
-              robot: str = "psg", behaviour: str = "free", duty: float = 0.6) -> float:
+def plant_run(
+    steps: int,
+    *,
+    config: str | os.PathLike[str] | None = None,
+    seed: int = 0,
+    robot: str = "psg",
+    behaviour: str = "free",
+    duty: float = 0.6,
+) -> float:
     """Step the plant alone (benchmark); returns the plant seconds simulated."""
 
 def default_config_toml() -> str:
@@ -474,7 +484,9 @@ class NetFtCanDecoder:
     """Pairs the Net F/T CAN short answer frames (base+5: Fx Tx Fy Ty; base+6:
     Fz Tz status sample#, int16 LE) into samples, counting bad frames and gaps."""
 
-    def __new__(cls, base_id: int, *, counts_per_force: float = 32.0, counts_per_torque: float = 1000.0) -> NetFtCanDecoder: ...
+    def __new__(
+        cls, base_id: int, *, counts_per_force: float = 32.0, counts_per_torque: float = 1000.0
+    ) -> NetFtCanDecoder: ...
     @property
     def base_id(self) -> int: ...
     def request(self) -> tuple[int, bytes]:

@@ -1,4 +1,5 @@
 """``python -m psg.evaluate``: entry point; the code is :mod:`psg.gan.evaluate`."""
+
 import sys
 
 from psg.gan.evaluate import main

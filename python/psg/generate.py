@@ -1,4 +1,5 @@
 """``python -m psg.generate``: entry point; the code is :mod:`psg.gan.generate`."""
+
 import sys
 
 from psg.gan.generate import main

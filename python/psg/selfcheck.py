@@ -1,4 +1,5 @@
 """``python -m psg.selfcheck``: a short check that the native bridge loads and works."""
+
 from __future__ import annotations
 
 import sys

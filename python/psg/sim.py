@@ -18,6 +18,7 @@ lines on stdin change the scenario: ``behaviour tip`` / ``behaviour free``.
 
 :func:`run_virtual` is the same rig in virtual time, read to the end (benchmarks, tests).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,9 +40,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--robot", choices=["psg", "psf"], default="psg", help="3-finger gripper or single finger")
     p.add_argument("--tcp-port", type=int, help="also serve the PSoC link on 127.0.0.1:PORT (0 = free port)")
     p.add_argument("--link", help="stable symlink to the current pty (survives a disconnect fault)")
-    p.add_argument("--faults", default="{}", help='JSON object of [faults] keys, e.g. \'{"drop_rate": 0.01}\'')
-    p.add_argument("--standard-ports", action="store_true",
-                   help="use the instruments' own ports (RDT 49152, socketcand 29536, NatNet 1510) instead of free ones")
+    p.add_argument("--faults", default="{}", help="JSON object of [faults] keys, e.g. '{\"drop_rate\": 0.01}'")
+    p.add_argument(
+        "--standard-ports",
+        action="store_true",
+        help="use the instruments' own ports (RDT 49152, socketcand 29536, NatNet 1510) instead of free ones",
+    )
     p.add_argument("--print-config", action="store_true", help="print the default config file and exit")
     return p.parse_args(argv)
 
@@ -70,10 +74,18 @@ def run_virtual(duties: Any, *, loadcell: bool = False, mocap: bool = False, **k
     out["values"] = np.concatenate([p["values"].reshape(-1, k) for p in parts]) if parts else np.empty((0, k))
     out["overruns"] = sampler.stats()["overruns"]
     return out
+
+
 def collect_args(endpoints: dict[str, Any]) -> list[str]:
     """The psg-collect flags that record from this emulator (its sources need their URL schemes)."""
-    return ["--port", str(endpoints["psoc"]), "--loadcell", f"rdt://{endpoints['rdt']}",
-            "--mocap", f"natnet://{endpoints['natnet']}"]
+    return [
+        "--port",
+        str(endpoints["psoc"]),
+        "--loadcell",
+        f"rdt://{endpoints['rdt']}",
+        "--mocap",
+        f"natnet://{endpoints['natnet']}",
+    ]
 
 
 def _watch_stdin(emulator: Any, stop: threading.Event) -> None:
@@ -106,9 +118,16 @@ def main(argv: list[str] | None = None) -> int:
         faults = json.loads(args.faults)
         if not isinstance(faults, dict):
             raise ValueError("--faults must be a JSON object")
-        emulator = Emulator(args.config, seed=args.seed, robot=args.robot, behaviour=args.behaviour,
-                            faults=faults, tcp_port=args.tcp_port, symlink=args.link,
-                            standard_ports=args.standard_ports)
+        emulator = Emulator(
+            args.config,
+            seed=args.seed,
+            robot=args.robot,
+            behaviour=args.behaviour,
+            faults=faults,
+            tcp_port=args.tcp_port,
+            symlink=args.link,
+            standard_ports=args.standard_ports,
+        )
         emulator.start()
     except (ConfigError, ValueError, OSError) as e:
         print(f"psg.sim: {e}", file=sys.stderr)
@@ -119,10 +138,13 @@ def main(argv: list[str] | None = None) -> int:
     endpoints = dict(emulator.endpoints(), seed=args.seed, behaviour=args.behaviour, pid=os.getpid())
     endpoints["collect_args"] = collect_args(endpoints)
     print(json.dumps(endpoints), flush=True)
-    print(f"psg.sim: {args.robot} rig ({args.behaviour}) on {endpoints['psoc']}; load cell rdt {endpoints['rdt']}, "
-          f"socketcand {endpoints['socketcand']} (id {endpoints['can_base_id']:#x}); mocap natnet {endpoints['natnet']}. "
-          f"Record from it with: psg-collect {' '.join(endpoints['collect_args'])} --scenario osc-free --duration 60 "
-          "--out data/sim. Ctrl-C stops.", flush=True)
+    print(
+        f"psg.sim: {args.robot} rig ({args.behaviour}) on {endpoints['psoc']}; load cell rdt {endpoints['rdt']}, "
+        f"socketcand {endpoints['socketcand']} (id {endpoints['can_base_id']:#x}); mocap natnet {endpoints['natnet']}. "
+        f"Record from it with: psg-collect {' '.join(endpoints['collect_args'])} --scenario osc-free --duration 60 "
+        "--out data/sim. Ctrl-C stops.",
+        flush=True,
+    )
     threading.Thread(target=_watch_stdin, args=(emulator, stop), daemon=True).start()
     while not stop.wait(0.5):
         pass

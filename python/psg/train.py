@@ -1,4 +1,5 @@
 """``python -m psg.train``: entry point; the code is :mod:`psg.gan.train`."""
+
 import sys
 
 from psg.gan.train import main

@@ -23,6 +23,7 @@ Sigmas are the reference's, which are relative to data in [-1, 1]; psg windows a
 min-max scaled to [0, 1], so :func:`apply` transforms a [-1, 1] copy and maps back
 (``unit_interval=True``).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -85,7 +86,12 @@ def _method(name: str, ctx: AugmentContext) -> Callable[[np.ndarray, np.random.G
             x, ctx.labels, rng, ctx.dtw_channels, episode=ctx.episode, start=ctx.start, reference_compat=compat
         ),
         "spawner": lambda x, rng: spawner(
-            x, ctx.labels, rng, dtw_channels=ctx.dtw_channels, episode=ctx.episode, start=ctx.start,
+            x,
+            ctx.labels,
+            rng,
+            dtw_channels=ctx.dtw_channels,
+            episode=ctx.episode,
+            start=ctx.start,
             reference_compat=compat,
         ),
     }

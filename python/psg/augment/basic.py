@@ -4,6 +4,7 @@ All take windows ``x`` of shape (N, T, C) and a ``numpy.random.Generator`` and r
 a new array of the same shape; the input is never modified. The reference's sigmas
 are relative to data scaled to [-1, 1] (see :func:`psg.augment.apply`).
 """
+
 from __future__ import annotations
 
 from typing import Mapping, Sequence

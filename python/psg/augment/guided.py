@@ -10,6 +10,7 @@ Stride-1 windows of one episode overlap, so a partner can be nearly the sample
 itself: pass ``episode`` and ``start`` to exclude partners from the same episode
 that start fewer than T steps away.
 """
+
 from __future__ import annotations
 
 import math
@@ -44,7 +45,7 @@ def _labels(labels: Sequence[object] | np.ndarray, n: int) -> np.ndarray:
 def pick_partners(
     labels: np.ndarray,
     rng: np.random.Generator,
-    forbidden: "callable | None" = None,
+    forbidden: callable | None = None,
     reference_compat: bool = False,
 ) -> np.ndarray:
     """For each sample, a uniformly drawn other sample of its class; -1 where none exists.
@@ -194,4 +195,3 @@ def spawner(
         mean = 0.5 * (x[owner, own_idx] + x[mate_owner, mate_idx])  # (M, C)
         out[rows] = resample_flat(mean, offsets, length)
     return jitter(out, rng, sigma)
-

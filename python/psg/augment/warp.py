@@ -6,6 +6,7 @@ stay synchronised: a force still belongs to the flex reading at the same step. T
 reference draws one curve per channel (channels de-synchronise); that is
 ``per_channel=True``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -62,9 +63,7 @@ def resample_flat(values: np.ndarray, offsets: np.ndarray, length: int) -> np.nd
     return y0 + frac[:, :, None] * (y1 - y0)
 
 
-def warp_curves(
-    rng: np.random.Generator, n: int, length: int, sigma: float, knot: int, monotone: bool
-) -> np.ndarray:
+def warp_curves(rng: np.random.Generator, n: int, length: int, sigma: float, knot: int, monotone: bool) -> np.ndarray:
     """``n`` warp curves (n, length): sample positions that output steps 0..T-1 read from."""
     steps = np.arange(length, dtype=np.float64)
     knots = np.linspace(0.0, length - 1.0, knot + 2)  # interior knots + both ends

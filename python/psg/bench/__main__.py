@@ -1,4 +1,5 @@
 """Dispatch ``python -m psg.bench NAME ...`` to ``psg.bench.NAME.main(argv)``."""
+
 from __future__ import annotations
 
 import importlib

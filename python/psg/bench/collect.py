@@ -10,6 +10,7 @@
   ``emulator_cpu_percent_of_core`` is the emulator's own share. Without the native
   bridge it is reported as null with the reason.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -69,8 +70,13 @@ def bench_cpu(tmp: Path, seconds: float) -> dict[str, Any]:
         return {"cpu_note": f"native module missing: {e}"}
     if not (hasattr(_psg_io, "Sampler") and hasattr(_psg_io, "Emulator")):
         return {"cpu_note": "the native bridge has no Sampler/Emulator yet; not measurable"}
-    sim = subprocess.Popen([sys.executable, "-m", "psg.sim"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                           stderr=subprocess.DEVNULL, text=True)
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "psg.sim"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     try:
         line = sim.stdout.readline() if sim.stdout else ""
         if not line:
@@ -78,9 +84,24 @@ def bench_cpu(tmp: Path, seconds: float) -> dict[str, Any]:
         ep = json.loads(line)
         root = tmp / "cpu"
         samples = max(int(seconds * 10), 1)
-        cmd = [sys.executable, "-m", "psg.collect", "--port", ep["psoc"], "--loadcell", f"rdt://{ep['rdt']}",
-               "--mocap", f"natnet://{ep['natnet']}", "--scenario", "osc-tip", "--samples", str(samples),
-               "--out", str(root), "--quiet"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "psg.collect",
+            "--port",
+            ep["psoc"],
+            "--loadcell",
+            f"rdt://{ep['rdt']}",
+            "--mocap",
+            f"natnet://{ep['natnet']}",
+            "--scenario",
+            "osc-tip",
+            "--samples",
+            str(samples),
+            "--out",
+            str(root),
+            "--quiet",
+        ]
         t_start = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         journal, saved = root / "journal" / "episode_000000.psgj", root / "data" / "episode_000000.parquet"
@@ -146,8 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(result))
     else:
-        from psg.util.console import console
         from rich.table import Table
+
+        from psg.util.console import console
 
         t = Table("metric", "value", title="psg-collect / dataset")
         t.add_row("cpu % of one core at 10 Hz", "n/a" if cpu is None else f"{cpu:.2f} (target < 5)")

@@ -13,6 +13,7 @@ Both decoders' outputs are compared on the shared prefix (``agree``). Reported
 figures are medians of ``--repeats`` runs. Targets (issue 2): ``rust_frames_per_s``
 >= 2e6 and ``ratio`` >= 50.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -39,9 +40,20 @@ def make_stream(frames: int, seed: int = 0) -> bytes:
     out = bytearray()
     for i in range(frames):
         c = counts[i].tolist()
-        out += encode_message({"type": "SAMPLE", "seq": i & 0xFFFF, "t_us": (i * 100_000) & 0xFFFFFFFF,
-                               "n_channels": N_CHANNELS, "flags": 0, "supply": int(supply[i]),
-                               "pressure": c[0], "flex": c[1], "monitor": c[2], "duty": c[3]})
+        out += encode_message(
+            {
+                "type": "SAMPLE",
+                "seq": i & 0xFFFF,
+                "t_us": (i * 100_000) & 0xFFFFFFFF,
+                "n_channels": N_CHANNELS,
+                "flags": 0,
+                "supply": int(supply[i]),
+                "pressure": c[0],
+                "flex": c[1],
+                "monitor": c[2],
+                "duty": c[3],
+            }
+        )
     return bytes(out)
 
 
@@ -96,12 +108,12 @@ class PythonDecoder:
                 continue
             flags, supply = struct.unpack_from("<BH", raw, 9)
             v = struct.unpack_from(f"<{4 * n}H", raw, 12)
-            out.append((seq, t_us, flags, supply, v[:n], v[n:2 * n], v[2 * n:3 * n], v[3 * n:]))
+            out.append((seq, t_us, flags, supply, v[:n], v[n : 2 * n], v[2 * n : 3 * n], v[3 * n :]))
         return out
 
 
 def _chunks(data: bytes, size: int) -> list[bytes]:
-    return [data[i:i + size] for i in range(0, len(data), size)]
+    return [data[i : i + size] for i in range(0, len(data), size)]
 
 
 def time_rust(stream: bytes, chunk: int) -> tuple[float, dict[str, Any]]:
@@ -131,8 +143,12 @@ def outputs_agree(rust_outs: list[dict[str, Any]], py_rows: list[tuple]) -> bool
     seq = np.concatenate([o["seq"] for o in rust_outs])[:n]
     pressure = np.concatenate([o["pressure"] for o in rust_outs])[:n]
     duty = np.concatenate([o["duty"] for o in rust_outs])[:n]
-    return (len(seq) == n and seq.tolist() == [r[0] for r in py_rows]
-            and pressure.tolist() == [list(r[4]) for r in py_rows] and duty.tolist() == [list(r[7]) for r in py_rows])
+    return (
+        len(seq) == n
+        and seq.tolist() == [r[0] for r in py_rows]
+        and pressure.tolist() == [list(r[4]) for r in py_rows]
+        and duty.tolist() == [list(r[7]) for r in py_rows]
+    )
 
 
 def run(frames: int, python_frames: int, repeats: int, chunk: int) -> dict[str, Any]:
@@ -173,7 +189,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m psg.bench decode")
     p.add_argument("--json", action="store_true", help="print exactly one JSON object")
     p.add_argument("--frames", type=int, default=200_000, help="SAMPLE frames in the stream (Rust decodes all)")
-    p.add_argument("--python-frames", type=int, default=20_000, help="frames of the same stream the Python decoder times")
+    p.add_argument(
+        "--python-frames", type=int, default=20_000, help="frames of the same stream the Python decoder times"
+    )
     p.add_argument("--repeats", type=int, default=5, help="timing runs; medians are reported")
     p.add_argument("--chunk", type=int, default=4096, help="bytes per read fed to each decoder")
     a = p.parse_args(argv)
@@ -183,11 +201,17 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(r))
         return 0
-    from psg.util.console import console
     from rich.table import Table
 
-    t = Table("metric", "Rust (psg_io)", "pure Python", title=f"protocol v1 stream decode: SAMPLE, {N_CHANNELS} channels, "
-              f"{r['bytes_per_frame']} B/frame, {a.chunk} B reads, median of {a.repeats}")
+    from psg.util.console import console
+
+    t = Table(
+        "metric",
+        "Rust (psg_io)",
+        "pure Python",
+        title=f"protocol v1 stream decode: SAMPLE, {N_CHANNELS} channels, "
+        f"{r['bytes_per_frame']} B/frame, {a.chunk} B reads, median of {a.repeats}",
+    )
     t.add_row("frames decoded", f"{r['frames']:,}", f"{r['python_frames']:,}")
     t.add_row("frames / s", f"{r['rust_frames_per_s']:,} (target >= 2,000,000)", f"{r['python_frames_per_s']:,}")
     t.add_row("MB / s", f"{r['rust_mb_per_s']}", f"{r['python_mb_per_s']}")

@@ -10,6 +10,7 @@
   gripper-shaped windows (T = 50, the gripper layout's features, 4 scenario classes).
 Targets (issue 6): ``us_per_pair`` <= 10 and ``ratio`` >= 10.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -56,16 +57,20 @@ def bench_dtw_python(pairs: int) -> tuple[dict[str, Any], str | None]:
     from psg._psg_io import dtw
 
     a, b = _pairs(pairs)
-    kwargs = dict(step_pattern=symmetric1, window_type="sakoechiba", window_args={"window_size": BAND},
-                  dist_method="euclidean")
+    kwargs = dict(
+        step_pattern=symmetric1, window_type="sakoechiba", window_args={"window_size": BAND}, dist_method="euclidean"
+    )
     t0 = time.perf_counter()
     results = [oracle(b[k], a[k], **kwargs) for k in range(pairs)]
     us = (time.perf_counter() - t0) / pairs * 1e6
     equal = 0
     for k, res in enumerate(results):
         d, p_idx, s_idx = dtw(a[k], b[k], window=BAND, return_path=True)
-        equal += bool(np.array_equal(p_idx, res.index2) and np.array_equal(s_idx, res.index1)
-                      and abs(d - res.distance) <= 1e-9 * max(1.0, d))
+        equal += bool(
+            np.array_equal(p_idx, res.index2)
+            and np.array_equal(s_idx, res.index1)
+            and abs(d - res.distance) <= 1e-9 * max(1.0, d)
+        )
     return {"dtw_python_us_per_pair": us, "paths_equal": equal, "paths_compared": pairs}, None
 
 
@@ -113,12 +118,18 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(result))
         return 0
-    from psg.util.console import console
     from rich.table import Table
 
-    t = Table("metric", "psg (Rust)", "dtw-python", title=f"DTW, T={LENGTH}, {CHANNELS} channels, band {BAND}, with path")
-    t.add_row("µs / pair (batch, median)", f"{native['us_per_pair']:.2f} (target <= 10)",
-              "n/a" if ref is None else f"{ref:.1f}")
+    from psg.util.console import console
+
+    t = Table(
+        "metric", "psg (Rust)", "dtw-python", title=f"DTW, T={LENGTH}, {CHANNELS} channels, band {BAND}, with path"
+    )
+    t.add_row(
+        "µs / pair (batch, median)",
+        f"{native['us_per_pair']:.2f} (target <= 10)",
+        "n/a" if ref is None else f"{ref:.1f}",
+    )
     t.add_row("µs / pair (batch, best)", f"{native['us_per_pair_min']:.2f}", "")
     t.add_row("µs / pair (one call each)", f"{native['us_per_pair_single']:.2f}", "")
     t.add_row("speed-up", "n/a" if ref is None else f"{result['ratio']:.1f}x (target >= 10)", "")

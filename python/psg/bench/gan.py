@@ -13,6 +13,7 @@ its own forward pass, as the protocol is written) and ``fast`` (the fused joint 
 graph-free supervised step of ``psg.gan.train.Trainer``, same losses); ``speedup`` is their ratio per
 phase. ``--presets`` also accepts ``cpu`` (the CPU preset).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -36,18 +37,36 @@ def measure(model: str, preset: str, steps: int, features: int, device: str) -> 
     rng = np.random.default_rng(0)
     trainers: dict[str, Trainer] = {}
     for variant in ("reference", "fast"):
-        cfg = make_config(model, preset, data="memory", out="", device=device, checkpoint_every=0,
-                          fast_step=variant == "fast", holdout=0.0, early_stop=False)
+        cfg = make_config(
+            model,
+            preset,
+            data="memory",
+            out="",
+            device=device,
+            checkpoint_every=0,
+            fast_step=variant == "fast",
+            holdout=0.0,
+            early_stop=False,
+        )
         n = max(4 * cfg.batch_size, 64)
         labels = rng.integers(0, 4, n) if model == "cttgan" else None
-        data = WindowSet(rng.random((n, cfg.seq_len, features), dtype=np.float32), [f"f{i}" for i in range(features)],
-                         labels=labels, label_names=["a", "b", "c", "d"] if labels is not None else [],
-                         source="random")
+        data = WindowSet(
+            rng.random((n, cfg.seq_len, features), dtype=np.float32),
+            [f"f{i}" for i in range(features)],
+            labels=labels,
+            label_names=["a", "b", "c", "d"] if labels is not None else [],
+            source="random",
+        )
         trainers[variant] = Trainer(cfg, data)
     cfg, trainer = trainers["fast"].cfg, trainers["fast"]
-    out: dict[str, Any] = {"preset": preset, "seq_len": cfg.seq_len, "batch_size": cfg.batch_size,
-                           "features": features, "parameters": sum(p.numel() for p in trainer.model.parameters()),
-                           "timed_steps": steps}
+    out: dict[str, Any] = {
+        "preset": preset,
+        "seq_len": cfg.seq_len,
+        "batch_size": cfg.batch_size,
+        "features": features,
+        "parameters": sum(p.numel() for p in trainer.model.parameters()),
+        "timed_steps": steps,
+    }
     warm_up = 1 if preset == "tiny" or device.startswith("cuda") else 0  # CUDA's first step sets kernels up
     full_run_s = {"reference": 0.0, "fast": 0.0}
     for i, phase in enumerate(PHASES):
@@ -66,7 +85,9 @@ def measure(model: str, preset: str, steps: int, features: int, device: str) -> 
             rate = 1.0 / statistics.median(ts)
             out.setdefault(variant, {})[f"{phase}_steps_per_s"] = rate
             full_run_s[variant] += cfg.iterations / rate
-        out.setdefault("speedup", {})[phase] = out["fast"][f"{phase}_steps_per_s"] / out["reference"][f"{phase}_steps_per_s"]
+        out.setdefault("speedup", {})[phase] = (
+            out["fast"][f"{phase}_steps_per_s"] / out["reference"][f"{phase}_steps_per_s"]
+        )
     for variant, secs in full_run_s.items():
         out[variant]["full_run_estimate_h"] = secs / 3600
     out.update({f"{ph}_steps_per_s": out["fast"][f"{ph}_steps_per_s"] for ph in PHASES})  # the default variant
@@ -93,7 +114,12 @@ def main(argv: list[str] | None = None) -> int:
             name = DEFAULT_PRESET[model] if preset == "paper" else preset
             steps = a.steps if preset == "tiny" else a.paper_steps
             r = measure(model, name, steps, a.features, a.device)
-            res.setdefault(model, {})[preset] = {**r, "threads": a.threads, "device": a.device, "torch": torch.__version__}
+            res.setdefault(model, {})[preset] = {
+                **r,
+                "threads": a.threads,
+                "device": a.device,
+                "torch": torch.__version__,
+            }
     if a.json:
         print(json.dumps(res))
         return 0
@@ -108,8 +134,15 @@ def main(argv: list[str] | None = None) -> int:
             r = res[model][preset]
             for variant in ("reference", "fast"):
                 v = r[variant]
-                t.add_row(model, r["preset"], f"{r['seq_len']} x {r['batch_size']}", f"{r['parameters']:,}", variant,
-                          *(f"{v[f'{ph}_steps_per_s']:.2f}" for ph in PHASES), f"{v['full_run_estimate_h']:.1f} h")
+                t.add_row(
+                    model,
+                    r["preset"],
+                    f"{r['seq_len']} x {r['batch_size']}",
+                    f"{r['parameters']:,}",
+                    variant,
+                    *(f"{v[f'{ph}_steps_per_s']:.2f}" for ph in PHASES),
+                    f"{v['full_run_estimate_h']:.1f} h",
+                )
             t.add_row("", "", "", "", "speedup", *(f"{r['speedup'][ph]:.2f}x" for ph in PHASES), "")
     Console().print(t)
     return 0

@@ -14,6 +14,7 @@ Prints one JSON object (``--json``): ``data``, ``model``, ``budget_minutes``, ``
 ...}, ``snapshots`` [{minutes, step, quality, discriminative, predictive}], ``time_s`` (where the training
 time went), ``published``. It is also written to ``OUT/results.json``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -43,13 +44,12 @@ TARGETS = {"sines": (0.05, 0.10), "stocks": (0.10, 0.040)}  # issue 10's targets
 def score(run_or_file: Path, real: WindowSet, runs: int, a: argparse.Namespace) -> dict[str, Any]:
     """The TimeGAN-protocol scores of one checkpoint, on as many synthetic windows as there are real ones."""
     gen = load_run(run_or_file, a.device)
-    synthetic = WindowSet(gen.sample_labelled(len(real.windows), seed=a.seed)[0], real.feature_names,
-                          source="generated")
+    synthetic = WindowSet(
+        gen.sample_labelled(len(real.windows), seed=a.seed)[0], real.feature_names, source="generated"
+    )
     r, s = prepare(real, synthetic, "auto", a.seed)
-    res = evaluate(r, s, runs=runs, seed=a.seed, disc_iterations=a.disc_iterations,
-                   pred_iterations=a.pred_iterations)
-    return {k: res[k] for k in ("discriminative", "predictive", "marginal", "autocorrelation", "correlation",
-                                "wall_s")}
+    res = evaluate(r, s, runs=runs, seed=a.seed, disc_iterations=a.disc_iterations, pred_iterations=a.pred_iterations)
+    return {k: res[k] for k in ("discriminative", "predictive", "marginal", "autocorrelation", "correlation", "wall_s")}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -58,7 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model", default="ttgan", choices=("timegan", "ttgan"))
     p.add_argument("--budget-minutes", type=float, default=15.0, help="wall-time budget of the training")
     p.add_argument("--preset", default="cpu", choices=sorted(PRESETS))
-    p.add_argument("--snapshots", type=float, nargs="*", default=[2, 5, 10], help="also score the best-so-far at these minutes")
+    p.add_argument(
+        "--snapshots", type=float, nargs="*", default=[2, 5, 10], help="also score the best-so-far at these minutes"
+    )
     p.add_argument("--runs", type=int, default=2, help="metric repetitions of the final model (papers: 10 / 5)")
     p.add_argument("--snapshot-runs", type=int, default=1, help="metric repetitions of each snapshot")
     p.add_argument("--disc-iterations", type=int, default=2000, help="protocol: 2000")
@@ -78,8 +80,18 @@ def main(argv: list[str] | None = None) -> int:
     run_dir = out / "run"
     shutil.rmtree(run_dir, ignore_errors=True)
     snaps = sorted(m for m in a.snapshots if m < a.budget_minutes)
-    cfg = make_config(a.model, a.preset, data=a.data, out=str(run_dir), budget_minutes=a.budget_minutes,
-                      snapshot_minutes=snaps, seed=a.seed, threads=a.threads, device=a.device, checkpoint_every=0)
+    cfg = make_config(
+        a.model,
+        a.preset,
+        data=a.data,
+        out=str(run_dir),
+        budget_minutes=a.budget_minutes,
+        snapshot_minutes=snaps,
+        seed=a.seed,
+        threads=a.threads,
+        device=a.device,
+        checkpoint_every=0,
+    )
     t0 = time.perf_counter()
     train(cfg, data=train_data, progress=False)
     train_s = time.perf_counter() - t0
@@ -91,21 +103,51 @@ def main(argv: list[str] | None = None) -> int:
         st = checkpoint.load(f)
         s = score(f, real, a.snapshot_runs, a)
         q = st["train_state"].get("best_score")  # inf: no score yet (the snapshot is the model of that moment)
-        snapshots.append({"minutes": m, "step": st["step"], "quality": q if q is not None and q < float("inf") else None,
-                          "discriminative": s["discriminative"], "predictive": s["predictive"]})
-    snapshots.append({"minutes": a.budget_minutes, "step": summary["best_step"], "quality": summary["best_score"],
-                      "discriminative": final["discriminative"], "predictive": final["predictive"]})
+        snapshots.append(
+            {
+                "minutes": m,
+                "step": st["step"],
+                "quality": q if q is not None and q < float("inf") else None,
+                "discriminative": s["discriminative"],
+                "predictive": s["predictive"],
+            }
+        )
+    snapshots.append(
+        {
+            "minutes": a.budget_minutes,
+            "step": summary["best_step"],
+            "quality": summary["best_score"],
+            "discriminative": final["discriminative"],
+            "predictive": final["predictive"],
+        }
+    )
     target = TARGETS.get(name)
-    res = {"data": a.data, "model": a.model, "budget_minutes": a.budget_minutes, "preset": a.preset,
-           "wall_s": time.perf_counter() - t0, "train_s": train_s, "threads": a.threads, "steps": summary["steps"],
-           "stopped": summary["stopped"], "time_s": summary["time_s"], "best_step": summary["best_step"],
-           "best_quality": summary["best_score"], "n_windows": len(real.windows),
-           "discriminative": final["discriminative"], "predictive": final["predictive"],
-           "marginal": final["marginal"], "autocorrelation": final["autocorrelation"],
-           "correlation": final["correlation"], "metrics_runs": a.runs, "snapshots": snapshots,
-           "target": None if target is None else {"discriminative": target[0], "predictive": target[1]},
-           "published": PUBLISHED.get(name, {}), "torch": torch.__version__,
-           "command": "python -m psg.bench gan_quality " + " ".join(argv if argv is not None else sys.argv[1:])}
+    res = {
+        "data": a.data,
+        "model": a.model,
+        "budget_minutes": a.budget_minutes,
+        "preset": a.preset,
+        "wall_s": time.perf_counter() - t0,
+        "train_s": train_s,
+        "threads": a.threads,
+        "steps": summary["steps"],
+        "stopped": summary["stopped"],
+        "time_s": summary["time_s"],
+        "best_step": summary["best_step"],
+        "best_quality": summary["best_score"],
+        "n_windows": len(real.windows),
+        "discriminative": final["discriminative"],
+        "predictive": final["predictive"],
+        "marginal": final["marginal"],
+        "autocorrelation": final["autocorrelation"],
+        "correlation": final["correlation"],
+        "metrics_runs": a.runs,
+        "snapshots": snapshots,
+        "target": None if target is None else {"discriminative": target[0], "predictive": target[1]},
+        "published": PUBLISHED.get(name, {}),
+        "torch": torch.__version__,
+        "command": "python -m psg.bench gan_quality " + " ".join(argv if argv is not None else sys.argv[1:]),
+    }
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps(res, indent=2) + "\n")
     if a.json:
@@ -118,9 +160,13 @@ def main(argv: list[str] | None = None) -> int:
     for col in ("minutes", "step", "quality", "disc", "pred"):
         t.add_column(col)
     for sn in snapshots:
-        t.add_row(f"{sn['minutes']:g}", str(sn["step"]), f"{sn['quality']:.4f}" if sn["quality"] is not None else "-",
-                  f"{sn['discriminative']['mean']:.3f} ± {sn['discriminative']['std']:.3f}",
-                  f"{sn['predictive']['mean']:.3f} ± {sn['predictive']['std']:.3f}")
+        t.add_row(
+            f"{sn['minutes']:g}",
+            str(sn["step"]),
+            f"{sn['quality']:.4f}" if sn["quality"] is not None else "-",
+            f"{sn['discriminative']['mean']:.3f} ± {sn['discriminative']['std']:.3f}",
+            f"{sn['predictive']['mean']:.3f} ± {sn['predictive']['std']:.3f}",
+        )
     for who, (disc, pred) in PUBLISHED.get(name, {}).items():
         t.add_row(who, "published", "", "" if disc is None else f"{disc:.3f}", f"{pred:.3f}")
     Console().print(t)

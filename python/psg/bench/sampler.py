@@ -11,6 +11,7 @@ durations accumulates drift here; an absolute-deadline loop does not.
 ``span_drift_ms`` checks the same from the rows alone. Targets (issue 2): at
 10 Hz p99 <= 0.5 ms and no cumulative drift; at 1 kHz p99 <= 0.2 ms.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,7 +50,9 @@ def run(rate_hz: float, seconds: float, channels: int, fifo: int | None = None) 
     tick = np.concatenate(ticks)
     host = np.concatenate(times)
     period = 1.0 / rate_hz
-    span_drift_ms = float(((host[-1] - host[0]) - (tick[-1] - tick[0]) * period) * 1e3) if len(tick) > 1 else float("nan")
+    span_drift_ms = (
+        float(((host[-1] - host[0]) - (tick[-1] - tick[0]) * period) * 1e3) if len(tick) > 1 else float("nan")
+    )
     target = p99_target_ms(rate_hz)
     return {
         "rate_hz": rate_hz,
@@ -76,8 +79,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rate", type=float, default=10.0, help="tick rate, Hz (1-1000)")
     p.add_argument("--seconds", type=float, default=10.0, help="run time")
     p.add_argument("--channels", type=int, default=19, help="synthetic channels per row (19 = one 3-finger PSoC)")
-    p.add_argument("--fifo", type=int, default=None, metavar="PRIO",
-                   help="opt-in SCHED_FIFO priority 1-99 for the sampler thread (needs CAP_SYS_NICE; falls back quietly)")
+    p.add_argument(
+        "--fifo",
+        type=int,
+        default=None,
+        metavar="PRIO",
+        help="opt-in SCHED_FIFO priority 1-99 for the sampler thread (needs CAP_SYS_NICE; falls back quietly)",
+    )
     a = p.parse_args(argv)
     if not 1 <= a.rate <= 1000 or a.seconds <= 0 or a.channels < 1:
         p.error("--rate must be 1-1000 Hz, --seconds > 0, --channels >= 1")
@@ -85,10 +93,16 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(r))
         return 0
-    from psg.util.console import console
     from rich.table import Table
 
-    t = Table("metric", "value", "target", title=f"sampler at {a.rate:g} Hz for {a.seconds:g} s (MonotonicClock, in-memory source)")
+    from psg.util.console import console
+
+    t = Table(
+        "metric",
+        "value",
+        "target",
+        title=f"sampler at {a.rate:g} Hz for {a.seconds:g} s (MonotonicClock, in-memory source)",
+    )
     t.add_row("rows read", f"{r['rows']:,}", "")
     t.add_row("lateness p50", f"{r['p50_ms']:.3f} ms", "")
     t.add_row("lateness p99", f"{r['p99_ms']:.3f} ms", f"<= {r['p99_target_ms']} ms")

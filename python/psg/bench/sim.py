@@ -8,6 +8,7 @@
 - ``paper_dataset_s``: the projected wall time of 4 scenarios x 12,000 samples
   at 10 Hz (the issue's budget: under 120 s).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -57,8 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(r))
         return 0
-    from psg.util.console import console
     from rich.table import Table
+
+    from psg.util.console import console
 
     t = Table(title="psg.bench sim (emulator, this machine)")
     t.add_column("metric")

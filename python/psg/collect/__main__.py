@@ -1,4 +1,5 @@
 """``python -m psg.collect`` is ``psg-collect``."""
+
 import sys
 
 from .cli import main

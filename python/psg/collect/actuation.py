@@ -5,6 +5,7 @@ commands, and ``to_json`` goes into the episode's metadata so a recording can be
 reproduced. Duties are fractions 0..1 of the PWM period; the sampler still clamps
 against the pressure limit (the first line of defence stays in the bridge).
 """
+
 from __future__ import annotations
 
 import bisect
@@ -105,10 +106,24 @@ def _check_limits(low: float, high: float) -> None:
         raise ValueError(f"duty limits must satisfy 0 <= low <= high <= 1, got {low}, {high}")
 
 
-def make_pattern(actuation: str, *, n_channels: int, seed: int, low: float, high: float, **timing: float) -> OscillatoryPattern | RandomPattern:
+def make_pattern(
+    actuation: str, *, n_channels: int, seed: int, low: float, high: float, **timing: float
+) -> OscillatoryPattern | RandomPattern:
     """``"osc"``/``"oscillatory"`` or ``"rand"``/``"random"`` with limits and timing overrides."""
     if actuation in ("osc", "oscillatory"):
-        return OscillatoryPattern(n_channels=n_channels, low=low, high=high, seed=seed, **{k: v for k, v in timing.items() if k.startswith("period")})
+        return OscillatoryPattern(
+            n_channels=n_channels,
+            low=low,
+            high=high,
+            seed=seed,
+            **{k: v for k, v in timing.items() if k.startswith("period")},
+        )
     if actuation in ("rand", "random"):
-        return RandomPattern(n_channels=n_channels, low=low, high=high, seed=seed, **{k: v for k, v in timing.items() if k.startswith("hold")})
+        return RandomPattern(
+            n_channels=n_channels,
+            low=low,
+            high=high,
+            seed=seed,
+            **{k: v for k, v in timing.items() if k.startswith("hold")},
+        )
     raise ValueError(f"unknown actuation {actuation!r}: expected oscillatory or random")

@@ -29,6 +29,7 @@ Load cell (--loadcell):
   base_id is the box's base CAN ID (default 0x100, the emulator's with --emulate); cpf/cpt
   are its counts per N / N·m (32 / 1000). A box that stops answering leaves the forces
   missing and flagged stale, never interpolated. Real time only (not --virtual-time)."""
+
 from __future__ import annotations
 
 import argparse
@@ -44,10 +45,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from psg import PsgError
-from psg.dataset import DatasetError, DatasetWriter, QualitySpec
 from psg.collect.robots import DEFAULT_ROBOT, ROBOTS, Robot, robot_for_device, sampler_sources
 from psg.collect.robots import robot as robot_named
-
+from psg.dataset import DatasetError, DatasetWriter, QualitySpec
 from psg.util.argtypes import finite_float
 
 from .actuation import make_pattern
@@ -69,37 +69,86 @@ class PortError(PsgError):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="psg-collect", description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="psg-collect",
+        description=__doc__.split("\n\n")[0],
+        epilog=__doc__.split("\n\n", 1)[1],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--port", help="device port: a path (/dev/ttyACM0, a pty) or a URL (socket://HOST:PORT)")
-    src.add_argument("--emulate", action="store_true", help="record from the built-in emulator through the full byte path")
-    p.add_argument("--robot", choices=sorted(ROBOTS), help="psg (3-finger gripper) or psf (single finger); sets the feature layout "
-                   "(default: psg with --emulate; with --port, the robot whose channel count INFO reports)")
-    p.add_argument("--scenario", choices=SCENARIOS + ("all",), required=True, help="actuation x behaviour; 'all' records the four in turn")
+    src.add_argument(
+        "--emulate", action="store_true", help="record from the built-in emulator through the full byte path"
+    )
+    p.add_argument(
+        "--robot",
+        choices=sorted(ROBOTS),
+        help="psg (3-finger gripper) or psf (single finger); sets the feature layout "
+        "(default: psg with --emulate; with --port, the robot whose channel count INFO reports)",
+    )
+    p.add_argument(
+        "--scenario",
+        choices=SCENARIOS + ("all",),
+        required=True,
+        help="actuation x behaviour; 'all' records the four in turn",
+    )
     n = p.add_mutually_exclusive_group()
     n.add_argument("--duration", type=finite_float, metavar="SECONDS", help="episode length in seconds (at --rate)")
     n.add_argument("--samples", type=int, metavar="N", help="episode length in samples (default 12000, the paper's)")
     p.add_argument("--rate", type=finite_float, default=10.0, help="sampling rate, Hz (default 10)")
     p.add_argument("--out", required=True, help="dataset directory")
     p.add_argument("--seed", type=int, default=0, help="seed of the actuation pattern (and the emulator)")
-    p.add_argument("--resume", action="store_true", help="add episodes to an existing dataset (fps, features, calibration must match)")
-    p.add_argument("--max-pressure", type=finite_float, default=290.0, metavar="KPA", help="pressure limit the bridge enforces, kPa gauge (default 290)")
-    p.add_argument("--loadcell", help="rdt://HOST[:PORT] | can:INTERFACE:CHANNEL[@HOST[:PORT]][?...] | none "
-                   "(default with --emulate: the emulator's RDT; see 'Load cell' below)")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="add episodes to an existing dataset (fps, features, calibration must match)",
+    )
+    p.add_argument(
+        "--max-pressure",
+        type=finite_float,
+        default=290.0,
+        metavar="KPA",
+        help="pressure limit the bridge enforces, kPa gauge (default 290)",
+    )
+    p.add_argument(
+        "--loadcell",
+        help="rdt://HOST[:PORT] | can:INTERFACE:CHANNEL[@HOST[:PORT]][?...] | none "
+        "(default with --emulate: the emulator's RDT; see 'Load cell' below)",
+    )
     p.add_argument("--mocap", help="natnet://HOST | none (default with --emulate: the emulator's)")
-    p.add_argument("--calibration", type=Path, help="calibration TOML for the bridge; its hash is stored and checked on --resume")
-    p.add_argument("--virtual-time", action="store_true", help="with --emulate: run in virtual time (as fast as the CPU allows)")
+    p.add_argument(
+        "--calibration", type=Path, help="calibration TOML for the bridge; its hash is stored and checked on --resume"
+    )
+    p.add_argument(
+        "--virtual-time", action="store_true", help="with --emulate: run in virtual time (as fast as the CPU allows)"
+    )
     p.add_argument("--duty-min", type=finite_float, default=0.50, help="lowest commanded duty, fraction (default 0.50)")
-    p.add_argument("--duty-max", type=finite_float, default=0.78, help="highest commanded duty, fraction (default 0.78)")
+    p.add_argument(
+        "--duty-max", type=finite_float, default=0.78, help="highest commanded duty, fraction (default 0.78)"
+    )
     p.add_argument("--period-min", type=finite_float, default=20.0, help="oscillatory: shortest cycle, s")
     p.add_argument("--period-max", type=finite_float, default=60.0, help="oscillatory: longest cycle, s")
     p.add_argument("--hold-min", type=finite_float, default=1.0, help="random: shortest hold of one level, s")
     p.add_argument("--hold-max", type=finite_float, default=5.0, help="random: longest hold, s")
-    p.add_argument("--on-disconnect", choices=["exit", "reconnect"], default="exit",
-                   help="after a lost link: exit (code 5) or reconnect and go on in a new episode (the exit code is still 5)")
-    p.add_argument("--reconnect-timeout", type=finite_float, default=30.0, metavar="SECONDS", help="how long to keep trying to reconnect")
-    p.add_argument("--no-tare", action="store_true", help="do not tare the load cell at the start of each episode (by default: fingers "
-                   "vented, pressure still for 0.5 s, then the RDT or Net F/T CAN bias; recorded in the episode's 'tare')")
+    p.add_argument(
+        "--on-disconnect",
+        choices=["exit", "reconnect"],
+        default="exit",
+        help="after a lost link: exit (code 5) or reconnect and go on in a new episode (the exit code is still 5)",
+    )
+    p.add_argument(
+        "--reconnect-timeout",
+        type=finite_float,
+        default=30.0,
+        metavar="SECONDS",
+        help="how long to keep trying to reconnect",
+    )
+    p.add_argument(
+        "--no-tare",
+        action="store_true",
+        help="do not tare the load cell at the start of each episode (by default: fingers "
+        "vented, pressure still for 0.5 s, then the RDT or Net F/T CAN bias; recorded in the episode's 'tare')",
+    )
     p.add_argument("--quiet", action="store_true", help="no live display; print one JSON summary at the end")
     return p
 
@@ -131,30 +180,44 @@ def _check_source_url(url: str | None, flag: str, schemes: tuple[str, ...], *, c
     if url is None or (can_ok and url.startswith("can:")):
         return
     if not url.startswith(tuple(f"{s}://" for s in schemes)):
-        raise PortError(f"{flag} {url}: expected " + " or ".join(f"{s}://HOST[:PORT]" for s in schemes)
-                        + (" or can:INTERFACE:CHANNEL[@HOST[:PORT]]" if can_ok else "") + " or none")
+        raise PortError(
+            f"{flag} {url}: expected "
+            + " or ".join(f"{s}://HOST[:PORT]" for s in schemes)
+            + (" or can:INTERFACE:CHANNEL[@HOST[:PORT]]" if can_ok else "")
+            + " or none"
+        )
 
 
-def _start_can_loadcell(io: ModuleType, url: str, sampler_rate_hz: float, emulator: dict[str, Any] | None) -> CanLoadCellFeeder:
+def _start_can_loadcell(
+    io: ModuleType, url: str, sampler_rate_hz: float, emulator: dict[str, Any] | None
+) -> CanLoadCellFeeder:
     """Open the Net F/T CAN load cell through python-can and start the thread that pushes
     its readings into an ExternalFeed for the sampler; PortError if it cannot be reached."""
     from psg.peripherals import LOADCELL_CHANNELS, CanLoadCellConfig, CanLoadCellFeeder
 
     defaults: dict[str, Any] = {}
     if emulator is not None:  # with --emulate, what the URL leaves out is the emulator's
-        defaults = {"endpoint": emulator["socketcand"], "channel": emulator["can_bus"], "base_id": emulator["can_base_id"]}
+        defaults = {
+            "endpoint": emulator["socketcand"],
+            "channel": emulator["can_bus"],
+            "base_id": emulator["can_base_id"],
+        }
     try:
         config = CanLoadCellConfig.from_url(url, **defaults)
     except ValueError as e:
         raise PortError(f"--loadcell: {e}") from None
     feed = io.ExternalFeed("loadcell", list(LOADCELL_CHANNELS))
-    feeder = CanLoadCellFeeder(config, feed, rate_hz=config.request_rate_hz or min(500.0, max(50.0, 2 * sampler_rate_hz)))
+    feeder = CanLoadCellFeeder(
+        config, feed, rate_hz=config.request_rate_hz or min(500.0, max(50.0, 2 * sampler_rate_hz))
+    )
     try:
         feeder.start()
     except Exception as e:  # python-can raises its own errors, OSError or ValueError for a bad interface
         where = f" at {config.host}:{config.port}" if config.interface == "socketcand" else ""
-        raise PortError(f"--loadcell {url}: cannot open the python-can bus (interface {config.interface!r}, "
-                        f"channel {config.channel!r}{where}): {type(e).__name__}: {e}") from None
+        raise PortError(
+            f"--loadcell {url}: cannot open the python-can bus (interface {config.interface!r}, "
+            f"channel {config.channel!r}{where}): {type(e).__name__}: {e}"
+        ) from None
     return feeder
 
 
@@ -230,7 +293,12 @@ class Rig:
         a = self.cfg
         # a can: load cell is the feed its python-can thread pushes into (each sampler reads it afresh)
         loadcell = self.can_feeder.feed if self.can_feeder is not None else self.loadcell
-        kw: dict[str, Any] = {"rate_hz": a.rate, "max_pressure_kpa": a.max_pressure, "loadcell": loadcell, "mocap": self.mocap}
+        kw: dict[str, Any] = {
+            "rate_hz": a.rate,
+            "max_pressure_kpa": a.max_pressure,
+            "loadcell": loadcell,
+            "mocap": self.mocap,
+        }
         if a.calibration is not None:
             kw["calibration"] = str(a.calibration)
         try:
@@ -289,8 +357,10 @@ class VirtualRig:
         self.cfg = cfg
         for flag, url in (("--loadcell", cfg.loadcell), ("--mocap", cfg.mocap)):
             if _none(url) is not None:
-                raise PortError(f"{flag} {url}: with --virtual-time only the emulator's own (default) or none"
-                                + (" (python-can cannot be stepped in virtual time)" if url.startswith("can:") else ""))
+                raise PortError(
+                    f"{flag} {url}: with --virtual-time only the emulator's own (default) or none"
+                    + (" (python-can cannot be stepped in virtual time)" if url.startswith("can:") else "")
+                )
         self.loadcell = cfg.loadcell != "none"
         self.mocap = cfg.mocap != "none"
         self.robot: Robot = robot_named(cfg.robot or DEFAULT_ROBOT)
@@ -304,8 +374,17 @@ class VirtualRig:
     def episode_sampler(self, behaviour: str, pattern: Any, target: int, seed: int) -> Any:
         a = self.cfg
         duties = np.array([pattern.duty_at(k / a.rate) for k in range(target)])
-        kw: dict[str, Any] = {"seed": seed, "robot": self.robot.name, "behaviour": behaviour, "rate_hz": a.rate, "ticks": target,
-                              "loadcell": self.loadcell, "mocap": self.mocap, "max_pressure_kpa": a.max_pressure, "tare": not a.no_tare}
+        kw: dict[str, Any] = {
+            "seed": seed,
+            "robot": self.robot.name,
+            "behaviour": behaviour,
+            "rate_hz": a.rate,
+            "ticks": target,
+            "loadcell": self.loadcell,
+            "mocap": self.mocap,
+            "max_pressure_kpa": a.max_pressure,
+            "tare": not a.no_tare,
+        }
         if a.calibration is not None:
             kw["calibration"] = str(a.calibration)
         try:
@@ -322,7 +401,11 @@ class VirtualRig:
         """Each episode's fresh rig starts vented at rest; its RDT bias goes before the first tick."""
         if self.cfg.no_tare or not self.loadcell:
             return {"applied": False, "reason": "--no-tare" if self.cfg.no_tare else "no load cell"}
-        return {"applied": True, "method": "rdt_bias", "when": "before the first tick (virtual time: the rig starts vented, at rest)"}
+        return {
+            "applied": True,
+            "method": "rdt_bias",
+            "when": "before the first tick (virtual time: the rig starts vented, at rest)",
+        }
 
     def reconnect(self, timeout_s: float, stopper: Stopper) -> bool:
         return False  # nothing to lose in memory
@@ -344,7 +427,9 @@ def _install_signals(stopper: Stopper) -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def record(cfg: CollectConfig, rig: Rig | VirtualRig, writer: DatasetWriter, stopper: Stopper, display: LiveDisplay) -> tuple[list[EpisodeResult], int]:
+def record(
+    cfg: CollectConfig, rig: Rig | VirtualRig, writer: DatasetWriter, stopper: Stopper, display: LiveDisplay
+) -> tuple[list[EpisodeResult], int]:
     target, scenarios = cfg.samples, cfg.scenarios
     results: list[EpisodeResult] = []
     lost_link = False  # an episode ended in a disconnect: the exit code says so even after a reconnect
@@ -353,11 +438,22 @@ def record(cfg: CollectConfig, rig: Rig | VirtualRig, writer: DatasetWriter, sto
         remaining = target
         while remaining > 0 and stopper.reason is None:
             seed = cfg.seed + k
-            pattern = make_pattern(actuation, n_channels=rig.robot.n_channels, seed=seed, low=cfg.duty_min, high=cfg.duty_max,
-                                   period_min_s=cfg.period_min, period_max_s=cfg.period_max, hold_min_s=cfg.hold_min, hold_max_s=cfg.hold_max)
+            pattern = make_pattern(
+                actuation,
+                n_channels=rig.robot.n_channels,
+                seed=seed,
+                low=cfg.duty_min,
+                high=cfg.duty_max,
+                period_min_s=cfg.period_min,
+                period_max_s=cfg.period_max,
+                hold_min_s=cfg.hold_min,
+                hold_max_s=cfg.hold_max,
+            )
             sampler = rig.episode_sampler(behaviour, pattern, remaining, seed)
             layout = rig.robot.layout
-            mapper = RowMapper(layout, list(sampler.columns), list(sampler.sources), sampler_sources(rig.robot), rig.robot.n_channels)
+            mapper = RowMapper(
+                layout, list(sampler.columns), list(sampler.sources), sampler_sources(rig.robot), rig.robot.n_channels
+            )
             meta = {
                 "scenario": scenario,
                 "behaviour": behaviour,
@@ -371,7 +467,9 @@ def record(cfg: CollectConfig, rig: Rig | VirtualRig, writer: DatasetWriter, sto
                 "tare": rig.tare(),
             }
             try:
-                res = EpisodeLoop(sampler, writer, mapper, pattern, cfg.rate, remaining, meta, display, stopper, live=rig.live).run()
+                res = EpisodeLoop(
+                    sampler, writer, mapper, pattern, cfg.rate, remaining, meta, display, stopper, live=rig.live
+                ).run()
             finally:
                 rig.end_episode(sampler)
             results.append(res)
@@ -419,8 +517,12 @@ def main(argv: list[str] | None = None) -> int:
         rig = VirtualRig(cfg) if cfg.virtual_time else Rig(cfg)  # the port first: a missing or busy port writes nothing
         cal = calibration_hash(rig.io, cfg.calibration, rig.robot.n_channels)
         quality = QualitySpec(duty_channels=rig.robot.n_channels, sources=tuple(rig.sources), device_time=True)
-        with DatasetWriter(cfg.out, layout=rig.robot.layout, fps=cfg.rate, quality=quality, calibration_hash=cal, resume=cfg.resume) as writer, \
-                LiveDisplay(enabled=not cfg.quiet) as display:
+        with (
+            DatasetWriter(
+                cfg.out, layout=rig.robot.layout, fps=cfg.rate, quality=quality, calibration_hash=cal, resume=cfg.resume
+            ) as writer,
+            LiveDisplay(enabled=not cfg.quiet) as display,
+        ):
             results, code = record(cfg, rig, writer, stopper, display)
     except PortError as e:
         error, code = str(e), EXIT_PORT
@@ -440,12 +542,18 @@ def main(argv: list[str] | None = None) -> int:
     if error:
         print(f"psg-collect: error: {error}", file=sys.stderr)
     if cfg.quiet:
-        print(json.dumps({"exit_code": code, "out": str(cfg.out), "error": error, "episodes": [r.summary() for r in results]}))
+        print(
+            json.dumps(
+                {"exit_code": code, "out": str(cfg.out), "error": error, "episodes": [r.summary() for r in results]}
+            )
+        )
     elif results:
         for r in results:
             s = r.summary()
-            print(f"episode {s['episode_index']} {s['scenario']}: {s['sample_count']} samples, {s['end_reason']}"
-                  f"{'' if s['complete'] else ' (incomplete)'}, vent {s['vented']}, drops {s['drops']}, overruns {s['overruns']}, CRC errors {s['crc_errors']}")
+            print(
+                f"episode {s['episode_index']} {s['scenario']}: {s['sample_count']} samples, {s['end_reason']}"
+                f"{'' if s['complete'] else ' (incomplete)'}, vent {s['vented']}, drops {s['drops']}, overruns {s['overruns']}, CRC errors {s['crc_errors']}"
+            )
     return code
 
 

@@ -5,6 +5,7 @@
 this frozen dataclass. Every check that argv alone can decide happens here, so a usage
 error (exit 2) never leaves a dataset directory behind.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -48,7 +49,7 @@ class CollectConfig:
     no_tare: bool  # skip the load-cell tare (bias) at the start of each episode
 
     @classmethod
-    def from_namespace(cls, a: argparse.Namespace) -> "CollectConfig":
+    def from_namespace(cls, a: argparse.Namespace) -> CollectConfig:
         """The validated config of parsed flags; ``UsageError`` names the first bad one."""
         if a.virtual_time and not a.emulate:
             raise UsageError("--virtual-time needs --emulate")
@@ -61,8 +62,10 @@ class CollectConfig:
         elif a.duration is not None:
             samples = round(a.duration * a.rate)
             if samples < 1:  # 0.01 s at 10 Hz would record nothing and still exit 0
-                raise UsageError(f"--duration {a.duration:g} s at --rate {a.rate:g} Hz is {a.duration * a.rate:g} samples; "
-                                 f"give at least {1 / a.rate:g} s")
+                raise UsageError(
+                    f"--duration {a.duration:g} s at --rate {a.rate:g} Hz is {a.duration * a.rate:g} samples; "
+                    f"give at least {1 / a.rate:g} s"
+                )
         else:
             samples = DEFAULT_SAMPLES
         if not 0 <= a.seed < 2**63:  # the emulator's and the patterns' seeds are unsigned 64-bit
@@ -82,14 +85,28 @@ class CollectConfig:
         if a.calibration is not None and not Path(a.calibration).is_file():
             raise UsageError(f"--calibration {a.calibration}: no such file")
         return cls(
-            port=a.port, emulate=bool(a.emulate), robot=a.robot,
+            port=a.port,
+            emulate=bool(a.emulate),
+            robot=a.robot,
             scenarios=SCENARIOS if a.scenario == "all" else (a.scenario,),
-            samples=int(samples), rate=float(a.rate), out=out, seed=int(a.seed), resume=bool(a.resume),
-            max_pressure=float(a.max_pressure), loadcell=a.loadcell, mocap=a.mocap,
+            samples=int(samples),
+            rate=float(a.rate),
+            out=out,
+            seed=int(a.seed),
+            resume=bool(a.resume),
+            max_pressure=float(a.max_pressure),
+            loadcell=a.loadcell,
+            mocap=a.mocap,
             calibration=None if a.calibration is None else Path(a.calibration),
-            virtual_time=bool(a.virtual_time), duty_min=float(a.duty_min), duty_max=float(a.duty_max),
-            period_min=float(a.period_min), period_max=float(a.period_max),
-            hold_min=float(a.hold_min), hold_max=float(a.hold_max),
-            on_disconnect=a.on_disconnect, reconnect_timeout=float(a.reconnect_timeout), quiet=bool(a.quiet),
+            virtual_time=bool(a.virtual_time),
+            duty_min=float(a.duty_min),
+            duty_max=float(a.duty_max),
+            period_min=float(a.period_min),
+            period_max=float(a.period_max),
+            hold_min=float(a.hold_min),
+            hold_max=float(a.hold_max),
+            on_disconnect=a.on_disconnect,
+            reconnect_timeout=float(a.reconnect_timeout),
+            quiet=bool(a.quiet),
             no_tare=bool(a.no_tare),
         )

@@ -1,4 +1,5 @@
 """The live terminal display of ``psg-collect`` (rich), refreshed a few times a second."""
+
 from __future__ import annotations
 
 import sys
@@ -45,7 +46,7 @@ class LiveDisplay:
         self._task: Any = None
         self._live: Live | None = None
 
-    def __enter__(self) -> "LiveDisplay":
+    def __enter__(self) -> LiveDisplay:
         if self.enabled:
             self._live = Live(self._render(LiveState()), refresh_per_second=4, transient=False)
             self._live.__enter__()
@@ -70,7 +71,9 @@ class LiveDisplay:
     def _render(self, s: LiveState) -> Group:
         if self._task is None:
             self._task = self.progress.add_task(s.episode or "recording", total=max(s.target, 1))
-        self.progress.update(self._task, description=s.episode or "recording", completed=s.samples, total=max(s.target, 1))
+        self.progress.update(
+            self._task, description=s.episode or "recording", completed=s.samples, total=max(s.target, 1)
+        )
         health = Table.grid(padding=(0, 2))
         health.add_row(
             f"rate {s.rate_hz:.2f} Hz",

@@ -11,6 +11,7 @@ The sampler (``psg._psg_io.Sampler``) names its columns ``<source>.<channel>``:
   last value carried forward, and its source bit set;
 - a feature whose source is absent (``--loadcell none``) is NaN and flagged.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -18,6 +19,9 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from psg._psg_io import ROW_FLAGS, duty_columns
+from psg.collect.robots import ROBOTS, sampler_sources
+from psg.dataset.features import FeatureLayout
 from psg.dataset.schema import (
     FLAG_DEVICE_FAULT,
     FLAG_MISSING,
@@ -27,9 +31,6 @@ from psg.dataset.schema import (
     QualitySpec,
     source_stale_flag,
 )
-from psg._psg_io import ROW_FLAGS, duty_columns
-from psg.collect.robots import ROBOTS, sampler_sources
-from psg.dataset.features import FeatureLayout
 
 # The sampler's row-flag bits this module reads, as the bridge defines them (psg_io row_flags).
 SAMPLER_STALE = ROW_FLAGS["STALE"]
@@ -77,7 +78,9 @@ class RowMapper:
         """Features with no sampler column (always NaN, e.g. the forces with --loadcell none)."""
         return [n for n, j in zip(self.layout.names, self._feat_cols) if j < 0]
 
-    def map(self, batch: Mapping[str, Any], commanded: Sequence[float] | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def map(
+        self, batch: Mapping[str, Any], commanded: Sequence[float] | None = None
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """``(features (n, F), quality columns)`` for one ``Sampler.read`` batch, gaps filled."""
         tick = np.asarray(batch["tick"], dtype=np.int64)
         if len(tick) == 0:

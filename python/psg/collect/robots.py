@@ -6,12 +6,13 @@ and the feature layout a recording of it has.
 port is recognised by INFO's channel count unless ``--robot`` names it; a name that
 contradicts INFO is an error, never a silently wrong layout.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from psg.dataset.features import GRIPPER, SINGLE_FINGER, FeatureLayout
 from psg import PsgError
+from psg.dataset.features import GRIPPER, SINGLE_FINGER, FeatureLayout
 
 
 class RobotError(PsgError, ValueError):
@@ -47,14 +48,18 @@ def robot_for_device(n_channels: int, name: str | None = None) -> Robot:
     if name is not None:
         r = robot(name)
         if r.n_channels != n_channels:
-            raise RobotError(f"--robot {name} is a {r.description} with {r.n_channels} channel(s), "
-                             f"but the device's INFO reports {n_channels}")
+            raise RobotError(
+                f"--robot {name} is a {r.description} with {r.n_channels} channel(s), "
+                f"but the device's INFO reports {n_channels}"
+            )
         return r
     matches = [r for r in ROBOTS.values() if r.n_channels == n_channels]
     if len(matches) != 1:
         known = ", ".join(f"{r.name} ({r.n_channels})" for r in ROBOTS.values())
-        raise RobotError(f"the device's INFO reports {n_channels} channel(s); no single known robot has that "
-                         f"many (known: {known}); name one with --robot")
+        raise RobotError(
+            f"the device's INFO reports {n_channels} channel(s); no single known robot has that "
+            f"many (known: {known}); name one with --robot"
+        )
     return matches[0]
 
 

@@ -8,6 +8,7 @@ refreshes the display. It ends an episode on its sample count, on a stop request
 in every case it vents the gripper, waits for the device to report its valves vented,
 and saves what it has.
 """
+
 from __future__ import annotations
 
 import time
@@ -34,8 +35,22 @@ class EpisodeResult:
     device_vent: str | None = None  # "watchdog" or "overpressure" when the board vented by itself
 
     def summary(self) -> dict[str, Any]:
-        keys = ("episode_index", "scenario", "behaviour", "sample_count", "complete", "end_reason", "vented", "drops", "overruns", "crc_errors",
-                "duplicate_frames", "reordered_frames", "rate_hz_achieved", "jitter_p99_ms")
+        keys = (
+            "episode_index",
+            "scenario",
+            "behaviour",
+            "sample_count",
+            "complete",
+            "end_reason",
+            "vented",
+            "drops",
+            "overruns",
+            "crc_errors",
+            "duplicate_frames",
+            "reordered_frames",
+            "rate_hz_achieved",
+            "jitter_p99_ms",
+        )
         return {k: self.entry.get(k) for k in keys}
 
 
@@ -160,11 +175,21 @@ class EpisodeLoop:
             counters = self._counters(base, placeholders, rec.n_rows)
             counters["vented"] = vented
             complete = rec.n_rows >= self.target and not disconnected and not vented_by_device
-            reason = "disconnect" if disconnected else f"device vented ({vented_by_device})" if vented_by_device else (self.stopper.reason or ("sampler stopped" if stopped_itself and not complete else "completed"))
-            self.state.note = {"disconnect": "link lost: episode saved up to the disconnect", "completed": ""}.get(reason, f"stopped by {reason}: saving")
+            reason = (
+                "disconnect"
+                if disconnected
+                else f"device vented ({vented_by_device})"
+                if vented_by_device
+                else (self.stopper.reason or ("sampler stopped" if stopped_itself and not complete else "completed"))
+            )
+            self.state.note = {"disconnect": "link lost: episode saved up to the disconnect", "completed": ""}.get(
+                reason, f"stopped by {reason}: saving"
+            )
             self.display.update(self.state)
             entry = rec.save(complete=complete, end_reason=reason, stats=counters)
-        return EpisodeResult(entry, disconnected=disconnected, stopped=self.stopper.reason, device_vent=vented_by_device)
+        return EpisodeResult(
+            entry, disconnected=disconnected, stopped=self.stopper.reason, device_vent=vented_by_device
+        )
 
     def _counters(self, base: Mapping[str, float], placeholders: int, rows: int) -> dict[str, Any]:
         try:
@@ -172,7 +197,9 @@ class EpisodeLoop:
         except Exception:  # a dead link must not stop the save
             now = dict(base)
         d = {k: now[k] - base[k] for k in base if k != "p99_ms"}
-        elapsed = self._last_ts  # of the newest recorded row on the sampler clock: wall time, or rig time in virtual time
+        elapsed = (
+            self._last_ts
+        )  # of the newest recorded row on the sampler clock: wall time, or rig time in virtual time
         out = {
             "drops": int(placeholders + d["dropped_rows"] + d["gaps"]),
             "overruns": int(d["overruns"]),
@@ -195,7 +222,11 @@ class EpisodeLoop:
         names = self.writer.layout.names
         row = feats[-1]
         pick = lambda cols: [row[names.index(c)] for c in cols if c in names]  # noqa: E731
-        self.state.latest = {"pressure kPa": pick(PRESSURE_NAMES), "flex V": pick(FLEX_NAMES), "force N": pick(FORCE_NAMES)}
+        self.state.latest = {
+            "pressure kPa": pick(PRESSURE_NAMES),
+            "flex V": pick(FLEX_NAMES),
+            "force N": pick(FORCE_NAMES),
+        }
         self.state.ages_ms = {s: float(q[f"age_{s}_ms"][-1]) for s in self.mapper.sources}
         self.state.samples = self.mapper.next_frame
 

@@ -8,6 +8,7 @@ through the sampler; Net F/T CAN 0x04 through the python-can thread) and takes t
 at rest again. What it did goes into the episode's metadata under ``tare``. The rows read
 here precede the episode and are not recorded.
 """
+
 from __future__ import annotations
 
 import time
@@ -34,14 +35,20 @@ def _check_device_vent(sampler: Any) -> None:
 
     reason = device_vent(sampler.stats())
     if reason:
-        raise DeviceVentedDuringTare(f"the board vented itself ({reason}) before the episode began; nothing re-commanded")
+        raise DeviceVentedDuringTare(
+            f"the board vented itself ({reason}) before the episode began; nothing re-commanded"
+        )
 
 
 @dataclass
 class TareConfig:
     enabled: bool = True  # --no-tare: False, the forces keep the sensor's offset
-    still_kpa: float = 2.0  # settled: on every channel the means of the window's two halves differ by at most this (kPa) ...
-    still_s: float = 1.0  # ... over a window this long (sampler seconds); halves' means, not the range: the sensor's noise is ~1 kPa
+    still_kpa: float = (
+        2.0  # settled: on every channel the means of the window's two halves differ by at most this (kPa) ...
+    )
+    still_s: float = (
+        1.0  # ... over a window this long (sampler seconds); halves' means, not the range: the sensor's noise is ~1 kPa
+    )
     timeout_s: float = 10.0  # give up settling (or waiting for the bias) after this long
     after_rows: int = 5  # rows averaged for the force after the bias (records in flight skipped first)
     skip_rows: int = 2  # rows skipped after the bias is sent: records already on their way
@@ -90,8 +97,10 @@ def wait_settled(sampler: Any, cfg: TareConfig, clock: Callable[[], float] = tim
         spread = float(np.abs(p[half:].mean(axis=0) - p[:half].mean(axis=0)).max())
         if spread <= cfg.still_kpa:
             return rows
-    raise TareError(f"the vented pressure did not settle (a change of at most {cfg.still_kpa:g} kPa over {cfg.still_s:g} s) "
-                    f"within {cfg.timeout_s:g} s (last change {spread:.2f} kPa): is a valve or the supply leaking?")
+    raise TareError(
+        f"the vented pressure did not settle (a change of at most {cfg.still_kpa:g} kPa over {cfg.still_s:g} s) "
+        f"within {cfg.timeout_s:g} s (last change {spread:.2f} kPa): is a valve or the supply leaking?"
+    )
 
 
 def _row_period(window: list[tuple[float, np.ndarray]]) -> float:
@@ -116,7 +125,9 @@ def _read_rows(sampler: Any, n: int, cfg: TareConfig, clock: Callable[[], float]
     return rows[:n]
 
 
-def tare_loadcell(sampler: Any, cfg: TareConfig, *, can_feeder: Any = None, clock: Callable[[], float] = time.monotonic) -> dict[str, Any]:
+def tare_loadcell(
+    sampler: Any, cfg: TareConfig, *, can_feeder: Any = None, clock: Callable[[], float] = time.monotonic
+) -> dict[str, Any]:
     """Vent, wait for still pressure, bias the load cell; the metadata of what was done."""
     if not cfg.enabled:
         return {"applied": False, "reason": "--no-tare"}
@@ -134,15 +145,17 @@ def tare_loadcell(sampler: Any, cfg: TareConfig, *, can_feeder: Any = None, cloc
         _wait_for(lambda: can_feeder.stats.tares > sent, sampler, cfg, "the Net F/T CAN bias was not sent", clock)
         method = "netft_can_bias"
     else:
+
         def tares() -> int:
             return int(((sampler.stats().get("sources") or {}).get("loadcell") or {}).get("tares", 0))
+
         sent = tares()
         sampler.tare()
         _wait_for(lambda: tares() > sent, sampler, cfg, "the load cell did not take the bias command", clock)
         method = "rdt_bias"
     rows = _read_rows(sampler, cfg.skip_rows + cfg.after_rows, cfg, clock)
     _check_device_vent(sampler)
-    after = _mean_force(rows[cfg.skip_rows:], force)
+    after = _mean_force(rows[cfg.skip_rows :], force)
     pressure = [j for j, c in enumerate(sampler.columns) if c.startswith("psoc.pressure") and c.endswith("_kpa")]
     return {
         "applied": True,

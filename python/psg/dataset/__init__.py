@@ -11,6 +11,7 @@ Layout and guarantees: ``docs/dataset.md``. The API other code uses::
     write_dataset(root, episodes, feature_names, units, fps, labels, source=, groups=)
     DatasetWriter(root, fps=, quality=, ...).begin_episode(...) -> EpisodeRecorder.add/save
 """
+
 from .check import Problem, check
 from .errors import DatasetError, DatasetExistsError, DatasetFormatError, DatasetLockedError, DatasetMismatchError
 from .loader import Dataset, Episode, MinMaxScaler, episode_windows, load, select, split, windows

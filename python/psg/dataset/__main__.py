@@ -3,6 +3,7 @@
 Exit codes: 0 success; 1 the dataset has problems (check) or the command failed on the
 data; 2 usage error or DIR is not a dataset.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,7 +33,9 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--format", choices=["lerobot", "csv"], required=True)
     e.add_argument("--out", required=True, help="a new or empty directory")
     e.add_argument("--drop-incomplete", action="store_true", help="lerobot: leave out episodes marked incomplete")
-    im = sub.add_parser("import", help="turn external recordings (csv, parquet, npy, npz, mat) into a dataset, per a TOML map")
+    im = sub.add_parser(
+        "import", help="turn external recordings (csv, parquet, npy, npz, mat) into a dataset, per a TOML map"
+    )
     im.add_argument("files", nargs="+", metavar="FILE", help="one recording per episode, in this order")
     im.add_argument("--map", required=True, help="the TOML map: features, units, groups, fps, labels (docs/import.md)")
     im.add_argument("--out", required=True, help="a new or empty directory")

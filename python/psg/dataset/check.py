@@ -1,4 +1,5 @@
 """``check``: validate a dataset directory and list every problem found, each naming its file."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -42,7 +43,12 @@ def check(root: str | Path) -> list[Problem]:
 
     numbers = [e["episode_index"] for e in index]
     if numbers != list(range(len(numbers))):
-        problems.append(Problem("meta/episodes.jsonl", f"episode_index must run 0..{len(numbers) - 1} without gaps or repeats, got {_short(numbers)}"))
+        problems.append(
+            Problem(
+                "meta/episodes.jsonl",
+                f"episode_index must run 0..{len(numbers) - 1} without gaps or repeats, got {_short(numbers)}",
+            )
+        )
 
     expected = {c: quality.arrow_type(c) for c in quality.columns} | {n: pa.float64() for n in layout.names}
     by_file: dict[str, list[dict]] = {}
@@ -54,13 +60,24 @@ def check(root: str | Path) -> list[Problem]:
     indexed = {e["file"] for e in index}
     for p in sorted((root / "data").glob("*.parquet")) if (root / "data").is_dir() else []:
         if _rel(root, p) not in indexed:
-            problems.append(Problem(_rel(root, p), "not in meta/episodes.jsonl (an interrupted join? run `python -m psg.dataset recover`)"))
+            problems.append(
+                Problem(
+                    _rel(root, p),
+                    "not in meta/episodes.jsonl (an interrupted join? run `python -m psg.dataset recover`)",
+                )
+            )
     for j in sorted((root / "journal").glob("*.psgj")) if (root / "journal").is_dir() else []:
-        problems.append(Problem(_rel(root, j), "unrecovered journal of a crashed recording; run `python -m psg.dataset recover DIR`"))
+        problems.append(
+            Problem(
+                _rel(root, j), "unrecovered journal of a crashed recording; run `python -m psg.dataset recover DIR`"
+            )
+        )
     return problems
 
 
-def _check_file(root: Path, entries: list[dict], expected: dict[str, pa.DataType], features: tuple[str, ...]) -> list[Problem]:
+def _check_file(
+    root: Path, entries: list[dict], expected: dict[str, pa.DataType], features: tuple[str, ...]
+) -> list[Problem]:
     """One Parquet file and the index entries of the episode(s) it holds (several when packed)."""
     rel = str(entries[0]["file"])
     path = root / rel
@@ -94,21 +111,30 @@ def _check_file(root: Path, entries: list[dict], expected: dict[str, pa.DataType
     expected_offset = 0
     for lo, n, ep in sorted(spans):
         if lo != expected_offset:
-            out.append(Problem(rel, f"episode {ep}: row_offset {lo}, expected {expected_offset} (rows overlap or leave a gap)"))
+            out.append(
+                Problem(rel, f"episode {ep}: row_offset {lo}, expected {expected_offset} (rows overlap or leave a gap)")
+            )
             return out
         expected_offset += n
-        part = fi[lo:lo + n]
+        part = fi[lo : lo + n]
         if not np.array_equal(part, np.arange(n)):
             first = int(np.nonzero(part != np.arange(n))[0][0])
             where = f"episode {ep}: " if packed else ""
-            out.append(Problem(rel, f"{where}frame_index not contiguous from 0: row {lo + first} has {int(part[first])}"))
+            out.append(
+                Problem(rel, f"{where}frame_index not contiguous from 0: row {lo + first} has {int(part[first])}")
+            )
     nan_rows = np.zeros(table.num_rows, dtype=bool)
     for n in features:
         nan_rows |= np.isnan(table.column(n).to_numpy(zero_copy_only=False))
     flags = table.column("flags").to_numpy()
     unflagged = nan_rows & ((flags & FLAG_MISSING) == 0)
     if unflagged.any():
-        out.append(Problem(rel, f"{int(unflagged.sum())} rows have missing values without the 'missing' flag (first: row {int(np.argmax(unflagged))})"))
+        out.append(
+            Problem(
+                rel,
+                f"{int(unflagged.sum())} rows have missing values without the 'missing' flag (first: row {int(np.argmax(unflagged))})",
+            )
+        )
     return out
 
 

@@ -1,4 +1,5 @@
 """Typed errors of the dataset layer. Each names the file (and field) at fault."""
+
 from __future__ import annotations
 
 from pathlib import Path

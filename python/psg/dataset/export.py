@@ -14,6 +14,7 @@ commanded duties when the dataset has them. Timestamps are positional
 LeRobot's timestamp tolerance check holds. Missing values stay NaN (and flagged in
 ``observation.flags``); pass ``drop_incomplete`` to leave out episodes marked incomplete.
 """
+
 from __future__ import annotations
 
 import csv
@@ -39,7 +40,9 @@ def _prepare_out(out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
 
 
-def export_lerobot(root: str | Path, out: str | Path, *, drop_incomplete: bool = False, robot_type: str = "psg") -> Path:
+def export_lerobot(
+    root: str | Path, out: str | Path, *, drop_incomplete: bool = False, robot_type: str = "psg"
+) -> Path:
     ds = load(root, verify=True)
     out = Path(out)
     episodes = [e for e in ds.episodes if e.meta.get("complete") or not drop_incomplete]
@@ -86,9 +89,16 @@ def export_lerobot(root: str | Path, out: str | Path, *, drop_incomplete: bool =
     pq.write_table(data, out / _DATA_PATH.format(chunk_index=0, file_index=0))
     (out / "meta/episodes/chunk-000").mkdir(parents=True)
     pq.write_table(pa.Table.from_pylist(ep_rows), out / _EPISODES_PATH)
-    pq.write_table(pa.table({"task_index": pa.array(range(len(tasks)), pa.int64()), "task": tasks}), out / "meta/tasks.parquet")
+    pq.write_table(
+        pa.table({"task_index": pa.array(range(len(tasks)), pa.int64()), "task": tasks}), out / "meta/tasks.parquet"
+    )
     features: dict[str, Any] = {
-        "observation.state": {"dtype": "float32", "shape": [len(ds.feature_names)], "names": ds.feature_names, "units": ds.units},
+        "observation.state": {
+            "dtype": "float32",
+            "shape": [len(ds.feature_names)],
+            "names": ds.feature_names,
+            "units": ds.units,
+        },
         "observation.flags": {"dtype": "int64", "shape": [1], "names": None},
         "timestamp": {"dtype": "float32", "shape": [1], "names": None},
         "frame_index": {"dtype": "int64", "shape": [1], "names": None},
@@ -112,7 +122,10 @@ def export_lerobot(root: str | Path, out: str | Path, *, drop_incomplete: bool =
         "data_path": _DATA_PATH,
         "video_path": None,
         "features": features,
-        "psg": {"groups": ds.groups, "source_info": {k: ds.info.get(k) for k in ("psg_version", "calibration_hash", "source")}},
+        "psg": {
+            "groups": ds.groups,
+            "source_info": {k: ds.info.get(k) for k in ("psg_version", "calibration_hash", "source")},
+        },
     }
     (out / "meta/info.json").write_text(json.dumps(info, indent=2) + "\n")
     (out / "meta/stats.json").write_text(json.dumps(_stats(ds, episodes, duty_cols), indent=2) + "\n")
@@ -140,7 +153,9 @@ def _stats(ds: Dataset, episodes: list, duty_cols: list[str]) -> dict[str, Any]:
 
     out = {"observation.state": one(np.concatenate([e.data for e in episodes]))}
     if duty_cols:
-        out["action"] = one(np.concatenate([np.column_stack([e.quality.column(c).to_numpy() for c in duty_cols]) for e in episodes]))
+        out["action"] = one(
+            np.concatenate([np.column_stack([e.quality.column(c).to_numpy() for c in duty_cols]) for e in episodes])
+        )
     return out
 
 
@@ -164,8 +179,13 @@ def export_csv(root: str | Path, out: str | Path) -> Path:
         w = csv.writer(f)
         w.writerow(keys)
         for e in ds.episodes:
-            w.writerow([json.dumps(e.meta[k]) if isinstance(e.meta.get(k), (dict, list)) else e.meta.get(k, "") for k in keys])
-    (out / "info.json").write_text(json.dumps({k: ds.info[k] for k in ("fps", "feature_names", "units", "groups") if k in ds.info}, indent=2) + "\n")
+            w.writerow(
+                [json.dumps(e.meta[k]) if isinstance(e.meta.get(k), (dict, list)) else e.meta.get(k, "") for k in keys]
+            )
+    (out / "info.json").write_text(
+        json.dumps({k: ds.info[k] for k in ("fps", "feature_names", "units", "groups") if k in ds.info}, indent=2)
+        + "\n"
+    )
     return out
 
 

@@ -11,6 +11,7 @@ Groups follow issue 7: ``inputs`` (what the inference model sees), ``targets`` w
 named sub-groups (what it predicts; NRMSE is reported per sub-group) and optional
 ``labels`` (episode metadata keys such as scenario and behaviour, not columns).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -97,7 +98,7 @@ class FeatureLayout:
         }
 
     @classmethod
-    def from_json(cls, info: Mapping[str, Any]) -> "FeatureLayout":
+    def from_json(cls, info: Mapping[str, Any]) -> FeatureLayout:
         return cls(
             names=tuple(info["feature_names"]),
             units=info["units"],
@@ -163,7 +164,9 @@ def marker_name(finger: int, marker: int, axis: str) -> str:
     return f"marker_f{finger}_m{marker:02d}_{axis}"
 
 
-def rig_layout(n_fingers: int, marker_axes: tuple[str, ...] = AXES, force_axes: tuple[str, ...] = AXES) -> FeatureLayout:
+def rig_layout(
+    n_fingers: int, marker_axes: tuple[str, ...] = AXES, force_axes: tuple[str, ...] = AXES
+) -> FeatureLayout:
     """The layout a psg rig records: per finger a pressure and a flex voltage (the inputs),
     ``N_MARKERS_PER_FINGER`` markers with ``marker_axes`` coordinates and the load cell's
     ``force_axes`` (the targets ``markers`` and ``force``), labelled by scenario and behaviour.
@@ -174,7 +177,10 @@ def rig_layout(n_fingers: int, marker_axes: tuple[str, ...] = AXES, force_axes: 
     pressures = tuple(f"pressure_{i}" for i in range(1, n_fingers + 1))
     flexes = tuple(f"flex_{i}" for i in range(1, n_fingers + 1))
     markers = tuple(
-        marker_name(f, m, a) for f in range(1, n_fingers + 1) for m in range(1, N_MARKERS_PER_FINGER + 1) for a in marker_axes
+        marker_name(f, m, a)
+        for f in range(1, n_fingers + 1)
+        for m in range(1, N_MARKERS_PER_FINGER + 1)
+        for a in marker_axes
     )
     forces = tuple(f"force_{a}" for a in force_axes)
     units = {

@@ -10,6 +10,7 @@
                                              each index entry's rows are row_offset .. + sample_count
     DIR/journal/episode_000001.psgj   while an episode is being recorded (or after a crash)
 """
+
 from __future__ import annotations
 
 import contextlib

@@ -1,5 +1,6 @@
 """``info``: a summary of a dataset (episodes per scenario, samples, duration, counters), and whether it
 needs ``check`` or ``recover``: a journal left by a crash, a data file missing, changed or unreadable."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -57,7 +58,9 @@ def summary(root: str | Path) -> dict[str, Any]:
     groups = info.get("groups") or {}
     per: dict[str, dict[str, Any]] = {}
     for e in index:
-        s = per.setdefault(str(e.get("scenario")), {"episodes": 0, "samples": 0, "incomplete": 0, **dict.fromkeys(COUNTERS, 0)})
+        s = per.setdefault(
+            str(e.get("scenario")), {"episodes": 0, "samples": 0, "incomplete": 0, **dict.fromkeys(COUNTERS, 0)}
+        )
         s["episodes"] += 1
         s["samples"] += int(e["sample_count"])
         s["incomplete"] += 0 if e.get("complete") else 1
@@ -88,20 +91,28 @@ def summary(root: str | Path) -> dict[str, Any]:
 
 
 def render(s: dict[str, Any]) -> None:
-    from psg.util.console import console
     from rich.table import Table
+
+    from psg.util.console import console
 
     con = console()
     if s["unrecovered_journals"] or s["problems"]:
-        steps = (["`python -m psg.dataset recover DIR` (a recording crashed: its journal is not an episode yet)"]
-                 if s["unrecovered_journals"] else []) + ["`python -m psg.dataset check DIR` for every problem"]
+        steps = (
+            ["`python -m psg.dataset recover DIR` (a recording crashed: its journal is not an episode yet)"]
+            if s["unrecovered_journals"]
+            else []
+        ) + ["`python -m psg.dataset check DIR` for every problem"]
         con.print(f"[bold red]{s['root']} is NOT in a usable state: run " + ", then ".join(steps) + "[/bold red]")
         for prob in s["problems"]:
             con.print(f"[red]  {prob}[/red]")
     tg = ", ".join(f"{k} {v}" for k, v in s["groups"]["targets"].items())
-    con.print(f"[bold]{s['root']}[/bold]: {s['episodes']} episodes, {s['samples']} samples "
-              f"({s['duration_s']:.1f} s at {s['fps']:g} Hz), {s['incomplete']} incomplete")
-    con.print(f"features {s['n_features']}: inputs {s['groups']['inputs']}, targets {tg}; labels {s['groups']['labels']}")
+    con.print(
+        f"[bold]{s['root']}[/bold]: {s['episodes']} episodes, {s['samples']} samples "
+        f"({s['duration_s']:.1f} s at {s['fps']:g} Hz), {s['incomplete']} incomplete"
+    )
+    con.print(
+        f"features {s['n_features']}: inputs {s['groups']['inputs']}, targets {tg}; labels {s['groups']['labels']}"
+    )
     con.print(f"source {s['source']}, calibration {s['calibration_hash']}, {s['psg_version']}")
     t = Table("scenario", "episodes", "samples", "incomplete", "drops", "overruns", "CRC errors")
     for name, v in s["per_scenario"].items():
@@ -111,4 +122,6 @@ def render(s: dict[str, Any]) -> None:
     late = sum(v["reordered_frames"] for v in s["per_scenario"].values())
     con.print(f"frames that arrived twice: {dup}, out of order: {late} (not drops: their data arrived)")
     if s["unrecovered_journals"]:
-        con.print(f"[yellow]unrecovered journals: {s['unrecovered_journals']} (run `python -m psg.dataset recover`)[/yellow]")
+        con.print(
+            f"[yellow]unrecovered journals: {s['unrecovered_journals']} (run `python -m psg.dataset recover`)[/yellow]"
+        )

@@ -1,5 +1,6 @@
 """Joining a finished episode into the dataset: the one atomic write that both the recorder and
 crash recovery use (so neither imports the other)."""
+
 from __future__ import annotations
 
 import json

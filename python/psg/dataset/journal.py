@@ -18,6 +18,7 @@ process loses nothing it appended; ``fsync`` runs at least every ``fsync_interva
 (default 0.5 s), so a power cut loses under a second. A reader stops at the first
 truncated or corrupt record and reports how many bytes it discarded.
 """
+
 from __future__ import annotations
 
 import json

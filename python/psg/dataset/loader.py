@@ -8,6 +8,7 @@ Typical use::
     x = episode_windows(train, length=50)        # (n, 50, F), never across an episode boundary
     x = scaler.transform(x)
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
@@ -81,7 +82,9 @@ def load(root: str | Path, *, verify: bool = False) -> Dataset:
     try:
         layout = FeatureLayout.from_json(info)
     except (LayoutError, KeyError, TypeError) as e:
-        raise DatasetFormatError(files.info_path(root), "groups" if "group" in str(e) else "feature_names", str(e)) from None
+        raise DatasetFormatError(
+            files.info_path(root), "groups" if "group" in str(e) else "feature_names", str(e)
+        ) from None
     quality_cols = list(info["quality"].get("columns", []))
     episodes = []
     read: dict[str, tuple[np.ndarray, pa.Table]] = {}  # file -> (features, quality): a packed file is read once
@@ -93,15 +96,19 @@ def load(root: str | Path, *, verify: bool = False) -> Dataset:
         if "row_offset" in entry:  # one of the episodes of a packed file
             lo, n = int(entry["row_offset"]), int(entry["sample_count"])
             if lo < 0 or lo + n > len(data):
-                raise DatasetFormatError(root / rel, "row_offset", f"rows {lo}..{lo + n} of episode {entry['episode_index']} "
-                                         f"are beyond the file's {len(data)} rows")
-            data, quality = data[lo:lo + n], quality.slice(lo, n)
+                raise DatasetFormatError(
+                    root / rel,
+                    "row_offset",
+                    f"rows {lo}..{lo + n} of episode {entry['episode_index']} are beyond the file's {len(data)} rows",
+                )
+            data, quality = data[lo : lo + n], quality.slice(lo, n)
         episodes.append(Episode(int(entry["episode_index"]), data, dict(entry), quality))
     return Dataset(root, float(info["fps"]), layout, episodes, info)
 
 
-def _read_file(path: Path, entry: dict[str, Any], layout: FeatureLayout, quality_cols: list[str],
-               verify: bool) -> tuple[np.ndarray, pa.Table]:
+def _read_file(
+    path: Path, entry: dict[str, Any], layout: FeatureLayout, quality_cols: list[str], verify: bool
+) -> tuple[np.ndarray, pa.Table]:
     """One Parquet file of the dataset: features (N, F) float64 in layout order, and its quality columns."""
     if verify and files.sha256_file(path) != entry["sha256"]:
         raise DatasetFormatError(path, "sha256", "file does not match the checksum in meta/episodes.jsonl")
@@ -112,7 +119,9 @@ def _read_file(path: Path, entry: dict[str, Any], layout: FeatureLayout, quality
     missing = [c for c in quality_cols + list(layout.names) if c not in table.column_names]
     if missing:
         raise DatasetFormatError(path, missing[0], f"column missing ({len(missing)} missing in all)")
-    data = np.column_stack([table.column(n).to_numpy(zero_copy_only=False) for n in layout.names]).astype(np.float64, copy=False)
+    data = np.column_stack([table.column(n).to_numpy(zero_copy_only=False) for n in layout.names]).astype(
+        np.float64, copy=False
+    )
     return data, table.select(quality_cols)
 
 
@@ -148,7 +157,9 @@ def select(
 
 
 def _slice(e: Episode, start: int, stop: int) -> Episode:
-    return Episode(e.index, e.data[start:stop], {**e.meta, "slice": [start, stop]}, e.quality.slice(start, stop - start))
+    return Episode(
+        e.index, e.data[start:stop], {**e.meta, "slice": [start, stop]}, e.quality.slice(start, stop - start)
+    )
 
 
 def _take(episodes: Sequence[Episode], start: int, stop: int) -> list[Episode]:
@@ -189,7 +200,9 @@ def split(
         else:
             n_test = int(round(test * total)) if isinstance(test, float) and test < 1 else int(test)
         if n_train < 0 or n_test < 0 or n_train + n_test > total:
-            raise ValueError(f"{by or 'dataset'} {key!r} has {total} samples, fewer than train {n_train} + test {n_test}")
+            raise ValueError(
+                f"{by or 'dataset'} {key!r} has {total} samples, fewer than train {n_train} + test {n_test}"
+            )
         tr += _take(eps, 0, n_train)
         te += _take(eps, total - n_test, total)
     return tr, te
@@ -212,7 +225,9 @@ def windows(array: np.ndarray, length: int = 50, stride: int = 1) -> np.ndarray:
     return view[::stride].transpose(0, 2, 1)  # (n, L, F)
 
 
-def episode_windows(episodes: Sequence[Episode | np.ndarray], length: int = 50, stride: int = 1, *, drop_nan: bool = True) -> np.ndarray:
+def episode_windows(
+    episodes: Sequence[Episode | np.ndarray], length: int = 50, stride: int = 1, *, drop_nan: bool = True
+) -> np.ndarray:
     """Windows of every episode, concatenated (n, L, F); none crosses an episode boundary.
 
     ``drop_nan`` removes windows that contain a missing value (they would poison a loss).
@@ -241,7 +256,7 @@ class MinMaxScaler:
         self.data_max: np.ndarray | None = None
         self.feature_names: list[str] | None = None
 
-    def fit(self, x: np.ndarray, feature_names: Sequence[str] | None = None) -> "MinMaxScaler":
+    def fit(self, x: np.ndarray, feature_names: Sequence[str] | None = None) -> MinMaxScaler:
         x = np.asarray(x, dtype=np.float64)
         flat = x.reshape(-1, x.shape[-1])
         if not np.isfinite(flat).any(axis=0).all():
@@ -282,7 +297,7 @@ class MinMaxScaler:
         }
 
     @classmethod
-    def from_state_dict(cls, state: Mapping[str, Any]) -> "MinMaxScaler":
+    def from_state_dict(cls, state: Mapping[str, Any]) -> MinMaxScaler:
         s = cls(tuple(state["feature_range"]))  # type: ignore[arg-type]
         s.data_min = np.asarray(state["data_min"], dtype=np.float64)
         s.data_max = np.asarray(state["data_max"], dtype=np.float64)

@@ -6,6 +6,7 @@ Parquet to a temp file, fsync, rename, then the index is rewritten (temp, fsync,
 rename), then the journal is removed. A crash at any point leaves either a journal
 that :func:`psg.dataset.recover` turns into an incomplete episode, or a joined episode.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -34,7 +35,9 @@ def software_version() -> str:
     return f"psg {psg.__version__}"
 
 
-def make_info(layout: FeatureLayout, fps: float, quality: QualitySpec, *, calibration_hash: str | None, source: str) -> dict[str, Any]:
+def make_info(
+    layout: FeatureLayout, fps: float, quality: QualitySpec, *, calibration_hash: str | None, source: str
+) -> dict[str, Any]:
     return {
         "format": files.FORMAT_NAME,
         "format_version": files.FORMAT_VERSION,
@@ -82,7 +85,9 @@ class DatasetWriter:
                 self.index = files.read_index(self.root)
             else:
                 (self.root / "data").mkdir(exist_ok=True)
-                files.write_info(self.root, make_info(layout, fps, quality, calibration_hash=calibration_hash, source=source))
+                files.write_info(
+                    self.root, make_info(layout, fps, quality, calibration_hash=calibration_hash, source=source)
+                )
                 self.index = []
                 files.write_index(self.root, self.index)
         except BaseException:
@@ -100,16 +105,21 @@ class DatasetWriter:
                     theirs, ours = f"{len(theirs)} features", f"{len(mine[key])} features"
                 else:
                     ours = mine[key]
-                raise DatasetMismatchError(f"{path}: field {key!r} is {theirs!r} in the dataset but {ours!r} now; refusing to resume")
+                raise DatasetMismatchError(
+                    f"{path}: field {key!r} is {theirs!r} in the dataset but {ours!r} now; refusing to resume"
+                )
         if info["quality"].get("columns") != self.quality.columns:
-            raise DatasetMismatchError(f"{path}: field 'quality.columns' differs from this recording; refusing to resume")
+            raise DatasetMismatchError(
+                f"{path}: field 'quality.columns' differs from this recording; refusing to resume"
+            )
 
     @property
     def next_episode_index(self) -> int:
         return max((e["episode_index"] for e in self.index), default=-1) + 1
 
-    def add_complete_episodes(self, episodes: Sequence[np.ndarray], metas: Sequence[Mapping[str, Any]], *,
-                              end_reason: str) -> list[dict[str, Any]]:
+    def add_complete_episodes(
+        self, episodes: Sequence[np.ndarray], metas: Sequence[Mapping[str, Any]], *, end_reason: str
+    ) -> list[dict[str, Any]]:
         """Join already-complete arrays (synthetic windows, imports) as episodes packed into ONE Parquet
         file, rows in episode order; each index entry names its rows by ``row_offset`` and ``sample_count``.
 
@@ -126,17 +136,29 @@ class DatasetWriter:
                 raise ValueError(f"each episode must be (T, {self.layout.n_features}), got {data.shape}")
             t = np.arange(len(data))
             chunks.append(quality_rows(self.layout, self.quality, data, {"frame_index": t, "timestamp": t / self.fps}))
-            entries.append({"drops": 0, "overruns": 0, "crc_errors": 0, "episode_index": first + k,
-                            "software_version": software_version(), "calibration_hash": self.calibration_hash,
-                            **dict(meta), "complete": True, "end_reason": end_reason,
-                            "row_offset": offset, "sample_count": len(data)})
+            entries.append(
+                {
+                    "drops": 0,
+                    "overruns": 0,
+                    "crc_errors": 0,
+                    "episode_index": first + k,
+                    "software_version": software_version(),
+                    "calibration_hash": self.calibration_hash,
+                    **dict(meta),
+                    "complete": True,
+                    "end_reason": end_reason,
+                    "row_offset": offset,
+                    "sample_count": len(data),
+                }
+            )
             offset += len(data)
         if not entries:
             return []
         rows = np.concatenate(chunks)
         rel = files.packed_file(first, first + len(entries) - 1)
-        table = rows_to_table(rows, self.layout, self.quality,
-                              {PACKED_META_KEY: json.dumps(entries, sort_keys=True).encode()})
+        table = rows_to_table(
+            rows, self.layout, self.quality, {PACKED_META_KEY: json.dumps(entries, sort_keys=True).encode()}
+        )
         final = self.root / rel
         final.parent.mkdir(parents=True, exist_ok=True)
         tmp = final.with_name(f".{final.name}.tmp")
@@ -151,13 +173,13 @@ class DatasetWriter:
         files.write_index(self.root, self.index)
         return joined
 
-    def begin_episode(self, **meta: Any) -> "EpisodeRecorder":
+    def begin_episode(self, **meta: Any) -> EpisodeRecorder:
         return EpisodeRecorder(self, self.next_episode_index, meta)
 
     def close(self) -> None:
         self._stack.close()
 
-    def __enter__(self) -> "DatasetWriter":
+    def __enter__(self) -> DatasetWriter:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -213,7 +235,9 @@ class EpisodeRecorder:
     def rows(self) -> np.ndarray:
         return np.concatenate(self._chunks) if self._chunks else np.empty((0, len(self.columns)))
 
-    def save(self, *, complete: bool = True, end_reason: str = "completed", stats: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    def save(
+        self, *, complete: bool = True, end_reason: str = "completed", stats: Mapping[str, Any] | None = None
+    ) -> dict[str, Any]:
         """Join the episode to the dataset (atomically) and remove its journal."""
         if stats is not None:
             self.stats = dict(stats)
@@ -235,7 +259,9 @@ class EpisodeRecorder:
         return entry
 
 
-def quality_rows(layout: FeatureLayout, quality_spec: QualitySpec, features: np.ndarray, quality: Mapping[str, Any]) -> np.ndarray:
+def quality_rows(
+    layout: FeatureLayout, quality_spec: QualitySpec, features: np.ndarray, quality: Mapping[str, Any]
+) -> np.ndarray:
     """Rows (n, Q+F) -- quality columns, then features -- from ``features`` (n, F) in layout order and
     ``quality`` column -> (n,) values. ``frame_index`` and ``timestamp`` are required; ``flags`` defaults
     to ``FLAG_MISSING`` where a row has a NaN; other quality columns default to NaN/0."""
@@ -256,7 +282,7 @@ def quality_rows(layout: FeatureLayout, quality_spec: QualitySpec, features: np.
             rows[:, j] = missing_flags(features)
         else:
             rows[:, j] = np.nan
-    rows[:, len(quality_spec.columns):] = features
+    rows[:, len(quality_spec.columns) :] = features
     return rows
 
 
@@ -284,7 +310,9 @@ def write_dataset(
     """
     if len(episodes) != len(labels):
         raise ValueError(f"{len(episodes)} episodes but {len(labels)} label dicts")
-    layout = FeatureLayout(names=tuple(feature_names), units=units, groups=groups if groups is not None else _groups_for(feature_names))
+    layout = FeatureLayout(
+        names=tuple(feature_names), units=units, groups=groups if groups is not None else _groups_for(feature_names)
+    )
     quality = QualitySpec()
     with DatasetWriter(root, layout=layout, fps=fps, quality=quality, source=source) as writer:
         if packed:

@@ -10,6 +10,7 @@ Cases, by where the recorder died (see :mod:`psg.dataset.recorder`):
 
 Leftover ``.tmp`` files are removed in every case.
 """
+
 from __future__ import annotations
 
 import json
@@ -102,4 +103,3 @@ def _contiguous_prefix(rows: np.ndarray) -> np.ndarray:
     fi = rows[:, 0]
     bad = np.nonzero(fi != np.arange(len(fi)))[0]
     return rows[: bad[0]] if len(bad) else rows
-

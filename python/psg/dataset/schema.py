@@ -5,6 +5,7 @@ Every row is one tick of the sampler: ``frame_index`` is contiguous from 0, and 
 for which a source delivered nothing (or only a stale value) keeps its row with NaN in
 those features and the matching flag bit set. Nothing is ever interpolated.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -80,7 +81,7 @@ class QualitySpec:
         }
 
     @classmethod
-    def from_json(cls, q: Mapping[str, Any]) -> "QualitySpec":
+    def from_json(cls, q: Mapping[str, Any]) -> QualitySpec:
         return cls(
             duty_channels=int(q.get("duty_channels", 0)),
             sources=tuple(q.get("sources", ())),
@@ -88,13 +89,17 @@ class QualitySpec:
         )
 
 
-def arrow_schema(layout: FeatureLayout, quality: QualitySpec, metadata: Mapping[bytes, bytes] | None = None) -> pa.Schema:
+def arrow_schema(
+    layout: FeatureLayout, quality: QualitySpec, metadata: Mapping[bytes, bytes] | None = None
+) -> pa.Schema:
     fields = [pa.field(c, quality.arrow_type(c), nullable=(c == "device_time_us")) for c in quality.columns]
     fields += [pa.field(n, pa.float64()) for n in layout.names]
     return pa.schema(fields, metadata=metadata)
 
 
-def rows_to_table(rows: np.ndarray, layout: FeatureLayout, quality: QualitySpec, metadata: Mapping[bytes, bytes] | None = None) -> pa.Table:
+def rows_to_table(
+    rows: np.ndarray, layout: FeatureLayout, quality: QualitySpec, metadata: Mapping[bytes, bytes] | None = None
+) -> pa.Table:
     """Turn journal rows (n, Q+F) float64 -- quality columns then features -- into a typed table."""
     cols = quality.columns + list(layout.names)
     if rows.ndim != 2 or rows.shape[1] != len(cols):

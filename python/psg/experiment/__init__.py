@@ -12,6 +12,7 @@
 
 Writes REPORT_DIR/report.md, REPORT_DIR/results.json and REPORT_DIR/figures/*.png.
 """
+
 from .config import PRESETS, ExperimentConfig, make_config
 from .data import ExperimentError, prepare
 from .run import run_experiment

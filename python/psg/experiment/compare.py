@@ -7,6 +7,7 @@ mean ± t(0.975, n - 1) · sd / sqrt(n). It describes the run-to-run variation o
 what decides whether a user would see the effect again), not the sampling of the test windows.
 NRMSE is an error, so a negative difference means ``a`` is better.
 """
+
 from __future__ import annotations
 
 import math
@@ -49,15 +50,27 @@ def verdict(ci: list[float] | None) -> str:
     return NO_DIFFERENCE
 
 
-def compare(table_runs: dict[str, dict[int, dict[str, float]]], a: str, b: str, groups: Sequence[str]) -> list[dict[str, Any]]:
+def compare(
+    table_runs: dict[str, dict[int, dict[str, float]]], a: str, b: str, groups: Sequence[str]
+) -> list[dict[str, Any]]:
     """``table_runs``: condition -> seed -> group -> NRMSE. One comparison per group over the seeds both
     conditions ran: {a, b, group, n, diff_mean, ci95, verdict, method}."""
     seeds = sorted(set(table_runs[a]) & set(table_runs[b]))
     out = []
     for g in groups:
         diff, ci = paired_t_interval([table_runs[a][s][g] for s in seeds], [table_runs[b][s][g] for s in seeds])
-        out.append({"a": a, "b": b, "group": g, "n": len(seeds), "diff_mean": diff, "ci95": ci,
-                    "verdict": verdict(ci), "method": "paired t-interval over seeds"})
+        out.append(
+            {
+                "a": a,
+                "b": b,
+                "group": g,
+                "n": len(seeds),
+                "diff_mean": diff,
+                "ci95": ci,
+                "verdict": verdict(ci),
+                "method": "paired t-interval over seeds",
+            }
+        )
     return out
 
 

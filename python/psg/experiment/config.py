@@ -5,6 +5,7 @@ The inference model's training and the GANs' training are the configs of their o
 CTTGAN) and ``cfg.timegan`` are :class:`psg.gan.train.TrainConfig`. What an experiment decides per call
 (the model, window length, seed, output directory, device, threads) is set on a copy at that call.
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
@@ -33,7 +34,9 @@ class ExperimentConfig:
     inference: InferenceTrainConfig = field(default_factory=InferenceTrainConfig)
     # TTGAN / CTTGAN training (model, seq_len = window, seed, out, device, threads, label_key set per call).
     gan: TrainConfig = field(default_factory=lambda: make_gan_config("ttgan", "ttgan-paper"))
-    timegan: TrainConfig = field(default_factory=lambda: make_gan_config("timegan", "timegan-paper"))  # the TimeGAN comparison
+    timegan: TrainConfig = field(
+        default_factory=lambda: make_gan_config("timegan", "timegan-paper")
+    )  # the TimeGAN comparison
     predictive: bool = True  # experiment A: also train TimeGAN, score both GANs' TSTR predictive scores, t-SNE
     predictive_epochs: int = 100  # epochs of the TTGAN-protocol predictive score
     predictive_iterations: int = 5000  # iterations of the TimeGAN-protocol predictive score
@@ -53,8 +56,10 @@ class ExperimentConfig:
 # norm clipped at 1) is InferenceTrainConfig's; `quick` overrides it with what measured best (docs/experiments.md).
 PRESETS: dict[str, dict[str, Any]] = {
     # The paper's sizes and full training; meant for a GPU.
-    "paper": dict(threads=0, inference=dict(preset="paper", max_epochs=100, batches_per_epoch=100, batch_size=128,
-                                            lr=3e-3, patience=20)),
+    "paper": dict(
+        threads=0,
+        inference=dict(preset="paper", max_epochs=100, batches_per_epoch=100, batch_size=128, lr=3e-3, patience=20),
+    ),
     # The paper's split (first 9000 / last 3000 samples per scenario, the last 900 training samples the
     # validation block) with CPU-sized models. The inference model is trained on Overall only (per-scenario
     # rows score those models on each scenario's test windows), every set with the same optimiser steps
@@ -63,23 +68,56 @@ PRESETS: dict[str, dict[str, Any]] = {
     # docs/experiments.md). Each GAN (TTGAN and TimeGAN per seed) trains with psg.train's `cpu` preset for a
     # 1-minute wall-time budget (24-step windows, TimeGAN's length) and is sampled from its best checkpoint.
     "quick": dict(
-        window=24, train_samples=9000, val_samples=900, test_samples=3000, stride=2, test_stride=4, runs=3,
+        window=24,
+        train_samples=9000,
+        val_samples=900,
+        test_samples=3000,
+        stride=2,
+        test_stride=4,
+        runs=3,
         per_scenario=False,
-        inference=dict(preset="quick", max_epochs=45, batches_per_epoch=50, batch_size=32, lr=6e-3, schedule="constant",
-                       warmup_epochs=0.0, grad_clip=0.0, patience=8),
+        inference=dict(
+            preset="quick",
+            max_epochs=45,
+            batches_per_epoch=50,
+            batch_size=32,
+            lr=6e-3,
+            schedule="constant",
+            warmup_epochs=0.0,
+            grad_clip=0.0,
+            patience=8,
+        ),
         gan=dict(preset="cpu", budget_minutes=1.0, log_every=50, checkpoint_every=0),
         timegan=dict(preset="cpu", budget_minutes=1.0, log_every=50, checkpoint_every=0),
-        predictive_epochs=10, predictive_iterations=300, tsne_points=300,
+        predictive_epochs=10,
+        predictive_iterations=300,
+        tsne_points=300,
     ),
     # Seconds-long end-to-end run for the test suite; its numbers mean nothing.
     "tiny": dict(
-        window=12, train_samples=80, val_samples=20, test_samples=30, stride=2, test_stride=3, runs=2,
+        window=12,
+        train_samples=80,
+        val_samples=20,
+        test_samples=30,
+        stride=2,
+        test_stride=3,
+        runs=2,
         per_scenario=False,
-        inference=dict(preset="quick", model_args=dict(hidden=8), max_epochs=3, patience=2, batch_size=32, lr=1e-2,
-                       warmup_epochs=0.5),
+        inference=dict(
+            preset="quick",
+            model_args=dict(hidden=8),
+            max_epochs=3,
+            patience=2,
+            batch_size=32,
+            lr=1e-2,
+            warmup_epochs=0.5,
+        ),
         gan=dict(preset="tiny", iterations=4, batch_size=16, log_every=2, checkpoint_every=0),
         timegan=dict(preset="tiny", iterations=4, batch_size=16, log_every=2, checkpoint_every=0),
-        predictive_epochs=1, predictive_iterations=5, fractions=(1.0, 0.5), tsne_points=60,
+        predictive_epochs=1,
+        predictive_iterations=5,
+        fractions=(1.0, 0.5),
+        tsne_points=60,
     ),
 }
 

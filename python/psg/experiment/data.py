@@ -16,6 +16,7 @@ A window missing an *input* value is dropped and counted by the input that is mi
 a window missing only *target* values (an occluded marker, a stale load cell) is kept:
 those values stay NaN and are masked out of the loss and of NRMSE.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
@@ -25,8 +26,8 @@ from typing import Any
 import numpy as np
 
 import psg.dataset as psgds
-from psg.gan.data import WindowSet
 from psg import PsgError
+from psg.gan.data import WindowSet
 
 
 class ExperimentError(PsgError, ValueError):
@@ -49,15 +50,15 @@ class Windows:
     def __len__(self) -> int:
         return len(self.x)
 
-    def take(self, mask: np.ndarray) -> "Windows":
+    def take(self, mask: np.ndarray) -> Windows:
         return Windows(*(getattr(self, k)[mask] for k in self.FIELDS))
 
-    def complete(self) -> "Windows":
+    def complete(self) -> Windows:
         """Only the windows with every value observed (for the generative models, which take no mask)."""
         return self.take(~np.isnan(self.x).any(axis=(1, 2)))
 
     @staticmethod
-    def concat(parts: list["Windows"]) -> "Windows":
+    def concat(parts: list[Windows]) -> Windows:
         return Windows(*(np.concatenate([getattr(p, k) for p in parts]) for k in Windows.FIELDS))
 
 
@@ -81,8 +82,10 @@ class Prepared:
 
     def dropped_windows(self, scenario: str | None = None) -> dict[str, int]:
         """Windows dropped for a missing input per split (a window missing several inputs counts once)."""
-        return {split: sum(v["__windows__"] for s, v in by_s.items() if scenario in (None, s))
-                for split, by_s in self.dropped.items()}
+        return {
+            split: sum(v["__windows__"] for s, v in by_s.items() if scenario in (None, s))
+            for split, by_s in self.dropped.items()
+        }
 
     def dropped_by_input(self, scenario: str | None = None) -> dict[str, int]:
         """Input feature -> windows that miss it, over every split."""
@@ -102,14 +105,22 @@ class Prepared:
             values = getattr(w, label)
             label_names = sorted(set(values.tolist()))
             labels = np.array([label_names.index(v) for v in values], dtype=np.int64)
-        return WindowSet(w.x.astype(np.float32), list(self.feature_names),
-                         units=[self.units[n] for n in self.feature_names], labels=labels,
-                         label_names=label_names or [], label_key=label, fps=self.fps, groups=self.groups,
-                         source="experiment")
+        return WindowSet(
+            w.x.astype(np.float32),
+            list(self.feature_names),
+            units=[self.units[n] for n in self.feature_names],
+            labels=labels,
+            label_names=label_names or [],
+            label_key=label,
+            fps=self.fps,
+            groups=self.groups,
+            source="experiment",
+        )
 
 
-def _windows_of(slices: list[psgds.Episode], length: int, stride: int, labelled: bool, input_cols: list[int],
-                names: list[str]) -> tuple[Windows, dict[str, dict[str, int]]]:
+def _windows_of(
+    slices: list[psgds.Episode], length: int, stride: int, labelled: bool, input_cols: list[int], names: list[str]
+) -> tuple[Windows, dict[str, dict[str, int]]]:
     """The windows of ``slices`` whose inputs are all observed, and per scenario how many were dropped
     (``__windows__``) and for which input (a window counts once per missing input)."""
     parts: list[tuple[np.ndarray, ...]] = []
@@ -131,9 +142,16 @@ def _windows_of(slices: list[psgds.Episode], length: int, stride: int, labelled:
         for k in np.flatnonzero(missing.any(axis=0)):
             counts[names[input_cols[k]]] = counts.get(names[input_cols[k]], 0) + int(missing[:, k].sum())
         n = int(keep.sum())
-        parts.append((np.array(w[keep], dtype=np.float64), np.full(n, e.index), offset + local[keep],
-                      np.full(n, scenario, dtype=object), np.full(n, str(e.meta.get("behaviour") or ""), dtype=object),
-                      base + local[keep]))
+        parts.append(
+            (
+                np.array(w[keep], dtype=np.float64),
+                np.full(n, e.index),
+                offset + local[keep],
+                np.full(n, scenario, dtype=object),
+                np.full(n, str(e.meta.get("behaviour") or ""), dtype=object),
+                base + local[keep],
+            )
+        )
     if not parts:
         raise ExperimentError(f"no window of {length} steps with every input observed in this split")
     return Windows(*(np.concatenate(col) for col in zip(*parts))), dropped
@@ -144,15 +162,19 @@ def prepare(root: str | Path, cfg: Any) -> Prepared:
     ds = psgds.load(root)
     groups = ds.groups
     if not groups.get("inputs") or not groups.get("targets"):
-        raise ExperimentError(f"{root}: meta/info.json declares no 'inputs' and 'targets' groups; the inference "
-                              "model needs both (see docs/dataset.md)")
+        raise ExperimentError(
+            f"{root}: meta/info.json declares no 'inputs' and 'targets' groups; the inference "
+            "model needs both (see docs/dataset.md)"
+        )
     labelled = all(e.meta.get("scenario") is not None for e in ds.episodes)
     by = "scenario" if labelled else None
     val_samples = int(cfg.val_samples)
     fit_samples = cfg.train_samples - val_samples
     if val_samples < cfg.window or fit_samples < 2 * cfg.window:
-        raise ExperimentError(f"train_samples {cfg.train_samples} with val_samples {val_samples} leaves no room for "
-                              f"windows of {cfg.window} steps in both parts")
+        raise ExperimentError(
+            f"train_samples {cfg.train_samples} with val_samples {val_samples} leaves no room for "
+            f"windows of {cfg.window} steps in both parts"
+        )
     try:
         train_eps, test_eps = psgds.split(ds, cfg.train_samples, cfg.test_samples, by=by)
     except ValueError as e:
@@ -170,9 +192,17 @@ def prepare(root: str | Path, cfg: Any) -> Prepared:
     # val_samples are at the end of the training region; the windows straddling the edge are in neither part.
     scaler = psgds.MinMaxScaler().fit(train.x, names)
     return Prepared(
-        feature_names=names, units=ds.units, groups=groups, input_cols=input_cols,
-        target_cols={k: ds.columns(v) for k, v in groups["targets"].items()}, fps=ds.fps, scaler=scaler,
-        train=train, half=half, val=val, test=test,
+        feature_names=names,
+        units=ds.units,
+        groups=groups,
+        input_cols=input_cols,
+        target_cols={k: ds.columns(v) for k, v in groups["targets"].items()},
+        fps=ds.fps,
+        scaler=scaler,
+        train=train,
+        half=half,
+        val=val,
+        test=test,
         scenarios=[str(s) for s in ds.scenarios] if labelled else ["all"],
         has_behaviour=all(e.meta.get("behaviour") for e in ds.episodes),
         dropped={"train": train_dropped, "test": test_dropped},
@@ -183,8 +213,13 @@ def restrict(p: Prepared, scenario: str | None) -> Prepared:
     """The same data limited to one scenario (None: unchanged, i.e. Overall)."""
     if scenario is None:
         return p
-    return replace(p, train=p.train.take(p.train.scenario == scenario), half=p.half.take(p.half.scenario == scenario),
-                   val=p.val.take(p.val.scenario == scenario), test=p.test.take(p.test.scenario == scenario))
+    return replace(
+        p,
+        train=p.train.take(p.train.scenario == scenario),
+        half=p.half.take(p.half.scenario == scenario),
+        val=p.val.take(p.val.scenario == scenario),
+        test=p.test.take(p.test.scenario == scenario),
+    )
 
 
 def first_part(w: Windows, fraction: float) -> Windows:

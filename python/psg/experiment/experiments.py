@@ -1,5 +1,6 @@
 """Experiments A, compensation and B (issue 6). Each returns a plain dict that
 results.json stores as is and report.py turns into tables and figures."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -39,17 +40,23 @@ def windows_info(p: Prepared, scenario: str | None = None) -> dict[str, Any]:
     dropped = p.dropped_windows(scenario)
     n_dropped = sum(dropped.values())
     x = np.concatenate([w.x for w in parts.values()])
-    return {"used": used, "dropped_missing_input": n_dropped,
-            "used_fraction": used / (used + n_dropped) if used + n_dropped else 0.0,
-            "targets_masked_fraction": {g: float(np.isnan(x[:, :, cols]).mean()) for g, cols in p.target_cols.items()},
-            "used_by_split": {k: len(w) for k, w in parts.items()}, "dropped_by_split": dropped,
-            "dropped_by_input": p.dropped_by_input(scenario),
-            "windows_with_a_masked_target": int(np.isnan(x[:, :, [c for cs in p.target_cols.values() for c in cs]])
-                                                .any(axis=(1, 2)).sum())}
+    return {
+        "used": used,
+        "dropped_missing_input": n_dropped,
+        "used_fraction": used / (used + n_dropped) if used + n_dropped else 0.0,
+        "targets_masked_fraction": {g: float(np.isnan(x[:, :, cols]).mean()) for g, cols in p.target_cols.items()},
+        "used_by_split": {k: len(w) for k, w in parts.items()},
+        "dropped_by_split": dropped,
+        "dropped_by_input": p.dropped_by_input(scenario),
+        "windows_with_a_masked_target": int(
+            np.isnan(x[:, :, [c for cs in p.target_cols.values() for c in cs]]).any(axis=(1, 2)).sum()
+        ),
+    }
 
 
-def comparisons_a(table: dict[str, dict[str, Any]], records: list[dict[str, Any]], groups: list[str],
-                  key: str = "nrmse") -> list[dict[str, Any]]:
+def comparisons_a(
+    table: dict[str, dict[str, Any]], records: list[dict[str, Any]], groups: list[str], key: str = "nrmse"
+) -> list[dict[str, Any]]:
     """Mixed vs Half, vs Complete and vs the best augmentation (lowest mean per group, chosen after the fact,
     which favours the augmentation), paired by seed."""
     runs = by_seed(records, key)
@@ -75,8 +82,11 @@ def _truth(p: Prepared, mask: np.ndarray | None = None) -> dict[str, dict[str, A
 
 def _by_scenario(p: Prepared, prediction: np.ndarray) -> dict[str, dict[str, float]]:
     """NRMSE per target group on each scenario's test windows (normalised by that subset's range)."""
-    return {s: nrmse_by_group(prediction[p.test.scenario == s], p.test.x[p.test.scenario == s], p.target_cols)
-            for s in p.scenarios if (p.test.scenario == s).any()}
+    return {
+        s: nrmse_by_group(prediction[p.test.scenario == s], p.test.x[p.test.scenario == s], p.target_cols)
+        for s in p.scenarios
+        if (p.test.scenario == s).any()
+    }
 
 
 def _scaled(p: Prepared, x: np.ndarray) -> np.ndarray:
@@ -111,8 +121,12 @@ def run_a(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
             ttgan = train_generator(q, q.half, cfg, "ttgan", seed, gen_dir / f"a_{_slug(group)}_ttgan_{seed}")
             # As many synthetic windows as Half has (the GAN itself saw only Half's fully observed windows).
             synth = sample_windows(ttgan, len(q.half), seed)
-            sets = {"Complete": q.train.x, "Half": q.half.x, "Synthetic": synth,
-                    "Mixed": np.concatenate([q.half.x, synth])}
+            sets = {
+                "Complete": q.train.x,
+                "Half": q.half.x,
+                "Synthetic": synth,
+                "Mixed": np.concatenate([q.half.x, synth]),
+            }
             for method in cfg.augmentations:
                 sets[f"Half + {method}"] = augmented(q, q.half, method, seed)
             for cond, x in sets.items():
@@ -128,17 +142,27 @@ def run_a(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
                 timegan = train_generator(q, q.half, cfg, "timegan", seed, gen_dir / f"a_overall_timegan_{seed}")
                 tg = sample_windows(timegan, len(q.half), seed)
                 real = q.half.complete()  # the scores and t-SNE compare whole windows
-                result["predictive"].append({"seed": seed, **_predictive(q, real, {"TTGAN": synth, "TimeGAN": tg},
-                                                                          cfg, seed)})
+                result["predictive"].append(
+                    {"seed": seed, **_predictive(q, real, {"TTGAN": synth, "TimeGAN": tg}, cfg, seed)}
+                )
                 if r == 0:
-                    result["tsne_sets"] = {"real": _scaled(q, real.x), "TTGAN": _scaled(q, synth),
-                                           "TimeGAN": _scaled(q, tg)}
+                    result["tsne_sets"] = {
+                        "real": _scaled(q, real.x),
+                        "TTGAN": _scaled(q, synth),
+                        "TimeGAN": _scaled(q, tg),
+                    }
         table = _table(records, target_groups)
-        result["groups"][group] = {"runs": records, "table": table, "truth": _truth(q),
-                                   "comparisons": comparisons_a(table, records, target_groups),
-                                   "windows": windows_info(q, None if group == "Overall" else group),
-                                   "train_windows": len(q.train), "half_windows": len(q.half),
-                                   "val_windows": len(q.val), "test_windows": len(q.test)}
+        result["groups"][group] = {
+            "runs": records,
+            "table": table,
+            "truth": _truth(q),
+            "comparisons": comparisons_a(table, records, target_groups),
+            "windows": windows_info(q, None if group == "Overall" else group),
+            "train_windows": len(q.train),
+            "half_windows": len(q.half),
+            "val_windows": len(q.val),
+            "test_windows": len(q.test),
+        }
         if group == "Overall" and len(p.scenarios) > 1:  # the Overall models scored on each scenario's windows
             by_s = {}
             for s in p.scenarios:
@@ -146,9 +170,13 @@ def run_a(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
                     continue
                 scen_records = [{**r, "nrmse": r["nrmse_by_scenario"][s]} for r in records]
                 s_table = _table(scen_records, target_groups)
-                by_s[s] = {"table": s_table, "truth": _truth(q, q.test.scenario == s),
-                           "comparisons": comparisons_a(s_table, scen_records, target_groups),
-                           "windows": windows_info(restrict(q, s), s), "test_windows": int((q.test.scenario == s).sum())}
+                by_s[s] = {
+                    "table": s_table,
+                    "truth": _truth(q, q.test.scenario == s),
+                    "comparisons": comparisons_a(s_table, scen_records, target_groups),
+                    "windows": windows_info(restrict(q, s), s),
+                    "test_windows": int((q.test.scenario == s).sum()),
+                }
             result["groups"][group]["by_scenario"] = by_s
     return result
 
@@ -168,8 +196,11 @@ def run_compensation(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str
             synth = sample_windows(gen, full, seed)
             sets = {"Synthetic-only": synth}
             if frac < 1.0:  # at 100 % both would just be Complete again
-                sets = {"Original-only": original.x, **sets,
-                        "Compensated": np.concatenate([original.x, synth[: full - len(original)]])}
+                sets = {
+                    "Original-only": original.x,
+                    **sets,
+                    "Compensated": np.concatenate([original.x, synth[: full - len(original)]]),
+                }
             for curve, x in sets.items():
                 scored = fit_and_score(p, x, cfg, seed, f"{curve} {frac:g}")
                 records.append({**scored.record, "fraction": frac, "curve": curve})
@@ -178,8 +209,10 @@ def run_compensation(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str
     for curve in ("Original-only", "Synthetic-only", "Compensated", "Complete"):
         rows = [x for x in records if x["curve"] == curve]
         fracs = sorted({x["fraction"] for x in rows}, reverse=True)
-        curves[curve] = {str(f): {g: summarise([x["nrmse"][g] for x in rows if x["fraction"] == f])
-                                  for g in target_groups} for f in fracs}
+        curves[curve] = {
+            str(f): {g: summarise([x["nrmse"][g] for x in rows if x["fraction"] == f]) for g in target_groups}
+            for f in fracs
+        }
     comparisons = []
     for frac in cfg.fractions:
         if frac >= 1.0:
@@ -188,20 +221,30 @@ def run_compensation(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str
         runs = by_seed(rows)
         for other in ("Original-only", "Complete"):
             comparisons += [{**c, "fraction": frac} for c in compare(runs, "Compensated", other, target_groups)]
-    return {"runs": records, "curves": curves, "comparisons": comparisons, "full_windows": full,
-            "truth": _truth(p), "windows": windows_info(p)}
+    return {
+        "runs": records,
+        "curves": curves,
+        "comparisons": comparisons,
+        "full_windows": full,
+        "truth": _truth(p),
+        "windows": windows_info(p),
+    }
 
 
 def run_b(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
     if not p.has_behaviour:
-        raise ExperimentError("experiment B skews one behaviour, so every episode needs a 'behaviour' label in its "
-                              "metadata; this data set has none (import it with a behaviour per file, see docs/import.md)")
+        raise ExperimentError(
+            "experiment B skews one behaviour, so every episode needs a 'behaviour' label in its "
+            "metadata; this data set has none (import it with a behaviour per file, see docs/import.md)"
+        )
     present = sorted(set(p.train.behaviour.tolist()))
     behaviours = list(cfg.skew_behaviours) or present
     unknown = [b for b in behaviours if b not in present]
     if unknown or len(present) < 2:
-        raise ExperimentError(f"experiment B needs at least two behaviours and known names; the training data has "
-                              f"{present}, asked for {behaviours}")
+        raise ExperimentError(
+            f"experiment B needs at least two behaviours and known names; the training data has "
+            f"{present}, asked for {behaviours}"
+        )
     target_groups = list(p.target_cols)
     result: dict[str, Any] = {"skews": {}, "windows": windows_info(p)}
     for b in behaviours:
@@ -214,27 +257,46 @@ def run_b(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
         for r in range(cfg.runs):
             seed = cfg.seed + r
             log(f"B / skew {b} / run {r + 1}/{cfg.runs}: {removed} windows removed; CTTGAN and TTGAN on the rest")
-            cttgan = train_generator(p, skewed, cfg, "cttgan", seed, gen_dir / f"b_{_slug(b)}_cttgan_{seed}",
-                                     label="behaviour")
+            cttgan = train_generator(
+                p, skewed, cfg, "cttgan", seed, gen_dir / f"b_{_slug(b)}_cttgan_{seed}", label="behaviour"
+            )
             ttgan = train_generator(p, skewed, cfg, "ttgan", seed, gen_dir / f"b_{_slug(b)}_ttgan_{seed}")
-            sets = {"Complete": p.train.x, "Skewed": skewed.x,
-                    "Mixed-CTTGAN": np.concatenate([skewed.x, sample_windows(cttgan, removed, seed, label=b)]),
-                    "Mixed-TTGAN": np.concatenate([skewed.x, sample_windows(ttgan, removed, seed)])}
+            sets = {
+                "Complete": p.train.x,
+                "Skewed": skewed.x,
+                "Mixed-CTTGAN": np.concatenate([skewed.x, sample_windows(cttgan, removed, seed, label=b)]),
+                "Mixed-TTGAN": np.concatenate([skewed.x, sample_windows(ttgan, removed, seed)]),
+            }
             for cond, x in sets.items():
                 scored: Scored = fit_and_score(p, x, cfg, seed, cond)
                 on_b = nrmse_by_group(scored.prediction[test_b], p.test.x[test_b], p.target_cols)
                 records.append({**scored.record, "nrmse_skewed_behaviour": on_b})
                 log(f"  {cond:<13} " + "  ".join(f"{g} {v:.2f} %" for g, v in scored.nrmse.items()))
         table = _table(records, target_groups)
-        table_b = {cond: {g: summarise([x["nrmse_skewed_behaviour"][g] for x in records if x["condition"] == cond])
-                          for g in target_groups} for cond in table}
+        table_b = {
+            cond: {
+                g: summarise([x["nrmse_skewed_behaviour"][g] for x in records if x["condition"] == cond])
+                for g in target_groups
+            }
+            for cond in table
+        }
         runs_b = by_seed(records, "nrmse_skewed_behaviour")
-        comparisons = [{**c, "test": f"{b} only"} for other in ("Skewed", "Mixed-TTGAN")
-                       for c in compare(runs_b, "Mixed-CTTGAN", other, target_groups)]
-        comparisons += [{**c, "test": "all"} for c in compare(by_seed(records), "Mixed-CTTGAN", "Skewed", target_groups)]
-        result["skews"][b] = {"runs": records, "table": table, "table_skewed_behaviour": table_b,
-                              "comparisons": comparisons,
-                              "truth": _truth(p), "truth_skewed_behaviour": _truth(p, test_b),
-                              "removed_windows": removed, "train_windows": len(p.train)}
+        comparisons = [
+            {**c, "test": f"{b} only"}
+            for other in ("Skewed", "Mixed-TTGAN")
+            for c in compare(runs_b, "Mixed-CTTGAN", other, target_groups)
+        ]
+        comparisons += [
+            {**c, "test": "all"} for c in compare(by_seed(records), "Mixed-CTTGAN", "Skewed", target_groups)
+        ]
+        result["skews"][b] = {
+            "runs": records,
+            "table": table,
+            "table_skewed_behaviour": table_b,
+            "comparisons": comparisons,
+            "truth": _truth(p),
+            "truth_skewed_behaviour": _truth(p, test_b),
+            "removed_windows": removed,
+            "train_windows": len(p.train),
+        }
     return result
-

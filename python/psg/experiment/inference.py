@@ -16,6 +16,7 @@ The protocol (chosen by measurement on emulator data, see docs/experiments.md): 
 a linear warm-up then cosine decay of the learning rate over the whole step budget,
 gradient-norm clipping, and early stopping that restores the best validation weights.
 """
+
 from __future__ import annotations
 
 import copy
@@ -136,8 +137,10 @@ def train_inference(
         if arr.ndim != 3 or arr.shape[1:] != w.shape[1:] or not len(arr):
             raise ValueError(f"{name} windows must be (n >= 1, {w.shape[1]}, {w.shape[2]}), got {arr.shape}")
         if not np.isfinite(arr[:, :, list(input_cols)]).all():
-            raise ValueError(f"{name} windows hold NaN or inf in an input; drop those windows first "
-                             "(a missing target is fine: it is masked)")
+            raise ValueError(
+                f"{name} windows hold NaN or inf in an input; drop those windows first "
+                "(a missing target is fine: it is masked)"
+            )
         if np.isinf(arr[:, :, flat_targets]).any():
             raise ValueError(f"{name} windows hold inf in a target (NaN marks a missing one)")
     for name, cols in target_cols.items():
@@ -146,12 +149,26 @@ def train_inference(
     groups = {"inputs": list(input_cols), "targets": {k: list(v) for k, v in target_cols.items()}}
     mcfg = InferenceConfig.from_groups(groups, cfg.preset, **cfg.model_args)
     with torch_threads(cfg.threads):
-        return _fit(w, None if val is None else np.asarray(val, dtype=np.float32), input_cols, target_cols,
-                    flat_targets, mcfg, cfg)
+        return _fit(
+            w,
+            None if val is None else np.asarray(val, dtype=np.float32),
+            input_cols,
+            target_cols,
+            flat_targets,
+            mcfg,
+            cfg,
+        )
 
 
-def _fit(w: np.ndarray, val: np.ndarray | None, input_cols: Sequence[int], target_cols: Mapping[str, Sequence[int]],
-         flat_targets: list[int], mcfg: InferenceConfig, cfg: InferenceTrainConfig) -> InferenceResult:
+def _fit(
+    w: np.ndarray,
+    val: np.ndarray | None,
+    input_cols: Sequence[int],
+    target_cols: Mapping[str, Sequence[int]],
+    flat_targets: list[int],
+    mcfg: InferenceConfig,
+    cfg: InferenceTrainConfig,
+) -> InferenceResult:
     if val is None:
         rng = np.random.default_rng(cfg.seed)
         order = rng.permutation(len(w))
@@ -199,10 +216,17 @@ def _fit(w: np.ndarray, val: np.ndarray | None, input_cols: Sequence[int], targe
         model.eval()
         with torch.no_grad():
             val_loss = _loss(model(x_val), y_val, slices).item()
-        history.append({"epoch": epoch, "train_loss": total / sum(len(b) for b in batches), "val_loss": val_loss,
-                        "lr": lr})
+        history.append(
+            {"epoch": epoch, "train_loss": total / sum(len(b) for b in batches), "val_loss": val_loss, "lr": lr}
+        )
         if val_loss < best_val:
-            best_val, best_state, best_epoch, stale, since_cut = val_loss, copy.deepcopy(model.state_dict()), epoch, 0, 0
+            best_val, best_state, best_epoch, stale, since_cut = (
+                val_loss,
+                copy.deepcopy(model.state_dict()),
+                epoch,
+                0,
+                0,
+            )
         else:
             stale += 1
             since_cut += 1

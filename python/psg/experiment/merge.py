@@ -8,6 +8,7 @@ time). The inputs must share every config field but ``seed`` and ``runs``. Write
 (the runs of all inputs, tables, comparisons, windows) and OUT_DIR/summary.md (tables and comparisons;
 the figures stay in the inputs' reports).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,21 +50,37 @@ def merge(inputs: list[dict[str, Any]]) -> dict[str, Any]:
             for s, sg in g["by_scenario"].items():
                 scen = [{**run, "nrmse": run["nrmse_by_scenario"][s]} for run in records]
                 s_table = _table(scen, target_groups)
-                merged["by_scenario"][s] = {**sg, "table": s_table,
-                                            "comparisons": comparisons_a(s_table, scen, target_groups)}
+                merged["by_scenario"][s] = {
+                    **sg,
+                    "table": s_table,
+                    "comparisons": comparisons_a(s_table, scen, target_groups),
+                }
         groups[name] = merged
-    config = dict(inputs[0]["config"], runs=sum(r["config"]["runs"] for r in inputs),
-                  seed=min(r["config"]["seed"] for r in inputs))
-    return {"experiment": "a", "data": inputs[0]["data"], "config": config,
-            "seconds_each": [r["seconds"] for r in inputs], "merged_from": len(inputs),
-            "feature_names": inputs[0]["feature_names"], "groups": inputs[0]["groups"],
-            "result": {"groups": groups, "predictive": [p for r in inputs for p in r["result"]["predictive"]]}}
+    config = dict(
+        inputs[0]["config"],
+        runs=sum(r["config"]["runs"] for r in inputs),
+        seed=min(r["config"]["seed"] for r in inputs),
+    )
+    return {
+        "experiment": "a",
+        "data": inputs[0]["data"],
+        "config": config,
+        "seconds_each": [r["seconds"] for r in inputs],
+        "merged_from": len(inputs),
+        "feature_names": inputs[0]["feature_names"],
+        "groups": inputs[0]["groups"],
+        "result": {"groups": groups, "predictive": [p for r in inputs for p in r["result"]["predictive"]]},
+    }
 
 
 def summary(res: dict[str, Any]) -> str:
-    lines = [f"# psg experiment A, merged from {res['merged_from']} runs", "",
-             f"- data `{res['data']}`, preset `{res['config']['preset']}`, {res['config']['runs']} seeds; wall time of "
-             f"each input {', '.join(f'{s:.0f} s' for s in res['seconds_each'])}", ""]
+    lines = [
+        f"# psg experiment A, merged from {res['merged_from']} runs",
+        "",
+        f"- data `{res['data']}`, preset `{res['config']['preset']}`, {res['config']['runs']} seeds; wall time of "
+        f"each input {', '.join(f'{s:.0f} s' for s in res['seconds_each'])}",
+        "",
+    ]
     for name, g in res["result"]["groups"].items():
         groups = list(g["table"][next(iter(g["table"]))])
         lines += [f"## {name}", ""] + _md_table(g["table"], groups, g["truth"]) + [""]
@@ -76,8 +93,9 @@ def summary(res: dict[str, Any]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m psg.experiment.merge", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m psg.experiment.merge", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("out", help="directory for the merged results.json and summary.md")
     p.add_argument("inputs", nargs="+", help="REPORT_DIRs of experiment A runs that differ only in seed")
     a = p.parse_args(argv)

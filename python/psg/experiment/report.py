@@ -1,4 +1,5 @@
 """REPORT_DIR/report.md (mean ± std tables, PNG figures, plain verdicts) and results.json."""
+
 from __future__ import annotations
 
 import json
@@ -20,12 +21,15 @@ def _pm(cell: dict[str, Any]) -> str:
 NOISE_MARK = "⚠"  # next to a number whose ground truth is essentially noise
 
 
-def _md_table(table: dict[str, dict[str, Any]], groups: list[str],
-              truth: dict[str, dict[str, Any]] | None = None) -> list[str]:
+def _md_table(
+    table: dict[str, dict[str, Any]], groups: list[str], truth: dict[str, dict[str, Any]] | None = None
+) -> list[str]:
     """Mean ± std per condition and target group; a group whose ground truth is noise gets NOISE_MARK."""
     mark = {g: f" {NOISE_MARK}" if truth and not truth[g]["meaningful"] else "" for g in groups}
-    lines = ["| condition | " + " | ".join(f"{g} NRMSE % (mean ± std)" for g in groups) + " |",
-             "|---|" + "---|" * len(groups)]
+    lines = [
+        "| condition | " + " | ".join(f"{g} NRMSE % (mean ± std)" for g in groups) + " |",
+        "|---|" + "---|" * len(groups),
+    ]
     for cond, row in table.items():
         lines.append(f"| {cond} | " + " | ".join(_pm(row[g]) + mark[g] for g in groups) + " |")
     return lines
@@ -36,18 +40,23 @@ def _truth_lines(truth: dict[str, dict[str, Any]], units: dict[str, str]) -> lis
     lines = []
     for g, q in truth.items():
         u = f" {units[g]}" if units.get(g) else ""
-        text = (f"- ground truth of `{g}`: range {q['range']:.3g}{u}, signal std {q['signal_std']:.3g}{u}, "
-                f"noise std {q['noise_std']:.3g}{u}, signal/noise {q['signal_to_noise']:.2f}; a perfect noise-free "
-                f"prediction would score {q['floor_nrmse']:.2f} %, the best constant {q['constant_nrmse']:.2f} %.")
+        text = (
+            f"- ground truth of `{g}`: range {q['range']:.3g}{u}, signal std {q['signal_std']:.3g}{u}, "
+            f"noise std {q['noise_std']:.3g}{u}, signal/noise {q['signal_to_noise']:.2f}; a perfect noise-free "
+            f"prediction would score {q['floor_nrmse']:.2f} %, the best constant {q['constant_nrmse']:.2f} %."
+        )
         if not q["meaningful"]:
-            text += (f" **{NOISE_MARK} essentially noise (signal/noise < {MIN_SIGNAL_TO_NOISE:g}): NRMSE of `{g}` "
-                     "here measures the sensor's noise and drift, not the model, and is not meaningful.**")
+            text += (
+                f" **{NOISE_MARK} essentially noise (signal/noise < {MIN_SIGNAL_TO_NOISE:g}): NRMSE of `{g}` "
+                "here measures the sensor's noise and drift, not the model, and is not meaningful.**"
+            )
         lines.append(text)
     return lines
 
 
-def _comparison_lines(comparisons: list[dict[str, Any]], truth: dict[str, dict[str, Any]] | None = None,
-                      suffix: str = "") -> list[str]:
+def _comparison_lines(
+    comparisons: list[dict[str, Any]], truth: dict[str, dict[str, Any]] | None = None, suffix: str = ""
+) -> list[str]:
     """One line per paired comparison: the mean difference (a − b, NRMSE points; negative = a better), its 95 %
     t-interval over seeds and the verdict read from it. A group whose ground truth is noise gets no verdict."""
     lines = []
@@ -55,41 +64,54 @@ def _comparison_lines(comparisons: list[dict[str, Any]], truth: dict[str, dict[s
         g = c["group"]
         what = f"{c['a']} vs {c['b']}" + (" (the best augmentation here)" if c.get("best_augmentation") else "")
         if truth and not truth[g]["meaningful"]:
-            lines.append(f"- no verdict {c['a']} vs {c['b']} on {g}: its ground truth is essentially noise "
-                         f"({NOISE_MARK}){suffix}.")
+            lines.append(
+                f"- no verdict {c['a']} vs {c['b']} on {g}: its ground truth is essentially noise "
+                f"({NOISE_MARK}){suffix}."
+            )
             continue
         ci = c["ci95"]
         interval = f"95 % CI [{ci[0]:+.2f}, {ci[1]:+.2f}]" if ci else "no interval (one seed)"
         word = {"better": f"**{c['a']} is better**", "worse": f"**{c['a']} is worse**"}.get(
-            c["verdict"], f"{c['a']}: no difference shown")
-        lines.append(f"- {what} on {g}: {word}; paired difference {c['diff_mean']:+.2f} points, {interval} "
-                     f"over {c['n']} seeds{suffix}.")
+            c["verdict"], f"{c['a']}: no difference shown"
+        )
+        lines.append(
+            f"- {what} on {g}: {word}; paired difference {c['diff_mean']:+.2f} points, {interval} "
+            f"over {c['n']} seeds{suffix}."
+        )
     return lines
 
 
 def _windows_lines(w: dict[str, Any]) -> list[str]:
     masked = ", ".join(f"`{g}` {100 * f:.1f} %" for g, f in w["targets_masked_fraction"].items())
     by_input = ", ".join(f"{k} {v}" for k, v in sorted(w["dropped_by_input"].items())) or "none"
-    return [f"- windows: {w['used']} used ({100 * w['used_fraction']:.1f} %; {w['used_by_split']['train']} training, "
-            f"{w['used_by_split']['val']} validation, {w['used_by_split']['test']} test), "
-            f"{w['dropped_missing_input']} dropped for a missing input (by input: {by_input}); target values "
-            f"masked (not observed, left out of loss and NRMSE): {masked}; "
-            f"{w['windows_with_a_masked_target']} used windows hold at least one masked target."]
+    return [
+        f"- windows: {w['used']} used ({100 * w['used_fraction']:.1f} %; {w['used_by_split']['train']} training, "
+        f"{w['used_by_split']['val']} validation, {w['used_by_split']['test']} test), "
+        f"{w['dropped_missing_input']} dropped for a missing input (by input: {by_input}); target values "
+        f"masked (not observed, left out of loss and NRMSE): {masked}; "
+        f"{w['windows_with_a_masked_target']} used windows hold at least one masked target."
+    ]
 
 
 def _steps_note(cfg: Any) -> str:
     inf = cfg.inference
-    protocol = (f"AdamW, peak lr {inf.lr:g}, {inf.schedule} schedule after {inf.warmup_epochs:g} warm-up epochs, "
-                + (f"gradient norm clipped at {inf.grad_clip:g}" if inf.grad_clip > 0 else "no gradient clipping")
-                + f", early stopping (patience {inf.patience}) on the shared "
-                "real validation windows with the best weights restored")
+    protocol = (
+        f"AdamW, peak lr {inf.lr:g}, {inf.schedule} schedule after {inf.warmup_epochs:g} warm-up epochs, "
+        + (f"gradient norm clipped at {inf.grad_clip:g}" if inf.grad_clip > 0 else "no gradient clipping")
+        + f", early stopping (patience {inf.patience}) on the shared "
+        "real validation windows with the best weights restored"
+    )
     if inf.batches_per_epoch:
-        return (f"Every training set gets the same optimiser steps: {inf.batches_per_epoch} mini-batches of "
-                f"{inf.batch_size} windows per epoch, at most {inf.max_epochs} epochs; sets differ only in how many "
-                f"distinct windows those steps see. {protocol}.")
-    return (f"{protocol}. Each training stops early or at the epoch limit; a set twice as large also gets twice "
-            "the gradient steps per epoch. Mixed and the Half + augmentation sets have the same size, so those rows "
-            "are the like-for-like comparison; Half has half the steps per epoch.")
+        return (
+            f"Every training set gets the same optimiser steps: {inf.batches_per_epoch} mini-batches of "
+            f"{inf.batch_size} windows per epoch, at most {inf.max_epochs} epochs; sets differ only in how many "
+            f"distinct windows those steps see. {protocol}."
+        )
+    return (
+        f"{protocol}. Each training stops early or at the epoch limit; a set twice as large also gets twice "
+        "the gradient steps per epoch. Mixed and the Half + augmentation sets have the same size, so those rows "
+        "are the like-for-like comparison; Half has half the steps per epoch."
+    )
 
 
 def _group_units(p: Prepared) -> dict[str, str]:
@@ -115,8 +137,10 @@ def _trace(p: Prepared, cols: list[int]) -> np.ndarray:
     (a force plot of free bending would show only sensor noise, a marker plot of tip contact nothing)."""
     last = p.test.x[:, -1][:, cols]  # (n, len(cols)) last step of each window
     episodes = np.unique(p.test.episode)
-    spread = [np.nansum(np.nanvar(last[p.test.episode == ep], axis=0)) if (p.test.episode == ep).sum() > 1 else -1.0
-              for ep in episodes]
+    spread = [
+        np.nansum(np.nanvar(last[p.test.episode == ep], axis=0)) if (p.test.episode == ep).sum() > 1 else -1.0
+        for ep in episodes
+    ]
     ep = episodes[int(np.argmax(spread))]
     idx = np.flatnonzero(p.test.episode == ep)
     return idx[np.argsort(p.test.start[idx])]
@@ -132,8 +156,8 @@ def _per_step(p: Prepared, idx: np.ndarray, values: np.ndarray, skip: int = 0) -
     covered = np.zeros(last - first, dtype=bool)  # by a window (a value in it may still be NaN: not observed)
     for i in idx[::-1]:  # later windows first, so an earlier one overwrites the steps they share
         k = int(p.test.start[i]) - first
-        out[k + skip:k + T] = values[i, skip:]
-        covered[k + skip:k + T] = True
+        out[k + skip : k + T] = values[i, skip:]
+        covered[k + skip : k + T] = True
     return np.arange(first, last)[covered], out[covered]
 
 
@@ -204,15 +228,22 @@ def figures_a(p: Prepared, examples: dict[str, np.ndarray], fig_dir: Path) -> di
         best = max(points.values(), key=lambda cs: var[cs].sum())
         cols = sorted(sorted(best, key=lambda c: -var[c])[:2]) if len(best) >= 2 else mcols[:2]
         fig, ax = plt.subplots(figsize=(6, 6))
-        ax.plot(*_broken(msteps * dt, mtruth[:, cols[0]], mtruth[:, cols[1]], step=dt)[1:], "k-", lw=2.5,
-                label="ground truth")
+        ax.plot(
+            *_broken(msteps * dt, mtruth[:, cols[0]], mtruth[:, cols[1]], step=dt)[1:],
+            "k-",
+            lw=2.5,
+            label="ground truth",
+        )
         for cond, pred in examples.items():
             mp = _per_step(p, midx, pred, warmup)[1]
             ax.plot(*_broken(msteps * dt, mp[:, cols[0]], mp[:, cols[1]], step=dt)[1:], lw=1, label=cond)
         ax.set_xlabel(f"{p.feature_names[cols[0]]} [{p.units[p.feature_names[cols[0]]]}]")
         ax.set_ylabel(f"{p.feature_names[cols[1]]} [{p.units[p.feature_names[cols[1]]]}]")
-        ax.set_title(f"{marker_group}: trajectory of the most-moving point\n{_where(p, midx)};\n"
-                     f"without the first {warmup} steps of each window (no context yet)", fontsize=9)
+        ax.set_title(
+            f"{marker_group}: trajectory of the most-moving point\n{_where(p, midx)};\n"
+            f"without the first {warmup} steps of each window (no context yet)",
+            fontsize=9,
+        )
         ax.legend(fontsize=8)
         fig.tight_layout()
         fig.savefig(fig_dir / "trajectory.png", dpi=110)
@@ -289,40 +320,55 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, result: dict[str, Any],
-          seconds: float) -> Path:
+def write(
+    out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, result: dict[str, Any], seconds: float
+) -> Path:
     """Write results.json (first: a figure that fails loses no number), report.md and the figures; returns
     the report path."""
     out.mkdir(parents=True, exist_ok=True)
-    payload = {"experiment": experiment, "data": data_dir, "config": cfg.to_dict(), "seconds": round(seconds, 1),
-               "feature_names": p.feature_names, "groups": p.groups,
-               "result": {k: v for k, v in result.items() if k not in ("examples", "tsne_sets")}}
+    payload = {
+        "experiment": experiment,
+        "data": data_dir,
+        "config": cfg.to_dict(),
+        "seconds": round(seconds, 1),
+        "feature_names": p.feature_names,
+        "groups": p.groups,
+        "result": {k: v for k, v in result.items() if k not in ("examples", "tsne_sets")},
+    }
     (out / "results.json").write_text(json.dumps(_jsonable(payload), indent=1) + "\n")
 
     fig_dir = out / "figures"
     groups = list(p.target_cols)
-    lines = [f"# psg experiment {experiment.upper()}", "",
-             f"- data: `{data_dir}` ({len(p.feature_names)} features at {p.fps:g} Hz)",
-             f"- groups evaluated: inputs = {len(p.input_cols)} features ({', '.join(p.groups['inputs'][:6])}"
-             f"{', ...' if len(p.input_cols) > 6 else ''}); targets = "
-             + ", ".join(f"`{g}` ({len(c)})" for g, c in p.target_cols.items()),
-             f"- preset `{cfg.preset}`, {cfg.runs} run(s) per condition, seeds {cfg.seed}..{cfg.seed + cfg.runs - 1}; "
-             f"windows of {cfg.window} steps; {len(p.train)} training / {len(p.val)} validation / {len(p.test)} test "
-             f"windows (train {cfg.train_samples}, of them the last {cfg.val_samples} for validation, / test "
-             f"{cfg.test_samples} samples per scenario)",
-             f"- inference model: preset `{cfg.inference.preset}` {cfg.inference.model_args or ''}; wall time {seconds:.0f} s",
-             f"- generative models (as trained): {_generators_line(experiment, cfg)}",
-             "- NRMSE = RMSE / (max − min of the ground truth) per target group, in physical units, over the observed "
-             "values of the unseen test set. Every run's seed, config and validation curve are in results.json.",
-             "- comparisons: runs are paired by seed (same split, validation set and initial weights); the interval is "
-             "a 95 % t-interval over the seeds' paired differences (a − b, NRMSE points, negative = a better), and the "
-             "verdict is read from it: better / worse / no difference shown (the interval contains 0)."]
+    lines = [
+        f"# psg experiment {experiment.upper()}",
+        "",
+        f"- data: `{data_dir}` ({len(p.feature_names)} features at {p.fps:g} Hz)",
+        f"- groups evaluated: inputs = {len(p.input_cols)} features ({', '.join(p.groups['inputs'][:6])}"
+        f"{', ...' if len(p.input_cols) > 6 else ''}); targets = "
+        + ", ".join(f"`{g}` ({len(c)})" for g, c in p.target_cols.items()),
+        f"- preset `{cfg.preset}`, {cfg.runs} run(s) per condition, seeds {cfg.seed}..{cfg.seed + cfg.runs - 1}; "
+        f"windows of {cfg.window} steps; {len(p.train)} training / {len(p.val)} validation / {len(p.test)} test "
+        f"windows (train {cfg.train_samples}, of them the last {cfg.val_samples} for validation, / test "
+        f"{cfg.test_samples} samples per scenario)",
+        f"- inference model: preset `{cfg.inference.preset}` {cfg.inference.model_args or ''}; wall time {seconds:.0f} s",
+        f"- generative models (as trained): {_generators_line(experiment, cfg)}",
+        "- NRMSE = RMSE / (max − min of the ground truth) per target group, in physical units, over the observed "
+        "values of the unseen test set. Every run's seed, config and validation curve are in results.json.",
+        "- comparisons: runs are paired by seed (same split, validation set and initial weights); the interval is "
+        "a 95 % t-interval over the seeds' paired differences (a − b, NRMSE points, negative = a better), and the "
+        "verdict is read from it: better / worse / no difference shown (the interval contains 0).",
+    ]
     lines.append("")
     units = _group_units(p)
     if experiment == "a":
         for name, g in result["groups"].items():
-            lines += [f"## {name}", "", f"{g['train_windows']} Complete / {g['half_windows']} Half training windows, "
-                      f"{g['test_windows']} test windows.", ""]
+            lines += [
+                f"## {name}",
+                "",
+                f"{g['train_windows']} Complete / {g['half_windows']} Half training windows, "
+                f"{g['test_windows']} test windows.",
+                "",
+            ]
             lines += _md_table(g["table"], groups, g["truth"]) + [""] + _truth_lines(g["truth"], units)
             lines += _windows_lines(g["windows"]) + [""]
             lines += _comparison_lines(g["comparisons"], g["truth"]) + [""]
@@ -330,20 +376,30 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
         for name, g in overall.get("by_scenario", {}).items():
             if name in result["groups"]:
                 continue  # that scenario has its own models above
-            lines += [f"## {name}: the Overall models on this scenario's test windows", "",
-                      f"{g['test_windows']} test windows; NRMSE normalised by this subset's range. The models were "
-                      "trained on every scenario (Overall), not on this one alone.", ""]
+            lines += [
+                f"## {name}: the Overall models on this scenario's test windows",
+                "",
+                f"{g['test_windows']} test windows; NRMSE normalised by this subset's range. The models were "
+                "trained on every scenario (Overall), not on this one alone.",
+                "",
+            ]
             lines += _md_table(g["table"], groups, g["truth"]) + [""] + _truth_lines(g["truth"], units) + [""]
             lines += _comparison_lines(g["comparisons"], g["truth"]) + [""]
         lines += [_steps_note(cfg), ""]
         if result["predictive"]:
-            lines += ["## Predictive scores (train on synthetic, test on real Half windows; MAE, lower is better)", "",
-                      "| set | TTGAN protocol | TimeGAN protocol |", "|---|---|---|"]
+            lines += [
+                "## Predictive scores (train on synthetic, test on real Half windows; MAE, lower is better)",
+                "",
+                "| set | TTGAN protocol | TimeGAN protocol |",
+                "|---|---|---|",
+            ]
             for name in ("TTGAN", "TimeGAN"):
                 a = [r[name]["ttgan_protocol"] for r in result["predictive"]]
                 b = [r[name]["timegan_protocol"] for r in result["predictive"]]
-                lines.append(f"| {name} | {np.mean(a):.4f} ± {np.std(a, ddof=1) if len(a) > 1 else 0:.4f} | "
-                             f"{np.mean(b):.4f} ± {np.std(b, ddof=1) if len(b) > 1 else 0:.4f} |")
+                lines.append(
+                    f"| {name} | {np.mean(a):.4f} ± {np.std(a, ddof=1) if len(a) > 1 else 0:.4f} | "
+                    f"{np.mean(b):.4f} ± {np.std(b, ddof=1) if len(b) > 1 else 0:.4f} |"
+                )
             lines.append("")
         if result.get("tsne_sets"):
             from psg.metrics import pca_tsne_plots
@@ -351,10 +407,20 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
             sets = result["tsne_sets"]
             for name in ("TTGAN", "TimeGAN"):
                 n = min(cfg.tsne_points, len(sets["real"]), len(sets[name]))
-                pca_tsne_plots(sets["real"], sets[name], fig_dir / f"tsne_{name.lower()}", n=n, seed=cfg.seed,
-                               perplexity=float(min(40, max(2, 2 * n // 3 - 1))), model=name)
-                lines += [f"![t-SNE, real Half vs {name}](figures/tsne_{name.lower()}/tsne.png) "
-                          f"![PCA, real Half vs {name}](figures/tsne_{name.lower()}/pca.png)", ""]
+                pca_tsne_plots(
+                    sets["real"],
+                    sets[name],
+                    fig_dir / f"tsne_{name.lower()}",
+                    n=n,
+                    seed=cfg.seed,
+                    perplexity=float(min(40, max(2, 2 * n // 3 - 1))),
+                    model=name,
+                )
+                lines += [
+                    f"![t-SNE, real Half vs {name}](figures/tsne_{name.lower()}/tsne.png) "
+                    f"![PCA, real Half vs {name}](figures/tsne_{name.lower()}/pca.png)",
+                    "",
+                ]
         with warnings.catch_warnings():  # nanvar over a marker never observed in a window warns; it is a gap
             warnings.simplefilter("ignore", RuntimeWarning)
             figs = figures_a(p, result["examples"], fig_dir) if result["examples"] else {}
@@ -363,7 +429,9 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
         lines += ["## NRMSE against the amount of original data", ""]
         for curve, pts in result["curves"].items():
             for frac, row in pts.items():
-                lines.append(f"- {curve} at {100 * float(frac):g} %: " + ", ".join(f"{g} {_pm(row[g])} %" for g in groups))
+                lines.append(
+                    f"- {curve} at {100 * float(frac):g} %: " + ", ".join(f"{g} {_pm(row[g])} %" for g in groups)
+                )
         lines += [""] + _truth_lines(result["truth"], units) + ["", _steps_note(cfg), ""]
         lines += _windows_lines(result["windows"]) + [""]
         for c in result["comparisons"]:
@@ -371,10 +439,19 @@ def write(out: Path, experiment: str, p: Prepared, cfg: Any, data_dir: str, resu
         lines += ["", f"![NRMSE against data amount]({figure_compensation(result['curves'], groups, fig_dir)})", ""]
     elif experiment == "b":
         for b, s in result["skews"].items():
-            lines += [f"## Skew: {100 * cfg.skew_fraction:g} % of `{b}` removed ({s['removed_windows']} of "
-                      f"{s['train_windows']} windows)", "", "Whole test set:", ""]
+            lines += [
+                f"## Skew: {100 * cfg.skew_fraction:g} % of `{b}` removed ({s['removed_windows']} of "
+                f"{s['train_windows']} windows)",
+                "",
+                "Whole test set:",
+                "",
+            ]
             lines += _md_table(s["table"], groups, s["truth"]) + [""] + _truth_lines(s["truth"], units)
-            lines += ["", f"Test windows of `{b}` only (NRMSE normalised by the range of this subset's ground truth):", ""]
+            lines += [
+                "",
+                f"Test windows of `{b}` only (NRMSE normalised by the range of this subset's ground truth):",
+                "",
+            ]
             lines += _md_table(s["table_skewed_behaviour"], groups, s["truth_skewed_behaviour"]) + [""]
             lines += _truth_lines(s["truth_skewed_behaviour"], units) + [""]
             for c in s["comparisons"]:

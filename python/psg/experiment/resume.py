@@ -8,6 +8,7 @@ after Ctrl-C or SIGTERM skips what was finished. A run is reused only when every
 depends on is the same: the experiment, the resolved config, the data's windows, its condition,
 seed and training windows (a hash of each). The store is removed when the report is written.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -22,14 +23,17 @@ from typing import Any, Callable, Iterator
 import numpy as np
 
 WORK_DIR = ".resume"  # under REPORT_DIR
-_current: contextvars.ContextVar["RunStore | None"] = contextvars.ContextVar("psg_experiment_run_store", default=None)
+_current: contextvars.ContextVar[RunStore | None] = contextvars.ContextVar("psg_experiment_run_store", default=None)
 
 
 def _digest(*parts: Any) -> str:
     h = hashlib.sha256()
     for part in parts:
-        h.update(np.ascontiguousarray(part).tobytes() if isinstance(part, np.ndarray)
-                 else json.dumps(part, sort_keys=True, default=str).encode())
+        h.update(
+            np.ascontiguousarray(part).tobytes()
+            if isinstance(part, np.ndarray)
+            else json.dumps(part, sort_keys=True, default=str).encode()
+        )
         h.update(b"\0")
     return h.hexdigest()
 

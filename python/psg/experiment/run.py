@@ -1,4 +1,5 @@
 """Glue: prepare the data, run one experiment, write the report."""
+
 from __future__ import annotations
 
 import sys
@@ -21,8 +22,14 @@ def _stderr(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def run_experiment(experiment: str, data: str | Path, cfg: ExperimentConfig, out: str | Path,
-                   log: Callable[[str], None] = _stderr, keep_generators: bool = False) -> Path:
+def run_experiment(
+    experiment: str,
+    data: str | Path,
+    cfg: ExperimentConfig,
+    out: str | Path,
+    log: Callable[[str], None] = _stderr,
+    keep_generators: bool = False,
+) -> Path:
     """Run ``experiment`` on the data set ``data``; returns the path of report.md."""
     if experiment not in EXPERIMENTS:
         raise ValueError(f"unknown experiment {experiment!r}; choose from {sorted(EXPERIMENTS)}")

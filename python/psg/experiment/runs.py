@@ -1,4 +1,5 @@
 """One condition = one training set: fit the inference model, score it on the test set."""
+
 from __future__ import annotations
 
 import time
@@ -8,8 +9,8 @@ from typing import Any
 import numpy as np
 
 import psg.augment as A
-from psg.metrics.nrmse import nrmse_by_group, observed_count
 from psg.experiment.inference import InferenceTrainConfig, predict, train_inference
+from psg.metrics.nrmse import nrmse_by_group, observed_count
 
 from . import resume
 from .data import Prepared, Windows
@@ -38,8 +39,9 @@ def fit_and_score(p: Prepared, train_x: np.ndarray, cfg: Any, seed: int, conditi
 def _fit_and_score(p: Prepared, train_x: np.ndarray, cfg: Any, seed: int, condition: str) -> Scored:
     t0 = time.perf_counter()
     scaled = p.scaler.transform(train_x)
-    result = train_inference(scaled, p.input_cols, p.target_cols, inference_config(cfg, seed),
-                             val=p.scaler.transform(p.val.x))
+    result = train_inference(
+        scaled, p.input_cols, p.target_cols, inference_config(cfg, seed), val=p.scaler.transform(p.val.x)
+    )
     test_scaled = p.scaler.transform(p.test.x)
     pred = predict(result.model, test_scaled[:, :, p.input_cols])  # (n, T, O) scaled
     full = test_scaled.copy()
@@ -47,13 +49,20 @@ def _fit_and_score(p: Prepared, train_x: np.ndarray, cfg: Any, seed: int, condit
     full[:, :, cols] = pred
     physical = p.scaler.inverse_transform(full)
     scores = nrmse_by_group(physical, p.test.x, p.target_cols)
-    record = {"condition": condition, "seed": seed, "train_windows": int(len(train_x)),
-              "val_windows": int(len(p.val)), "test_windows": int(len(p.test)),
-              "observed": observed_count(p.test.x, p.target_cols),  # test values behind each NRMSE
-              "epochs": len(result.history), "best_epoch": result.best_epoch,
-              "seconds": round(time.perf_counter() - t0, 2), "nrmse": scores,
-              "val_loss": [round(h["val_loss"], 6) for h in result.history],  # the validation curve, per epoch
-              "train_loss": [round(h["train_loss"], 6) for h in result.history]}
+    record = {
+        "condition": condition,
+        "seed": seed,
+        "train_windows": int(len(train_x)),
+        "val_windows": int(len(p.val)),
+        "test_windows": int(len(p.test)),
+        "observed": observed_count(p.test.x, p.target_cols),  # test values behind each NRMSE
+        "epochs": len(result.history),
+        "best_epoch": result.best_epoch,
+        "seconds": round(time.perf_counter() - t0, 2),
+        "nrmse": scores,
+        "val_loss": [round(h["val_loss"], 6) for h in result.history],  # the validation curve, per epoch
+        "train_loss": [round(h["train_loss"], 6) for h in result.history],
+    }
     return Scored(scores, record, physical)
 
 
@@ -62,8 +71,9 @@ def augmented(p: Prepared, base: Windows, method: str, seed: int) -> np.ndarray:
 
     Labels are the scenario; partners are never overlapping windows of the same
     episode; the transform runs on the [0, 1]-scaled windows (see psg.augment)."""
-    ctx = A.context_from_groups(p.feature_names, p.units, p.groups, labels=base.scenario.astype(str),
-                                episode=base.episode, start=base.start)
+    ctx = A.context_from_groups(
+        p.feature_names, p.units, p.groups, labels=base.scenario.astype(str), episode=base.episode, start=base.start
+    )
     rng = np.random.default_rng([seed, A.METHODS.index(method)])
     scaled = p.scaler.transform(base.x)
     copy = p.scaler.inverse_transform(A.apply(method, scaled, rng, ctx))
@@ -72,5 +82,8 @@ def augmented(p: Prepared, base: Windows, method: str, seed: int) -> np.ndarray:
 
 def summarise(values: list[float]) -> dict[str, Any]:
     arr = np.asarray(values, dtype=np.float64)
-    return {"mean": float(arr.mean()), "std": float(arr.std(ddof=1)) if len(arr) > 1 else 0.0,
-            "values": [float(v) for v in arr]}
+    return {
+        "mean": float(arr.mean()),
+        "std": float(arr.std(ddof=1)) if len(arr) > 1 else 0.0,
+        "values": [float(v) for v in arr],
+    }

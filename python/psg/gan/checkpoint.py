@@ -16,6 +16,7 @@ A checkpoint is one ``torch.save`` file holding only tensors and plain Python va
 Loading always uses ``torch.load(weights_only=True)``; a file that needs any other class to unpickle is
 refused with :class:`CheckpointError` and nothing in it is executed.
 """
+
 from __future__ import annotations
 
 import os
@@ -47,9 +48,13 @@ def rng_state(batch_generator: torch.Generator) -> dict[str, Any]:
         "torch": torch.get_rng_state(),
         "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
         "batch": batch_generator.get_state(),
-        "numpy": {"bit_generator": np_state["bit_generator"], "key": torch.from_numpy(np_state["state"]["key"].astype(np.int64)),
-                  "pos": int(np_state["state"]["pos"]), "has_gauss": int(np_state["has_gauss"]),
-                  "gauss": float(np_state["gauss"])},
+        "numpy": {
+            "bit_generator": np_state["bit_generator"],
+            "key": torch.from_numpy(np_state["state"]["key"].astype(np.int64)),
+            "pos": int(np_state["state"]["pos"]),
+            "has_gauss": int(np_state["has_gauss"]),
+            "gauss": float(np_state["gauss"]),
+        },
         "python": [version, list(state), gauss],
     }
 
@@ -60,16 +65,31 @@ def set_rng_state(state: dict[str, Any], batch_generator: torch.Generator) -> No
         torch.cuda.set_rng_state_all(state["cuda"])
     batch_generator.set_state(state["batch"])
     n = state["numpy"]
-    np.random.set_state({"bit_generator": n["bit_generator"], "has_gauss": n["has_gauss"], "gauss": n["gauss"],
-                         "state": {"key": n["key"].numpy().astype(np.uint32), "pos": n["pos"]}})
+    np.random.set_state(
+        {
+            "bit_generator": n["bit_generator"],
+            "has_gauss": n["has_gauss"],
+            "gauss": n["gauss"],
+            "state": {"key": n["key"].numpy().astype(np.uint32), "pos": n["pos"]},
+        }
+    )
     version, internal, gauss = state["python"]
     random.setstate((version, tuple(internal), gauss))
 
 
-def save(path: Path, *, step: int, config: dict[str, Any], model: torch.nn.Module | dict[str, Any],
-         optimizers: dict[str, torch.optim.Optimizer | dict[str, Any]], scaler: dict[str, Any], data: dict[str, Any],
-         batch_generator: torch.Generator | None = None, rng: dict[str, Any] | None = None,
-         train_state: dict[str, Any] | None = None) -> Path:
+def save(
+    path: Path,
+    *,
+    step: int,
+    config: dict[str, Any],
+    model: torch.nn.Module | dict[str, Any],
+    optimizers: dict[str, torch.optim.Optimizer | dict[str, Any]],
+    scaler: dict[str, Any],
+    data: dict[str, Any],
+    batch_generator: torch.Generator | None = None,
+    rng: dict[str, Any] | None = None,
+    train_state: dict[str, Any] | None = None,
+) -> Path:
     """Write a checkpoint atomically (temporary file, then rename) and return its path.
 
     ``model`` and ``optimizers`` may be modules or already-taken state dicts, and ``rng`` an already-taken
@@ -80,10 +100,16 @@ def save(path: Path, *, step: int, config: dict[str, Any], model: torch.nn.Modul
             raise ValueError("give batch_generator or rng")
         rng = rng_state(batch_generator)
     payload = {
-        "format": FORMAT, "version": psg.__version__, "step": int(step), "config": config,
+        "format": FORMAT,
+        "version": psg.__version__,
+        "step": int(step),
+        "config": config,
         "model": model if isinstance(model, dict) else model.state_dict(),
         "optimizers": {k: o if isinstance(o, dict) else o.state_dict() for k, o in optimizers.items()},
-        "rng": rng, "scaler": scaler, "data": data, "train_state": train_state or {},
+        "rng": rng,
+        "scaler": scaler,
+        "data": data,
+        "train_state": train_state or {},
     }
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
@@ -106,8 +132,10 @@ def load(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]
     """Load a checkpoint with ``weights_only=True``; refuse anything that needs arbitrary unpickling."""
     path = resolve(path)
     if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; anything else is not ours
-        raise CheckpointError(f"{path} is not a psg GAN checkpoint (not a torch.save file); give a run directory "
-                              f"or one of its checkpoints/step_*.pt files")
+        raise CheckpointError(
+            f"{path} is not a psg GAN checkpoint (not a torch.save file); give a run directory "
+            f"or one of its checkpoints/step_*.pt files"
+        )
     try:
         payload = torch.load(path, map_location=map_location, weights_only=True)
     except pickle.UnpicklingError as exc:

@@ -14,6 +14,7 @@ optional per-window class labels (for CTTGAN). Scaling to [0, 1] is the trainer'
 * ``DIR``: a data set written by :mod:`psg.dataset` (episodes are cut into windows; labels come from
   each episode's meta, key ``label_key``).
 """
+
 from __future__ import annotations
 
 import csv
@@ -25,8 +26,8 @@ import numpy as np
 
 import psg.dataset as psgds
 from psg import PsgError
-from psg.dataset.import_.readers import check_text, load_npy
 from psg.dataset.import_.errors import SourceFileError
+from psg.dataset.import_.readers import check_text, load_npy
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 STOCKS_CSV = Path("..") / "shared" / "data" / "timegan" / "stock_data.csv"  # relative to the repository root
@@ -75,7 +76,7 @@ def timegan_windows(series: np.ndarray, seq_len: int) -> np.ndarray:
     n = len(series) - seq_len
     if n < 1:
         raise DataError(f"a series of {len(series)} rows is too short for windows of {seq_len} (need {seq_len + 1})")
-    return np.stack([series[i:i + seq_len] for i in range(n)]).astype(np.float32)
+    return np.stack([series[i : i + seq_len] for i in range(n)]).astype(np.float32)
 
 
 def read_csv(path: Path, label_column: str | None = None) -> tuple[list[str], np.ndarray, list[str] | None]:
@@ -110,8 +111,9 @@ def read_csv(path: Path, label_column: str | None = None) -> tuple[list[str], np
     return names, values, labels
 
 
-def csv_windows(path: Path, seq_len: int, *, reverse: bool = False, label_column: str | None = None,
-                seed: int = 0) -> WindowSet:
+def csv_windows(
+    path: Path, seq_len: int, *, reverse: bool = False, label_column: str | None = None, seed: int = 0
+) -> WindowSet:
     """Windows of a CSV, shuffled. With ``label_column``, windows are cut inside runs of one label."""
     names, values, row_labels = read_csv(path, label_column)
     if reverse:  # TimeGAN flips the stock rows "to make chronological" (the file already is): replicate it
@@ -133,8 +135,14 @@ def csv_windows(path: Path, seq_len: int, *, reverse: bool = False, label_column
             raise DataError(f"{path}: no run of one label is longer than {seq_len} rows")
         windows, labels = np.concatenate(parts), np.asarray(part_labels, dtype=np.int64)
     order = np.random.default_rng(seed).permutation(len(windows))  # TimeGAN shuffles the windows
-    return WindowSet(windows[order], names, labels=None if labels is None else labels[order],
-                     label_names=label_names, label_key=label_column, source=str(path))
+    return WindowSet(
+        windows[order],
+        names,
+        labels=None if labels is None else labels[order],
+        label_names=label_names,
+        label_key=label_column,
+        source=str(path),
+    )
 
 
 STOCKS_SHA256 = "134b8a00eb4eefa3242dd7ae85144082da80dedf75a1a656d5d08f97cd95277a"  # the file TimeGAN's results used
@@ -154,8 +162,9 @@ def stocks_csv() -> Path:
 MIN_OBSERVED = 0.5  # a window with gaps is kept when at least this fraction of its values is observed
 
 
-def dataset_windows(root: Path, seq_len: int, label_key: str | None, seed: int = 0,
-                    keep_gaps: bool = False) -> WindowSet:
+def dataset_windows(
+    root: Path, seq_len: int, label_key: str | None, seed: int = 0, keep_gaps: bool = False
+) -> WindowSet:
     """Windows (stride 1) of every episode of a psg data set, labelled by ``episode.meta[label_key]``.
 
     ``keep_gaps`` keeps windows with missing values (NaN) when at least ``MIN_OBSERVED`` of their values
@@ -173,7 +182,9 @@ def dataset_windows(root: Path, seq_len: int, label_key: str | None, seed: int =
         parts.append(w)
         if label_key is not None:
             if ep.meta.get(label_key) is None:
-                raise DataError(f"{root}: episode {ep.index} has no {label_key!r} in its meta (keys: {sorted(ep.meta)})")
+                raise DataError(
+                    f"{root}: episode {ep.index} has no {label_key!r} in its meta (keys: {sorted(ep.meta)})"
+                )
             raw_labels += [str(ep.meta[label_key])] * len(w)
     if not parts:
         raise DataError(f"{root}: no episode has a complete window of {seq_len} steps")
@@ -182,10 +193,18 @@ def dataset_windows(root: Path, seq_len: int, label_key: str | None, seed: int =
     labels = np.asarray([label_names.index(v) for v in raw_labels], dtype=np.int64) if label_key else None
     order = np.random.default_rng(seed).permutation(len(windows))
     names = list(ds.feature_names)
-    return WindowSet(windows[order], names, units=[ds.units.get(n, "") for n in names],
-                     labels=None if labels is None else labels[order], label_names=label_names,
-                     label_key=label_key, fps=float(ds.fps), groups=ds.groups, source=str(root),
-                     gaps=bool(np.isnan(windows).any()))
+    return WindowSet(
+        windows[order],
+        names,
+        units=[ds.units.get(n, "") for n in names],
+        labels=None if labels is None else labels[order],
+        label_names=label_names,
+        label_key=label_key,
+        fps=float(ds.fps),
+        groups=ds.groups,
+        source=str(root),
+        gaps=bool(np.isnan(windows).any()),
+    )
 
 
 def read_npy(path: Path, mmap_mode: str | None = None) -> np.ndarray:
@@ -198,8 +217,15 @@ def read_npy(path: Path, mmap_mode: str | None = None) -> np.ndarray:
         raise DataError(str(e)) from None
 
 
-def load_windows(spec: str, seq_len: int, *, label_key: str | None = None, seed: int = 0,
-                 flag: str = "--data", keep_gaps: bool = False) -> WindowSet:
+def load_windows(
+    spec: str,
+    seq_len: int,
+    *,
+    label_key: str | None = None,
+    seed: int = 0,
+    flag: str = "--data",
+    keep_gaps: bool = False,
+) -> WindowSet:
     """Resolve a ``--data`` argument (see the module docstring) into windows of ``seq_len`` steps;
     ``flag`` is the option that gave ``spec``, for the error message.
 

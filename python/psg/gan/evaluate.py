@@ -12,6 +12,7 @@ as generated). If the sets differ in size, a seeded random subset of the larger 
 over K runs (TimeGAN protocol unless ``--predictive ttgan``), ``predictive_ttgan`` with ``both``, the
 cheap scores, the settings used, and the plot paths.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -24,8 +25,8 @@ from typing import Any
 import numpy as np
 
 from psg import metrics
-from psg.gan.data import DataError, WindowSet, load_windows, read_npy
 from psg.dataset import MinMaxScaler
+from psg.gan.data import DataError, WindowSet, load_windows, read_npy
 from psg.util.argtypes import positive_int
 
 
@@ -43,8 +44,10 @@ def infer_seq_len(spec: str) -> int:
         lengths = [len(e) for e in psgds.load(path).episodes]
         if lengths:
             return min(lengths)
-    raise DataError(f"--synthetic {spec!r}: cannot tell its window length (give --seq-len), and it is not a "
-                    ".npy file or a data-set directory")
+    raise DataError(
+        f"--synthetic {spec!r}: cannot tell its window length (give --seq-len), and it is not a "
+        ".npy file or a data-set directory"
+    )
 
 
 def prepare(real: WindowSet, synthetic: WindowSet, scale: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -53,7 +56,9 @@ def prepare(real: WindowSet, synthetic: WindowSet, scale: str, seed: int) -> tup
         raise DataError(f"real windows are {real.windows.shape[1:]}, synthetic {synthetic.windows.shape[1:]}")
     named = not any(ws.source.endswith(".npy") for ws in (real, synthetic))  # .npy windows carry no names
     if named and synthetic.feature_names != real.feature_names:
-        raise DataError(f"feature names differ: real {real.feature_names[:4]}..., synthetic {synthetic.feature_names[:4]}...")
+        raise DataError(
+            f"feature names differ: real {real.feature_names[:4]}..., synthetic {synthetic.feature_names[:4]}..."
+        )
     r, s = real.windows, synthetic.windows
     rng = np.random.default_rng(seed)
     n = min(len(r), len(s))
@@ -68,9 +73,18 @@ def prepare(real: WindowSet, synthetic: WindowSet, scale: str, seed: int) -> tup
     return np.asarray(r, dtype=np.float32), np.asarray(s, dtype=np.float32)
 
 
-def evaluate(real: np.ndarray, synthetic: np.ndarray, *, runs: int = 5, predictive: str = "timegan", seed: int = 0,
-             disc_iterations: int = 2000, pred_iterations: int = 5000, pred_epochs: int = 100,
-             plots: Path | None = None) -> dict[str, Any]:
+def evaluate(
+    real: np.ndarray,
+    synthetic: np.ndarray,
+    *,
+    runs: int = 5,
+    predictive: str = "timegan",
+    seed: int = 0,
+    disc_iterations: int = 2000,
+    pred_iterations: int = 5000,
+    pred_epochs: int = 100,
+    plots: Path | None = None,
+) -> dict[str, Any]:
     """Every metric on two prepared (n, T, F) arrays; the dict ``--json`` prints."""
     if runs < 1:
         raise ValueError(f"runs must be at least 1, got {runs}")
@@ -78,21 +92,34 @@ def evaluate(real: np.ndarray, synthetic: np.ndarray, *, runs: int = 5, predicti
         raise ValueError(f"predictive must be timegan, ttgan or both, got {predictive!r}")
     t0 = time.perf_counter()
     out: dict[str, Any] = {
-        "n_windows": int(len(real)), "window": list(real.shape[1:]), "runs": runs,
-        "protocol": {"discriminative": f"TimeGAN, {disc_iterations} iterations",
-                     "predictive": f"TimeGAN, {pred_iterations} iterations" if predictive != "ttgan"
-                     else f"TTGAN, {pred_epochs} epochs",
-                     "interval": "std over runs (ddof=1); ci95 = 95% t half-width"},
-        "discriminative": metrics.repeat(metrics.discriminative_score, runs, seed, real=real, synthetic=synthetic,
-                                         iterations=disc_iterations),
+        "n_windows": int(len(real)),
+        "window": list(real.shape[1:]),
+        "runs": runs,
+        "protocol": {
+            "discriminative": f"TimeGAN, {disc_iterations} iterations",
+            "predictive": f"TimeGAN, {pred_iterations} iterations"
+            if predictive != "ttgan"
+            else f"TTGAN, {pred_epochs} epochs",
+            "interval": "std over runs (ddof=1); ci95 = 95% t half-width",
+        },
+        "discriminative": metrics.repeat(
+            metrics.discriminative_score, runs, seed, real=real, synthetic=synthetic, iterations=disc_iterations
+        ),
     }
-    tt = lambda: metrics.repeat(metrics.predictive_score_ttgan, runs, seed, real=real, synthetic=synthetic,  # noqa: E731
-                                epochs=pred_epochs)
+    tt = lambda: metrics.repeat(
+        metrics.predictive_score_ttgan,
+        runs,
+        seed,
+        real=real,
+        synthetic=synthetic,  # noqa: E731
+        epochs=pred_epochs,
+    )
     if predictive == "ttgan":
         out["predictive"] = tt()
     else:
-        out["predictive"] = metrics.repeat(metrics.predictive_score_timegan, runs, seed, real=real,
-                                           synthetic=synthetic, iterations=pred_iterations)
+        out["predictive"] = metrics.repeat(
+            metrics.predictive_score_timegan, runs, seed, real=real, synthetic=synthetic, iterations=pred_iterations
+        )
         if predictive == "both":
             out["predictive_ttgan"] = tt()
     out["marginal"] = metrics.marginal_score(real, synthetic)
@@ -105,8 +132,9 @@ def evaluate(real: np.ndarray, synthetic: np.ndarray, *, runs: int = 5, predicti
 
 
 def _table(res: dict[str, Any]) -> None:
-    from psg.util.console import console
     from rich.table import Table
+
+    from psg.util.console import console
 
     t = Table(title=f"real vs synthetic: {res['n_windows']} windows of {res['window']}, {res['runs']} runs")
     t.add_column("metric")
@@ -139,8 +167,17 @@ def main(argv: list[str] | None = None) -> int:
         syn = load_windows(a.synthetic, seq_len, seed=a.seed, flag="--synthetic")
         real = load_windows(a.real, seq_len, seed=a.seed, flag="--real")
         r, s = prepare(real, syn, a.scale, a.seed)
-        res = evaluate(r, s, runs=a.runs, predictive=a.predictive, seed=a.seed, disc_iterations=a.disc_iterations,
-                       pred_iterations=a.pred_iterations, pred_epochs=a.pred_epochs, plots=a.plots)
+        res = evaluate(
+            r,
+            s,
+            runs=a.runs,
+            predictive=a.predictive,
+            seed=a.seed,
+            disc_iterations=a.disc_iterations,
+            pred_iterations=a.pred_iterations,
+            pred_epochs=a.pred_epochs,
+            plots=a.plots,
+        )
     except (DataError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

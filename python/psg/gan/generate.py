@@ -6,6 +6,7 @@
 one Parquet file, each episode's meta holding its label and the generator; readable by ``psg.dataset.load``
 next to real data, and shown by ``python -m psg.dataset info``), or ``FILE.npy`` (the (n, T, F) array).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -17,10 +18,10 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 
-from psg.gan import checkpoint
-from psg.dataset import MinMaxScaler, write_dataset
-from psg.models import MODELS, TimeGAN
 from psg import PsgError
+from psg.dataset import MinMaxScaler, write_dataset
+from psg.gan import checkpoint
+from psg.models import MODELS, TimeGAN
 from psg.util.argtypes import positive_int
 
 
@@ -39,7 +40,9 @@ class TrainedGenerator:
     def conditional(self) -> bool:
         return self.model.cfg.n_labels > 0
 
-    def label_ids(self, n: int, label: str | int | Sequence[str | int] | None, gen: torch.Generator) -> torch.Tensor | None:
+    def label_ids(
+        self, n: int, label: str | int | Sequence[str | int] | None, gen: torch.Generator
+    ) -> torch.Tensor | None:
         """One class id per window: a name or id for all, one per window, or None (training frequencies)."""
         names = list(self.data["label_names"])
         if not self.conditional:
@@ -98,8 +101,9 @@ def default_groups(names: list[str]) -> dict[str, Any]:
     return {"inputs": names[:-1], "targets": {"all": names[-1:]}}
 
 
-def write_output(out: Path, gen: TrainedGenerator, windows: np.ndarray, labels: np.ndarray | None,
-                 run_dir: str = "") -> Path:
+def write_output(
+    out: Path, gen: TrainedGenerator, windows: np.ndarray, labels: np.ndarray | None, run_dir: str = ""
+) -> Path:
     if out.suffix == ".npy":
         out.parent.mkdir(parents=True, exist_ok=True)
         np.save(out, windows)
@@ -114,8 +118,17 @@ def write_output(out: Path, gen: TrainedGenerator, windows: np.ndarray, labels: 
         for meta, k in zip(metas, labels):
             meta[key] = d["label_names"][int(k)]
             meta["scenario"] = f"synthetic ({model}, {key} {meta[key]})"
-    return write_dataset(out, list(windows), names, dict(zip(names, d["units"])), float(d.get("fps") or 1.0),
-                         metas, source="synthetic", groups=d.get("groups") or default_groups(names), packed=True)
+    return write_dataset(
+        out,
+        list(windows),
+        names,
+        dict(zip(names, d["units"])),
+        float(d.get("fps") or 1.0),
+        metas,
+        source="synthetic",
+        groups=d.get("groups") or default_groups(names),
+        packed=True,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,12 +1,27 @@
 """What a training run reports while it runs: losses.csv, TensorBoard (when installed), progress bars."""
+
 from __future__ import annotations
 
 import csv
 from pathlib import Path
 from typing import Any
 
-LOSS_COLUMNS = ("step", "phase", "iteration", "e0", "gs", "g", "g_u", "g_u_e", "v", "e", "d", "d_stepped", "val",
-               "quality")
+LOSS_COLUMNS = (
+    "step",
+    "phase",
+    "iteration",
+    "e0",
+    "gs",
+    "g",
+    "g_u",
+    "g_u_e",
+    "v",
+    "e",
+    "d",
+    "d_stepped",
+    "val",
+    "quality",
+)
 
 
 class LossLog:
@@ -24,13 +39,20 @@ class LossLog:
         self.writer.writerows(rows)
         try:
             from torch.utils.tensorboard import SummaryWriter  # optional: only when tensorboard is installed
+
             self.tb: Any = SummaryWriter(str(run_dir / "tensorboard"), purge_step=resume_step or None)
         except ImportError:
             self.tb = None
 
     def write(self, step: int, phase: str, iteration: int, parts: dict[str, float]) -> None:
-        self.writer.writerow({"step": step, "phase": phase, "iteration": iteration,
-                              **{k: repr(v) for k, v in parts.items() if k in LOSS_COLUMNS}})
+        self.writer.writerow(
+            {
+                "step": step,
+                "phase": phase,
+                "iteration": iteration,
+                **{k: repr(v) for k, v in parts.items() if k in LOSS_COLUMNS},
+            }
+        )
         self.file.flush()  # rows are readable while the run goes on
         if self.tb is not None:
             for k, v in parts.items():
@@ -51,8 +73,15 @@ def progress_bars(enabled: bool) -> Any:
         def render(self, task: Any) -> Text:
             return Text(f"{task.speed:6.1f} it/s" if task.speed else "   -- it/s")
 
-    return Progress(TextColumn("{task.description:<10}"), BarColumn(), MofNCompleteColumn(), Rate(),
-                    TimeRemainingColumn(), TextColumn("{task.fields[losses]}"), disable=not enabled)
+    return Progress(
+        TextColumn("{task.description:<10}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        Rate(),
+        TimeRemainingColumn(),
+        TextColumn("{task.fields[losses]}"),
+        disable=not enabled,
+    )
 
 
 def loss_text(parts: dict[str, float]) -> str:

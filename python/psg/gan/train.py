@@ -15,6 +15,7 @@ kept out of training; the embedding and supervised phases end when their loss on
 windows (:func:`quality_score`) and keeps the best model in ``checkpoints/best.pt``;
 ``budget_minutes`` bounds the wall time (split across the phases, see :class:`Budget`).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -22,8 +23,8 @@ import contextlib
 import json
 import math
 import os
-import signal
 import shutil
+import signal
 import sys
 import threading
 import time
@@ -36,10 +37,10 @@ import torch
 import torch.distributed as dist
 import torch.nn.functional as F
 
-from psg.gan import checkpoint
-from psg.gan.log import LossLog, loss_text, progress_bars
-from psg.gan.data import DataError, WindowSet, load_windows
 from psg.dataset import MinMaxScaler
+from psg.gan import checkpoint
+from psg.gan.data import DataError, WindowSet, load_windows
+from psg.gan.log import LossLog, loss_text, progress_bars
 from psg.models import MODELS, build_model
 from psg.models.threads import torch_threads
 from psg.models.timegan import reconstruction_loss
@@ -68,7 +69,9 @@ class TrainConfig:
     label_key: str | None = None  # CTTGAN: episode-meta key (or CSV column) giving each window's class
     threads: int = 0  # torch CPU threads; 0 = torch's default
     model_args: dict[str, Any] = field(default_factory=dict)  # model-config overrides (hidden, cell, d_model...)
-    fast_step: bool = True  # the fused joint iteration (same losses as the reference one, fewer passes); False = reference
+    fast_step: bool = (
+        True  # the fused joint iteration (same losses as the reference one, fewer passes); False = reference
+    )
     budget_minutes: float = 0.0  # wall-time budget of the whole run (0 = none: run the iterations)
     budget_split: tuple[float, float] = (0.15, 0.10)  # budget shares of the embedding and supervised phases (max)
     holdout: float = 0.0  # fraction of windows kept out of training for validation and quality (0 = TimeGAN: none)
@@ -86,11 +89,32 @@ PRESETS: dict[str, dict[str, Any]] = {
     "timegan-paper": dict(seq_len=24, batch_size=128, iterations=50_000, lr=1e-3, betas=(0.9, 0.999), eps=1e-8),
     "ttgan-paper": dict(seq_len=50, batch_size=256, iterations=10_000, lr=5e-4, betas=(0.9, 0.98), eps=1e-9),
     # Chosen for quality per minute on 2 CPU cores; its deviations from TimeGAN are listed in docs/models.md.
-    "cpu": dict(seq_len=24, batch_size=64, iterations=20_000, lr=1e-3, betas=(0.9, 0.999), eps=1e-8,
-                holdout=0.1, early_stop=True, val_every=50, patience=6, quality_every=100, checkpoint_every=0,
-                log_every=50, model_args=dict(hidden=24, num_layers=3, d_model=64, n_blocks=2, n_heads=4, d_ff=128)),
-    "tiny": dict(seq_len=8, batch_size=16, iterations=20, lr=1e-3, checkpoint_every=10, log_every=1, threads=1,
-                 model_args=dict(hidden=8, d_model=16, n_blocks=1, n_heads=2, d_ff=32)),
+    "cpu": dict(
+        seq_len=24,
+        batch_size=64,
+        iterations=20_000,
+        lr=1e-3,
+        betas=(0.9, 0.999),
+        eps=1e-8,
+        holdout=0.1,
+        early_stop=True,
+        val_every=50,
+        patience=6,
+        quality_every=100,
+        checkpoint_every=0,
+        log_every=50,
+        model_args=dict(hidden=24, num_layers=3, d_model=64, n_blocks=2, n_heads=4, d_ff=128),
+    ),
+    "tiny": dict(
+        seq_len=8,
+        batch_size=16,
+        iterations=20,
+        lr=1e-3,
+        checkpoint_every=10,
+        log_every=1,
+        threads=1,
+        model_args=dict(hidden=8, d_model=16, n_blocks=1, n_heads=2, d_ff=32),
+    ),
 }
 DEFAULT_PRESET = {"timegan": "timegan-paper", "ttgan": "ttgan-paper", "cttgan": "ttgan-paper"}
 
@@ -169,6 +193,7 @@ class CheckpointWriter:
                 work()
             except BaseException as exc:  # re-raised in the training thread by wait()
                 self.error = exc
+
         self.thread = threading.Thread(target=body, name="psg-checkpoint", daemon=True)
         self.thread.start()
 
@@ -203,18 +228,24 @@ class Trainer:
         self.scaler = scaler or MinMaxScaler().fit(data.windows[:n_train], data.feature_names)
         # (n, T, F) in [0, 1] with gaps filled by 0; the observed mask (None without gaps); labels (n,) or None
         self.x, self.m, self.c = self._tensors(data.windows[:n_train], data.labels[:n_train] if conditional else None)
-        self.val = self._tensors(data.windows[n_train:], data.labels[n_train:] if conditional else None) if n_val else None
+        self.val = (
+            self._tensors(data.windows[n_train:], data.labels[n_train:] if conditional else None) if n_val else None
+        )
         torch.manual_seed(cfg.seed)  # identical initial weights in every process
         n_labels = len(data.label_names) if conditional else 0
-        self.model = build_model(cfg.model, n_features=self.x.shape[2], seq_len=cfg.seq_len, n_labels=n_labels,
-                                 **cfg.model_args).to(self.device)
+        self.model = build_model(
+            cfg.model, n_features=self.x.shape[2], seq_len=cfg.seq_len, n_labels=n_labels, **cfg.model_args
+        ).to(self.device)
         self.net: torch.nn.Module = self.model
         if self.world > 1:  # every step is one forward of the whole model; unused nets are skipped
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, find_unused_parameters=True)
         # foreach: one multi-tensor Adam update instead of a Python loop over parameters (same formula)
-        self.opts = {name: torch.optim.Adam(params, lr=cfg.lr, betas=tuple(cfg.betas), eps=cfg.eps,
-                                            foreach=True if cfg.fast_step else None)
-                     for name, params in self.model.param_groups().items()}
+        self.opts = {
+            name: torch.optim.Adam(
+                params, lr=cfg.lr, betas=tuple(cfg.betas), eps=cfg.eps, foreach=True if cfg.fast_step else None
+            )
+            for name, params in self.model.param_groups().items()
+        }
         self.opt_params = {name: [p for g in o.param_groups for p in g["params"]] for name, o in self.opts.items()}
         self.batches = torch.Generator().manual_seed(cfg.seed + 7919 * self.rank)  # batches and noise
         self.pin = self.device.type == "cuda"  # noise is drawn on the host (same stream as the CPU) and copied async
@@ -226,15 +257,25 @@ class Trainer:
             "phase_start_s": [0.0, 0.0, 0.0],  # run time at which each phase started
             "elapsed_s": 0.0,  # run time spent so far, over all calls
             "stopped": ["", "", ""],  # why each phase ended: iterations, plateau or budget
-            "val_best": math.inf, "val_bad": 0,  # plateau detection of the current phase
-            "best_score": math.inf, "best_step": -1,  # the joint phase's best quality score and where
+            "val_best": math.inf,
+            "val_bad": 0,  # plateau detection of the current phase
+            "best_score": math.inf,
+            "best_step": -1,  # the joint phase's best quality score and where
             "snapshots_done": [],  # snapshot_minutes already written
-            "timings": {"setup": 0.0, "embedding": 0.0, "supervised": 0.0, "joint": 0.0, "validation": 0.0,
-                        "quality": 0.0, "checkpoints": 0.0},  # seconds, where the time went
+            "timings": {
+                "setup": 0.0,
+                "embedding": 0.0,
+                "supervised": 0.0,
+                "joint": 0.0,
+                "validation": 0.0,
+                "quality": 0.0,
+                "checkpoints": 0.0,
+            },  # seconds, where the time went
         }
 
-    def _tensors(self, windows: np.ndarray, labels: np.ndarray | None
-                 ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
+    def _tensors(
+        self, windows: np.ndarray, labels: np.ndarray | None
+    ) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
         """Scaled windows on the device with gaps filled, their observed mask (None without gaps), labels."""
         scaled = self.scaler.transform(windows).astype("float32")
         observed = np.isfinite(scaled)
@@ -282,7 +323,10 @@ class Trainer:
         idx = torch.randperm(len(self.x), generator=self.batches)[: self.cfg.batch_size]
         z = torch.rand(len(idx), *self.x.shape[1:], generator=self.batches)
         if self.pin:
-            z, idx = z.pin_memory().to(self.device, non_blocking=True), idx.pin_memory().to(self.device, non_blocking=True)
+            z, idx = (
+                z.pin_memory().to(self.device, non_blocking=True),
+                idx.pin_memory().to(self.device, non_blocking=True),
+            )
         return (self.x[idx], z, None if self.c is None else self.c[idx], None if self.m is None else self.m[idx])
 
     def autocast(self) -> Any:
@@ -299,8 +343,9 @@ class Trainer:
             loss.backward(inputs=self.opt_params[name])  # only what this step moves
         opt.step()
 
-    def update(self, name: str, x: torch.Tensor, z: torch.Tensor | None, c: torch.Tensor | None,
-               m: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def update(
+        self, name: str, x: torch.Tensor, z: torch.Tensor | None, c: torch.Tensor | None, m: torch.Tensor | None = None
+    ) -> dict[str, torch.Tensor]:
         with self.autocast():
             loss, parts = self.net(name, x, z, c, m)
         self._descend(name, loss)
@@ -362,7 +407,7 @@ class Trainer:
                 e_hat = mdl.generate_latent(z, c)
                 h_hat = mdl.supervisor(e_hat)
             y = mdl.discriminate(torch.cat([h, h_hat, e_hat]), None if c is None else torch.cat([c, c, c]))
-            d_loss = mdl.discriminator_loss(y[:B], y[B:2 * B], y[2 * B:])
+            d_loss = mdl.discriminator_loss(y[:B], y[B : 2 * B], y[2 * B :])
         stepped = d_loss.item() > self.cfg.d_threshold
         if stepped:
             self._descend("discriminator", d_loss)
@@ -420,15 +465,31 @@ class Trainer:
     def data_record(self) -> dict[str, Any]:
         d = self.data
         counts = [int((d.labels == k).sum()) for k in range(len(d.label_names))] if d.labels is not None else []
-        return {"feature_names": list(d.feature_names), "units": list(d.units), "fps": d.fps, "source": d.source,
-                "label_key": d.label_key, "label_names": list(d.label_names), "label_counts": counts, "groups": d.groups,
-                "n_windows": int(len(d.windows))}
+        return {
+            "feature_names": list(d.feature_names),
+            "units": list(d.units),
+            "fps": d.fps,
+            "source": d.source,
+            "label_key": d.label_key,
+            "label_names": list(d.label_names),
+            "label_counts": counts,
+            "groups": d.groups,
+            "n_windows": int(len(d.windows)),
+        }
 
     def _payload(self) -> dict[str, Any]:
-        return _cpu_copy(dict(step=self.steps_done, config=self.resolved_config(), model=self.model.state_dict(),
-                              optimizers={k: o.state_dict() for k, o in self.opts.items()},
-                              rng=checkpoint.rng_state(self.batches), scaler=self.scaler.state_dict(),
-                              data=self.data_record(), train_state=json.loads(json.dumps(self.state))))
+        return _cpu_copy(
+            dict(
+                step=self.steps_done,
+                config=self.resolved_config(),
+                model=self.model.state_dict(),
+                optimizers={k: o.state_dict() for k, o in self.opts.items()},
+                rng=checkpoint.rng_state(self.batches),
+                scaler=self.scaler.state_dict(),
+                data=self.data_record(),
+                train_state=json.loads(json.dumps(self.state)),
+            )
+        )
 
     def save(self, run_dir: Path, writer: CheckpointWriter | None = None, best: bool = False) -> Path:
         """Checkpoint step_XXXXXXXX.pt (and last.pt), or best.pt; in the background when given a writer."""
@@ -446,6 +507,7 @@ class Trainer:
             os.replace(tmp, ckdir / checkpoint.LAST)
             for old in sorted(ckdir.glob("step_*.pt"))[:-keep]:
                 old.unlink()
+
         if writer is None:
             write()
         else:
@@ -463,8 +525,13 @@ class Trainer:
         self.state.update(payload.get("train_state") or {})
 
 
-def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: bool | None = None,
-        started: float | None = None) -> Path:
+def run(
+    trainer: Trainer,
+    run_dir: Path,
+    stop_at: int | None = None,
+    progress: bool | None = None,
+    started: float | None = None,
+) -> Path:
     """Step the trainer to the end (or to global step ``stop_at``), logging and checkpointing on rank 0.
 
     Besides the iterations, a phase ends at its budget deadline (:class:`Budget`) or, with
@@ -492,9 +559,15 @@ def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: b
             tm[key] += time.perf_counter() - t
 
     with progress_bars(bool(progress and lead)) as bars:
-        tasks = {p: bars.add_task(p, total=cfg.iterations, losses="",
-                                  completed=min(max(trainer.steps_done - st["phase_starts"][i], 0), cfg.iterations))
-                 for i, p in enumerate(PHASES)}
+        tasks = {
+            p: bars.add_task(
+                p,
+                total=cfg.iterations,
+                losses="",
+                completed=min(max(trainer.steps_done - st["phase_starts"][i], 0), cfg.iterations),
+            )
+            for i, p in enumerate(PHASES)
+        }
         shown, longest = "", 0.0  # longest: the slowest step, what a budget may overrun by
         tm["setup"] += time.perf_counter() - t0  # data loading, model building, logs (counted in the budget)
         while not trainer.finished and trainer.steps_done < end:
@@ -505,7 +578,7 @@ def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: b
             extra: dict[str, float] = {}
             reason = "iterations" if it == cfg.iterations - 1 else ""
             if trainer.val is not None and p < 2 and cfg.early_stop and (it + 1) % max(1, cfg.val_every) == 0:
-                extra["val"] = v = timed("validation", lambda: trainer.validation_loss(phase))
+                extra["val"] = v = timed("validation", lambda phase=phase: trainer.validation_loss(phase))
                 if v < st["val_best"] * 0.99:
                     st["val_best"], st["val_bad"] = v, 0
                 else:
@@ -515,8 +588,12 @@ def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: b
             t_now = now()
             if not reason and t_now >= budget.deadline(p, st["phase_start_s"][p]):
                 reason = "budget"
-            if trainer.val is not None and p == 2 and cfg.quality_every and (
-                    (it + 1) % cfg.quality_every == 0 or reason):  # and at the end: a budget run always has a best
+            if (
+                trainer.val is not None
+                and p == 2
+                and cfg.quality_every
+                and ((it + 1) % cfg.quality_every == 0 or reason)
+            ):  # and at the end: a budget run always has a best
                 extra["quality"] = q = timed("quality", trainer.quality)
                 if lead and q < st["best_score"]:
                     st["best_score"], st["best_step"] = q, s
@@ -556,13 +633,25 @@ def run(trainer: Trainer, run_dir: Path, stop_at: int | None = None, progress: b
         log.close()
         starts = st["phase_starts"] + [trainer.total_steps]
         steps = {ph: max(0, min(trainer.steps_done, starts[i + 1]) - starts[i]) for i, ph in enumerate(PHASES)}
-        summary = {"steps_done": trainer.steps_done, "total_steps": trainer.total_steps, "finished": trainer.finished,
-                   "world_size": trainer.world, "replicas_in_sync": in_sync, "wall_s_this_call": wall,
-                   "steps_per_s": (trainer.steps_done - start_step) / max(wall, 1e-9), "device": str(trainer.device),
-                   "torch": torch.__version__, "budget_minutes": cfg.budget_minutes, "elapsed_s": st["elapsed_s"],
-                   "steps": steps, "stopped": dict(zip(PHASES, st["stopped"])),
-                   "best_score": None if st["best_step"] < 0 else st["best_score"],
-                   "best_step": None if st["best_step"] < 0 else st["best_step"], "time_s": dict(tm), "longest_step_s": longest}
+        summary = {
+            "steps_done": trainer.steps_done,
+            "total_steps": trainer.total_steps,
+            "finished": trainer.finished,
+            "world_size": trainer.world,
+            "replicas_in_sync": in_sync,
+            "wall_s_this_call": wall,
+            "steps_per_s": (trainer.steps_done - start_step) / max(wall, 1e-9),
+            "device": str(trainer.device),
+            "torch": torch.__version__,
+            "budget_minutes": cfg.budget_minutes,
+            "elapsed_s": st["elapsed_s"],
+            "steps": steps,
+            "stopped": dict(zip(PHASES, st["stopped"])),
+            "best_score": None if st["best_step"] < 0 else st["best_score"],
+            "best_step": None if st["best_step"] < 0 else st["best_step"],
+            "time_s": dict(tm),
+            "longest_step_s": longest,
+        }
         (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         if cfg.budget_minutes or cfg.early_stop:
             print(where_the_time_went(summary), file=sys.stderr)
@@ -573,7 +662,13 @@ class TrainingInterrupted(Exception):
     """SIGINT or SIGTERM stopped training between two steps; a checkpoint of that step was saved."""
 
     def __init__(self, signum: int, run_dir: Path, step: int, total: int, checkpoint_path: Path | None):
-        self.signum, self.run_dir, self.step, self.total, self.checkpoint_path = signum, run_dir, step, total, checkpoint_path
+        self.signum, self.run_dir, self.step, self.total, self.checkpoint_path = (
+            signum,
+            run_dir,
+            step,
+            total,
+            checkpoint_path,
+        )
         super().__init__(f"stopped by {signal.Signals(signum).name} at step {step}/{total}")
 
     @property
@@ -581,8 +676,13 @@ class TrainingInterrupted(Exception):
         return 128 + self.signum  # 130 for SIGINT, 143 for SIGTERM, as a shell reports it
 
 
-def run_interruptibly(trainer: Trainer, run_dir: Path, stop_at: int | None = None,
-                      progress: bool | None = None, started: float | None = None) -> Path:
+def run_interruptibly(
+    trainer: Trainer,
+    run_dir: Path,
+    stop_at: int | None = None,
+    progress: bool | None = None,
+    started: float | None = None,
+) -> Path:
     """:func:`run`, but SIGINT/SIGTERM end it cleanly: the step under way finishes, a checkpoint of it
     is saved (rank 0), and :class:`TrainingInterrupted` says how to resume. A second signal aborts at once.
     Signal handlers can only be set in the main thread; elsewhere this is plain :func:`run`."""
@@ -620,7 +720,9 @@ def where_the_time_went(summary: dict[str, Any]) -> str:
     """One line per phase and overhead: seconds, steps, why it stopped."""
     t, lines = summary["time_s"], [f"run time {summary['elapsed_s']:.1f} s (budget {summary['budget_minutes']:g} min):"]
     for ph in PHASES:
-        lines.append(f"  {ph:<11}{t[ph]:8.1f} s  {summary['steps'][ph]:7d} steps  stopped: {summary['stopped'][ph] or '-'}")
+        lines.append(
+            f"  {ph:<11}{t[ph]:8.1f} s  {summary['steps'][ph]:7d} steps  stopped: {summary['stopped'][ph] or '-'}"
+        )
     for k in ("setup", "validation", "quality", "checkpoints"):
         lines.append(f"  {k:<11}{t[k]:8.1f} s")
     if summary["best_step"] is not None:
@@ -658,16 +760,18 @@ def _process_group(cfg: TrainConfig) -> Iterator[None]:
         dist.destroy_process_group()
 
 
-def train(cfg: TrainConfig, *, data: WindowSet | None = None, stop_at: int | None = None,
-          progress: bool | None = None) -> Path:
+def train(
+    cfg: TrainConfig, *, data: WindowSet | None = None, stop_at: int | None = None, progress: bool | None = None
+) -> Path:
     """Train from scratch into ``cfg.out``; returns the run directory. ``stop_at`` pauses at a global step."""
     run_dir = Path(cfg.out)
     if (run_dir / "checkpoints" / checkpoint.LAST).exists():
         raise FileExistsError(f"{run_dir} already holds a run: use --resume {run_dir} or another --out")
     started = time.perf_counter()
     with torch_threads(cfg.threads), _process_group(cfg):  # the caller's thread count comes back
-        data = data or load_windows(cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed,
-                                    keep_gaps=cfg.keep_gaps)
+        data = data or load_windows(
+            cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed, keep_gaps=cfg.keep_gaps
+        )
         trainer = Trainer(cfg, data)
         if trainer.rank == 0:
             run_dir.mkdir(parents=True, exist_ok=True)
@@ -684,8 +788,14 @@ def config_from_checkpoint(payload: dict[str, Any]) -> TrainConfig:
     return TrainConfig(**values)
 
 
-def resume(run_dir: Path | str, *, data: WindowSet | None = None, stop_at: int | None = None,
-           progress: bool | None = None, device: str | None = None) -> Path:
+def resume(
+    run_dir: Path | str,
+    *,
+    data: WindowSet | None = None,
+    stop_at: int | None = None,
+    progress: bool | None = None,
+    device: str | None = None,
+) -> Path:
     """Continue a run exactly where its last checkpoint stopped (same batches, noise and optimiser state)."""
     run_dir = Path(run_dir)
     payload = checkpoint.load(run_dir)
@@ -694,29 +804,38 @@ def resume(run_dir: Path | str, *, data: WindowSet | None = None, stop_at: int |
     if device:
         cfg.device = device
     with torch_threads(cfg.threads), _process_group(cfg):
-        data = data or load_windows(cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed,
-                                    keep_gaps=cfg.keep_gaps)
+        data = data or load_windows(
+            cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed, keep_gaps=cfg.keep_gaps
+        )
         rec = payload["data"]
         if data.windows.shape[2] != len(rec["feature_names"]) or len(data.windows) != rec["n_windows"]:
-            raise DataError(f"the data of {run_dir} changed: {len(data.windows)} windows x {data.windows.shape[2]} "
-                            f"features now, {rec['n_windows']} x {len(rec['feature_names'])} when training started")
+            raise DataError(
+                f"the data of {run_dir} changed: {len(data.windows)} windows x {data.windows.shape[2]} "
+                f"features now, {rec['n_windows']} x {len(rec['feature_names'])} when training started"
+            )
         trainer = Trainer(cfg, data, MinMaxScaler.from_state_dict(payload["scaler"]))
         trainer.restore(payload)
         return run_interruptibly(trainer, run_dir, stop_at, progress)
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m psg.train", description=__doc__.split("\n\n")[0],
-                                usage="%(prog)s MODEL --data DATA --out RUN_DIR [options]\n"
-                                      "       %(prog)s --resume RUN_DIR [options]")
+    p = argparse.ArgumentParser(
+        prog="python -m psg.train",
+        description=__doc__.split("\n\n")[0],
+        usage="%(prog)s MODEL --data DATA --out RUN_DIR [options]\n       %(prog)s --resume RUN_DIR [options]",
+    )
     p.add_argument("model", nargs="?", choices=sorted(MODELS), help="which model to train")
     p.add_argument("--data", help="sines, stocks, FILE.csv, FILE.npy or a psg data-set directory")
     p.add_argument("--preset", choices=sorted(PRESETS), help="defaults: timegan-paper for timegan, else ttgan-paper")
     p.add_argument("--out", metavar="RUN_DIR", help="where the run goes (required, except with --resume)")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint")
     p.add_argument("--iterations", type=int, help="iterations per phase (the most, with a budget or early stop)")
-    p.add_argument("--budget-minutes", type=float, help="train to the best quality reachable in this wall time "
-                   "(holds out 10%% of the windows and keeps checkpoints/best.pt)")
+    p.add_argument(
+        "--budget-minutes",
+        type=float,
+        help="train to the best quality reachable in this wall time "
+        "(holds out 10%% of the windows and keeps checkpoints/best.pt)",
+    )
     p.add_argument("--batch-size", type=int)
     p.add_argument("--seq-len", type=int)
     p.add_argument("--lr", type=float)
@@ -737,19 +856,35 @@ def main(argv: list[str] | None = None) -> int:
         else:
             if not (a.model and a.data and a.out):
                 p.error("give MODEL, --data and --out (or --resume RUN_DIR)")
-            cfg = make_config(a.model, a.preset, data=a.data, out=a.out, iterations=a.iterations,
-                              batch_size=a.batch_size, seq_len=a.seq_len, lr=a.lr, label_key=a.label_key,
-                              device=a.device, seed=a.seed, checkpoint_every=a.checkpoint_every,
-                              log_every=a.log_every, threads=a.threads, budget_minutes=a.budget_minutes,
-                              model_args={"cell": a.cell} if a.cell else None)
+            cfg = make_config(
+                a.model,
+                a.preset,
+                data=a.data,
+                out=a.out,
+                iterations=a.iterations,
+                batch_size=a.batch_size,
+                seq_len=a.seq_len,
+                lr=a.lr,
+                label_key=a.label_key,
+                device=a.device,
+                seed=a.seed,
+                checkpoint_every=a.checkpoint_every,
+                log_every=a.log_every,
+                threads=a.threads,
+                budget_minutes=a.budget_minutes,
+                model_args={"cell": a.cell} if a.cell else None,
+            )
             out = train(cfg, stop_at=a.stop_at, progress=progress)
     except (DataError, checkpoint.CheckpointError, FileExistsError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except TrainingInterrupted as stop:
         if int(os.environ.get("RANK", "0")) == 0:
-            print(f"psg.train: {stop}; checkpoint {stop.checkpoint_path} saved. "
-                  f"Resume with: python -m psg.train --resume {stop.run_dir}", file=sys.stderr)
+            print(
+                f"psg.train: {stop}; checkpoint {stop.checkpoint_path} saved. "
+                f"Resume with: python -m psg.train --resume {stop.run_dir}",
+                file=sys.stderr,
+            )
         return stop.exit_code
     except KeyboardInterrupt:  # before the first step (loading data), or a second Ctrl-C
         print("psg.train: interrupted before a step could be saved; nothing new was checkpointed", file=sys.stderr)

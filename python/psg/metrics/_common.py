@@ -1,4 +1,5 @@
 """Helpers shared by the post-hoc metric networks."""
+
 from __future__ import annotations
 
 import contextlib

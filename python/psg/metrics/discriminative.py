@@ -4,6 +4,7 @@ A post-hoc 1-layer GRU (hidden floor(F/2)) reads a whole window and says real or
 state. Real and synthetic are each split 80/20; it trains 2000 iterations on 128 real + 128 synthetic
 windows with BCE; the score is |test accuracy - 0.5| (0 = indistinguishable, 0.5 = fully told apart).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,15 +14,23 @@ import torch.nn.functional as F
 from psg.metrics._common import GRUHead, as_windows, one_thread, random_batch
 
 
-def discriminative_score(real: np.ndarray, synthetic: np.ndarray, *, iterations: int = 2000,
-                         batch_size: int = 128, train_rate: float = 0.8, seed: int = 0) -> float:
+def discriminative_score(
+    real: np.ndarray,
+    synthetic: np.ndarray,
+    *,
+    iterations: int = 2000,
+    batch_size: int = 128,
+    train_rate: float = 0.8,
+    seed: int = 0,
+) -> float:
     """One run of the TimeGAN discriminative score on (n, T, F) windows scaled to [0, 1]."""
     with one_thread(seed):
         return _discriminative(real, synthetic, iterations, batch_size, train_rate, seed)
 
 
-def _discriminative(real: np.ndarray, synthetic: np.ndarray, iterations: int, batch_size: int, train_rate: float,
-                    seed: int) -> float:
+def _discriminative(
+    real: np.ndarray, synthetic: np.ndarray, iterations: int, batch_size: int, train_rate: float, seed: int
+) -> float:
     xr, xs = as_windows(real, "real"), as_windows(synthetic, "synthetic")
     if xr.shape[1:] != xs.shape[1:]:
         raise ValueError(f"real windows are {tuple(xr.shape[1:])}, synthetic {tuple(xs.shape[1:])}")
@@ -40,8 +49,9 @@ def _discriminative(real: np.ndarray, synthetic: np.ndarray, iterations: int, ba
     for _ in range(iterations):
         logit_r = model(random_batch(r_train, batch_size, gen))  # (B, 1)
         logit_s = model(random_batch(s_train, batch_size, gen))  # (B, 1)
-        loss = (F.binary_cross_entropy_with_logits(logit_r, torch.ones_like(logit_r))
-                + F.binary_cross_entropy_with_logits(logit_s, torch.zeros_like(logit_s)))
+        loss = F.binary_cross_entropy_with_logits(
+            logit_r, torch.ones_like(logit_r)
+        ) + F.binary_cross_entropy_with_logits(logit_s, torch.zeros_like(logit_s))
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

@@ -9,6 +9,7 @@ A NaN in the ground truth is a value that was not observed (an occluded marker, 
 load cell): it is left out of the RMSE and of the range, so NRMSE is over the observed
 values only (:func:`observed_count` says how many).
 """
+
 from __future__ import annotations
 
 import warnings
@@ -110,8 +111,14 @@ def truth_quality(truth: np.ndarray, episodes: np.ndarray | None = None) -> dict
             raise ValueError(f"episodes must hold one id per window ({len(true)}), got shape {ep.shape}")
         with warnings.catch_warnings():  # a feature never observed in one episode adds no variance there
             warnings.simplefilter("ignore", RuntimeWarning)
-            within_var = float(sum((ep == e).sum() * np.mean(np.nan_to_num(
-                np.nanvar(true[ep == e].reshape(-1, true.shape[2]), axis=0))) for e in np.unique(ep)) / len(ep))
+            within_var = float(
+                sum(
+                    (ep == e).sum()
+                    * np.mean(np.nan_to_num(np.nanvar(true[ep == e].reshape(-1, true.shape[2]), axis=0)))
+                    for e in np.unique(ep)
+                )
+                / len(ep)
+            )
     signal_var = max(within_var - noise_var, 0.0)
     span = float(np.nanmax(true) - np.nanmin(true))
     noise_std = float(np.sqrt(noise_var))
@@ -123,13 +130,20 @@ def truth_quality(truth: np.ndarray, episodes: np.ndarray | None = None) -> dict
     def pct(v: float) -> float:
         return 100.0 * v / span if span > 0 else float("inf")
 
-    return {"range": span, "signal_std": float(np.sqrt(signal_var)), "noise_std": noise_std, "signal_to_noise": snr,
-            "floor_nrmse": pct(noise_std), "constant_nrmse": pct(float(np.sqrt(total_var))),
-            "meaningful": bool(snr >= MIN_SIGNAL_TO_NOISE)}
+    return {
+        "range": span,
+        "signal_std": float(np.sqrt(signal_var)),
+        "noise_std": noise_std,
+        "signal_to_noise": snr,
+        "floor_nrmse": pct(noise_std),
+        "constant_nrmse": pct(float(np.sqrt(total_var))),
+        "meaningful": bool(snr >= MIN_SIGNAL_TO_NOISE),
+    }
 
 
-def truth_quality_by_group(truth: np.ndarray, groups: Mapping[str, Sequence[int]],
-                           episodes: np.ndarray | None = None) -> dict[str, dict[str, float | bool]]:
+def truth_quality_by_group(
+    truth: np.ndarray, groups: Mapping[str, Sequence[int]], episodes: np.ndarray | None = None
+) -> dict[str, dict[str, float | bool]]:
     """:func:`truth_quality` per target sub-group (name -> column indices along the last axis)."""
     true = np.asarray(truth)
     return {name: truth_quality(true[..., list(cols)], episodes) for name, cols in groups.items()}

@@ -8,6 +8,7 @@
   Linear(F) reads the first T-1 steps of all features and predicts all features at the last step;
   100 epochs, batch 128, Adam, MAE; evaluated on real[:len(synthetic)].
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -25,8 +26,9 @@ def _check(real: np.ndarray, synthetic: np.ndarray) -> tuple[torch.Tensor, torch
     return xr, xs
 
 
-def predictive_score_timegan(real: np.ndarray, synthetic: np.ndarray, *, iterations: int = 5000,
-                             batch_size: int = 128, seed: int = 0) -> float:
+def predictive_score_timegan(
+    real: np.ndarray, synthetic: np.ndarray, *, iterations: int = 5000, batch_size: int = 128, seed: int = 0
+) -> float:
     """One run of TimeGAN's predictive score on (n, T, F) windows scaled to [0, 1]; needs F >= 2."""
     with one_thread(seed):
         return _predictive_timegan(real, synthetic, iterations, batch_size, seed)
@@ -52,15 +54,23 @@ def _predictive_timegan(real: np.ndarray, synthetic: np.ndarray, iterations: int
         return (pred - xr[:, 1:, -1:]).abs().mean().item()  # equal lengths: mean of per-window MAEs
 
 
-def predictive_score_ttgan(real: np.ndarray, synthetic: np.ndarray, *, epochs: int = 100, batch_size: int = 128,
-                           hidden: int = 12, seed: int = 0) -> float:
+def predictive_score_ttgan(
+    real: np.ndarray,
+    synthetic: np.ndarray,
+    *,
+    epochs: int = 100,
+    batch_size: int = 128,
+    hidden: int = 12,
+    seed: int = 0,
+) -> float:
     """One run of the TTGAN authors' predictive score (all features at the last step)."""
     with one_thread(seed):
         return _predictive_ttgan(real, synthetic, epochs, batch_size, hidden, seed)
 
 
-def _predictive_ttgan(real: np.ndarray, synthetic: np.ndarray, epochs: int, batch_size: int, hidden: int,
-                      seed: int) -> float:
+def _predictive_ttgan(
+    real: np.ndarray, synthetic: np.ndarray, epochs: int, batch_size: int, hidden: int, seed: int
+) -> float:
     xr, xs = _check(real, synthetic)
     gen = torch.Generator().manual_seed(seed)
     model = GRUHead(xr.shape[2], hidden, xr.shape[2], sequence=False)
@@ -68,7 +78,7 @@ def _predictive_ttgan(real: np.ndarray, synthetic: np.ndarray, epochs: int, batc
     for _ in range(epochs):
         order = torch.randperm(len(xs), generator=gen)  # Keras fit shuffles every epoch
         for start in range(0, len(xs), batch_size):
-            b = xs[order[start:start + batch_size]]  # (B, T, F)
+            b = xs[order[start : start + batch_size]]  # (B, T, F)
             loss = (model(b[:, :-1]) - b[:, -1]).abs().mean()  # (B, F) vs (B, F)
             opt.zero_grad(set_to_none=True)
             loss.backward()

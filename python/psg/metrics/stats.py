@@ -10,6 +10,7 @@ the same names but not numerically comparable with their tables.
 * correlation: the Pearson correlation matrix of the features over all (window, step) samples; the mean
   absolute difference over the pairs above the diagonal (0 when F = 1).
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -2,6 +2,7 @@
 
 ``build_model(name, **config)`` is the one way the trainer, the sampler and the benchmarks make a model.
 """
+
 from __future__ import annotations
 
 from dataclasses import fields

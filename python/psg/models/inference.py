@@ -6,9 +6,10 @@ GRU-128 layers -> Dense, one network per output (preset ``authors_checkpoint``).
 Sizes come from the dataset's groups (:meth:`InferenceConfig.from_groups`), never
 from literal counts. Shapes: B batch, T steps, I inputs, O_g outputs of sub-group g.
 """
+
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Any, Mapping
 
 import torch
@@ -40,7 +41,7 @@ class InferenceConfig:
         return sum(self.targets.values())
 
     @classmethod
-    def from_groups(cls, groups: Mapping[str, Any], preset: str | None = None, **overrides: Any) -> "InferenceConfig":
+    def from_groups(cls, groups: Mapping[str, Any], preset: str | None = None, **overrides: Any) -> InferenceConfig:
         """Config for a dataset's declared ``groups`` ({"inputs": [...], "targets": {sub: [...]}})."""
         targets = {name: len(cols) for name, cols in groups["targets"].items()}
         if preset and preset not in PRESETS:
@@ -69,8 +70,13 @@ class _Body(nn.Module):
     def __init__(self, cfg: InferenceConfig):
         super().__init__()
         rnn_cls = nn.LSTM if cfg.cell == "lstm" else nn.GRU
-        self.rnn = rnn_cls(cfg.n_inputs, cfg.hidden, num_layers=cfg.num_layers, batch_first=True,
-                           dropout=cfg.dropout if cfg.num_layers > 1 else 0.0)
+        self.rnn = rnn_cls(
+            cfg.n_inputs,
+            cfg.hidden,
+            num_layers=cfg.num_layers,
+            batch_first=True,
+            dropout=cfg.dropout if cfg.num_layers > 1 else 0.0,
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h, _ = self.rnn(x)  # (B, T, hidden)

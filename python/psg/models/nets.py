@@ -9,6 +9,7 @@ Two kinds of per-time-step sequence networks:
 
 Shapes: B batch, T time steps, I input width, O output width, D d_model.
 """
+
 from __future__ import annotations
 
 import math

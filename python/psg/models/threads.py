@@ -3,6 +3,7 @@
 Training, the experiments and the post-hoc metrics each run with their own thread count; a
 library call must leave the process as it found it, even when the block raises.
 """
+
 from __future__ import annotations
 
 import contextlib

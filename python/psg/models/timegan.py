@@ -20,6 +20,7 @@ Losses (constants from the authors' code, see docs/models.md), every BCE on logi
 C is an optional one-hot condition repeated along time (CTTGAN); it is joined to the generator's noise
 and to the discriminator's input only.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -94,8 +95,10 @@ class TimeGAN(nn.Module):
     def build_autoencoder(self, cfg: TimeGANConfig) -> tuple[nn.Module, nn.Module]:
         """Embedder (B,T,F) -> (B,T,H) and recovery (B,T,H) -> (B,T,F); TTGAN overrides this."""
         H, L = cfg.hidden, cfg.num_layers
-        return (RecurrentNet(cfg.n_features, H, H, L, cfg.cell, sigmoid=True),
-                RecurrentNet(H, H, cfg.n_features, L, cfg.cell, sigmoid=True))
+        return (
+            RecurrentNet(cfg.n_features, H, H, L, cfg.cell, sigmoid=True),
+            RecurrentNet(H, H, cfg.n_features, L, cfg.cell, sigmoid=True),
+        )
 
     def param_groups(self) -> dict[str, list[nn.Parameter]]:
         """Which parameters each of the five TimeGAN optimisers moves."""
@@ -127,18 +130,28 @@ class TimeGAN(nn.Module):
         """GS: s must predict the *next* latent, so s(H) at step t is compared with H at t + 1."""
         return F.mse_loss(self.supervisor(h)[:, :-1], h[:, 1:])
 
-    def moments(self, x_hat: torch.Tensor, x: torch.Tensor, c: torch.Tensor | None,
-                m: torch.Tensor | None = None) -> torch.Tensor:
+    def moments(
+        self, x_hat: torch.Tensor, x: torch.Tensor, c: torch.Tensor | None, m: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """V over the batch; with labels and class_moments, the label-frequency-weighted V of each label."""
         if c is None or not self.cfg.class_moments:
             return moment_loss(x_hat, x, m)
-        parts = [(c == k).float().mean() * moment_loss(x_hat[c == k], x[c == k], None if m is None else m[c == k])
-                 for k in torch.unique(c)]
+        parts = [
+            (c == k).float().mean() * moment_loss(x_hat[c == k], x[c == k], None if m is None else m[c == k])
+            for k in torch.unique(c)
+        ]
         return torch.stack(parts).sum()
 
-    def generator_loss(self, y_fake: torch.Tensor, y_fake_e: torch.Tensor, gs: torch.Tensor, x_hat: torch.Tensor,
-                       x: torch.Tensor, c: torch.Tensor | None, m: torch.Tensor | None = None
-                       ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    def generator_loss(
+        self,
+        y_fake: torch.Tensor,
+        y_fake_e: torch.Tensor,
+        gs: torch.Tensor,
+        x_hat: torch.Tensor,
+        x: torch.Tensor,
+        c: torch.Tensor | None,
+        m: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """G = BCE(1, d(H^)) + gamma BCE(1, d(E^)) + 100 sqrt(GS) + 100 V(X^, X), from its pieces."""
         g_u, g_u_e = bce(y_fake, 1.0), bce(y_fake_e, 1.0)
         v = self.moments(x_hat, x, c, m)
@@ -150,8 +163,14 @@ class TimeGAN(nn.Module):
         return bce(y_real, 1.0) + bce(y_fake, 0.0) + self.cfg.gamma * bce(y_fake_e, 0.0)
 
     # --- the five losses ----------------------------------------------------------------------
-    def forward(self, mode: str, x: torch.Tensor, z: torch.Tensor | None = None, c: torch.Tensor | None = None,
-                m: torch.Tensor | None = None) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    def forward(
+        self,
+        mode: str,
+        x: torch.Tensor,
+        z: torch.Tensor | None = None,
+        c: torch.Tensor | None = None,
+        m: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """Loss of one optimiser step (``mode`` in MODES) on real windows x (B,T,F) and noise z (B,T,F).
 
         ``m`` is the optional observation mask of x (1 observed, 0 gap; gaps in x already filled). The parts
@@ -178,28 +197,31 @@ class TimeGAN(nn.Module):
             e_hat = self.generate_latent(z, c)  # (B, T, H)
             h_hat = self.supervisor(e_hat)  # (B, T, H)
             gs = self.supervised_mse(self.embedder(x))
-            loss, parts = self.generator_loss(self.discriminate(h_hat, c), self.discriminate(e_hat, c), gs,
-                                              self.recovery(h_hat), x, c, m)
+            loss, parts = self.generator_loss(
+                self.discriminate(h_hat, c), self.discriminate(e_hat, c), gs, self.recovery(h_hat), x, c, m
+            )
             return loss, {k: v.detach() for k, v in parts.items()}
         if mode == "discriminator":
             with torch.no_grad():  # only d moves in this step
                 h = self.embedder(x)
                 e_hat = self.generate_latent(z, c)
                 h_hat = self.supervisor(e_hat)
-            d = self.discriminator_loss(self.discriminate(h, c), self.discriminate(h_hat, c),
-                                        self.discriminate(e_hat, c))
+            d = self.discriminator_loss(
+                self.discriminate(h, c), self.discriminate(h_hat, c), self.discriminate(e_hat, c)
+            )
             return d, {"d": d.detach()}
         raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
 
     @torch.no_grad()
-    def sample(self, n: int, c: torch.Tensor | None = None, generator: torch.Generator | None = None,
-               batch_size: int = 1024) -> torch.Tensor:
+    def sample(
+        self, n: int, c: torch.Tensor | None = None, generator: torch.Generator | None = None, batch_size: int = 1024
+    ) -> torch.Tensor:
         """n windows in the model's [0, 1] scale: X^ = r(s(g(Z, C))) with Z ~ U[0, 1). Returns (n, T, F)."""
         device = next(self.parameters()).device
         out = []
         for start in range(0, n, batch_size):
             b = min(batch_size, n - start)
             z = torch.rand(b, self.cfg.seq_len, self.cfg.n_features, generator=generator).to(device)
-            cb = None if c is None else c[start:start + b].to(device)
+            cb = None if c is None else c[start : start + b].to(device)
             out.append(self.recovery(self.supervisor(self.generate_latent(z, cb))))
         return torch.cat(out) if out else torch.empty(0, self.cfg.seq_len, self.cfg.n_features)

@@ -12,6 +12,7 @@ CTTGAN is the conditional option: ``n_labels > 0`` joins a one-hot behaviour/sce
 along time, to the generator's noise and to the discriminator's input (H, H^ and E^ alike). Embedder,
 recovery and supervisor are not conditioned, as in the authors' code.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -37,5 +38,7 @@ class TTGAN(TimeGAN):
     def build_autoencoder(self, cfg: TimeGANConfig) -> tuple[nn.Module, nn.Module]:
         assert isinstance(cfg, TTGANConfig)
         args = dict(seq_len=cfg.seq_len, d_model=cfg.d_model, n_blocks=cfg.n_blocks, n_heads=cfg.n_heads, d_ff=cfg.d_ff)
-        return (TransformerNet(cfg.n_features, cfg.hidden, **args),  # (B,T,F) -> (B,T,H)
-                TransformerNet(cfg.hidden, cfg.n_features, **args))  # (B,T,H) -> (B,T,F)
+        return (
+            TransformerNet(cfg.n_features, cfg.hidden, **args),  # (B,T,F) -> (B,T,H)
+            TransformerNet(cfg.hidden, cfg.n_features, **args),
+        )  # (B,T,H) -> (B,T,F)

@@ -12,6 +12,7 @@ fresh). A lost bus marks the feed disconnected until the bus is reopened.
 >>> feeder = CanLoadCellFeeder(CanLoadCellConfig.from_url(url), feed)  # doctest: +SKIP
 >>> feeder.start(); Sampler(port, loadcell=feed) ...; feeder.stop()    # doctest: +SKIP
 """
+
 from __future__ import annotations
 
 import threading
@@ -43,8 +44,14 @@ class FeederStats:
 class CanLoadCellFeeder:
     """A daemon thread: request, decode, push, on absolute deadlines; ``stop()`` joins it."""
 
-    def __init__(self, config: CanLoadCellConfig, feed: ExternalFeed, *, rate_hz: float | None = None,
-                 open_cell: Callable[[CanLoadCellConfig], CanLoadCell] = CanLoadCell) -> None:
+    def __init__(
+        self,
+        config: CanLoadCellConfig,
+        feed: ExternalFeed,
+        *,
+        rate_hz: float | None = None,
+        open_cell: Callable[[CanLoadCellConfig], CanLoadCell] = CanLoadCell,
+    ) -> None:
         self.config = config
         self.feed = feed
         self.rate_hz = float(rate_hz or config.request_rate_hz or DEFAULT_RATE_HZ)

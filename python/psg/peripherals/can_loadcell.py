@@ -15,6 +15,7 @@ Where the box is, as psg-collect's ``--loadcell`` spells it
     can:socketcand:can0                   the same, at a default endpoint (the emulator's)
     can:socketcan:can0                    a Linux SocketCAN interface (no host)
 """
+
 from __future__ import annotations
 
 import time
@@ -41,20 +42,23 @@ class CanLoadCellConfig:
     request_rate_hz: float | None = None  # requests per second of a CanLoadCellFeeder; None = its default
 
     @classmethod
-    def from_url(cls, url: str, *, endpoint: str | None = None, channel: str | None = None,
-                 base_id: int | None = None) -> CanLoadCellConfig:
+    def from_url(
+        cls, url: str, *, endpoint: str | None = None, channel: str | None = None, base_id: int | None = None
+    ) -> CanLoadCellConfig:
         """Parse ``can:INTERFACE:CHANNEL[@HOST[:PORT]][?key=value&...]`` (keys ``base_id``,
         ``cpf``, ``cpt``, ``timeout``, ``rate``). ``endpoint`` (``HOST:PORT``), ``channel``
         and ``base_id`` fill what the URL leaves out (psg-collect passes the emulator's).
         Raises ValueError naming the URL and what is wrong."""
 
         def bad(why: str) -> ValueError:
-            return ValueError(f"bad CAN load-cell URL {url!r}: {why} "
-                              "(expected can:INTERFACE:CHANNEL[@HOST[:PORT]][?base_id=ID&cpf=N&cpt=N&timeout=S&rate=HZ])")
+            return ValueError(
+                f"bad CAN load-cell URL {url!r}: {why} "
+                "(expected can:INTERFACE:CHANNEL[@HOST[:PORT]][?base_id=ID&cpf=N&cpt=N&timeout=S&rate=HZ])"
+            )
 
         if not url.startswith("can:"):
             raise bad("it must start with 'can:'")
-        rest, _, query = url[len("can:"):].partition("?")
+        rest, _, query = url[len("can:") :].partition("?")
         rest, at, where = rest.partition("@")
         interface, _, chan = rest.partition(":")
         if not interface or ":" in chan:
@@ -77,8 +81,13 @@ class CanLoadCellConfig:
             raise bad(f"@HOST applies to socketcand only, not to the {interface!r} interface")
         if base_id is not None:
             kw["base_id"] = base_id
-        keys = {"base_id": ("base_id", lambda v: int(v, 0)), "cpf": ("counts_per_force", float),
-                "cpt": ("counts_per_torque", float), "timeout": ("timeout_s", float), "rate": ("request_rate_hz", float)}
+        keys = {
+            "base_id": ("base_id", lambda v: int(v, 0)),
+            "cpf": ("counts_per_force", float),
+            "cpt": ("counts_per_torque", float),
+            "timeout": ("timeout_s", float),
+            "rate": ("request_rate_hz", float),
+        }
         for key, value in parse_qsl(query, keep_blank_values=True, strict_parsing=bool(query)) if query else []:
             if key not in keys:
                 raise bad(f"unknown parameter {key!r} (known: {', '.join(keys)})")

@@ -3,6 +3,7 @@
 argparse turns their ``ArgumentTypeError`` into ``PROG: error: argument --FLAG: MESSAGE`` and exit 2,
 before the tool opens or writes anything.
 """
+
 from __future__ import annotations
 
 import argparse

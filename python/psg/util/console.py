@@ -1,4 +1,5 @@
 """The rich console every psg command prints tables through."""
+
 from __future__ import annotations
 
 import sys

@@ -9,6 +9,7 @@ worked examples are in ``docs/import.md``. Modules, one concern each:
 - :mod:`.extract`  fit the map to one recording: select, expand, scale, check
 - :mod:`.run`      all files -> one dataset, written atomically with ``write_dataset``
 """
+
 from .errors import MapError, PickleRefusedError, SourceFileError
 from .extract import Extracted, extract
 from .mapfile import FeatureSpec, FileRule, ImportMap, load_map, parse_map

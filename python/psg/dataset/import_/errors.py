@@ -1,5 +1,6 @@
 """Typed errors of the importer. All are :class:`~psg.dataset.DatasetFormatError`s: each
 names the file (the map, or the recording) and the key or variable at fault."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -15,7 +16,9 @@ class MapError(DatasetFormatError):
     recording was involved, so the message can show it.
     """
 
-    def __init__(self, path: str | Path, key: str | None, message: str, variables: dict[str, str] | None = None) -> None:
+    def __init__(
+        self, path: str | Path, key: str | None, message: str, variables: dict[str, str] | None = None
+    ) -> None:
         self.key = key
         self.variables = dict(variables or {})
         if variables is not None:

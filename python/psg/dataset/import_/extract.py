@@ -4,6 +4,7 @@ Every mismatch between the map and the file (unknown variable, index out of rang
 mixed lengths, NaN, a label that varies) is a ``MapError`` naming the map key and
 listing the variables the file really has, with their shapes.
 """
+
 from __future__ import annotations
 
 import difflib
@@ -38,7 +39,12 @@ def extract(m: ImportMap, rec: Recording) -> Extracted:
             out.labels[spec.name] = _label_value(m, spec, rec, values)
             continue
         if values.dtype.kind not in "biuf":
-            raise spec.error(m.path, "source", f"{spec.source!r} in {rec.path.name} holds text, not numbers (a text variable can only be a label)", rec.describe())
+            raise spec.error(
+                m.path,
+                "source",
+                f"{spec.source!r} in {rec.path.name} holds text, not numbers (a text variable can only be a label)",
+                rec.describe(),
+            )
         n = values.shape[0]
         if n == 0:
             raise spec.error(m.path, "source", f"{spec.source!r} in {rec.path.name} has no samples", rec.describe())
@@ -55,7 +61,9 @@ def extract(m: ImportMap, rec: Recording) -> Extracted:
         cols = _check_values(m, spec, rec, cols.astype(np.float64)) * spec.scale + spec.offset
         for name in names:
             if name in out.producer:
-                raise spec.error(m.path, "name", f"produces feature {name!r}, which {out.producer[name]} already produces")
+                raise spec.error(
+                    m.path, "name", f"produces feature {name!r}, which {out.producer[name]} already produces"
+                )
             out.producer[name] = spec.key
             out.units[name] = spec.unit
         out.names += names
@@ -75,13 +83,17 @@ def _select(m: ImportMap, spec: FeatureSpec, rec: Recording) -> np.ndarray:
             msg = f"variable {spec.source!r} in {rec.path.name} cannot be imported: {rec.skipped[spec.source]}"
         else:
             close = difflib.get_close_matches(spec.source, list(rec.variables), n=1)
-            msg = f"unknown variable {spec.source!r} in {rec.path.name}" + (f" (did you mean {close[0]!r}?)" if close else "")
+            msg = f"unknown variable {spec.source!r} in {rec.path.name}" + (
+                f" (did you mean {close[0]!r}?)" if close else ""
+            )
         raise spec.error(m.path, "source", msg, rec.describe())
     arr = rec.variables[spec.source]
     if arr.ndim == 0:
         arr = arr.reshape(1)
     if not -arr.ndim <= spec.sample_axis < arr.ndim:
-        raise spec.error(m.path, "sample_axis", f"{spec.source!r} has shape {arr.shape}: no axis {spec.sample_axis}", rec.describe())
+        raise spec.error(
+            m.path, "sample_axis", f"{spec.source!r} has shape {arr.shape}: no axis {spec.sample_axis}", rec.describe()
+        )
     arr = np.moveaxis(arr, spec.sample_axis, 0)
     per_sample = arr.shape[1:]
     if len(spec.index) > len(per_sample):
@@ -134,7 +146,12 @@ def _expand(m: ImportMap, spec: FeatureSpec, rec: Recording, values: np.ndarray)
 def _check_values(m: ImportMap, spec: FeatureSpec, rec: Recording, cols: np.ndarray) -> np.ndarray:
     if np.isinf(cols).any():
         row = int(np.nonzero(np.isinf(cols).any(axis=1))[0][0])
-        raise spec.error(m.path, "source", f"{spec.source!r} in {rec.path.name} has infinite values (first at sample {row})", rec.describe())
+        raise spec.error(
+            m.path,
+            "source",
+            f"{spec.source!r} in {rec.path.name} has infinite values (first at sample {row})",
+            rec.describe(),
+        )
     nan_rows = np.isnan(cols).any(axis=1)
     if m.on_nan == "error" and nan_rows.any():
         raise spec.error(

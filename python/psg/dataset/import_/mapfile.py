@@ -26,6 +26,7 @@ Format (``docs/import.md`` has the worked examples)::
 This module only parses and validates the map on its own; fitting it to a recording's
 variables is :mod:`psg.dataset.import_.extract`.
 """
+
 from __future__ import annotations
 
 import math
@@ -47,7 +48,19 @@ NAN_POLICIES = ("error", "missing")  # on_nan: reject NaN, or keep it as a flagg
 PLACEHOLDERS = ("i", "j", "k")  # name placeholders, one per remaining axis, in axis order
 QUALITY_NAMES = {"frame_index", "timestamp", "flags"}  # columns an imported episode file already has
 # Episode index keys written by the dataset itself: a label may not take their name.
-RESERVED_LABELS = set(INDEX_REQUIRED) | {"end_reason", "start_wall_time", "software_version", "calibration_hash", "source", "source_file", "source_format", "source_sha256", "drops", "overruns", "crc_errors"}
+RESERVED_LABELS = set(INDEX_REQUIRED) | {
+    "end_reason",
+    "start_wall_time",
+    "software_version",
+    "calibration_hash",
+    "source",
+    "source_file",
+    "source_format",
+    "source_sha256",
+    "drops",
+    "overruns",
+    "crc_errors",
+}
 
 _TOP_KEYS = {"dataset", "feature", "file"}
 _DATASET_KEYS = {"fps", "on_nan", "robot"}
@@ -69,7 +82,9 @@ class FeatureSpec:
     group: str  # "inputs", "targets.<sub>" or "labels"
     sample_axis: int  # the variable's axis that runs over samples (0 unless stored transposed)
 
-    def error(self, path: str | Path, field: str | None, message: str, variables: dict[str, str] | None = None) -> MapError:
+    def error(
+        self, path: str | Path, field: str | None, message: str, variables: dict[str, str] | None = None
+    ) -> MapError:
         """A ``MapError`` at ``<key>.<field>`` whose message names this feature."""
         where = f"{self.key}.{field}" if field else self.key
         return MapError(path, where, f"[[feature]] {self.name!r}: {message}", variables)
@@ -112,7 +127,9 @@ class ImportMap:
             if rule.matches(recording):
                 return rule
         globs = ", ".join(repr(r.path_glob) for r in self.files)
-        raise MapError(self.path, "file.path_glob", f"{Path(recording).name} matches no [[file]] path_glob (have {globs})")
+        raise MapError(
+            self.path, "file.path_glob", f"{Path(recording).name} matches no [[file]] path_glob (have {globs})"
+        )
 
 
 def template_fields(name: str) -> list[str]:
@@ -158,7 +175,11 @@ def parse_map(text: str, path: str | Path = "<map>") -> ImportMap:
     features = tuple(_feature(t, n, path) for n, t in enumerate(tables, 1))
     for group in ("inputs", "targets"):
         if not any(f.group == group or f.group.startswith(group + ".") for f in features):
-            raise MapError(path, "feature.group", f"no feature has group {group!r}" + (" (e.g. 'targets.force')" if group == "targets" else ""))
+            raise MapError(
+                path,
+                "feature.group",
+                f"no feature has group {group!r}" + (" (e.g. 'targets.force')" if group == "targets" else ""),
+            )
 
     file_tables = raw.get("file", [])
     if not isinstance(file_tables, list):
@@ -194,7 +215,9 @@ def _feature(t: Any, n: int, path: str | Path) -> FeatureSpec:
     if name in QUALITY_NAMES:
         raise fail("name", f"{name!r} is a quality column of every episode file; choose another name")
     if not (group in ("inputs", "labels") or (group.startswith("targets.") and len(group) > len("targets."))):
-        raise fail("group", f"unknown group {group!r}: use 'inputs', 'targets.<sub-group>' (e.g. 'targets.force') or 'labels'")
+        raise fail(
+            "group", f"unknown group {group!r}: use 'inputs', 'targets.<sub-group>' (e.g. 'targets.force') or 'labels'"
+        )
 
     index = t.get("index", [])
     if isinstance(index, int) and not isinstance(index, bool):
@@ -244,7 +267,9 @@ def _file_rule(t: Any, n: int, path: str | Path) -> FileRule:
         labels[k] = v
     for k, v in labels.items():
         if k in RESERVED_LABELS:
-            raise MapError(path, f"{key}.labels.{k}", f"{k!r} is a key the dataset index writes itself; choose another label name")
+            raise MapError(
+                path, f"{key}.labels.{k}", f"{k!r} is a key the dataset index writes itself; choose another label name"
+            )
         if not isinstance(v, (str, int, float, bool)):
             raise MapError(path, f"{key}.{k}", f"a label must be a string, number or boolean, got {v!r}")
     return FileRule(key, glob, labels)

@@ -7,6 +7,7 @@ A scalar struct's fields become ``struct.field`` variables; cells, struct arrays
 and complex arrays are listed as skipped. Plain HDF5 (``.h5``) datasets carry no
 ``MATLAB_class`` attribute and are taken as they are, not transposed.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -37,7 +38,16 @@ def read_mat_v5(path: Path) -> Recording:
     try:
         mat = scipy.io.loadmat(path, squeeze_me=False, chars_as_strings=True, struct_as_record=True)
     # scipy reports a corrupt or truncated file with any of these (IndexError on a short header)
-    except (ValueError, TypeError, OSError, NotImplementedError, IndexError, KeyError, EOFError, scipy.io.matlab.MatReadError) as e:
+    except (
+        ValueError,
+        TypeError,
+        OSError,
+        NotImplementedError,
+        IndexError,
+        KeyError,
+        EOFError,
+        scipy.io.matlab.MatReadError,
+    ) as e:
         raise SourceFileError(path, None, f"unreadable MATLAB file ({type(e).__name__}: {e})") from None
     rec = Recording(path, "mat-v5", {})
     for name, value in mat.items():

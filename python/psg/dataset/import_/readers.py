@@ -9,6 +9,7 @@ show the whole file.
 Pickles are never loaded: unpickling runs whatever code the file names. ``.npy``/``.npz``
 are read with ``allow_pickle=False``, so an object array is refused, not unpickled.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -56,7 +57,9 @@ def reader_for(path: Path) -> Callable[[Path], Recording]:
         return read_mat
     with open(path, "rb") as f:
         _refuse_pickle(path, f.read(2))
-    raise SourceFileError(path, None, f"unsupported format {suffix or '(no suffix)'!r}: use .csv, .parquet, .npy, .npz or .mat")
+    raise SourceFileError(
+        path, None, f"unsupported format {suffix or '(no suffix)'!r}: use .csv, .parquet, .npy, .npz or .mat"
+    )
 
 
 # --- tabular: CSV and Parquet --------------------------------------------------------------
@@ -77,10 +80,16 @@ def check_text(path: Path, probe: int = 1 << 16) -> None:
         head.decode("utf-8")
     except UnicodeDecodeError as e:
         if e.start < len(head) - 3:  # not just a multi-byte character cut at the probe's end
-            raise SourceFileError(path, None, f"not a text CSV file: byte {head[e.start]:#04x} at offset {e.start} "
-                                  "is not UTF-8 (is it a binary file?)") from None
+            raise SourceFileError(
+                path,
+                None,
+                f"not a text CSV file: byte {head[e.start]:#04x} at offset {e.start} "
+                "is not UTF-8 (is it a binary file?)",
+            ) from None
     if b"\x00" in head:
-        raise SourceFileError(path, None, f"not a text CSV file: a NUL byte at offset {head.index(0)} (is it a binary file?)")
+        raise SourceFileError(
+            path, None, f"not a text CSV file: a NUL byte at offset {head.index(0)} (is it a binary file?)"
+        )
 
 
 def read_parquet(path: Path) -> Recording:
@@ -150,7 +159,9 @@ def read_npz(path: Path) -> Recording:
                     arr = z[name]
                 except ValueError as e:
                     if "allow_pickle" in str(e):
-                        raise PickleRefusedError(path, name, f"holds an object array, which only unpickling could load: {PICKLE_WHY}") from None
+                        raise PickleRefusedError(
+                            path, name, f"holds an object array, which only unpickling could load: {PICKLE_WHY}"
+                        ) from None
                     raise
                 _add_numpy(rec, name, arr)
     except (OSError, ValueError, EOFError) as e:
@@ -174,8 +185,9 @@ def load_npy(path: Path, mmap_mode: str | None = None) -> np.ndarray:
         raise SourceFileError(path, None, f"cannot read ({e.strerror or e})") from None
     if head != NPY_MAGIC:
         _refuse_pickle(path, head)  # a pickle named .npy: say so
-        raise SourceFileError(path, None, "not a NumPy .npy file (it does not start with the .npy header); "
-                              "save the array with numpy.save")
+        raise SourceFileError(
+            path, None, "not a NumPy .npy file (it does not start with the .npy header); save the array with numpy.save"
+        )
     try:
         return np.load(path, allow_pickle=False, mmap_mode=mmap_mode)
     except ValueError as e:

@@ -2,6 +2,7 @@
 
 Its own module so that every reader (``readers``, ``matlab``) builds one without importing another.
 """
+
 from __future__ import annotations
 
 import hashlib

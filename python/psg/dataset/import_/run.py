@@ -5,6 +5,7 @@ no output. The dataset is then written with :func:`psg.dataset.write_dataset` (o
 episode per file, quality columns ``frame_index``/``timestamp``/``flags``) into a
 temporary sibling directory that is renamed onto ``out`` only when complete.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -19,9 +20,9 @@ import numpy as np
 from .. import files
 from ..errors import DatasetExistsError
 from ..recorder import write_dataset
+from .errors import MapError
 from .extract import Extracted, extract
 from .mapfile import ImportMap, load_map
-from .errors import MapError
 from .readers import reader_for
 
 FIRST_LABELS = ("scenario", "behaviour")  # listed first in groups.labels when present
@@ -45,13 +46,17 @@ class ImportResult:
     files: list[ImportedFile] = field(default_factory=list)
 
     def summary(self) -> str:
-        sizes = [f"inputs {len(self.groups['inputs'])}"] + [f"targets.{k} {len(v)}" for k, v in self.groups["targets"].items()]
+        sizes = [f"inputs {len(self.groups['inputs'])}"] + [
+            f"targets.{k} {len(v)}" for k, v in self.groups["targets"].items()
+        ]
         labels = ", ".join(self.groups["labels"]) or "none"
         total = sum(f.samples for f in self.files)
         return f"{len(self.files)} files, {total} samples at {self.fps:g} Hz, {len(self.names)} features ({', '.join(sizes)}), labels: {labels}"
 
 
-def import_recordings(paths: Sequence[str | Path], map_: ImportMap | str | Path, out: str | Path, *, dry_run: bool = False) -> ImportResult:
+def import_recordings(
+    paths: Sequence[str | Path], map_: ImportMap | str | Path, out: str | Path, *, dry_run: bool = False
+) -> ImportResult:
     """Import ``paths`` (one episode each, in this order) with ``map_`` into a new dataset ``out``."""
     m = map_ if isinstance(map_, ImportMap) else load_map(map_)
     out = Path(out)
@@ -69,7 +74,11 @@ def import_recordings(paths: Sequence[str | Path], map_: ImportMap | str | Path,
         labels = dict(rule.labels) if rule else {}
         for k in ex.labels:
             if k in labels:
-                raise MapError(m.path, f"{rule.key}.{k}" if rule else k, f"label {k!r} of {p.name} is given by both [[file]] and a label feature")
+                raise MapError(
+                    m.path,
+                    f"{rule.key}.{k}" if rule else k,
+                    f"label {k!r} of {p.name} is given by both [[file]] and a label feature",
+                )
         labels.update(ex.labels)
         provenance = {"source_file": p.name, "source_format": rec.format, "source_sha256": rec.sha256()}
         mapped.append((ex, ImportedFile(p, rec.format, len(ex.data), labels), provenance))
@@ -109,11 +118,17 @@ def _label_keys(m: ImportMap, imported: list[ImportedFile]) -> list[str]:
     keys = list(imported[0].labels)
     for f in imported[1:]:
         if set(f.labels) != set(keys):
-            raise MapError(m.path, "file", f"{f.path.name} has labels {sorted(f.labels)} but {imported[0].path.name} has {sorted(keys)}: every file needs the same label keys")
+            raise MapError(
+                m.path,
+                "file",
+                f"{f.path.name} has labels {sorted(f.labels)} but {imported[0].path.name} has {sorted(keys)}: every file needs the same label keys",
+            )
     return [k for k in FIRST_LABELS if k in keys] + [k for k in keys if k not in FIRST_LABELS]
 
 
-def _write(m: ImportMap, out: Path, mapped: list[tuple[Extracted, ImportedFile, dict[str, Any]]], groups: dict[str, Any]) -> Path:
+def _write(
+    m: ImportMap, out: Path, mapped: list[tuple[Extracted, ImportedFile, dict[str, Any]]], groups: dict[str, Any]
+) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.parent / f".{out.name}.importing-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)  # left by an earlier crash of this same pid: never a dataset
@@ -130,7 +145,12 @@ def _write(m: ImportMap, out: Path, mapped: list[tuple[Extracted, ImportedFile, 
             groups=groups,
         )
         info = files.read_info(tmp)
-        info["import"] = {"map_file": Path(m.path).name, "map_sha256": _sha256_or_none(m.path), "robot": m.robot, "on_nan": m.on_nan}
+        info["import"] = {
+            "map_file": Path(m.path).name,
+            "map_sha256": _sha256_or_none(m.path),
+            "robot": m.robot,
+            "on_nan": m.on_nan,
+        }
         files.write_info(tmp, info)
         os.replace(tmp, out)  # an empty ``out`` directory is replaced as well
         files.fsync_dir(out.parent)
