@@ -39,7 +39,13 @@ def _exception_classes() -> dict[str, tuple[str, list[str]]]:
             return True
         return name in classes and name not in seen and any(is_exception(b, seen | {name}) for b in classes[name][1])
 
-    return {n: c for n, c in classes.items() if n != "PsgError" and any(is_exception(b) for b in c[1])}
+    # A control-flow signal raised to unwind like Ctrl-C (a direct BaseException, as KeyboardInterrupt
+    # is) is no error: deriving it from PsgError (an Exception) would let `except Exception` swallow it.
+    return {
+        n: c
+        for n, c in classes.items()
+        if n != "PsgError" and any(is_exception(b) for b in c[1]) and c[1] != ["BaseException"]
+    }
 
 
 def test_the_scan_finds_the_known_exception_classes() -> None:

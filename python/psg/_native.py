@@ -15,13 +15,15 @@ from __future__ import annotations
 from contextlib import contextmanager
 from typing import Iterator
 
+from psg import PsgError
+
 NATIVE_MODULE = "psg._psg_io"
 INSTALL_HINT = (
     "build it from the source tree with `pip install -e .` or `make dev` (both need a Rust toolchain; see README.md)"
 )
 
 
-class NativeModuleMissing(ImportError):
+class NativeModuleMissing(PsgError, ImportError):
     """Something that needs the native extension psg._psg_io was used where it is absent or stale."""
 
 

@@ -244,6 +244,7 @@ class SourceStats(TypedDict):
     gaps: int  # known lost (sequence gaps), counted in packets
     duplicates: int  # packets that arrived twice
     reordered: int  # packets that arrived after a newer one
+    tares: NotRequired[int]  # bias (tare) commands sent to this source (not for an ExternalFeed)
     crc_errors: int  # rejected by their checksum
     disconnects: int  # times the link was lost
 

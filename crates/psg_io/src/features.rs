@@ -93,8 +93,8 @@ pub fn commanded_duty_columns(n_channels: usize) -> Vec<String> {
         .collect()
 }
 
-/// The mocap channel of one marker coordinate (1-based finger and marker), as
-/// the NatNet source names it.
+/// The mocap channel of one marker coordinate (1-based finger and marker): the
+/// one place the name is made (the NatNet source and the feature map use it).
 pub fn marker_channel(finger: usize, marker: usize, axis: &str) -> String {
     format!("f{finger}_m{marker:02}_{axis}_mm")
 }

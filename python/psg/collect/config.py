@@ -12,12 +12,14 @@ import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
+from psg import PsgError
+
 SCENARIOS = ("osc-free", "osc-tip", "rand-free", "rand-tip")  # actuation x behaviour
 DEFAULT_SAMPLES = 12000  # the paper's episode length (20 min at 10 Hz)
 MAX_RATE_HZ = 1000.0  # the sampler's ceiling
 
 
-class UsageError(ValueError):
+class UsageError(PsgError, ValueError):
     """An argument (or a combination of them) that can never work; psg-collect exits 2."""
 
 

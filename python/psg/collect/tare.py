@@ -18,14 +18,16 @@ from typing import Any
 
 import numpy as np
 
+from psg import PsgError
+
 FORCE_COLUMNS = ("loadcell.fx_n", "loadcell.fy_n", "loadcell.fz_n")
 
 
-class TareError(Exception):
+class TareError(PsgError):
     """The load cell could not be tared (pressure not settling, bias never sent)."""
 
 
-class DeviceVentedDuringTare(Exception):
+class DeviceVentedDuringTare(PsgError):
     """The board vented itself (watchdog, overpressure) before the episode began: it must
     not be re-pressurised by the pattern, so nothing is recorded."""
 

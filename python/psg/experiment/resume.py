@@ -22,6 +22,8 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
+from .scored import Scored
+
 WORK_DIR = ".resume"  # under REPORT_DIR
 _current: contextvars.ContextVar[RunStore | None] = contextvars.ContextVar("psg_experiment_run_store", default=None)
 
@@ -59,8 +61,6 @@ class RunStore:
 
     def scored(self, condition: str, seed: int, train_x: np.ndarray, compute: Callable[[], Any]) -> Any:
         """The condition's saved result, or ``compute()`` saved (prediction first, the record last)."""
-        from .runs import Scored
-
         key = _digest(condition, seed, train_x)[:24]
         record_path, pred_path = self.root / "scores" / f"{key}.json", self.root / "scores" / f"{key}.npy"
         if record_path.is_file() and pred_path.is_file():

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -14,13 +14,7 @@ from psg.metrics.nrmse import nrmse_by_group, observed_count
 
 from . import resume
 from .data import Prepared, Windows
-
-
-@dataclass
-class Scored:
-    nrmse: dict[str, float]  # target sub-group -> NRMSE in % on the test set
-    record: dict[str, Any]  # seed, sizes, epochs: what results.json keeps per run
-    prediction: np.ndarray  # (n_test, T, F) physical units: the truth with the targets replaced by predictions
+from .scored import Scored
 
 
 def inference_config(cfg: Any, seed: int) -> InferenceTrainConfig:

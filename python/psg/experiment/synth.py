@@ -42,8 +42,13 @@ def describe_generator(cfg: Any, model: str) -> str:
     classes = {"n_labels": 2} if model == "cttgan" else {}  # the widths do not depend on the class count
     m = asdict(model_config(model, **{**t.model_args, **classes}))
     widths = ("hidden", "num_layers", "cell") + (("d_model", "n_blocks", "n_heads", "d_ff") if "d_model" in m else ())
+    steps = (
+        f"at most {t.iterations} iterations per phase within a {t.budget_minutes:g}-minute budget"
+        if t.budget_minutes
+        else f"{t.iterations} iterations per phase"
+    )
     return (
-        f"{model.upper()} from preset `{t.preset}`: {t.iterations} iterations per phase, batch {t.batch_size}, "
+        f"{model.upper()} from preset `{t.preset}`: {steps}, batch {t.batch_size}, "
         f"windows of {t.seq_len}, lr {t.lr:g}; " + ", ".join(f"{k} {m[k]}" for k in widths)
     )
 

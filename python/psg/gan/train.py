@@ -37,6 +37,7 @@ import torch
 import torch.distributed as dist
 import torch.nn.functional as F
 
+from psg import PsgError
 from psg.dataset import MinMaxScaler
 from psg.gan import checkpoint
 from psg.gan.data import DataError, WindowSet, load_windows
@@ -658,7 +659,7 @@ def run(
     return run_dir
 
 
-class TrainingInterrupted(Exception):
+class TrainingInterrupted(PsgError):
     """SIGINT or SIGTERM stopped training between two steps; a checkpoint of that step was saved."""
 
     def __init__(self, signum: int, run_dir: Path, step: int, total: int, checkpoint_path: Path | None):

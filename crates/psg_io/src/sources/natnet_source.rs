@@ -15,6 +15,7 @@ use super::natnet::{
 use super::natnet_frame::FrameOfData;
 use super::udp_client::{Received, UdpClient};
 use super::{sequence_into_stats, SourceUrl};
+use crate::features::marker_channel;
 use crate::sequence::SequenceCounter;
 use crate::source::{flags, Reading, Source, SourceError, SourceStats};
 
@@ -106,7 +107,11 @@ impl NatNetSource {
         for model in 1..=cfg.models {
             for marker in 1..=cfg.markers_per_model {
                 for axis in ["x", "y", "z"] {
-                    channels.push(format!("f{model}_m{marker:02}_{axis}_mm"));
+                    channels.push(marker_channel(
+                        usize::from(model),
+                        usize::from(marker),
+                        axis,
+                    ));
                 }
             }
         }
