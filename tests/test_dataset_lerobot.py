@@ -1,12 +1,8 @@
 """The LeRobot export read by LeRobot itself (``lerobot.datasets.lerobot_dataset.LeRobotDataset``).
 
 Runs only where ``lerobot`` is importable; it is a large install, kept out of psg's own environment.
-To run it (README, "Exporting to LeRobot")::
-
-    python3 -m venv .venv-lerobot
-    .venv-lerobot/bin/pip install -e . lerobot pytest pytest-timeout
-    .venv-lerobot/bin/python -m pytest -ra tests/test_dataset_lerobot.py
-"""
+``bash scripts/test-lerobot.sh`` makes that environment (.venv-lerobot) and runs this file there
+(docs/dataset.md, "Reading the export with LeRobot"); tested with lerobot 0.4.4."""
 
 from __future__ import annotations
 
@@ -18,7 +14,7 @@ from _dataset_util import dataset_cli, open_writer, record_rows
 
 lerobot_dataset = pytest.importorskip(
     "lerobot.datasets.lerobot_dataset",
-    reason="lerobot is not installed here: see this file's docstring for the separate environment that runs it",
+    reason="lerobot is not installed here: `bash scripts/test-lerobot.sh` runs this file in an environment of its own",
 )
 
 
@@ -43,3 +39,28 @@ def test_lerobot_reads_the_export(tmp_path, monkeypatch):
             item["observation.state"].numpy(), ours.episodes[episode].data[row].astype(np.float32), equal_nan=True
         )
         assert float(item["timestamp"]) == pytest.approx(row / 10)
+        duties = np.column_stack([ours.episodes[episode].quality.column(f"duty_{i}").to_numpy() for i in (1, 2, 3)])
+        np.testing.assert_allclose(item["action"].numpy(), duties[row].astype(np.float32))
+
+
+def test_lerobot_history_stays_in_its_episode(tmp_path, monkeypatch):
+    """``delta_timestamps`` (a frame and the one before it): LeRobot checks the deltas against fps
+    and pads, never reads, across an episode boundary."""
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    root = tmp_path / "ds"
+    with open_writer(root) as w:
+        for s in ("osc-free", "osc-tip"):
+            rec = w.begin_episode(scenario=s, behaviour=s.split("-")[1])
+            record_rows(rec, 10, rng=np.random.default_rng(len(s)))
+            rec.save()
+    assert dataset_cli("export", root, "--format", "lerobot", "--out", tmp_path / "lr").returncode == 0
+    ds = lerobot_dataset.LeRobotDataset(
+        "local/psg-export", root=tmp_path / "lr", delta_timestamps={"observation.state": [-0.1, 0.0]}
+    )
+    ours = D.load(root).episodes[1].data.astype(np.float32)
+    first = ds[10]  # episode 1, frame 0: the frame before it belongs to episode 0
+    assert first["observation.state_is_pad"].tolist() == [True, False]
+    np.testing.assert_allclose(first["observation.state"][1].numpy(), ours[0], equal_nan=True)
+    later = ds[13]  # episode 1, frame 3
+    assert later["observation.state_is_pad"].tolist() == [False, False]
+    np.testing.assert_allclose(later["observation.state"].numpy(), ours[2:4], equal_nan=True)

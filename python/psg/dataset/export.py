@@ -4,7 +4,7 @@ LeRobot v3.0 (``codebase_version: "v3.0"``)::
 
     OUT/meta/info.json                            features, fps, path templates, totals
     OUT/meta/stats.json                           per-feature min/max/mean/std/count
-    OUT/meta/tasks.parquet                        task (the scenario label) -> task_index
+    OUT/meta/tasks.parquet                        task (the scenario label, pandas index) -> task_index
     OUT/meta/episodes/chunk-000/file-000.parquet  one row per episode: length, tasks, row range
     OUT/data/chunk-000/file-000.parquet           all frames: observation.state, action, ...
 
@@ -89,9 +89,7 @@ def export_lerobot(
     pq.write_table(data, out / _DATA_PATH.format(chunk_index=0, file_index=0))
     (out / "meta/episodes/chunk-000").mkdir(parents=True)
     pq.write_table(pa.Table.from_pylist(ep_rows), out / _EPISODES_PATH)
-    pq.write_table(
-        pa.table({"task_index": pa.array(range(len(tasks)), pa.int64()), "task": tasks}), out / "meta/tasks.parquet"
-    )
+    pq.write_table(_tasks_table(tasks), out / "meta/tasks.parquet")
     features: dict[str, Any] = {
         "observation.state": {
             "dtype": "float32",
@@ -130,6 +128,30 @@ def export_lerobot(
     (out / "meta/info.json").write_text(json.dumps(info, indent=2) + "\n")
     (out / "meta/stats.json").write_text(json.dumps(_stats(ds, episodes, duty_cols), indent=2) + "\n")
     return out
+
+
+def _tasks_table(tasks: list[str]) -> pa.Table:
+    """``meta/tasks.parquet``: a ``task`` and a ``task_index`` column, with the pandas metadata that
+    makes ``task`` the index when read by pandas. LeRobot reads the file with ``pandas.read_parquet``
+    and names a frame's task by ``tasks.iloc[task_index].name``, the index label, so a plain column
+    (pandas would number the rows instead) gives it the row number, not the task."""
+    table = pa.table({"task": pa.array(tasks, pa.string()), "task_index": pa.array(range(len(tasks)), pa.int64())})
+    pandas_meta = {
+        "index_columns": ["task"],
+        "column_indexes": [],
+        "columns": [
+            {"name": "task", "field_name": "task", "pandas_type": "unicode", "numpy_type": "object", "metadata": None},
+            {
+                "name": "task_index",
+                "field_name": "task_index",
+                "pandas_type": "int64",
+                "numpy_type": "int64",
+                "metadata": None,
+            },
+        ],
+        "creator": {"library": "psg"},
+    }
+    return table.replace_schema_metadata({b"pandas": json.dumps(pandas_meta).encode()})
 
 
 def _fixed_list(x: np.ndarray) -> pa.FixedSizeListArray:
