@@ -122,7 +122,10 @@ def bench_cpu(tmp: Path, seconds: float) -> dict[str, Any]:
         status, usage = ended if ended is not None else os.wait4(proc.pid, 0)[1:]
         wall = time.perf_counter() - t_start
         proc.returncode = os.waitstatus_to_exitcode(status)
-        err = proc.stderr.read() if proc.stderr else ""
+        err = ""
+        if proc.stderr is not None:
+            with proc.stderr:  # closed once read: nothing else closes it (the reaping above bypasses Popen)
+                err = proc.stderr.read()
         if proc.returncode != 0:
             return {"cpu_note": f"psg-collect exited {proc.returncode}: {err.strip()[-300:]}"}
         if first is None or last is None or last[0] - first[0] < 1.0:
@@ -169,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         from rich.table import Table
 
-        from psg.util.console import console
+        from psg.util.console import print_table
 
         t = Table("metric", "value", title="psg-collect / dataset")
         t.add_row("cpu % of one core at 10 Hz", "n/a" if cpu is None else f"{cpu:.2f} (target < 5)")
@@ -180,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
             t.add_row("cpu note", why)
         t.add_row(f"write {N_SAMPLES} samples, s", f"{write_s:.3f}")
         t.add_row(f"read {N_SAMPLES} samples, s", f"{read_s:.3f}")
-        console().print(t)
+        print_table(t)
     return 0
 
 

@@ -203,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from rich.table import Table
 
-    from psg.util.console import console
+    from psg.util.console import print_table
 
     t = Table(
         "metric",
@@ -217,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_row("MB / s", f"{r['rust_mb_per_s']}", f"{r['python_mb_per_s']}")
     t.add_row("speed-up", f"{r['ratio']}x (target >= 50)", "")
     t.add_row("outputs agree", str(r["agree"]), "")
-    console().print(t)
+    print_table(t)
     return 0
 
 

@@ -120,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from rich.table import Table
 
-    from psg.util.console import console
+    from psg.util.console import print_table
 
     t = Table(
         "metric", "psg (Rust)", "dtw-python", title=f"DTW, T={LENGTH}, {CHANNELS} channels, band {BAND}, with path"
@@ -136,11 +136,11 @@ def main(argv: list[str] | None = None) -> int:
     t.add_row("paths equal", "" if ref is None else f"{oracle['paths_equal']}/{oracle['paths_compared']}", "")
     if why:
         t.add_row("note", why, "")
-    console().print(t)
+    print_table(t)
     t2 = Table("method", "windows / s", title=f"psg.augment, {a.aug_windows} gripper windows of {LENGTH} steps")
     for k, v in result["augment_windows_per_s"].items():
         t2.add_row(k, f"{v:,.0f}")
-    console().print(t2)
+    print_table(t2)
     return 0
 
 

@@ -123,8 +123,9 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(res))
         return 0
-    from rich.console import Console
     from rich.table import Table
+
+    from psg.util.console import print_table
 
     t = Table(title=f"GAN training steps/s, {a.device}, {a.threads} thread(s)")
     for col in ("model", "preset", "T x B", "params", "step", "embed", "superv", "joint", "full run"):
@@ -144,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
                     f"{v['full_run_estimate_h']:.1f} h",
                 )
             t.add_row("", "", "", "", "speedup", *(f"{r['speedup'][ph]:.2f}x" for ph in PHASES), "")
-    Console().print(t)
+    print_table(t)
     return 0
 
 

@@ -153,8 +153,9 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(res))
         return 0
-    from rich.console import Console
     from rich.table import Table
+
+    from psg.util.console import print_table
 
     t = Table(title=f"{a.model} on {name}, {a.preset} preset, budget {a.budget_minutes:g} min, TimeGAN protocol")
     for col in ("minutes", "step", "quality", "disc", "pred"):
@@ -169,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     for who, (disc, pred) in PUBLISHED.get(name, {}).items():
         t.add_row(who, "published", "", "" if disc is None else f"{disc:.3f}", f"{pred:.3f}")
-    Console().print(t)
+    print_table(t)
     return 0
 
 

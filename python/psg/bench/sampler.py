@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from rich.table import Table
 
-    from psg.util.console import console
+    from psg.util.console import print_table
 
     t = Table(
         "metric",
@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_row("timer slack reduced", str(r["timer_slack_reduced"]), "")
     t.add_row("SCHED_FIFO", str(r["sched_fifo"]), "opt-in (--fifo)")
     t.add_row("target met", str(r["target_met"]), "")
-    console().print(t)
+    print_table(t)
     return 0
 
 

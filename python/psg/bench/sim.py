@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from rich.table import Table
 
-    from psg.util.console import console
+    from psg.util.console import print_table
 
     t = Table(title="psg.bench sim (emulator, this machine)")
     t.add_column("metric")
@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     t.add_row("  rows / wall s", f"{r['virtual_rows']:,.0f} / {r['virtual_wall_s']:.2f}")
     t.add_row("plant_steps_per_s", f"{r['plant_steps_per_s']:,.0f}")
     t.add_row("paper data set (48,000 rows), s", f"{r['paper_dataset_s']:.1f} (budget 120)")
-    console().print(t)
+    print_table(t)
     return 0
 
 

@@ -16,3 +16,13 @@ def console(**kwargs: Any) -> Any:
     if not sys.stdout.isatty():
         kwargs.setdefault("width", PIPE_WIDTH)
     return Console(**kwargs)
+
+
+def print_table(table: Any, **kwargs: Any) -> None:
+    """Print a rich ``Table`` through :func:`console`, at least as wide as its title: rich wraps a title
+    to the table's width, which breaks a long title over lines even on a wide console."""
+    from rich.cells import cell_len
+
+    if table.title is not None:
+        table.min_width = max(table.min_width or 0, cell_len(str(table.title)))
+    console(**kwargs).print(table)
