@@ -9,9 +9,9 @@
 #   PYTHON          interpreter the environment is made from (default python3; lerobot 0.4.x needs
 #                   >= 3.10, lerobot >= 0.5 needs >= 3.12)
 #   LEROBOT         the pip requirement for lerobot (default: the version this project was tested with)
-#   TORCH_INDEX     a wheel index to take torch and torchvision from first, e.g. PyTorch's CPU-only
-#                   index (the "CPU" choice of PyTorch's install selector): it skips the ~3 GB of CUDA
-#                   libraries that the default torch wheel depends on
+#   TORCH_INDEX     an extra wheel index for torch and torchvision, e.g. PyTorch's CPU-only index (the
+#                   "CPU" choice of PyTorch's install selector): it skips the ~3 GB of CUDA libraries
+#                   that the default torch wheel depends on
 #   LEROBOT_VENV    where the environment goes (default .venv-lerobot, git-ignored)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,12 +27,11 @@ fi
 VPY="$VENV/bin/python"
 "$VPY" -m pip install --quiet --upgrade pip
 
-# lerobot caps torch (0.4.4: torch<2.11), so torch is chosen together with lerobot, not taken
-# from psg's own .venv. A CPU-only index, when given, supplies torch before lerobot is resolved.
-if [ -n "${TORCH_INDEX:-}" ] && ! "$VPY" -c "import torch" 2>/dev/null; then
-    say "installing torch and torchvision from TORCH_INDEX"
-    "$VPY" -m pip install --index-url "$TORCH_INDEX" "torch<2.11" "torchvision<0.26"
-fi
+# lerobot caps torch (0.4.4: torch<2.11), so torch is resolved together with lerobot, not taken
+# from psg's own .venv. A CPU-only index joins that resolution: its builds (2.10.0+cpu) rank above
+# the same version without a local label, so pip takes them within lerobot's cap.
+EXTRA=()
+[ -z "${TORCH_INDEX:-}" ] || EXTRA=(--extra-index-url "$TORCH_INDEX")
 
 # psg itself: the native module already built for this interpreter (by scripts/setup.sh's editable
 # install, which leaves it in python/psg/) is used in place; otherwise pip builds it (maturin, cargo).
@@ -50,7 +49,7 @@ else
 fi
 
 say "installing $LEROBOT, psg's dependencies and pytest into $VENV (the first time downloads ~4 GB)"
-"$VPY" -m pip install --progress-bar off "$LEROBOT" pytest pytest-timeout -r "$DEPS" |
+"$VPY" -m pip install --progress-bar off "${EXTRA[@]}" "$LEROBOT" pytest pytest-timeout -r "$DEPS" |
     grep --line-buffered -E "^(Collecting|Downloading|Building|Successfully|Installing|ERROR)" || true
 "$VPY" -c "import lerobot.datasets.lerobot_dataset, psg.dataset" || {
     say "the install failed: see pip's output above"
