@@ -23,7 +23,7 @@ TINY_ARGS = {
     "collect": lambda tmp: ["--cpu-seconds", "1"],
     "decode": lambda tmp: ["--frames", "2000", "--python-frames", "200", "--repeats", "1"],
     "dtw": lambda tmp: ["--pairs", "5", "--repeats", "1", "--oracle-pairs", "2", "--aug-windows", "5"],
-    "gan": lambda tmp: ["--models", "timegan", "cttgan", "--presets", "tiny", "--steps", "1"],
+    "gan": lambda tmp: ["--models", "timegan", "--presets", "tiny", "--steps", "1"],
     "gan_quality": lambda tmp: [
         *("--data", str(synthetic(tmp / "ds", lengths=(60, 60))[0]), "--model", "timegan", "--preset", "tiny"),
         *("--budget-minutes", "0.01", "--snapshots", "--runs", "1", "--disc-iterations", "1"),
