@@ -51,6 +51,12 @@ def main(argv: list[str] | None = None) -> int:
         help="experiment A: skip TimeGAN, the predictive scores and t-SNE (the NRMSE tables are unchanged)",
     )
     p.add_argument("--device", help="torch device, e.g. cuda")
+    p.add_argument(
+        "--workers",
+        type=int,
+        help="trainings side by side, one process each (0: one per CPU core; 1: one after another). "
+        "Results do not depend on it (default: the preset's; quick: 0)",
+    )
     p.add_argument("--keep-generators", action="store_true", help="keep the GAN runs under REPORT_DIR/generators")
     a = p.parse_args(argv)
     augmentations = None
@@ -68,7 +74,10 @@ def main(argv: list[str] | None = None) -> int:
         device=a.device,
         augmentations=augmentations,
         predictive=False if a.no_predictive else None,
+        workers=a.workers,
     )
+    if cfg.workers < 0:
+        p.error(f"--workers must be >= 0, got {cfg.workers}")
     signal.signal(signal.SIGTERM, _terminated)  # like Ctrl-C: unwind, keeping what is finished
     try:
         report = run_experiment(a.experiment, a.data, cfg, a.out, keep_generators=a.keep_generators)

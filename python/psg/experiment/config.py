@@ -46,6 +46,9 @@ class ExperimentConfig:
     tsne_points: int = 1000  # windows per set in the t-SNE figure
     device: str = "cpu"  # torch device for every model (overrides the nested configs')
     threads: int = 1  # torch CPU threads (1 avoids oversubscribing a shared machine; 0 = torch's default)
+    # Trainings run side by side, each in a forked process of `threads` threads (psg.experiment.jobs); results
+    # do not depend on it. 1 = one after another in this process; 0 = one per CPU core.
+    workers: int = 1
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -76,6 +79,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         test_stride=4,
         runs=3,
         per_scenario=False,
+        workers=0,
         inference=dict(
             preset="quick",
             max_epochs=45,

@@ -115,6 +115,7 @@ class Prepared:
             fps=self.fps,
             groups=self.groups,
             source="experiment",
+            gaps=bool(np.isnan(w.x).any()),
         )
 
 

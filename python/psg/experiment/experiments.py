@@ -10,8 +10,10 @@ import numpy as np
 
 from psg.metrics.nrmse import nrmse_by_group, truth_quality_by_group
 
+from . import resume
 from .compare import by_seed, compare
 from .data import ExperimentError, Prepared, Windows, first_part, restrict
+from .jobs import Job, Jobs
 from .runs import Scored, augmented, fit_and_score, summarise
 from .synth import sample_windows, train_generator
 
@@ -108,49 +110,89 @@ def _predictive(p: Prepared, real: Windows, synth: dict[str, np.ndarray], cfg: A
     return out
 
 
+def _a_set(q: Prepared, cond: str, seed: int, ttgan_dir: Path | None) -> np.ndarray:
+    """Experiment A's training set ``cond`` of run ``seed`` (n, T, F), physical units."""
+    if cond == "Complete":
+        return q.train.x
+    if cond == "Half":
+        return q.half.x
+    if cond.startswith("Half + "):
+        return augmented(q, q.half, cond.removeprefix("Half + "), seed)
+    assert ttgan_dir is not None
+    synth = sample_windows(ttgan_dir, len(q.half), seed)  # as many synthetic windows as Half has
+    return synth if cond == "Synthetic" else np.concatenate([q.half.x, synth])
+
+
+def _fit_a(q: Prepared, cfg: Any, cond: str, seed: int, ttgan_dir: Path | None) -> Scored:
+    return fit_and_score(q, _a_set(q, cond, seed, ttgan_dir), cfg, seed, cond)
+
+
+def _a_predictive(q: Prepared, cfg: Any, seed: int, ttgan_dir: Path, timegan_dir: Path) -> dict[str, Any]:
+    real = q.half.complete()  # the scores compare whole windows
+    synth = {name: sample_windows(d, len(q.half), seed) for name, d in (("TTGAN", ttgan_dir), ("TimeGAN", timegan_dir))}
+    return {"seed": seed, **_predictive(q, real, synth, cfg, seed)}
+
+
+def _jobs(cfg: Any) -> Jobs:
+    """The experiment's trainings, ``cfg.workers`` at a time; children leave results in the run store."""
+    store = resume.current()
+    return Jobs(cfg.workers, None if store is None else store.root / "jobs")
+
+
 def run_a(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
     groups = (list(p.scenarios) if cfg.per_scenario and len(p.scenarios) > 1 else []) + ["Overall"]
     target_groups = list(p.target_cols)
     result: dict[str, Any] = {"groups": {}, "predictive": [], "examples": {}}
+    conditions = ["Complete", "Half", "Synthetic", "Mixed"] + [f"Half + {m}" for m in cfg.augmentations]
     for group in groups:
         q = restrict(p, None if group == "Overall" else group)
         records: list[dict[str, Any]] = []
-        for r in range(cfg.runs):
-            seed = cfg.seed + r
-            log(f"A / {group} / run {r + 1}/{cfg.runs}: TTGAN on Half ({len(q.half)} windows)")
-            ttgan = train_generator(q, q.half, cfg, "ttgan", seed, gen_dir / f"a_{_slug(group)}_ttgan_{seed}")
-            # As many synthetic windows as Half has (the GAN itself saw only Half's fully observed windows).
-            synth = sample_windows(ttgan, len(q.half), seed)
-            sets = {
-                "Complete": q.train.x,
-                "Half": q.half.x,
-                "Synthetic": synth,
-                "Mixed": np.concatenate([q.half.x, synth]),
-            }
-            for method in cfg.augmentations:
-                sets[f"Half + {method}"] = augmented(q, q.half, method, seed)
-            for cond, x in sets.items():
-                scored = fit_and_score(q, x, cfg, seed, cond)
-                if group == "Overall" and len(p.scenarios) > 1:
-                    scored.record["nrmse_by_scenario"] = _by_scenario(q, scored.prediction)
-                records.append(scored.record)
-                log(f"  {cond:<20} " + "  ".join(f"{g} {v:.2f} %" for g, v in scored.nrmse.items()))
-                if group == "Overall" and r == 0 and cond in ("Complete", "Half", "Mixed"):
-                    result["examples"][cond] = scored.prediction
-            if group == "Overall" and cfg.predictive:
-                log(f"A / Overall / run {r + 1}: TimeGAN on Half, predictive scores")
-                timegan = train_generator(q, q.half, cfg, "timegan", seed, gen_dir / f"a_overall_timegan_{seed}")
-                tg = sample_windows(timegan, len(q.half), seed)
-                real = q.half.complete()  # the scores and t-SNE compare whole windows
-                result["predictive"].append(
-                    {"seed": seed, **_predictive(q, real, {"TTGAN": synth, "TimeGAN": tg}, cfg, seed)}
-                )
-                if r == 0:
-                    result["tsne_sets"] = {
-                        "real": _scaled(q, real.x),
-                        "TTGAN": _scaled(q, synth),
-                        "TimeGAN": _scaled(q, tg),
-                    }
+        with _jobs(cfg) as jobs:
+            # Every run's trainings are submitted first (the GANs before the sets that need them), then
+            # collected in order; with one worker each runs when submitted, as a plain loop would.
+            submitted = []
+            for r in range(cfg.runs):
+                seed = cfg.seed + r
+                log(f"A / {group} / run {r + 1}/{cfg.runs}: TTGAN on Half ({len(q.half)} windows)")
+                ttgan_dir = gen_dir / f"a_{_slug(group)}_ttgan_{seed}"
+                ttgan = jobs.submit(f"TTGAN {seed}", train_generator, q, q.half, cfg, "ttgan", seed, ttgan_dir)
+                timegan = None
+                if group == "Overall" and cfg.predictive:
+                    tg_dir = gen_dir / f"a_overall_timegan_{seed}"
+                    timegan = jobs.submit(f"TimeGAN {seed}", train_generator, q, q.half, cfg, "timegan", seed, tg_dir)
+                scored = {
+                    c: jobs.submit(f"{c} {seed}", _fit_a, q, cfg, c, seed, None)
+                    for c in conditions
+                    if c not in ("Synthetic", "Mixed")
+                }
+                submitted.append((r, seed, ttgan, timegan, scored))
+            for r, seed, ttgan, timegan, scored in submitted:
+                run_dir = ttgan.result()
+                for c in ("Synthetic", "Mixed"):
+                    scored[c] = jobs.submit(f"{c} {seed}", _fit_a, q, cfg, c, seed, run_dir)
+                if timegan is not None:
+                    tg_dir = timegan.result()
+                    # As many synthetic windows as Half has, against Half's fully observed windows.
+                    result["predictive"].append(
+                        jobs.submit(f"predictive scores {seed}", _a_predictive, q, cfg, seed, run_dir, tg_dir)
+                    )
+                    if r == 0:
+                        real = q.half.complete()  # the scores and t-SNE compare whole windows
+                        result["tsne_sets"] = {
+                            "real": _scaled(q, real.x),
+                            "TTGAN": _scaled(q, sample_windows(run_dir, len(q.half), seed)),
+                            "TimeGAN": _scaled(q, sample_windows(tg_dir, len(q.half), seed)),
+                        }
+            for r, _, _, _, scored in submitted:
+                for cond in conditions:
+                    s = scored[cond].result()
+                    if group == "Overall" and len(p.scenarios) > 1:
+                        s.record["nrmse_by_scenario"] = _by_scenario(q, s.prediction)
+                    records.append(s.record)
+                    log(f"  run {r + 1} {cond:<20} " + "  ".join(f"{g} {v:.2f} %" for g, v in s.nrmse.items()))
+                    if group == "Overall" and r == 0 and cond in ("Complete", "Half", "Mixed"):
+                        result["examples"][cond] = s.prediction
+            result["predictive"] = [j.result() if isinstance(j, Job) else j for j in result["predictive"]]
         table = _table(records, target_groups)
         result["groups"][group] = {
             "runs": records,
@@ -181,30 +223,53 @@ def run_a(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
     return result
 
 
+def _compensation_set(original: Windows, curve: str, full: int, seed: int, gen_dir: Path) -> np.ndarray:
+    """The compensation experiment's set ``curve``: the original part, TTGAN windows up to the full size, or both."""
+    if curve == "Original-only":
+        return original.x
+    synth = sample_windows(gen_dir, full, seed)
+    return synth if curve == "Synthetic-only" else np.concatenate([original.x, synth[: full - len(original)]])
+
+
+def _fit_compensation(
+    p: Prepared, cfg: Any, original: Windows, curve: str, frac: float, seed: int, gen_dir: Path
+) -> Scored:
+    return fit_and_score(
+        p, _compensation_set(original, curve, len(p.train), seed, gen_dir), cfg, seed, f"{curve} {frac:g}"
+    )
+
+
 def run_compensation(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
     target_groups = list(p.target_cols)
     full = len(p.train)
     records: list[dict[str, Any]] = []
-    for r in range(cfg.runs):
-        seed = cfg.seed + r
-        complete = fit_and_score(p, p.train.x, cfg, seed, "Complete")
-        records.append({**complete.record, "fraction": 1.0, "curve": "Complete"})
-        for frac in cfg.fractions:
-            original = first_part(p.train, frac)
-            log(f"compensation / run {r + 1}/{cfg.runs} / {frac:g}: {len(original)} original windows")
-            gen = train_generator(p, original, cfg, "ttgan", seed, gen_dir / f"c_{frac:g}_ttgan_{seed}")
-            synth = sample_windows(gen, full, seed)
-            sets = {"Synthetic-only": synth}
-            if frac < 1.0:  # at 100 % both would just be Complete again
-                sets = {
-                    "Original-only": original.x,
-                    **sets,
-                    "Compensated": np.concatenate([original.x, synth[: full - len(original)]]),
-                }
-            for curve, x in sets.items():
-                scored = fit_and_score(p, x, cfg, seed, f"{curve} {frac:g}")
-                records.append({**scored.record, "fraction": frac, "curve": curve})
-                log(f"  {curve:<15} " + "  ".join(f"{g} {v:.2f} %" for g, v in scored.nrmse.items()))
+    with _jobs(cfg) as jobs:
+        submitted = []  # (seed, the Complete job, [(fraction, original windows, the GAN job)])
+        for r in range(cfg.runs):
+            seed = cfg.seed + r
+            complete = jobs.submit(f"Complete {seed}", fit_and_score, p, p.train.x, cfg, seed, "Complete")
+            parts = []
+            for frac in cfg.fractions:
+                original = first_part(p.train, frac)
+                log(f"compensation / run {r + 1}/{cfg.runs} / {frac:g}: {len(original)} original windows")
+                d = gen_dir / f"c_{frac:g}_ttgan_{seed}"
+                gen = jobs.submit(f"TTGAN {frac:g} {seed}", train_generator, p, original, cfg, "ttgan", seed, d)
+                parts.append((frac, original, gen))
+            submitted.append((seed, complete, parts))
+        pending = []  # (seed, fraction, curve, job) in report order
+        for seed, complete, parts in submitted:
+            pending.append((seed, 1.0, "Complete", complete))
+            for frac, original, gen in parts:
+                curves = ["Original-only", "Synthetic-only", "Compensated"] if frac < 1.0 else ["Synthetic-only"]
+                for curve in curves:  # at 100 % Original-only and Compensated would just be Complete again
+                    job = jobs.submit(
+                        f"{curve} {frac:g} {seed}", _fit_compensation, p, cfg, original, curve, frac, seed, gen.result()
+                    )
+                    pending.append((seed, frac, curve, job))
+        for seed, frac, curve, job in pending:
+            scored = job.result()
+            records.append({**scored.record, "fraction": frac, "curve": curve})
+            log(f"  seed {seed} {frac:g} {curve:<15} " + "  ".join(f"{g} {v:.2f} %" for g, v in scored.nrmse.items()))
     curves: dict[str, dict[str, Any]] = {}
     for curve in ("Original-only", "Synthetic-only", "Compensated", "Complete"):
         rows = [x for x in records if x["curve"] == curve]
@@ -231,6 +296,15 @@ def run_compensation(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str
     }
 
 
+def _fit_b_mixed(
+    p: Prepared, cfg: Any, skewed: Windows, cond: str, seed: int, gen_dir: Path, removed: int, label: str | None
+) -> Scored:
+    """Skewed plus as many generated windows as were removed (of the removed behaviour, for CTTGAN)."""
+    return fit_and_score(
+        p, np.concatenate([skewed.x, sample_windows(gen_dir, removed, seed, label=label)]), cfg, seed, cond
+    )
+
+
 def run_b(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
     if not p.has_behaviour:
         raise ExperimentError(
@@ -254,24 +328,37 @@ def run_b(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
         skewed = Windows.concat([p.train.take(~is_b), kept_b])
         removed = len(p.train) - len(skewed)
         test_b = p.test.behaviour == b
-        for r in range(cfg.runs):
-            seed = cfg.seed + r
-            log(f"B / skew {b} / run {r + 1}/{cfg.runs}: {removed} windows removed; CTTGAN and TTGAN on the rest")
-            cttgan = train_generator(
-                p, skewed, cfg, "cttgan", seed, gen_dir / f"b_{_slug(b)}_cttgan_{seed}", label="behaviour"
-            )
-            ttgan = train_generator(p, skewed, cfg, "ttgan", seed, gen_dir / f"b_{_slug(b)}_ttgan_{seed}")
-            sets = {
-                "Complete": p.train.x,
-                "Skewed": skewed.x,
-                "Mixed-CTTGAN": np.concatenate([skewed.x, sample_windows(cttgan, removed, seed, label=b)]),
-                "Mixed-TTGAN": np.concatenate([skewed.x, sample_windows(ttgan, removed, seed)]),
-            }
-            for cond, x in sets.items():
-                scored: Scored = fit_and_score(p, x, cfg, seed, cond)
-                on_b = nrmse_by_group(scored.prediction[test_b], p.test.x[test_b], p.target_cols)
-                records.append({**scored.record, "nrmse_skewed_behaviour": on_b})
-                log(f"  {cond:<13} " + "  ".join(f"{g} {v:.2f} %" for g, v in scored.nrmse.items()))
+        with _jobs(cfg) as jobs:
+            submitted = []
+            for r in range(cfg.runs):
+                seed = cfg.seed + r
+                log(f"B / skew {b} / run {r + 1}/{cfg.runs}: {removed} windows removed; CTTGAN and TTGAN on the rest")
+                gens = {
+                    m: jobs.submit(
+                        f"{m.upper()} {b} {seed}",
+                        train_generator,
+                        *(p, skewed, cfg, m, seed, gen_dir / f"b_{_slug(b)}_{m}_{seed}"),
+                        label="behaviour" if m == "cttgan" else None,
+                    )
+                    for m in ("cttgan", "ttgan")
+                }
+                base = {
+                    c: jobs.submit(f"{c} {seed}", fit_and_score, p, x, cfg, seed, c)
+                    for c, x in (("Complete", p.train.x), ("Skewed", skewed.x))
+                }
+                submitted.append((seed, gens, base))
+            for seed, gens, jobs_of in submitted:
+                for c, model, label in (("Mixed-CTTGAN", "cttgan", b), ("Mixed-TTGAN", "ttgan", None)):
+                    run_dir = gens[model].result()
+                    jobs_of[c] = jobs.submit(
+                        f"{c} {seed}", _fit_b_mixed, p, cfg, skewed, c, seed, run_dir, removed, label
+                    )
+            for seed, _, jobs_of in submitted:
+                for cond in ("Complete", "Skewed", "Mixed-CTTGAN", "Mixed-TTGAN"):
+                    scored: Scored = jobs_of[cond].result()
+                    on_b = nrmse_by_group(scored.prediction[test_b], p.test.x[test_b], p.target_cols)
+                    records.append({**scored.record, "nrmse_skewed_behaviour": on_b})
+                    log(f"  seed {seed} {cond:<13} " + "  ".join(f"{g} {v:.2f} %" for g, v in scored.nrmse.items()))
         table = _table(records, target_groups)
         table_b = {
             cond: {

@@ -82,12 +82,18 @@ class RunStore:
 
 @contextlib.contextmanager
 def run_store(report_dir: Path, experiment: str, cfg: Any, test_x: np.ndarray) -> Iterator[RunStore]:
-    store = RunStore(report_dir, _digest(experiment, cfg.to_dict(), test_x))
+    identity = {k: v for k, v in cfg.to_dict().items() if k != "workers"}  # results do not depend on it
+    store = RunStore(report_dir, _digest(experiment, identity, test_x))
     token = _current.set(store)
     try:
         yield store
     finally:
         _current.reset(token)
+
+
+def current() -> RunStore | None:
+    """The store of the experiment running now, if any."""
+    return _current.get()
 
 
 def scored(condition: str, seed: int, train_x: np.ndarray, compute: Callable[[], Any]) -> Any:

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from psg.gan import checkpoint
+from psg.gan.data import trainable_with_gaps
 from psg.gan.generate import load_run
 from psg.gan.train import TrainConfig, config_from_checkpoint, resume, train
 
@@ -58,9 +59,10 @@ def train_generator(
 ) -> Path:
     """Train ``model`` ("ttgan", "cttgan" or "timegan") on ``real``; returns the run directory.
 
-    The GANs take no mask, so only the windows of ``real`` with every value observed are used."""
+    Windows with gaps (an occluded marker) are kept where a masked loss can learn from them
+    (:func:`psg.gan.data.trainable_with_gaps`); the missing values add nothing to the GANs' losses."""
     tcfg = generator_config(cfg, model, seed, out, label)
-    data = p.window_set(real.complete(), label)
+    data = p.window_set(real.take(trainable_with_gaps(real.x)), label)
     if (out / "checkpoints" / checkpoint.LAST).exists():  # an interrupted experiment's run: continue it
         saved = asdict(config_from_checkpoint(checkpoint.load(out)))
         if {k: v for k, v in saved.items() if k not in ("out", "device")} != {

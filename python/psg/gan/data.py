@@ -162,6 +162,13 @@ def stocks_csv() -> Path:
 MIN_OBSERVED = 0.5  # a window with gaps is kept when at least this fraction of its values is observed
 
 
+def trainable_with_gaps(windows: np.ndarray) -> np.ndarray:
+    """(n,) bool: the (n, T, F) windows a masked GAN can learn from: at least ``MIN_OBSERVED`` of their
+    values observed, and every feature observed at some step (a feature never seen gives no signal)."""
+    observed = ~np.isnan(windows)
+    return (observed.mean(axis=(1, 2)) >= MIN_OBSERVED) & observed.any(axis=1).all(axis=1)
+
+
 def dataset_windows(
     root: Path, seq_len: int, label_key: str | None, seed: int = 0, keep_gaps: bool = False
 ) -> WindowSet:
@@ -175,8 +182,7 @@ def dataset_windows(
     for ep in ds.episodes:
         w = psgds.episode_windows([ep.data], seq_len, drop_nan=not keep_gaps).astype(np.float32)  # (n, T, F)
         if keep_gaps and len(w):
-            observed = ~np.isnan(w)
-            w = w[(observed.mean(axis=(1, 2)) >= MIN_OBSERVED) & observed.any(axis=1).all(axis=1)]
+            w = w[trainable_with_gaps(w)]
         if not len(w):
             continue
         parts.append(w)
