@@ -93,6 +93,10 @@ pub struct SimConfig {
     pub regulator: RegulatorConfig,
     pub finger: FingerConfig,
     pub contact: ContactConfig,
+    /// Non-stationary Tip Contact: slip, softening and flex drift over minutes (plant::wear).
+    pub wear: WearConfig,
+    /// Rate-independent hysteresis of the bending (plant::hysteresis).
+    pub hysteresis: HysteresisConfig,
     pub flex: FlexConfig,
     pub pressure_sensor: PressureSensorConfig,
     pub mocap: MocapConfig,
@@ -270,6 +274,68 @@ impl Default for ContactConfig {
             tangential_stiffness_n_per_mm: 5.0,
             friction: 0.8,
             stem_mm: 40.0,
+        }
+    }
+}
+
+/// Non-stationary Tip Contact (plant::wear): what a soft finger's contact does
+/// over minutes. Each finger accrues a contact exposure E (s) at the rate
+/// F_n / `exposure_ref_n` while it touches the bulb; slip, pad softening and the
+/// flex sensor's drift are saturating functions of E: x(E) = x_max·(1 − e^(−E/τ)).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WearConfig {
+    /// Keep the accumulated exposure from one episode to the next of a run
+    /// (a real rig does); false: every episode starts with a fresh finger.
+    pub carry_across_episodes: bool,
+    /// Normal load at which exposure accrues at 1 s per s of contact, N.
+    pub exposure_ref_n: f64,
+    /// Final slide of the fingertip along the bulb, mm.
+    pub slip_max_mm: f64,
+    /// Exposure time constant of that slide, s.
+    pub slip_tau_s: f64,
+    /// Final loss of the pad's normal stiffness, fraction (Mullins-like softening).
+    pub softening_max: f64,
+    /// Exposure time constant of the softening, s.
+    pub softening_tau_s: f64,
+    /// Final rise of the flex sensor's resistance in contact, fraction (baseline drift).
+    pub flex_drift_max: f64,
+    /// Exposure time constant of the flex drift, s.
+    pub flex_drift_tau_s: f64,
+}
+
+impl Default for WearConfig {
+    fn default() -> Self {
+        WearConfig {
+            carry_across_episodes: true,
+            exposure_ref_n: 6.0,
+            slip_max_mm: 42.0,
+            slip_tau_s: 6000.0,
+            softening_max: 0.25,
+            softening_tau_s: 600.0,
+            flex_drift_max: 0.05,
+            flex_drift_tau_s: 3600.0,
+        }
+    }
+}
+
+/// Rate-independent hysteresis of the bending (plant::hysteresis): a Dahl
+/// friction moment of the silicone opposing the bending's motion, a fraction
+/// of the pressure moment, that reverses over `switch_rad` of bend.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HysteresisConfig {
+    /// Friction moment as a fraction of the pressure moment (0: none).
+    pub friction_fraction: f64,
+    /// Bend over which the friction moment reverses after a change of direction, rad.
+    pub switch_rad: f64,
+}
+
+impl Default for HysteresisConfig {
+    fn default() -> Self {
+        HysteresisConfig {
+            friction_fraction: 0.02,
+            switch_rad: 0.01,
         }
     }
 }
@@ -666,6 +732,32 @@ impl SimConfig {
         let substeps = self.contact_substeps();
         check("contact.normal_stiffness", c.normal_stiffness, substeps <= MAX_CONTACT_SUBSTEPS, "is too stiff for plant.step_us (over 100 finger sub-steps per plant step): soften the contact or shorten the step")?;
         non_negative("contact.stem_mm", c.stem_mm)?;
+        let w = &self.wear;
+        positive("wear.exposure_ref_n", w.exposure_ref_n)?;
+        non_negative("wear.slip_max_mm", w.slip_max_mm)?;
+        positive("wear.slip_tau_s", w.slip_tau_s)?;
+        check(
+            "wear.softening_max",
+            w.softening_max,
+            (0.0..0.95).contains(&w.softening_max),
+            "must be 0 to 0.95 (the pad keeps some stiffness)",
+        )?;
+        positive("wear.softening_tau_s", w.softening_tau_s)?;
+        check(
+            "wear.flex_drift_max",
+            w.flex_drift_max,
+            (-0.5..=1.0).contains(&w.flex_drift_max),
+            "must be -0.5 to 1",
+        )?;
+        positive("wear.flex_drift_tau_s", w.flex_drift_tau_s)?;
+        let h = &self.hysteresis;
+        check(
+            "hysteresis.friction_fraction",
+            h.friction_fraction,
+            (0.0..0.5).contains(&h.friction_fraction),
+            "must be 0 to 0.5",
+        )?;
+        positive("hysteresis.switch_rad", h.switch_rad)?;
         let x = &self.flex;
         positive("flex.r_flat_kohm", x.r_flat_kohm)?;
         check(

@@ -153,6 +153,11 @@ impl Device {
         self.hal.rig.set_behaviour(behaviour);
     }
 
+    /// Take over the fingers' contact wear from an earlier episode (plant::wear).
+    pub fn set_wear(&mut self, wear: &[crate::plant::ContactWear]) {
+        self.hal.rig.set_wear(wear);
+    }
+
     pub fn rig(&self) -> &Rig {
         &self.hal.rig
     }

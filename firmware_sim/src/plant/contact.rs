@@ -64,8 +64,11 @@ pub struct ContactForce {
 /// slip state of a contact on each half.
 #[derive(Clone, Debug)]
 pub struct BulbContact {
-    /// Bulb centre in the finger's plane (u, w), mm.
+    /// Bulb centre in the finger's plane (u, w), mm, as the finger meets it
+    /// now: the placed centre less the fingertip's slide along it (plant::wear).
     centre: [f64; 2],
+    /// Where the bulb was placed, in the finger's plane, mm.
+    placed: [f64; 2],
     radius: f64,
     /// Stick-spring elongation per half (proximal, distal), mm.
     slip_mm: [f64; 2],
@@ -75,12 +78,43 @@ pub struct BulbContact {
 
 impl BulbContact {
     pub fn new(frame: &FingerFrame, centre: [f64; 3], radius: f64) -> BulbContact {
+        let placed = frame.to_plane(centre);
         BulbContact {
-            centre: frame.to_plane(centre),
+            centre: placed,
+            placed,
             radius,
             slip_mm: [0.0; 2],
             active: [None; 2],
         }
+    }
+
+    /// The fingertip has slid `slip_mm` past the bulb in the direction
+    /// `along` (unit, plane): the finger meets the bulb that much further on,
+    /// as if the bulb had receded by that much ahead of the tip.
+    pub fn set_slip(&mut self, along: [f64; 2], slip_mm: f64) {
+        self.centre = [
+            self.placed[0] + slip_mm * along[0],
+            self.placed[1] + slip_mm * along[1],
+        ];
+    }
+
+    /// Unit direction in which the tip moves, at the point where `bend`
+    /// touches the bulb, as the finger bends on: where a slide takes it (the
+    /// tip creeps past the bulb, the finger curls on).
+    pub fn slide_direction(&self, frame: &FingerFrame, bend: Bend) -> [f64; 2] {
+        let shape = frame.shape(bend);
+        let p = shape.planar(shape.nearest_on(Half::Distal, self.centre));
+        let v = p.velocity(Bend {
+            proximal: 1.0,
+            distal: 1.0,
+        });
+        let n = v[0].hypot(v[1]).max(1e-9);
+        [v[0] / n, v[1] / n]
+    }
+
+    /// Total normal force of the bulb on the finger now, N.
+    pub fn normal_n(&self) -> f64 {
+        self.active.iter().flatten().map(|c| c.normal_n).sum()
     }
 
     /// Deepest indentation of the finger into the bulb now, mm (≤ 0: no contact).

@@ -7,7 +7,8 @@
 //! both halves bend alike (constant curvature); against the bulb they differ:
 //! the finger bows and keeps responding to pressure.
 use super::geometry::Bend;
-use crate::config::FingerConfig;
+use super::hysteresis::DahlFriction;
+use crate::config::{FingerConfig, HysteresisConfig};
 
 /// One unit's fabrication: the nominal parameters times its spread factors.
 #[derive(Clone, Copy, Debug)]
@@ -45,6 +46,10 @@ pub struct Finger {
     pub rate: Bend,
     /// Slow (creeping) share of the pressure, kPa.
     creep_kpa: f64,
+    /// Internal friction of the silicone (rate-independent hysteresis); None: frictionless.
+    friction: Option<HysteresisConfig>,
+    /// Its state per half (proximal, distal).
+    dahl: [DahlFriction; 2],
 }
 
 impl Finger {
@@ -54,7 +59,15 @@ impl Finger {
             bend: Bend::default(),
             rate: Bend::default(),
             creep_kpa: 0.0,
+            friction: None,
+            dahl: [DahlFriction::default(); 2],
         }
+    }
+
+    /// The same finger with the silicone's internal friction (plant::hysteresis).
+    pub fn with_friction(mut self, cfg: &HysteresisConfig) -> Finger {
+        self.friction = (cfg.friction_fraction > 0.0).then(|| cfg.clone());
+        self
     }
 
     /// Bending angle of the whole finger, rad.
@@ -91,17 +104,27 @@ impl Finger {
         // moment K(2θᵢ) (the half's curvature as a whole-finger angle).
         let (w2, c) = (0.5 * p.omega * p.omega, 2.0 * p.damping_ratio * p.omega);
         let inv_k = 1.0 / p.bending_stiffness_nmm;
+        let friction = match &self.friction {
+            Some(h) => [self.dahl[0].moment(h, drive), self.dahl[1].moment(h, drive)],
+            None => [0.0; 2],
+        };
         let accel_prox = w2
-            * (drive - self.stiffness(2.0 * self.bend.proximal) + contact_nmm[0] * inv_k)
+            * (drive - self.stiffness(2.0 * self.bend.proximal)
+                + friction[0]
+                + contact_nmm[0] * inv_k)
             - c * self.rate.proximal;
         let accel_dist = w2
-            * (drive - self.stiffness(2.0 * self.bend.distal) + contact_nmm[1] * inv_k)
+            * (drive - self.stiffness(2.0 * self.bend.distal) + friction[1] + contact_nmm[1] * inv_k)
             - c * self.rate.distal;
         // Semi-implicit Euler: velocity first, then position (stable for ω·dt ≪ 1).
         self.rate.proximal += accel_prox * dt;
         self.rate.distal += accel_dist * dt;
         self.bend.proximal += self.rate.proximal * dt;
         self.bend.distal += self.rate.distal * dt;
+        if let Some(h) = &self.friction {
+            self.dahl[0].follow(h, self.rate.proximal * dt);
+            self.dahl[1].follow(h, self.rate.distal * dt);
+        }
     }
 
     /// Hold the finger still in shape `bend` (the bulb placed over it).

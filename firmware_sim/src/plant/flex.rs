@@ -1,6 +1,7 @@
 //! SparkFun 4.5" flex sensor (docs/hardware.md §3): R(θ) = R_flat·(1 + kθ) with a
 //! per-unit R_flat, a slow relaxation towards a lagged angle (viscoelastic
-//! creep of the sensor), in a divider: sensor to the supply, R_div to ground.
+//! creep of the sensor), a slow baseline drift in contact (R·(1 + d), d from
+//! plant::wear), in a divider: sensor to the supply, R_div to ground.
 use rand_chacha::ChaCha8Rng;
 
 use super::rng::gauss;
@@ -14,6 +15,8 @@ pub struct FlexSensor {
     lagged_theta: f64,
     /// Angle the sensor currently reports (mechanical + relaxation), rad.
     sensed_theta: f64,
+    /// Relative rise of the resistance from the sensor's creep under a held bend (plant::wear).
+    pub drift: f64,
 }
 
 impl FlexSensor {
@@ -23,6 +26,7 @@ impl FlexSensor {
             r_flat_kohm,
             lagged_theta: 0.0,
             sensed_theta: 0.0,
+            drift: 0.0,
         }
     }
 
@@ -36,7 +40,7 @@ impl FlexSensor {
 
     /// Sensor resistance now, kΩ.
     pub fn resistance_kohm(&self) -> f64 {
-        self.r_flat_kohm * (1.0 + self.cfg.k_per_rad * self.sensed_theta.max(0.0))
+        self.r_flat_kohm * (1.0 + self.cfg.k_per_rad * self.sensed_theta.max(0.0)) * (1.0 + self.drift)
     }
 
     /// Divider output for supply `vcc`, volts, with read noise.

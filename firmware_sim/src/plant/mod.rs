@@ -4,6 +4,7 @@ pub mod contact;
 pub mod finger;
 pub mod flex;
 pub mod geometry;
+pub mod hysteresis;
 pub mod load_cell;
 pub mod mocap;
 pub mod pressure_sensor;
@@ -11,6 +12,8 @@ pub mod regulator;
 pub mod rig;
 pub mod rng;
 pub mod snapshot;
+pub mod wear;
 
 pub use rig::{Analog, Rig};
 pub use snapshot::{RigSnapshot, SharedSnapshot};
+pub use wear::ContactWear;

@@ -17,6 +17,7 @@ use super::pressure_sensor::PressureSensor;
 use super::regulator::Regulator;
 use super::rng::{gauss, stream, Stream};
 use super::snapshot::RigSnapshot;
+use super::wear::ContactWear;
 use crate::config::{Behaviour, ConfigError, Robot, SimConfig};
 
 /// The analog signals the PSoC's ADC can read.
@@ -53,6 +54,10 @@ pub struct Rig {
     finger_substeps: u32,
     /// Each finger's contact with the bulb (Tip Contact); None in Free Bending.
     contacts: Vec<Option<BulbContact>>,
+    /// Each finger's accumulated contact wear (slip, softening, flex drift).
+    wear: Vec<ContactWear>,
+    /// Per finger, which way its tip slides along the bulb (plane unit vector).
+    slide_along: Vec<[f64; 2]>,
     rng_load_cell: ChaCha8Rng,
     rng_mocap: ChaCha8Rng,
     bends: Vec<Bend>,
@@ -95,7 +100,10 @@ impl Rig {
                 factor(&mut fab, spread),
                 factor(&mut fab, spread),
             ];
-            fingers.push(Finger::new(FingerParams::from_config(&cfg.finger, factors)));
+            fingers.push(
+                Finger::new(FingerParams::from_config(&cfg.finger, factors))
+                    .with_friction(&cfg.hysteresis),
+            );
             let r_flat =
                 cfg.flex.r_flat_kohm * (1.0 + cfg.flex.unit_spread * fab.gen_range(-1.0..=1.0));
             flex.push(FlexSensor::new(&cfg.flex, r_flat));
@@ -124,6 +132,8 @@ impl Rig {
             contact_law: ContactLaw::from_config(&cfg.contact),
             finger_substeps: cfg.contact_substeps(),
             contacts: (0..n).map(|_| None).collect(),
+            wear: vec![ContactWear::default(); n],
+            slide_along: vec![[0.0; 2]; n],
             rng_load_cell: stream(seed, Stream::LoadCell),
             rng_mocap: stream(seed, Stream::Mocap),
             bends: vec![Bend::default(); n],
@@ -166,26 +176,46 @@ impl Rig {
                 Behaviour::Free => None,
                 Behaviour::Tip => Some(BulbContact::new(&self.frames[i], self.bulb_centre, radius)),
             };
-            if let Some(bulb) = &self.contacts[i] {
+            if let Some(bulb) = &mut self.contacts[i] {
                 let (frame, finger) = (&self.frames[i], &mut self.fingers[i]);
-                let bend = finger.bend;
+                // The tip slides along the bulb from where a free finger first meets it.
+                let first = Bend::uniform(std::f64::consts::PI);
+                if let Some(k) = first_touch(|k| bulb.indentation(frame, first.scaled(k)) > 0.0) {
+                    self.slide_along[i] = bulb.slide_direction(frame, first.scaled(k));
+                }
+                bulb.set_slip(self.slide_along[i], self.wear[i].slip_mm(&self.cfg.wear));
                 // Unbend along the shape's path from straight: the first factor that touches.
-                let touches = |k: f64| bulb.indentation(frame, bend.scaled(k)) > 0.0;
-                const SCAN: usize = 64;
-                if let Some(k) = (1..=SCAN).find(|&k| touches(k as f64 / SCAN as f64)) {
-                    let (mut lo, mut hi) = ((k - 1) as f64 / SCAN as f64, k as f64 / SCAN as f64);
-                    for _ in 0..40 {
-                        let mid = 0.5 * (lo + hi);
-                        if touches(mid) {
-                            hi = mid;
-                        } else {
-                            lo = mid;
-                        }
-                    }
-                    finger.place(bend.scaled(lo));
+                let bend = finger.bend;
+                if let Some(k) = first_touch(|k| bulb.indentation(frame, bend.scaled(k)) > 0.0) {
+                    finger.place(bend.scaled(k));
                 }
             }
             self.bends[i] = self.fingers[i].bend;
+        }
+    }
+
+    /// Each finger's accumulated contact wear (what carries across episodes).
+    pub fn wear(&self) -> &[ContactWear] {
+        &self.wear
+    }
+
+    /// Take over a finger's wear from an earlier episode (extra entries are
+    /// ignored, missing ones stay fresh).
+    pub fn set_wear(&mut self, wear: &[ContactWear]) {
+        for (mine, theirs) in self.wear.iter_mut().zip(wear) {
+            *mine = *theirs;
+        }
+        self.apply_wear();
+    }
+
+    /// Bring the slip and the flex drift up to each finger's wear.
+    fn apply_wear(&mut self) {
+        let w = &self.cfg.wear;
+        for i in 0..self.fingers.len() {
+            if let Some(bulb) = &mut self.contacts[i] {
+                bulb.set_slip(self.slide_along[i], self.wear[i].slip_mm(w));
+            }
+            self.flex[i].drift = self.wear[i].flex_drift(w);
         }
     }
 
@@ -208,13 +238,18 @@ impl Rig {
             let p = self.regulators[i].pressure_kpa();
             let finger = &mut self.fingers[i];
             let sub_dt = dt / f64::from(self.finger_substeps);
+            let law = ContactLaw {
+                stiffness: self.contact_law.stiffness
+                    * self.wear[i].stiffness_factor(&self.cfg.wear),
+                ..self.contact_law
+            };
             for _ in 0..self.finger_substeps {
                 // The contact forces of the current shape load this step's moment balance.
                 let moments = match &mut self.contacts[i] {
                     Some(bulb) => {
                         let frame = &self.frames[i];
                         bulb.update(
-                            &self.contact_law,
+                            &law,
                             &frame.shape(finger.bend),
                             finger.rate,
                             sub_dt,
@@ -226,6 +261,15 @@ impl Rig {
                 finger.step(p, sub_dt, moments);
             }
             self.bends[i] = finger.bend;
+            if let Some(bulb) = &mut self.contacts[i] {
+                let normal = bulb.normal_n();
+                if normal > 0.0 {
+                    let w = &self.cfg.wear;
+                    self.wear[i].accrue(w, normal, dt);
+                    bulb.set_slip(self.slide_along[i], self.wear[i].slip_mm(w));
+                    self.flex[i].drift = self.wear[i].flex_drift(w);
+                }
+            }
             self.flex[i].step(finger.theta(), dt);
         }
         self.t_us += self.step_us;
@@ -359,4 +403,21 @@ impl Rig {
             s.marker_visible.copy_from_slice(&self.mocap.visible);
         }
     }
+}
+
+/// The smallest k in (0, 1] at which `touches(k)` holds, if any: a coarse scan
+/// then bisection (to the last factor that does not touch, within 2⁻⁴⁰).
+fn first_touch(touches: impl Fn(f64) -> bool) -> Option<f64> {
+    const SCAN: usize = 64;
+    let k = (1..=SCAN).find(|&k| touches(k as f64 / SCAN as f64))?;
+    let (mut lo, mut hi) = ((k - 1) as f64 / SCAN as f64, k as f64 / SCAN as f64);
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        if touches(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Some(lo)
 }
