@@ -14,7 +14,7 @@ use psg_io::transport::{memory_pair, MemoryTransport, Transport};
 
 use crate::config::{Behaviour, ConfigError, SimConfig};
 use crate::device::Device;
-use crate::plant::{RigSnapshot, SharedSnapshot};
+use crate::plant::{RigSnapshot, SharedSnapshot, SharedWear};
 
 /// Called with the rig's snapshot after every advance (virtual-time peripherals).
 pub type StepHook = Box<dyn FnMut(&RigSnapshot) + Send>;
@@ -25,6 +25,8 @@ struct State {
     hooks: Vec<StepHook>,
     /// Virtual ns at plant time 0.
     epoch_ns: u64,
+    /// Where the fingers' wear goes after every advance (carried to the next episode).
+    wear_out: Option<SharedWear>,
     buf: Vec<u8>,
 }
 
@@ -52,6 +54,7 @@ impl VirtualRig {
             transport,
             hooks: Vec::new(),
             epoch_ns: 0,
+            wear_out: None,
             buf: Vec::new(),
         }));
         let (hook_state, hook_snapshot) = (state.clone(), snapshot.clone());
@@ -101,6 +104,21 @@ impl VirtualRig {
         lock(&self.state).device.set_behaviour(behaviour);
     }
 
+    /// Carry the fingers' wear across episodes (plant::wear): start from what
+    /// `shared` holds (an earlier episode's rig left it there) and keep it up
+    /// to date after every advance. Call before the first advance. Without
+    /// `wear.carry_across_episodes` in the config this does nothing: every
+    /// episode's rig starts fresh.
+    pub fn carry_wear(&self, shared: SharedWear) {
+        let mut s = lock(&self.state);
+        if !s.device.rig().config().wear.carry_across_episodes {
+            return;
+        }
+        let wear = shared.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        s.device.set_wear(&wear);
+        s.wear_out = Some(shared);
+    }
+
     /// Run `f` on the device (tests, diagnostics).
     pub fn with_device<R>(&self, f: impl FnOnce(&Device) -> R) -> R {
         f(&lock(&self.state).device)
@@ -122,6 +140,11 @@ fn step_to(state: &Mutex<State>, snapshot: &SharedSnapshot, now_ns: u64) {
     if !s.buf.is_empty() {
         // The host end going away ends the session; nothing to deliver to.
         let _ = s.transport.write_all(&s.buf);
+    }
+    if let Some(out) = &s.wear_out {
+        let mut out = out.lock().unwrap_or_else(|p| p.into_inner());
+        out.clear();
+        out.extend_from_slice(s.device.rig().wear());
     }
     let snap = s.device.snapshot();
     snapshot

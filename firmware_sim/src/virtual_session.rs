@@ -22,6 +22,7 @@ use psg_io::sources::rdt::RdtScale;
 use psg_io::sources::{NatNetSource, NatNetSourceConfig, RdtSource, RdtSourceConfig};
 
 use crate::config::SimConfig;
+use crate::plant::SharedWear;
 use crate::serve::natnet::NatNetServer;
 use crate::serve::rdt::RdtServer;
 use crate::virtual_rig::{VirtualRig, VirtualRunError};
@@ -42,6 +43,9 @@ pub struct VirtualSessionOptions {
     pub tare: bool,
     /// The host's device session (calibration, pressure limit).
     pub psoc: PsocConfig,
+    /// The fingers' wear carried from the run's earlier episodes (and left
+    /// here for the next); None: fresh fingers.
+    pub wear: Option<SharedWear>,
 }
 
 /// Why the session could not be assembled.
@@ -73,6 +77,9 @@ pub fn virtual_sampler(
     controller: Option<Controller>,
 ) -> Result<Sampler, VirtualSessionError> {
     let mut rig = VirtualRig::new(cfg, seed).map_err(VirtualRunError::from)?;
+    if let Some(wear) = options.wear.clone() {
+        rig.carry_wear(wear);
+    }
     let io = |what| move |source| VirtualSessionError::Io { what, source };
     let mut sources: Vec<Box<dyn Source>> = Vec::new();
     if options.loadcell {

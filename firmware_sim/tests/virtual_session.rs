@@ -26,6 +26,7 @@ fn session_tared(seed: u64, behaviour: Behaviour, tare: bool) -> (Vec<String>, B
         mocap: true,
         tare,
         psoc: PsocConfig::default(),
+        wear: None,
     };
     let controller: psg_io::sampler::Controller =
         Box::new(|tick, _now, _row| (tick == 0).then(|| vec![0.7, 0.7, 0.7]));

@@ -425,6 +425,18 @@ class Emulator:
     def __enter__(self) -> Emulator: ...
     def __exit__(self, *args: object) -> bool: ...
 
+class PlantState:
+    """The plant's state that carries from one episode to the next of a run: each finger's
+    accumulated contact wear (docs/emulator.md). Pass the same object to every episode's
+    ``virtual_sampler``; ``reset()`` gives fresh fingers."""
+
+    def __init__(self) -> None: ...
+    @property
+    def exposure_s(self) -> list[float]:
+        """Per finger, the contact exposure accrued so far, s at the reference load."""
+    def reset(self) -> None:
+        """Forget the wear: the next episode starts with fresh fingers."""
+
 def virtual_sampler(
     duties: npt.NDArray[np.float64],  # (m, n_channels): row i in effect from tick i * hold_ticks
     *,
@@ -441,6 +453,7 @@ def virtual_sampler(
     max_pressure_kpa: float = 290.0,
     calibration: str | os.PathLike[str] | None = None,
     tare: bool = True,  # bias the load cell before the first tick (its power-up offset removed)
+    plant_state: PlantState | None = None,  # wear carried from earlier episodes (and left there); None: fresh fingers
 ) -> Sampler:
     """A Sampler (not started) on a virtual-time rig, every source through its real
     byte path; the duties are commanded on the sampler thread (tick 0 is read vented).

@@ -179,7 +179,7 @@ fn duty_schedule(
 /// (default `m * hold_ticks`). Read it like a real-time sampler. This is the
 /// one virtual-time entry point (`psg.sim.run_virtual` reads it to the end).
 #[pyfunction]
-#[pyo3(signature = (duties, *, config=None, seed=0, robot="psg", behaviour="free", faults=None, rate_hz=10.0, hold_ticks=1, ticks=None, loadcell=true, mocap=true, max_pressure_kpa=290.0, calibration=None, tare=true))]
+#[pyo3(signature = (duties, *, config=None, seed=0, robot="psg", behaviour="free", faults=None, rate_hz=10.0, hold_ticks=1, ticks=None, loadcell=true, mocap=true, max_pressure_kpa=290.0, calibration=None, tare=true, plant_state=None))]
 #[allow(clippy::too_many_arguments)]
 fn virtual_sampler<'py>(
     py: Python<'py>,
@@ -197,6 +197,7 @@ fn virtual_sampler<'py>(
     max_pressure_kpa: f64,
     calibration: Option<PathBuf>,
     tare: bool,
+    plant_state: Option<PyRef<'py, PyPlantState>>,
 ) -> PyResult<PySampler> {
     let cfg = load_config(py, config, robot, behaviour, faults)?;
     let schedule = duty_schedule(&duties, cfg.n_channels(), hold_ticks)?;
@@ -212,6 +213,7 @@ fn virtual_sampler<'py>(
         mocap,
         tare,
         psoc,
+        wear: plant_state.map(|s| s.wear.clone()),
     };
     let controller = schedule.into_controller();
     let sampler = py
@@ -220,6 +222,41 @@ fn virtual_sampler<'py>(
         })
         .map_err(|e| new_err(ErrorKind::Base, e.to_string()))?;
     PySampler::from_sampler(py, sampler, rate_hz)
+}
+
+/// The plant's state that carries from one episode to the next of a run, as
+/// on a real rig: each finger's accumulated contact wear (slide past the bulb,
+/// pad softening, flex drift; docs/emulator.md). Pass the same object to every
+/// episode's `virtual_sampler`; `reset()` (or a new object) gives fresh fingers.
+#[pyclass(name = "PlantState", module = "psg._psg_io")]
+pub struct PyPlantState {
+    wear: firmware_sim::plant::SharedWear,
+}
+
+#[pymethods]
+impl PyPlantState {
+    #[new]
+    fn new() -> Self {
+        PyPlantState {
+            wear: Default::default(),
+        }
+    }
+
+    /// Per finger, the contact exposure accrued so far, s at the reference load.
+    #[getter]
+    fn exposure_s(&self) -> Vec<f64> {
+        let wear = self.wear.lock().unwrap_or_else(|p| p.into_inner());
+        wear.iter().map(|w| w.exposure_s).collect()
+    }
+
+    /// Forget the wear: the next episode starts with fresh fingers.
+    fn reset(&self) {
+        self.wear.lock().unwrap_or_else(|p| p.into_inner()).clear();
+    }
+
+    fn __repr__(&self) -> String {
+        format!("PlantState(exposure_s={:?})", self.exposure_s())
+    }
 }
 
 /// Step the plant alone `steps` times with every regulator commanded at
@@ -257,6 +294,7 @@ fn default_config_toml() -> &'static str {
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEmulator>()?;
+    m.add_class::<PyPlantState>()?;
     m.add_function(wrap_pyfunction!(virtual_sampler, m)?)?;
     m.add_function(wrap_pyfunction!(plant_run, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_toml, m)?)?;

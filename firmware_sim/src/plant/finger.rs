@@ -114,7 +114,9 @@ impl Finger {
                 + contact_nmm[0] * inv_k)
             - c * self.rate.proximal;
         let accel_dist = w2
-            * (drive - self.stiffness(2.0 * self.bend.distal) + friction[1] + contact_nmm[1] * inv_k)
+            * (drive - self.stiffness(2.0 * self.bend.distal)
+                + friction[1]
+                + contact_nmm[1] * inv_k)
             - c * self.rate.distal;
         // Semi-implicit Euler: velocity first, then position (stable for ω·dt ≪ 1).
         self.rate.proximal += accel_prox * dt;

@@ -40,7 +40,9 @@ impl FlexSensor {
 
     /// Sensor resistance now, kΩ.
     pub fn resistance_kohm(&self) -> f64 {
-        self.r_flat_kohm * (1.0 + self.cfg.k_per_rad * self.sensed_theta.max(0.0)) * (1.0 + self.drift)
+        self.r_flat_kohm
+            * (1.0 + self.cfg.k_per_rad * self.sensed_theta.max(0.0))
+            * (1.0 + self.drift)
     }
 
     /// Divider output for supply `vcc`, volts, with read noise.

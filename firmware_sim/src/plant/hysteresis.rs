@@ -44,11 +44,17 @@ mod tests {
         for _ in 0..100 {
             f.follow(&cfg, 0.001);
         }
-        assert!(f.z > 0.99 && f.moment(&cfg, 1.0) < 0.0, "bending on: resists");
+        assert!(
+            f.z > 0.99 && f.moment(&cfg, 1.0) < 0.0,
+            "bending on: resists"
+        );
         for _ in 0..100 {
             f.follow(&cfg, -0.001);
         }
-        assert!(f.z < -0.99 && f.moment(&cfg, 1.0) > 0.0, "bending back: resists that");
+        assert!(
+            f.z < -0.99 && f.moment(&cfg, 1.0) > 0.0,
+            "bending back: resists that"
+        );
         let z = f.z;
         f.follow(&cfg, 0.0);
         assert_eq!(f.z, z, "at rest the state holds");

@@ -16,4 +16,4 @@ pub mod wear;
 
 pub use rig::{Analog, Rig};
 pub use snapshot::{RigSnapshot, SharedSnapshot};
-pub use wear::ContactWear;
+pub use wear::{ContactWear, SharedWear};

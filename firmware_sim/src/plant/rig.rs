@@ -168,8 +168,16 @@ impl Rig {
     /// Place (Tip) or remove (Free) the bulb. A finger bent past its first
     /// touch (inside the bulb, or curled beyond it) is unbent to that touch and
     /// held still, as placing the bulb between the fingers would push it.
+    /// Without `wear.carry_across_episodes`, every placement (a new episode)
+    /// starts with fresh fingers.
     pub fn set_behaviour(&mut self, behaviour: Behaviour) {
         self.behaviour = behaviour;
+        if !self.cfg.wear.carry_across_episodes {
+            self.wear
+                .iter_mut()
+                .for_each(|w| *w = ContactWear::default());
+            self.apply_wear();
+        }
         let radius = self.cfg.contact.bulb_radius_mm;
         for i in 0..self.fingers.len() {
             self.contacts[i] = match behaviour {

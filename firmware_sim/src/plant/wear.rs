@@ -8,7 +8,12 @@
 //! touches. Each effect saturates with E: x(E) = x_max·(1 − e^(−E/τ)). The
 //! exposure is the whole of this state: it carries across the episodes of a run
 //! (as the finger does) unless the configuration asks for a fresh finger.
+use std::sync::{Arc, Mutex};
+
 use crate::config::WearConfig;
+
+/// The fingers' wear handed from one episode's rig to the next (one per run).
+pub type SharedWear = Arc<Mutex<Vec<ContactWear>>>;
 
 /// One finger's accumulated contact exposure and what it does.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

@@ -349,7 +349,9 @@ class VirtualRig:
     in-memory transport, the load cell over RDT/UDP and the mocap over NatNet/UDP on
     127.0.0.1 (``psg._psg_io.virtual_sampler``). The pattern's duties are precomputed
     (it is a pure function of seed and time) and commanded on the sampler thread at
-    their ticks, since nothing here may wait on wall time."""
+    their ticks, since nothing here may wait on wall time. One ``PlantState`` for the
+    run carries the fingers' contact wear from episode to episode, as on a real rig
+    (the config's ``wear.carry_across_episodes = false`` starts each one fresh)."""
 
     live = False  # the sampler thread commands the schedule; at its last tick it vents and stops by itself
 
@@ -366,6 +368,7 @@ class VirtualRig:
         self.robot: Robot = robot_named(cfg.robot or DEFAULT_ROBOT)
         self.io = _bridge()
         self.sampler: Sampler | None = None
+        self.plant_state = self.io.PlantState()  # the fingers' wear, carried across this run's episodes
 
     @property
     def sources(self) -> list[str]:
@@ -384,6 +387,7 @@ class VirtualRig:
             "mocap": self.mocap,
             "max_pressure_kpa": a.max_pressure,
             "tare": not a.no_tare,
+            "plant_state": self.plant_state,
         }
         if a.calibration is not None:
             kw["calibration"] = str(a.calibration)
