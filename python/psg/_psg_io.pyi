@@ -425,12 +425,13 @@ class Emulator:
     def __enter__(self) -> Emulator: ...
     def __exit__(self, *args: object) -> bool: ...
 
+@final
 class PlantState:
     """The plant's state that carries from one episode to the next of a run: each finger's
     accumulated contact wear (docs/emulator.md). Pass the same object to every episode's
     ``virtual_sampler``; ``reset()`` gives fresh fingers."""
 
-    def __init__(self) -> None: ...
+    def __new__(cls) -> PlantState: ...
     @property
     def exposure_s(self) -> list[float]:
         """Per finger, the contact exposure accrued so far, s at the reference load."""
