@@ -21,10 +21,19 @@ pub struct DahlFriction {
 impl DahlFriction {
     /// Follow a bend change `d_phi` (rad) of one step.
     pub fn follow(&mut self, cfg: &HysteresisConfig, d_phi: f64) {
-        if d_phi != 0.0 {
-            let s = d_phi.signum();
-            self.z = s + (self.z - s) * (-d_phi.abs() / cfg.switch_rad).exp();
+        let s = d_phi.signum();
+        // Nothing to follow at rest or already saturated in the direction of motion.
+        if d_phi == 0.0 || (self.z - s).abs() < 1e-12 {
+            return;
         }
+        let x = d_phi.abs() / cfg.switch_rad;
+        // e^(−x) by its series for the tiny steps of a settling bend (error < x³/6), else exp.
+        let decay = if x < 1e-3 {
+            1.0 - x * (1.0 - 0.5 * x)
+        } else {
+            (-x).exp()
+        };
+        self.z = s + (self.z - s) * decay;
     }
 
     /// Friction moment for a pressure drive `drive` (rad of bend, in units of the bending stiffness).

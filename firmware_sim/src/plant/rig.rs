@@ -58,6 +58,8 @@ pub struct Rig {
     wear: Vec<ContactWear>,
     /// Per finger, which way its tip slides along the bulb (plane unit vector).
     slide_along: Vec<[f64; 2]>,
+    /// Per finger, the pad's normal stiffness as a fraction of the fresh pad's (from its wear).
+    pad_stiffness: Vec<f64>,
     rng_load_cell: ChaCha8Rng,
     rng_mocap: ChaCha8Rng,
     bends: Vec<Bend>,
@@ -134,6 +136,7 @@ impl Rig {
             contacts: (0..n).map(|_| None).collect(),
             wear: vec![ContactWear::default(); n],
             slide_along: vec![[0.0; 2]; n],
+            pad_stiffness: vec![1.0; n],
             rng_load_cell: stream(seed, Stream::LoadCell),
             rng_mocap: stream(seed, Stream::Mocap),
             bends: vec![Bend::default(); n],
@@ -216,13 +219,14 @@ impl Rig {
         self.apply_wear();
     }
 
-    /// Bring the slip and the flex drift up to each finger's wear.
+    /// Bring the slip, the pad's stiffness and the flex drift up to each finger's wear.
     fn apply_wear(&mut self) {
         let w = &self.cfg.wear;
         for i in 0..self.fingers.len() {
             if let Some(bulb) = &mut self.contacts[i] {
                 bulb.set_slip(self.slide_along[i], self.wear[i].slip_mm(w));
             }
+            self.pad_stiffness[i] = self.wear[i].stiffness_factor(w);
             self.flex[i].drift = self.wear[i].flex_drift(w);
         }
     }
@@ -247,8 +251,7 @@ impl Rig {
             let finger = &mut self.fingers[i];
             let sub_dt = dt / f64::from(self.finger_substeps);
             let law = ContactLaw {
-                stiffness: self.contact_law.stiffness
-                    * self.wear[i].stiffness_factor(&self.cfg.wear),
+                stiffness: self.contact_law.stiffness * self.pad_stiffness[i],
                 ..self.contact_law
             };
             for _ in 0..self.finger_substeps {
@@ -272,15 +275,17 @@ impl Rig {
             if let Some(bulb) = &mut self.contacts[i] {
                 let normal = bulb.normal_n();
                 if normal > 0.0 {
-                    let w = &self.cfg.wear;
-                    self.wear[i].accrue(w, normal, dt);
-                    bulb.set_slip(self.slide_along[i], self.wear[i].slip_mm(w));
-                    self.flex[i].drift = self.wear[i].flex_drift(w);
+                    self.wear[i].accrue(&self.cfg.wear, normal, dt);
                 }
             }
             self.flex[i].step(finger.theta(), dt);
         }
         self.t_us += self.step_us;
+        // The wear changes over minutes: its effects follow every WEAR_EVERY steps.
+        if (self.t_us / self.step_us) % WEAR_EVERY == 0 && self.contacts.iter().any(Option::is_some)
+        {
+            self.apply_wear();
+        }
         self.observe();
     }
 
@@ -412,6 +417,9 @@ impl Rig {
         }
     }
 }
+
+/// Plant steps between updates of the wear's effects (16 ms: the wear changes over minutes).
+const WEAR_EVERY: u64 = 16;
 
 /// The smallest k in (0, 1] at which `touches(k)` holds, if any: a coarse scan
 /// then bisection (to the last factor that does not touch, within 2⁻⁴⁰).
