@@ -120,6 +120,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--calibration", type=Path, help="calibration TOML for the bridge; its hash is stored and checked on --resume"
     )
     p.add_argument(
+        "--sim-config",
+        type=Path,
+        metavar="PLANT.TOML",
+        help="with --emulate: the emulator's config (firmware_sim/config/psg.toml documents it; "
+        "python -m psg.sim fit writes one fitted to a recording); checked before anything is written",
+    )
+    p.add_argument(
         "--virtual-time", action="store_true", help="with --emulate: run in virtual time (as fast as the CPU allows)"
     )
     p.add_argument("--duty-min", type=finite_float, default=0.50, help="lowest commanded duty, fraction (default 0.50)")
@@ -263,7 +270,12 @@ class Rig:
         ep: dict[str, Any] | None = None
         if cfg.emulate:
             try:
-                self.emulator = self.io.Emulator(seed=cfg.seed, robot=cfg.robot or DEFAULT_ROBOT, behaviour="free")
+                self.emulator = self.io.Emulator(
+                    None if cfg.sim_config is None else str(cfg.sim_config),
+                    seed=cfg.seed,
+                    robot=cfg.robot or DEFAULT_ROBOT,
+                    behaviour="free",
+                )
                 self.emulator.start()
             except (OSError, self.io.PsgError) as e:
                 raise PortError(f"cannot start the emulator: {e}") from None
@@ -387,6 +399,8 @@ class VirtualRig:
         }
         if a.calibration is not None:
             kw["calibration"] = str(a.calibration)
+        if a.sim_config is not None:
+            kw["config"] = str(a.sim_config)
         try:
             self.sampler = self.io.virtual_sampler(duties, **kw)
             self.sampler.start()
@@ -505,8 +519,22 @@ def parse_config(argv: list[str] | None = None) -> CollectConfig:
         parser.error(str(e))
 
 
+def check_sim_config(cfg: CollectConfig, parser: argparse.ArgumentParser) -> None:
+    """``--sim-config`` must load as the emulator's config (for the robot recorded), before
+    anything is opened or written; a bad file is a usage error (exit 2) naming the key."""
+    if cfg.sim_config is None:
+        return
+    from psg.sim.fit.config import PlantConfigError, check_loads
+
+    try:
+        check_loads(cfg.sim_config, cfg.robot or DEFAULT_ROBOT)
+    except PlantConfigError as e:
+        parser.error(f"--sim-config {e}")
+
+
 def main(argv: list[str] | None = None) -> int:
     cfg = parse_config(argv)
+    check_sim_config(cfg, build_parser())
     stopper = Stopper()
     _install_signals(stopper)
     rig = None

@@ -38,6 +38,7 @@ class CollectConfig:
     loadcell: str | None  # as given: None = the default (the emulator's RDT), "none" = no load cell, else a URL
     mocap: str | None  # as given: None = the default (the emulator's NatNet), "none" = no mocap, else a URL
     calibration: Path | None  # calibration TOML for the bridge, or None for the built-in one
+    sim_config: Path | None  # with --emulate: the emulator's config TOML, or None for the shipped one
     virtual_time: bool  # with --emulate: run as fast as the CPU allows
     duty_min: float  # lowest commanded duty, fraction in [0, 1]
     duty_max: float  # highest commanded duty, fraction in [duty_min, 1]
@@ -84,6 +85,11 @@ class CollectConfig:
         out = Path(a.out)
         if out.exists() and not out.is_dir():
             raise UsageError(f"--out {out}: exists and is not a directory")
+        sim_config = getattr(a, "sim_config", None)
+        if sim_config is not None and not a.emulate:
+            raise UsageError("--sim-config needs --emulate (a real rig is configured on the rig)")
+        if sim_config is not None and not Path(sim_config).is_file():
+            raise UsageError(f"--sim-config {sim_config}: no such file")
         if a.calibration is not None and not Path(a.calibration).is_file():
             raise UsageError(f"--calibration {a.calibration}: no such file")
         return cls(
@@ -100,6 +106,7 @@ class CollectConfig:
             loadcell=a.loadcell,
             mocap=a.mocap,
             calibration=None if a.calibration is None else Path(a.calibration),
+            sim_config=None if sim_config is None else Path(sim_config),
             virtual_time=bool(a.virtual_time),
             duty_min=float(a.duty_min),
             duty_max=float(a.duty_max),

@@ -1,4 +1,4 @@
-"""``python -m psg.sim``: run the emulated rig in real time.
+"""``python -m psg.sim``: run the emulated rig in real time (``python -m psg.sim fit`` is :mod:`psg.sim.fit`).
 
 The PSoC link is a pseudo-terminal (open it as you would ``/dev/ttyACM0``),
 optionally also ``socket://127.0.0.1:PORT``; the load cell answers ATI RDT on
@@ -151,6 +151,3 @@ def main(argv: list[str] | None = None) -> int:
     emulator.stop()
     return 0
 
-
-if __name__ == "__main__":
-    sys.exit(main())
