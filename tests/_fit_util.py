@@ -72,7 +72,7 @@ def export_psf_files(dataset: Path, out_dir: Path) -> list[Path]:
             "X_markers": d[:, xs] / 1000.0,
             "Y_markers": d[:, zs] / 1000.0,
         }
-        for k, v in arrays.items():  # the rig's files are gap-filled (psf.toml: on_nan = "error")
+        for v in arrays.values():  # the rig's files are gap-filled (psf.toml: on_nan = "error")
             for j in range(v.shape[1]):
                 bad = ~np.isfinite(v[:, j])
                 if bad.any():

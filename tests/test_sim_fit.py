@@ -64,9 +64,7 @@ def test_fit_of_an_imported_single_finger_writes_a_config_the_emulator_loads(tmp
 
 
 def _fit_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "psg.sim", "fit", *args], capture_output=True, text=True, timeout=120
-    )
+    return subprocess.run([sys.executable, "-m", "psg.sim", "fit", *args], capture_output=True, text=True, timeout=120)
 
 
 def _write(root: Path, names: list[str], groups: dict, n: int) -> Path:
@@ -75,13 +73,20 @@ def _write(root: Path, names: list[str], groups: dict, n: int) -> Path:
     rng = np.random.default_rng(0)
     units = {k: "kPa" if "pressure" in k else "V" if "flex" in k else "N" for k in names}
     return write_dataset(
-        root, [rng.normal(size=(n, len(names)))], names, units, 10.0, [{"scenario": "osc-free", "behaviour": "free"}],
+        root,
+        [rng.normal(size=(n, len(names)))],
+        names,
+        units,
+        10.0,
+        [{"scenario": "osc-free", "behaviour": "free"}],
         groups=groups,
     )
 
 
 def test_a_data_set_without_flex_is_refused_with_exit_2(tmp_path: Path) -> None:
-    ds = _write(tmp_path / "d", ["pressure_1", "force_z"], {"inputs": ["pressure_1"], "targets": {"force": ["force_z"]}}, 500)
+    ds = _write(
+        tmp_path / "d", ["pressure_1", "force_z"], {"inputs": ["pressure_1"], "targets": {"force": ["force_z"]}}, 500
+    )
     r = _fit_cli(str(ds), "--out", str(tmp_path / "p.toml"))
     assert r.returncode == 2, r.stderr
     assert "no flex" in r.stderr and not (tmp_path / "p.toml").exists()
@@ -106,9 +111,24 @@ def test_collect_refuses_a_bad_sim_config_before_writing(tmp_path: Path) -> None
     bad.write_text("[regulator]\ntau_s = -1.0\n")
     out = tmp_path / "never"
     r = subprocess.run(
-        [sys.executable, "-m", "psg.collect", "--emulate", "--virtual-time", "--scenario", "osc-free", "--samples", "5",
-         "--out", str(out), "--sim-config", str(bad)],
-        capture_output=True, text=True, timeout=60,
+        [
+            sys.executable,
+            "-m",
+            "psg.collect",
+            "--emulate",
+            "--virtual-time",
+            "--scenario",
+            "osc-free",
+            "--samples",
+            "5",
+            "--out",
+            str(out),
+            "--sim-config",
+            str(bad),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
     )
     assert r.returncode == 2, r.stderr
     assert "regulator.tau_s" in r.stderr and not out.exists()

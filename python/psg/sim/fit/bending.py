@@ -89,7 +89,7 @@ def identify(rec: Recording, defaults: dict) -> tuple[list[Estimate], dict]:
         if rec.has_markers:
             th = [marker_angle(e.markers[:, c]) for e in free]
 
-            def resid(x: np.ndarray) -> np.ndarray:
+            def resid(x: np.ndarray, ps: list = ps, th: list = th) -> np.ndarray:
                 r = []
                 for p, t in zip(ps, th):
                     pe = creep_pressure(p, x[2], x[3], dt)
@@ -103,9 +103,15 @@ def identify(rec: Recording, defaults: dict) -> tuple[list[Estimate], dict]:
             stiff.append(fit.x[1])
             creep.append(fit.x[2])
             creep_tau.append(fit.x[3])
-            t_all = np.concatenate([t[_quasi_steady(p, noise) & np.isfinite(t) & np.isfinite(p)] for p, t in zip(ps, th)])
+            t_all = np.concatenate(
+                [t[_quasi_steady(p, noise) & np.isfinite(t) & np.isfinite(p)] for p, t in zip(ps, th)]
+            )
             q_bend.append(
-                {"rel_se": rel_se_from_jacobian(fit.jac, fit.fun, fit.x), "r2": r_squared(t_all, t_all + fit.fun), "n": len(t_all)}
+                {
+                    "rel_se": rel_se_from_jacobian(fit.jac, fit.fun, fit.x),
+                    "r2": r_squared(t_all, t_all + fit.fun),
+                    "n": len(t_all),
+                }
             )
             x = fit.x
         else:
@@ -157,7 +163,14 @@ def identify(rec: Recording, defaults: dict) -> tuple[list[Estimate], dict]:
                 )
             )
         spread = float(np.std(gains) / np.mean(gains)) if rec.n_channels > 1 else 0.0
-        out.append(Estimate("finger.spread", spread, True, "spread of the fingers' gains" if rec.n_channels > 1 else "one finger: its own values are written"))
+        out.append(
+            Estimate(
+                "finger.spread",
+                spread,
+                True,
+                "spread of the fingers' gains" if rec.n_channels > 1 else "one finger: its own values are written",
+            )
+        )
     else:
         why = "no markers: the bending angle is not observed (flex alone confounds gain and sensor slope)"
         for key in ("finger.gain_rad_per_kpa", "finger.stiffening", "finger.creep_fraction", "finger.creep_tau_s"):
@@ -165,8 +178,14 @@ def identify(rec: Recording, defaults: dict) -> tuple[list[Estimate], dict]:
     src = "marker angle" if rec.has_markers else "the default bending map's angle (no markers)"
     r2f = min(q["r2"] for q in q_flex)
     fb = f"1/flex vs {src}, {n_free} free samples; R² ≥ {r2f:.4f}"
-    out.append(Estimate("flex.r_flat_kohm", float(np.mean(r_flat)), True, fb, f"per unit {', '.join(f'{r:.3f}' for r in r_flat)} kΩ"))
-    out.append(Estimate("flex.k_per_rad", float(np.mean(k_rad)), True, fb, f"per unit {', '.join(f'{k:.3f}' for k in k_rad)}"))
+    out.append(
+        Estimate(
+            "flex.r_flat_kohm", float(np.mean(r_flat)), True, fb, f"per unit {', '.join(f'{r:.3f}' for r in r_flat)} kΩ"
+        )
+    )
+    out.append(
+        Estimate("flex.k_per_rad", float(np.mean(k_rad)), True, fb, f"per unit {', '.join(f'{k:.3f}' for k in k_rad)}")
+    )
     out.append(
         Estimate(
             "flex.unit_spread",
@@ -179,5 +198,12 @@ def identify(rec: Recording, defaults: dict) -> tuple[list[Estimate], dict]:
     fn = float(np.nanmedian([noise_std(e.flex[:, c]) for e in free for c in range(rec.n_channels)]))
     lsb = board["adc_vref_mv"] / 2 ** board["adc_bits"]
     sensor_mv = np.sqrt(max((fn * 1e3) ** 2 - lsb**2 / 12 - (board["adc_noise_lsb"] * lsb) ** 2, 0.0))
-    out.append(Estimate("flex.noise_mv", float(sensor_mv), True, f"flex Δ² MAD over free samples: {fn * 1e3:.2f} mV, less the ADC's share"))
+    out.append(
+        Estimate(
+            "flex.noise_mv",
+            float(sensor_mv),
+            True,
+            f"flex Δ² MAD over free samples: {fn * 1e3:.2f} mV, less the ADC's share",
+        )
+    )
     return out, info

@@ -4,9 +4,10 @@ values put in place, so the file stays commented and loads wherever a config doe
 from __future__ import annotations
 
 import re
-import tomllib
 from pathlib import Path
 from typing import Any
+
+import tomllib
 
 from psg import PsgError
 

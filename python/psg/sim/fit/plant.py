@@ -49,7 +49,10 @@ def fit(rec: Recording, robot: str | None = None, refine_by_simulation: bool = T
     ests, regs = regulator.identify(rec, d)
     bend, _ = bending.identify(rec, d)
     ests += bend + sensors.identify(rec, d) + contact.identify(rec)
-    values: dict[str, Any] = {"robot": robot, "finger.bending_stiffness_nmm_per_rad": d["finger"]["bending_stiffness_nmm_per_rad"]}
+    values: dict[str, Any] = {
+        "robot": robot,
+        "finger.bending_stiffness_nmm_per_rad": d["finger"]["bending_stiffness_nmm_per_rad"],
+    }
     values.update({e.key: e.value for e in ests if e.written and e.identified})
     header = f"# Fitted by `python -m psg.sim fit` to {rec.root.name} ({rec.n_samples} samples, robot {robot}).\n"
 

@@ -49,7 +49,9 @@ def regulator_tau(
 
         def sse(tau: float) -> float:
             cfg = _config(render, {**values, "regulator.tau_s": tau}, Path(tmp))
-            sim = np.concatenate([s[:, cols] for s in reemulate(rec, cfg, robot, regulators, episodes=eps, targets=False)])
+            sim = np.concatenate(
+                [s[:, cols] for s in reemulate(rec, cfg, robot, regulators, episodes=eps, targets=False)]
+            )
             ok = np.isfinite(sim) & np.isfinite(rec_p)
             return float(np.mean((sim[ok] - rec_p[ok]) ** 2))
 
@@ -118,10 +120,14 @@ def regulator_gain_offset(
     pwm, off = float(d["board"]["pwm_high_mv"]), float(d["pressure_sensor"]["offset"])
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(3):
-            cfg = _config(render, {**values, "board.pwm_high_mv": int(round(pwm)), "pressure_sensor.offset": off}, Path(tmp))
+            cfg = _config(
+                render, {**values, "board.pwm_high_mv": int(round(pwm)), "pressure_sensor.offset": off}, Path(tmp)
+            )
             sim = reemulate(rec, cfg, robot, regulators, episodes=eps, targets=False)
             fits = [
-                fit_channel([(rec.episodes[k].duty[:, c], s[:, cols[c]]) for k, s in zip(eps, sim)], dt, per_duty, 0.0)[0]
+                fit_channel([(rec.episodes[k].duty[:, c], s[:, cols[c]]) for k, s in zip(eps, sim)], dt, per_duty, 0.0)[
+                    0
+                ]
                 for c in range(rec.n_channels)
             ]
             g_sim = float(np.mean([m.gain for m in fits]))

@@ -20,7 +20,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import lfilter
 
-from .estimate import Estimate, noise_std, rel_se_from_jacobian, r_squared
+from .estimate import Estimate, noise_std, r_squared, rel_se_from_jacobian
 from .recording import Recording
 
 
@@ -124,9 +124,7 @@ def identify(rec: Recording, defaults: dict) -> tuple[list[Estimate], list[Regul
     reg, ps, board = defaults["regulator"], defaults["pressure_sensor"], defaults["board"]
     per_duty = set_kpa_per_duty(defaults)
     dt = 1.0 / rec.fps
-    nominal = [
-        RegulatorModel(reg["tau_s"], reg["dead_time_s"], 1.0, 0.0, per_duty, dt) for _ in range(rec.n_channels)
-    ]
+    nominal = [RegulatorModel(reg["tau_s"], reg["dead_time_s"], 1.0, 0.0, per_duty, dt) for _ in range(rec.n_channels)]
     if not rec.has_duty:
         why = "no recorded duties (duty_N columns): the command-to-pressure path is not observed"
         keys = ["regulator.tau_s", "regulator.dead_time_s", "board.pwm_high_mv", "pressure_sensor.offset"]
@@ -152,7 +150,9 @@ def identify(rec: Recording, defaults: dict) -> tuple[list[Estimate], list[Regul
             "regulator.dead_time_s",
             dead,
             bool(se_dead < 0.1),
-            basis if se_dead < 0.1 else f"{basis}; but a dead time of {dead * 1e3:.0f} ms is not resolved at "
+            basis
+            if se_dead < 0.1
+            else f"{basis}; but a dead time of {dead * 1e3:.0f} ms is not resolved at "
             f"{rec.fps:g} Hz (rel. s.e. {se_dead:.0%}): default kept",
             f"rel. s.e. {se_dead:.1%}",
             se_dead,

@@ -59,8 +59,14 @@ def as_json(estimates: list[Estimate], rows: list[dict] | None) -> str:
 
     out = {
         "estimates": [
-            {"key": e.key, "value": clean(e.value), "identified": e.identified, "written": e.written and e.identified,
-             "basis": e.basis, "quality": e.quality}
+            {
+                "key": e.key,
+                "value": clean(e.value),
+                "identified": e.identified,
+                "written": e.written and e.identified,
+                "basis": e.basis,
+                "quality": e.quality,
+            }
             for e in estimates
         ],
         "comparison": [{k: clean(v) for k, v in r.items()} for r in rows] if rows else None,
