@@ -28,6 +28,9 @@ PERTURBED_PSF = {
     "finger.bending_stiffness_nmm_per_rad": 700.0,
     "mocap.noise_mm": 0.15,
     "load_cell.noise_n": 0.07,
+    "wear.slip_max_mm": 30.0,  # the plant's contact wear and bending friction (docs/emulator.md)
+    "wear.flex_drift_max": 0.08,
+    "hysteresis.friction_fraction": 0.03,
 }
 
 

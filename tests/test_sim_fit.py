@@ -27,14 +27,17 @@ IDENTIFIABLE = [
     "finger.bending_stiffness_nmm_per_rad",
     "mocap.noise_mm",
     "load_cell.noise_n",
+    "hysteresis.friction_fraction",
 ]
+# identified only from long tip contact (minutes): at this test's length the fitter must say so
+NEEDS_LONG_CONTACT = ["wear.slip_max_mm", "wear.flex_drift_max"]
 
 
 def test_recovers_perturbed_parameters_within_10_percent(tmp_path: Path) -> None:
     from psg.sim.fit import fit, read_recording
 
     truth = write_config(tmp_path / "truth.toml", PERTURBED_PSF)
-    ds = record(tmp_path / "rec", samples=1500, sim_config=truth)
+    ds = record(tmp_path / "rec", samples=1000, sim_config=truth)
     result = fit(read_recording(ds))
     by_key = {e.key: e for e in result.estimates}
     errors = {k: abs(by_key[k].value / PERTURBED_PSF[k] - 1) for k in IDENTIFIABLE}
@@ -42,6 +45,8 @@ def test_recovers_perturbed_parameters_within_10_percent(tmp_path: Path) -> None
     assert max(errors.values()) < 0.10, errors
     # what it cannot identify keeps the default, and says so
     assert not by_key["finger.natural_hz"].identified and by_key["finger.natural_hz"].value == 3.0
+    for k in NEEDS_LONG_CONTACT:
+        assert not by_key[k].identified and "not identifiable" in by_key[k].basis, by_key[k]
 
 
 def test_fit_of_an_imported_single_finger_writes_a_config_the_emulator_loads(tmp_path: Path) -> None:

@@ -69,9 +69,37 @@ def _quasi_steady(p: np.ndarray, noise: float) -> np.ndarray:
     return (d < 4 * noise + 1e-9) & (d2 < 4 * noise + 1e-9)
 
 
-def identify(rec: Recording, defaults: dict) -> tuple[list[Estimate], dict]:
+def dahl_state(p_smooth: np.ndarray, gain: float, switch_rad: float) -> np.ndarray:
+    """The silicone friction's state z (-1..1) along a noise-free pressure: it follows the
+    direction of the bend, reversing within ``switch_rad`` of it (each half bends gain·ΔP/2)."""
+    z = np.zeros(len(p_smooth))
+    dphi = np.diff(np.nan_to_num(p_smooth), prepend=0.0) * 0.5 * gain
+    zk = 0.0
+    for k, d in enumerate(dphi):
+        if d != 0.0:
+            s = 1.0 if d > 0 else -1.0
+            zk = s + (zk - s) * np.exp(-abs(d) / switch_rad)
+        z[k] = zk
+    return z
+
+
+def smooth_pressure(e, c: int, regulator) -> np.ndarray:
+    """A noise-free pressure: the fitted regulator's response to the recorded duties, else a
+    5-sample moving average of the recording (for the friction's direction only)."""
+    from scipy.ndimage import uniform_filter1d
+
+    if e.duty is not None and regulator is not None:
+        from .regulator import _commands
+
+        u = _commands(e.duty[:, c], regulator.set_kpa_per_duty, 0.0)
+        return regulator.gain * regulator.response(u) + regulator.offset_kpa
+    return uniform_filter1d(np.nan_to_num(e.pressure[:, c], nan=0.0), 5)
+
+
+def identify(rec: Recording, defaults: dict, regulators: list | None = None) -> tuple[list[Estimate], dict]:
     """Finger map and flex curve estimates, and the per-episode angles used (for figures)."""
     fin, flex, board = defaults["finger"], defaults["flex"], defaults["board"]
+    hyst = defaults.get("hysteresis")  # the plant's bending friction, where it has one
     dt = 1.0 / rec.fps
     free = rec.of("free")
     out: list[Estimate] = []
@@ -82,27 +110,37 @@ def identify(rec: Recording, defaults: dict) -> tuple[list[Estimate], dict]:
             out.append(Estimate(k, fin.get(k.split(".")[1], flex.get(k.split(".")[1])), False, why))
         return out, info
     noise = float(np.nanmedian([noise_std(e.pressure[:, c]) for e in free for c in range(rec.n_channels)]))
-    gains, stiff, creep, creep_tau, r_flat, k_rad = [], [], [], [], [], []
+    gains, stiff, creep, creep_tau, friction, r_flat, k_rad = [], [], [], [], [], [], []
     q_bend, q_flex = [], []
     for c in range(rec.n_channels):
         ps = [e.pressure[:, c] for e in free]
         if rec.has_markers:
             th = [marker_angle(e.markers[:, c]) for e in free]
 
-            def resid(x: np.ndarray, ps: list = ps, th: list = th) -> np.ndarray:
+            x0 = [fin["gain_rad_per_kpa"], fin["stiffening"], fin["creep_fraction"], fin["creep_tau_s"]]
+            lo, hi = [1e-5, 0.0, 0.0, 0.05], [1.0, 5.0, 0.9, 60.0]
+            zs = [np.zeros(len(p)) for p in ps]
+            if hyst is not None:  # θ + aθ³ = gain·P_eff·(1 - h·z): the friction holds the bend back
+                reg = regulators[c] if regulators else None
+                zs = [dahl_state(smooth_pressure(e, c, reg), x0[0], hyst["switch_rad"]) for e in free]
+                x0, lo, hi = x0 + [max(hyst["friction_fraction"], 0.01)], lo + [0.0], hi + [0.5]
+
+            def resid(x: np.ndarray, ps: list = ps, th: list = th, zs: list = zs) -> np.ndarray:
                 r = []
-                for p, t in zip(ps, th):
+                h = x[4] if len(x) > 4 else 0.0
+                for p, t, z in zip(ps, th, zs):
                     pe = creep_pressure(p, x[2], x[3], dt)
                     ok = _quasi_steady(p, noise) & np.isfinite(t) & np.isfinite(p)
-                    r.append(static_angle(x[0] * pe[ok], x[1]) - t[ok])
+                    r.append(static_angle(x[0] * pe[ok] * (1 - h * z[ok]), x[1]) - t[ok])
                 return np.concatenate(r)
 
-            x0 = [fin["gain_rad_per_kpa"], fin["stiffening"], fin["creep_fraction"], fin["creep_tau_s"]]
-            fit = least_squares(resid, x0=x0, bounds=([1e-5, 0.0, 0.0, 0.05], [1.0, 5.0, 0.9, 60.0]), x_scale="jac")
+            fit = least_squares(resid, x0=x0, bounds=(lo, hi), x_scale="jac")
             gains.append(fit.x[0])
             stiff.append(fit.x[1])
             creep.append(fit.x[2])
             creep_tau.append(fit.x[3])
+            if hyst is not None:
+                friction.append(fit.x[4])
             t_all = np.concatenate(
                 [t[_quasi_steady(p, noise) & np.isfinite(t) & np.isfinite(p)] for p, t in zip(ps, th)]
             )
@@ -142,12 +180,13 @@ def identify(rec: Recording, defaults: dict) -> tuple[list[Estimate], dict]:
             ("finger.stiffening", stiff, se[1]),
             ("finger.creep_fraction", creep, se[2]),
             ("finger.creep_tau_s", creep_tau, se[3]),
+            *((("hysteresis.friction_fraction", friction, se[4]),) if friction else ()),
         ):
             # the creep's share and time constant trade off against the finger's own (3 Hz) lag
             # at 10 Hz sampling: in the recovery check they came out 20-50 % off with small
             # standard errors, so they are reported but the defaults are kept
             ok = bool(s < 0.1) and "creep" not in key
-            default = fin[key.split(".")[1]]
+            default = defaults[key.split(".")[0]][key.split(".")[1]]
             out.append(
                 Estimate(
                     key,

@@ -22,6 +22,12 @@ NOT_IDENTIFIABLE = {
     "contact.friction": "needs slip events that the force magnitude alone does not show",
     "regulator.deadband_fs": "below the pressure noise",
     "regulator.hysteresis_fs": "below the pressure noise",
+    "wear.slip_tau_s": "only the slide's early rate shows within one recording (slip_max_mm carries it)",
+    "wear.softening_max": "its force fall is confounded with the slide's",
+    "wear.softening_tau_s": "its force fall is confounded with the slide's",
+    "wear.flex_drift_tau_s": "only the drift's early rate shows within one recording (flex_drift_max carries it)",
+    "wear.exposure_ref_n": "a scale of the exposure: only its ratio to the time constants matters",
+    "hysteresis.switch_rad": "the reversal's width is below the marker noise at 10 Hz",
 }
 
 
@@ -47,7 +53,7 @@ def fit(rec: Recording, robot: str | None = None, refine_by_simulation: bool = T
         raise FitDataError(f"--robot {robot} has {want} channel(s), the data set {rec.n_channels}")
     d = default_values()
     ests, regs = regulator.identify(rec, d)
-    bend, _ = bending.identify(rec, d)
+    bend, _ = bending.identify(rec, d, regs)
     ests += bend + sensors.identify(rec, d) + contact.identify(rec)
     values: dict[str, Any] = {
         "robot": robot,
@@ -59,19 +65,35 @@ def fit(rec: Recording, robot: str | None = None, refine_by_simulation: bool = T
     def text(v: dict) -> str:
         return render(v, header)
 
+    def adopt(e: Estimate | None) -> None:
+        """Put a refined estimate in place of the first one (and its value into the config)."""
+        nonlocal ests
+        if e is None:
+            return
+        ests = [x for x in ests if x.key != e.key] + [e]
+        if e.identified:
+            values[e.key] = e.value
+
     if refine_by_simulation:
         for e in refine.regulator_gain_offset(rec, robot, values, text, regs):
-            ests = [x for x in ests if x.key != e.key] + [e]
-            values[e.key] = e.value
-        for step in (refine.regulator_tau, refine.bending_stiffness):
-            e = step(rec, robot, values, text, regs)
-            if e is None:
-                continue
-            ests = [x for x in ests if x.key != e.key] + [e]
-            values[e.key] = e.value
-            if e.key == "regulator.tau_s":
-                for m in regs:
-                    m.tau_s = e.value
+            adopt(e)
+        adopt(tau := refine.regulator_tau(rec, robot, values, text, regs))
+        if tau is not None:
+            for m in regs:
+                m.tau_s = tau.value
+        static = {e.key: e for e in ests}
+        for e in refine.bending_map(rec, robot, values, text, regs):
+            if not e.identified:  # too uncertain by simulation: the static fit's value, or the default
+                first = static.get(e.key)
+                e.value = first.value if first is not None and first.identified else e.value
+                e.identified = first is not None and first.identified
+                e.basis += "; the static fit's value kept" if e.identified else ""
+            adopt(e)
+        adopt(refine.bending_stiffness(rec, robot, values, text, regs))
+        for e in refine.contact_wear(rec, robot, values, text, regs):
+            adopt(e)
+        # the wear moved the tip's mean force: match the stiffness to it again
+        adopt(refine.bending_stiffness(rec, robot, values, text, regs))
     if not any(e.key == "finger.bending_stiffness_nmm_per_rad" for e in ests):
         ests.append(
             Estimate(
@@ -83,5 +105,6 @@ def fit(rec: Recording, robot: str | None = None, refine_by_simulation: bool = T
         )
     for key, why in NOT_IDENTIFIABLE.items():
         sec, name = key.split(".")
-        ests.append(Estimate(key, d[sec][name], False, why))
+        if sec in d and name in d[sec]:
+            ests.append(Estimate(key, d[sec][name], False, why))
     return FitResult(robot, ests, values, text(values), regs)
