@@ -119,6 +119,20 @@ def fit_channel(
     }
 
 
+def _pressure_noise(noise_kpa: float, defaults: dict, source: str) -> Estimate:
+    """``pressure_sensor.noise_fs`` from a pressure noise in kPa, less the ADC's share."""
+    board, ps = defaults["board"], defaults["pressure_sensor"]
+    adc_v = board["adc_vref_mv"] * 1e-3 / 2 ** board["adc_bits"]
+    adc_kpa_var = (adc_v**2 / 12 + (board["adc_noise_lsb"] * adc_v) ** 2) / (board["supply_v"] * ps["sensitivity"]) ** 2
+    sensor_kpa = np.sqrt(max(noise_kpa**2 - adc_kpa_var, 0.0))
+    return Estimate(
+        "pressure_sensor.noise_fs",
+        float(sensor_kpa * board["supply_v"] * ps["sensitivity"] / ps["full_span_v"]),
+        True,
+        f"{source}: {noise_kpa:.3f} kPa rms (Δ² MAD), less the ADC's share",
+    )
+
+
 def identify(rec: Recording, defaults: dict) -> tuple[list[Estimate], list[RegulatorModel]]:
     """Regulator and pressure-sensor estimates; with no recorded duties, the defaults (said so)."""
     reg, ps, board = defaults["regulator"], defaults["pressure_sensor"], defaults["board"]
@@ -129,7 +143,10 @@ def identify(rec: Recording, defaults: dict) -> tuple[list[Estimate], list[Regul
         why = "no recorded duties (duty_N columns): the command-to-pressure path is not observed"
         keys = ["regulator.tau_s", "regulator.dead_time_s", "board.pwm_high_mv", "pressure_sensor.offset"]
         cur = [reg["tau_s"], reg["dead_time_s"], board["pwm_high_mv"], ps["offset"]]
-        return [Estimate(k, v, False, why) for k, v in zip(keys, cur)], nominal
+        out = [Estimate(k, v, False, why) for k, v in zip(keys, cur)]
+        # the noise still shows: Δ² MAD of the pressure itself (robust to its steps and ramps)
+        noise = float(np.nanmedian([noise_std(e.pressure[:, c]) for e in rec.episodes for c in range(rec.n_channels)]))
+        return out + [_pressure_noise(noise, defaults, "the recorded pressure")], nominal
     models, stats = [], []
     for c in range(rec.n_channels):
         m, s = fit_channel([(e.duty[:, c], e.pressure[:, c]) for e in rec.episodes], dt, per_duty, reg["min_kpa"])
@@ -188,15 +205,5 @@ def identify(rec: Recording, defaults: dict) -> tuple[list[Estimate], list[Regul
     )
     out.append(Estimate("pressure_sensor.offset_spread_fs", 0.0, True, "the offset does not show in the recording"))
     noise = float(np.median([s["noise_kpa"] for s in stats]))
-    adc_v = board["adc_vref_mv"] * 1e-3 / 2 ** board["adc_bits"]
-    adc_kpa_var = (adc_v**2 / 12 + (board["adc_noise_lsb"] * adc_v) ** 2) / (board["supply_v"] * ps["sensitivity"]) ** 2
-    sensor_kpa = np.sqrt(max(noise**2 - adc_kpa_var, 0.0))
-    out.append(
-        Estimate(
-            "pressure_sensor.noise_fs",
-            float(sensor_kpa * board["supply_v"] * ps["sensitivity"] / ps["full_span_v"]),
-            True,
-            f"residual of the regulator fit: {noise:.3f} kPa rms (Δ² MAD), less the ADC's share",
-        )
-    )
+    out.append(_pressure_noise(noise, defaults, "residual of the regulator fit"))
     return out, models
