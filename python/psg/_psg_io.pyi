@@ -62,6 +62,10 @@ class DeviceDisconnected(PsgError, ConnectionError):
 class DeviceTimeout(PsgError, TimeoutError):
     """The device did not answer in time."""
 
+class PressureNotSettled(DeviceTimeout):
+    """The vented pressure was not still within the timeout: no atmospheric reference was
+    taken (``Sampler.start()``; docs/protocol.md 4.1)."""
+
 class ConfigError(PsgError, ValueError):
     """A configuration or calibration value is invalid (the message names the field)."""
 
@@ -254,13 +258,24 @@ class FaultCounts(TypedDict, total=False):  # empty without a device
     adc: int
     supply: int
 
+class AtmosphericReference(TypedDict):
+    atmospheric_kpa: list[float]  # kPa absolute, one per channel
+    settle_s: float  # host s from the start of the wait (VENT, or the reconnect) until still
+    samples: int  # vented samples averaged (the still window's newer half)
+    host_time_s: float  # when it was taken
+    index: int  # 1 at start, +1 per reconnect
+
 class SamplerEvent(TypedDict):
-    kind: Literal["fault", "nack", "disconnected", "reconnected"]
+    kind: Literal[
+        "fault", "nack", "disconnected", "reconnected", "reference_taken", "reference_not_settled", "board_changed"
+    ]
     host_time_s: float
     code: NotRequired[str]  # fault and nack: the code's name
     channel: NotRequired[int]  # fault: 255 = all channels
-    detail: NotRequired[int]  # fault
+    detail: NotRequired[int | str]  # fault: its detail word; board_changed: the INFO fields that differ
     msg_type: NotRequired[int]  # nack: the refused message's type byte
+    atmosphere: NotRequired[AtmosphericReference]  # reference_taken
+    last_change_kpa: NotRequired[float]  # reference_not_settled: the last half-to-half change
 
 class SamplerStats(TypedDict):
     ticks: int  # ticks executed (rows produced, buffered or dropped)
@@ -277,6 +292,8 @@ class SamplerStats(TypedDict):
     running: bool
     vent_latched: Literal["requested", "watchdog", "overpressure", "reconnected"] | None
     controller_active: bool  # a duty schedule still commands
+    device_vents: int  # vents the board did by itself; set_duty lifts one only after stats() reported it
+    atmosphere: AtmosphericReference | None  # the reference in use (re-taken after a reconnect); None: configured
     crc_errors: int  # summed over the sources
     malformed: int
     seq_gaps: int
@@ -292,6 +309,9 @@ class SamplerStats(TypedDict):
     frames_sent: NotRequired[int]
     disconnects: NotRequired[int]
     reconnects: NotRequired[int]
+    references_taken: NotRequired[int]  # atmospheric references taken: 1 at start, +1 per reconnect
+    reference_timeouts: NotRequired[int]  # waits for still vented pressure that timed out
+    board_changes: NotRequired[int]  # reconnects after which INFO differed (duties then refused)
 
 @final
 class Sampler:
@@ -299,7 +319,9 @@ class Sampler:
     ``socket://host:port``) and optional load-cell / mocap URLs (``rdt://``, ``natnet://``).
     Construction opens the port and reads INFO (DeviceDisconnected naming the path if
     there is no device, DeviceTimeout if it does not answer); ``start()`` vents, starts
-    the stream, captures the atmosphere and starts the thread. As a context manager it
+    the stream, waits for the vented pressure to be still and captures the atmosphere
+    from it (PressureNotSettled if it is not within 10 s; docs/protocol.md 4.1), and
+    starts the thread. As a context manager it
     starts on entry and stops (venting) on exit."""
 
     def __new__(
@@ -324,7 +346,10 @@ class Sampler:
     def start(self) -> None: ...
     def set_duty(self, duties: Sequence[float]) -> None:
         """Queue one duty (0..1) per channel for the next tick. NaN, negative, > 1 or a
-        wrong count raise SafetyError and nothing is sent; above the limit is clamped."""
+        wrong count raise SafetyError and nothing is sent; above the limit is clamped.
+        It lifts a vent latch, but one the board did by itself (watchdog, overpressure,
+        reconnect) only once ``stats()`` has reported it: duties sent before are void
+        (``stats()["errors"]``), so check-then-command never re-pressurises such a board."""
     def vent(self) -> None:
         """Vent every channel at the next tick and hold it: a duty schedule on the sampler
         thread (``virtual_sampler``) is turned off for good, and only ``set_duty`` commands

@@ -297,3 +297,189 @@ fn real_time_link_streams_from_a_device_thread() {
         "shutdown must VENT then STOP"
     );
 }
+
+/// The atmospheric reference events in `events`, in order.
+fn references(events: &[LinkEvent]) -> Vec<psg_io::psoc::AtmosphericReference> {
+    events
+        .iter()
+        .filter_map(|e| match e {
+            LinkEvent::ReferenceTaken { reference, .. } => Some(reference.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn the_reference_waits_until_the_vented_pressure_is_still() {
+    // A run that starts right after a pressurised one: the chamber still holds
+    // 12 kPa gauge (110 kPa absolute) and vents with a 0.2 s time constant.
+    // Taken at once, the reference would read about 108 kPa as the atmosphere.
+    let (mut link, device, clock) = virtual_link(PsocConfig::default());
+    let start_us = clock.now_ns() / 1000;
+    device.lock().unwrap().residual = Some((12.0, 0.2, start_us));
+    link.start_stream(100, &*clock).unwrap();
+    let atm = link.model().atmospheric_kpa();
+    for (c, &a) in atm.iter().enumerate().take(3) {
+        assert!(
+            (a - 98.0).abs() < 0.35,
+            "channel {c}: reference {a} kPa, the room has 98"
+        );
+    }
+    let r = link.reference().expect("a captured reference").clone();
+    assert_eq!(r.index, 1);
+    assert_eq!(r.atmospheric_kpa, atm[..3].to_vec());
+    assert!(
+        r.settle_s >= 1.0,
+        "still for the window first: {}",
+        r.settle_s
+    );
+    assert!(r.samples >= 40, "{} samples", r.samples);
+    assert_eq!(link.counters().references_taken, 1);
+    assert_eq!(references(&link.drain_events()), vec![r]);
+    let vented = link.latest().unwrap();
+    assert!(
+        vented.values[0].abs() < 0.5,
+        "vented gauge {}",
+        vented.values[0]
+    );
+}
+
+#[test]
+fn a_pressure_that_never_reads_as_the_atmosphere_is_a_typed_timeout() {
+    // A stuck sensor: perfectly still, but at 250 kPa absolute, no atmosphere.
+    let config = PsocConfig {
+        atmosphere_timeout: Duration::from_secs(3),
+        ..PsocConfig::default()
+    };
+    let (mut link, device, clock) = virtual_link(config);
+    device.lock().unwrap().stuck_abs_kpa = Some(250.0);
+    let began = clock.now_ns();
+    let Err(err) = link.start_stream(100, &*clock) else {
+        panic!("a stuck sensor must not become the reference")
+    };
+    let PsocError::NotSettled {
+        after,
+        last_mean_kpa,
+        ..
+    } = &err
+    else {
+        panic!("expected NotSettled, got {err}")
+    };
+    assert_eq!(*after, Duration::from_secs(3));
+    assert!(
+        last_mean_kpa.iter().all(|&p| (p - 250.0).abs() < 1.0),
+        "{last_mean_kpa:?}"
+    );
+    assert!(err.to_string().contains("not still"), "{err}");
+    let waited = clock.now_ns() - began;
+    assert!(
+        (3_000_000_000..3_100_000_000).contains(&waited),
+        "gave up after {waited} ns"
+    );
+    assert!(link.reference().is_none());
+    assert_eq!(link.counters().reference_timeouts, 1);
+}
+
+/// A link whose device is swapped for `replacement` (its cable pulled and
+/// plugged back in); returns the link after the reconnect.
+fn reconnect_to(replacement: impl FnOnce(&mut TestDevice)) -> (PsocLink, Arc<VirtualClock>) {
+    let (host, device) = memory_pair();
+    let (next_host, next_device) = memory_pair();
+    let mut spare = Some(next_host);
+    let reopen: psg_io::psoc::Reopen = Box::new(move || match spare.take() {
+        Some(t) => Ok(Box::new(t) as Box<dyn Transport>),
+        None => Err(psg_io::transport::TransportError::NotFound {
+            path: "memory".into(),
+        }),
+    });
+    let device = Arc::new(Mutex::new(TestDevice::new(Box::new(device))));
+    let clock = VirtualClock::new(1_000_000_000);
+    let stepped = device.clone();
+    clock.on_advance(Box::new(move |now| stepped.lock().unwrap().step_to(now)));
+    let config = PsocConfig {
+        reconnect_interval: Duration::from_millis(10),
+        ..PsocConfig::default()
+    };
+    let mut link = PsocLink::with_transport(Box::new(host), Some(reopen), config, &*clock).unwrap();
+    link.start_stream(100, &*clock).unwrap();
+    link.set_duty(&[0.3, 0.3, 0.3], clock.now_ns()).unwrap();
+    settle(&clock, &mut link, 20);
+    let mut next = TestDevice::new(Box::new(next_device));
+    replacement(&mut next);
+    drop(std::mem::replace(&mut *device.lock().unwrap(), next));
+    settle(&clock, &mut link, 2);
+    assert_eq!(link.counters().disconnects, 1);
+    (link, clock)
+}
+
+#[test]
+fn the_reference_is_retaken_after_a_reconnect() {
+    // The board comes back in another room (96 kPa) with its chambers still
+    // venting 40 kPa: the old reference is wrong, one taken at once too.
+    let now_us = 2_100_000;
+    let (mut link, clock) = reconnect_to(|d| {
+        d.atmosphere_kpa = 96.0;
+        d.residual = Some((40.0, 0.2, now_us));
+    });
+    settle(&clock, &mut link, 100);
+    assert_eq!(link.counters().reconnects, 1);
+    assert_eq!(
+        link.counters().references_taken,
+        1,
+        "not before the pressure is still"
+    );
+    settle(&clock, &mut link, 2000);
+    assert_eq!(link.counters().references_taken, 2);
+    let r = link.reference().unwrap().clone();
+    assert_eq!(r.index, 2);
+    assert!(
+        r.atmospheric_kpa.iter().all(|&a| (a - 96.0).abs() < 0.35),
+        "{r:?}"
+    );
+    assert!(r.settle_s >= 1.0);
+    let events = link.drain_events();
+    let taken = references(&events);
+    assert_eq!(taken.len(), 2, "{events:?}");
+    assert!((taken[0].atmospheric_kpa[0] - 98.0).abs() < 0.35);
+    assert_eq!(taken[1], r);
+    assert!(
+        link.latest().unwrap().values[0].abs() < 0.5,
+        "gauge against the new room"
+    );
+    assert_eq!(link.counters().board_changes, 0);
+    link.set_duty(&[0.1, 0.1, 0.1], clock.now_ns()).unwrap();
+}
+
+#[test]
+fn a_board_that_changed_across_a_reconnect_is_refused_duties() {
+    // Another board (serial) with another supply divider: the calibration and
+    // the duty limits of the session no longer apply.
+    let (mut link, clock) = reconnect_to(|d| {
+        d.info.serial = 777;
+        d.info.supply_divider_milli = 3000;
+    });
+    settle(&clock, &mut link, 100);
+    assert_eq!(link.counters().reconnects, 1);
+    assert_eq!(link.counters().board_changes, 1);
+    let detail = link
+        .board_changed()
+        .expect("the change is kept")
+        .to_string();
+    assert!(detail.contains("serial 4242 -> 777"), "{detail}");
+    assert!(
+        detail.contains("supply_divider_milli 2000 -> 3000"),
+        "{detail}"
+    );
+    let events = link.drain_events();
+    assert!(
+        events
+            .iter()
+            .any(|e| matches!(e, LinkEvent::BoardChanged { detail: d, .. } if *d == detail)),
+        "{events:?}"
+    );
+    let Err(err) = link.set_duty(&[0.1, 0.1, 0.1], clock.now_ns()) else {
+        panic!("duties must be refused on another board")
+    };
+    assert!(matches!(err, PsocError::BoardChanged { .. }), "{err}");
+    assert_eq!(link.commanded(), &[0.0, 0.0, 0.0]);
+}

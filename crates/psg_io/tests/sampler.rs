@@ -650,11 +650,12 @@ fn a_device_watchdog_fault_latches_the_vent_against_the_schedule() {
     let device = Arc::new(Mutex::new(TestDevice::new(Box::new(device))));
     let clock = VirtualClock::new(1_000_000_000);
     let stepped = device.clone();
-    // At 1.8 s the board reports its watchdog vented, as a real one does after
+    // At 2.75 s the board reports its watchdog vented, as a real one does after
     // a 500 ms gap, and stays vented until SET_DUTY. Ticks fall at about
-    // 1.04 s + k * 0.1 s (start() first takes in the vented atmosphere), so
-    // the fault arrives between ticks 7 and 8, with margin either side.
-    let fault_at_us = 1_000_000 + FAULT_AT_TICK * 100_000;
+    // 2.0 s + k * 0.1 s (start() first waits for 1 s of still vented
+    // pressure, from 1.0 s), so the fault arrives between ticks 7 and 8, with
+    // margin either side.
+    let fault_at_us = 2_000_000 + FAULT_AT_TICK * 100_000 - 50_000;
     let mut faulted = false;
     clock.on_advance(Box::new(move |now| {
         let mut dev = stepped.lock().unwrap();
@@ -774,4 +775,75 @@ fn an_external_feed_is_fused_fresh_then_stale_never_carried_forward() {
         (stats.sources[1].1.packets, stats.sources[1].1.disconnects),
         (2, 1)
     );
+}
+
+#[test]
+fn a_set_duty_sent_before_stats_reported_a_device_vent_does_not_lift_it() {
+    // The race psg-collect's loop had: it read stats() (no vent), the board
+    // vented itself, and the duty it then sent arrived in the very tick that
+    // latched the vent: it lifted the latch before any stats() reported it,
+    // and re-pressurised a board that had vented itself.
+    const PRESSURISE_AT: u64 = 2;
+    const FAULT_BEFORE: u64 = 5; // the FAULT is on the wire when tick 6 polls
+    const RACE_AT: u64 = 6; // the duty comes in during tick 6, after its poll
+    const TOLD_AT: u64 = 10; // stats() reports the vent; a duty now is the user's word
+    let (sampler, device, reached, resume) = gated_sampler(
+        config(10.0, 14),
+        vec![PRESSURISE_AT, FAULT_BEFORE, RACE_AT, TOLD_AT],
+    );
+    let handle = sampler.start().unwrap();
+    assert_eq!(reached.recv().unwrap(), PRESSURISE_AT);
+    handle.set_duty(vec![0.3, 0.3, 0.3]).unwrap();
+    resume.send(()).unwrap();
+
+    assert_eq!(reached.recv().unwrap(), FAULT_BEFORE);
+    let before = handle.stats();
+    assert_eq!(before.vent_latch, None);
+    let sent_before_fault = {
+        let mut dev = device.lock().unwrap();
+        dev.duty = [0; 3];
+        dev.send(
+            0,
+            Message::Fault {
+                code: FaultCode::WatchdogVented,
+                channel: 0xFF,
+                detail: 512,
+            },
+        );
+        dev.received.len()
+    };
+    resume.send(()).unwrap();
+
+    assert_eq!(reached.recv().unwrap(), RACE_AT);
+    handle.set_duty(vec![0.4, 0.4, 0.4]).unwrap();
+    resume.send(()).unwrap();
+
+    assert_eq!(reached.recv().unwrap(), TOLD_AT);
+    let told = handle.stats();
+    assert_eq!(
+        told.vent_latch,
+        Some(VentReason::DeviceWatchdog),
+        "still latched"
+    );
+    assert_eq!(told.device_vents, 1);
+    assert!(
+        told.errors.iter().any(|e| e.contains("set_duty ignored")),
+        "{:?}",
+        told.errors
+    );
+    let raced = set_duties(&device.lock().unwrap().received[sent_before_fault..]);
+    assert!(raced.is_empty(), "re-pressurised after the vent: {raced:?}");
+    handle.set_duty(vec![0.2, 0.2, 0.2]).unwrap();
+    resume.send(()).unwrap();
+    let _ = read_all(&handle);
+    handle.stop();
+
+    let after = set_duties(&device.lock().unwrap().received[sent_before_fault..]);
+    let user = (0.2f64 * 65535.0).round() as u16;
+    assert_eq!(
+        after.iter().map(|(_, d)| *d).collect::<Vec<_>>(),
+        vec![[user; 3]],
+        "only the duty sent once stats() had reported the vent"
+    );
+    assert_eq!(handle.stats().vent_latch, None, "that one lifts the latch");
 }

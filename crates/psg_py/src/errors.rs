@@ -6,6 +6,7 @@
 //! ├── ProtocolError                      bad frames, NACKs, protocol violations
 //! ├── DeviceDisconnected(ConnectionError) EOF, unplugged device
 //! ├── DeviceTimeout(TimeoutError)        no answer in time
+//! │   └── PressureNotSettled             vented pressure never still for the atmospheric reference
 //! ├── ConfigError(ValueError)            calibration / configuration values
 //! └── SafetyError(ValueError)            refused duties (NaN, < 0, > 1, above the limit)
 //! ```
@@ -34,16 +35,18 @@ pub enum ErrorKind {
     Protocol,
     Disconnected,
     Timeout,
+    NotSettled,
     Config,
     Safety,
 }
 
 impl ErrorKind {
-    const ALL: [ErrorKind; 6] = [
+    const ALL: [ErrorKind; 7] = [
         ErrorKind::Base,
         ErrorKind::Protocol,
         ErrorKind::Disconnected,
         ErrorKind::Timeout,
+        ErrorKind::NotSettled,
         ErrorKind::Config,
         ErrorKind::Safety,
     ];
@@ -54,6 +57,7 @@ impl ErrorKind {
             ErrorKind::Protocol => "ProtocolError",
             ErrorKind::Disconnected => "DeviceDisconnected",
             ErrorKind::Timeout => "DeviceTimeout",
+            ErrorKind::NotSettled => "PressureNotSettled",
             ErrorKind::Config => "ConfigError",
             ErrorKind::Safety => "SafetyError",
         }
@@ -69,6 +73,9 @@ impl ErrorKind {
                 "The device went away (EOF, unplugged); reconnecting is possible."
             }
             ErrorKind::Timeout => "The device did not answer in time.",
+            ErrorKind::NotSettled => {
+                "The vented pressure was not still within the timeout: no atmospheric reference was taken."
+            }
             ErrorKind::Config => "A configuration or calibration value is invalid.",
             ErrorKind::Safety => {
                 "A command was refused before sending because it is unsafe or invalid."
@@ -77,7 +84,8 @@ impl ErrorKind {
     }
 
     fn slot(self) -> &'static PyOnceLock<Py<PyType>> {
-        static SLOTS: [PyOnceLock<Py<PyType>>; 6] = [
+        static SLOTS: [PyOnceLock<Py<PyType>>; 7] = [
+            PyOnceLock::new(),
             PyOnceLock::new(),
             PyOnceLock::new(),
             PyOnceLock::new(),
@@ -118,6 +126,9 @@ pub fn exception_type(py: Python<'_>, kind: ErrorKind) -> PyResult<Bound<'_, PyT
                         py.get_type::<PyTimeoutError>(),
                     ],
                 )?,
+                ErrorKind::NotSettled => {
+                    PyTuple::new(py, [exception_type(py, ErrorKind::Timeout)?])?
+                }
                 ErrorKind::Config | ErrorKind::Safety => PyTuple::new(
                     py,
                     [
@@ -190,7 +201,10 @@ pub fn psoc_err(e: &PsocError) -> PyErr {
     match e {
         PsocError::Transport(t) => transport_err(t),
         PsocError::Timeout { .. } => timeout_error(e.to_string()),
-        PsocError::Nack { .. } | PsocError::Protocol { .. } => protocol_error(e.to_string()),
+        PsocError::Nack { .. } | PsocError::Protocol { .. } | PsocError::BoardChanged { .. } => {
+            protocol_error(e.to_string())
+        }
+        PsocError::NotSettled { .. } => new_err(ErrorKind::NotSettled, e.to_string()),
         PsocError::Safety(_) => safety_error(e.to_string()),
         PsocError::Calibration(c) => calibration_error(c),
         PsocError::Disconnected { .. } => disconnected_error(e.to_string()),

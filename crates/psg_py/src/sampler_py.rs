@@ -13,7 +13,7 @@ use numpy::{IntoPyArray, PyArrayMethods};
 use psg_io::clock::MonotonicClock;
 use psg_io::external_source::ExternalSource;
 use psg_io::open_source;
-use psg_io::psoc::{LinkEvent, PsocConfig, PsocLink};
+use psg_io::psoc::{AtmosphericReference, LinkEvent, PsocConfig, PsocLink};
 use psg_io::sampler::{Batch, Sampler, SamplerConfig, SamplerHandle, SamplerStats, VentReason};
 use psg_io::sensors::Calibration;
 use psg_io::source::{Source, SyntheticSource};
@@ -132,6 +132,11 @@ fn link_info<'py>(py: Python<'py>, link: &PsocLink) -> PyResult<Bound<'py, PyDic
         "calibration_board",
         link.model().calibration().board.clone(),
     )?;
+    d.set_item("atmosphere_still_kpa", link.config().atmosphere_still_kpa)?;
+    d.set_item(
+        "atmosphere_still_s",
+        link.config().atmosphere_still.as_secs_f64(),
+    )?;
     Ok(d)
 }
 
@@ -216,7 +221,13 @@ impl PySampler {
         };
         let handle = py.detach(|| sampler.start()).map_err(|e| sampler_err(&e))?;
         if let (Some(info), Some(atm)) = (&self.info, handle.atmospheric_kpa()) {
-            info.bind(py).set_item("atmospheric_kpa", atm.to_vec())?;
+            let info = info.bind(py);
+            info.set_item("atmospheric_kpa", atm.to_vec())?;
+            // How the reference was taken: after how long, from how many still samples
+            // (None when the calibration configures it).
+            let reference = handle.reference();
+            info.set_item("atmosphere_settle_s", reference.map(|r| r.settle_s))?;
+            info.set_item("atmosphere_samples", reference.map(|r| r.samples))?;
         }
         *state = State::Started(Arc::new(handle));
         Ok(())
@@ -224,7 +235,8 @@ impl PySampler {
 
     /// Queue duties (0..1, one per channel) for the next tick. NaN, negative
     /// or > 1 raise SafetyError and nothing is sent; values above the
-    /// pressure limit are clamped to it.
+    /// pressure limit are clamped to it. A vent the board did by itself is
+    /// lifted only once `stats()` has reported it (earlier duties are void).
     fn set_duty(&self, duties: Vec<f64>) -> PyResult<()> {
         self.handle()?.set_duty(duties).map_err(|e| sampler_err(&e))
     }
@@ -381,6 +393,11 @@ fn stats_to_dict<'py>(
     });
     d.set_item("vent_latched", latch)?;
     d.set_item("controller_active", s.controller_active)?;
+    d.set_item("device_vents", s.device_vents)?;
+    match &s.reference {
+        Some(r) => d.set_item("atmosphere", reference_to_dict(py, r)?)?,
+        None => d.set_item("atmosphere", py.None())?,
+    }
     let (mut crc, mut malformed, mut gaps) = (0, 0, 0);
     let per_source = PyDict::new(py);
     for (name, st) in &s.sources {
@@ -415,6 +432,9 @@ fn stats_to_dict<'py>(
         d.set_item("frames_sent", l.frames_sent)?;
         d.set_item("disconnects", l.disconnects)?;
         d.set_item("reconnects", l.reconnects)?;
+        d.set_item("references_taken", l.references_taken)?;
+        d.set_item("reference_timeouts", l.reference_timeouts)?;
+        d.set_item("board_changes", l.board_changes)?;
     }
     d.set_item("faults", faults)?;
     let events = PyList::empty(py);
@@ -459,7 +479,38 @@ fn event_to_dict<'py>(py: Python<'py>, e: &LinkEvent) -> PyResult<Bound<'py, PyD
             d.set_item("kind", "reconnected")?;
             d.set_item("host_time_s", *host_ns as f64 / 1e9)?;
         }
+        LinkEvent::ReferenceTaken { host_ns, reference } => {
+            d.set_item("kind", "reference_taken")?;
+            d.set_item("host_time_s", *host_ns as f64 / 1e9)?;
+            d.set_item("atmosphere", reference_to_dict(py, reference)?)?;
+        }
+        LinkEvent::ReferenceNotSettled {
+            host_ns,
+            last_change_kpa,
+        } => {
+            d.set_item("kind", "reference_not_settled")?;
+            d.set_item("host_time_s", *host_ns as f64 / 1e9)?;
+            d.set_item("last_change_kpa", *last_change_kpa)?;
+        }
+        LinkEvent::BoardChanged { host_ns, detail } => {
+            d.set_item("kind", "board_changed")?;
+            d.set_item("host_time_s", *host_ns as f64 / 1e9)?;
+            d.set_item("detail", detail.clone())?;
+        }
     }
+    Ok(d)
+}
+
+fn reference_to_dict<'py>(
+    py: Python<'py>,
+    r: &AtmosphericReference,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("atmospheric_kpa", r.atmospheric_kpa.clone())?;
+    d.set_item("settle_s", r.settle_s)?;
+    d.set_item("samples", r.samples)?;
+    d.set_item("host_time_s", r.taken_ns as f64 / 1e9)?;
+    d.set_item("index", r.index)?;
     Ok(d)
 }
 

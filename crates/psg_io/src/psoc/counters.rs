@@ -1,6 +1,8 @@
 //! What the session reports: device events and its counters.
 use crate::protocol::{FaultCode, NackCode};
 
+use super::reference::AtmosphericReference;
+
 /// Something the device reported that the user should see.
 #[derive(Clone, Debug, PartialEq)]
 pub enum LinkEvent {
@@ -21,6 +23,17 @@ pub enum LinkEvent {
     Disconnected { host_ns: u64 },
     /// The transport came back; duties were reset to 0.
     Reconnected { host_ns: u64 },
+    /// The atmospheric reference was (re-)taken from still vented pressure.
+    ReferenceTaken {
+        host_ns: u64,
+        reference: AtmosphericReference,
+    },
+    /// The vented pressure was not still within the timeout after a
+    /// reconnect: the previous reference stays in use.
+    ReferenceNotSettled { host_ns: u64, last_change_kpa: f64 },
+    /// The INFO after a reconnect differs from the session's (see
+    /// `PsocError::BoardChanged`); `detail` names the fields.
+    BoardChanged { host_ns: u64, detail: String },
 }
 
 /// Counters of the session (beyond the decoder's).
@@ -40,6 +53,13 @@ pub struct LinkCounters {
     pub frames_sent: u64,
     pub disconnects: u64,
     pub reconnects: u64,
+    /// Atmospheric references taken (1 at start, then one per reconnect).
+    pub references_taken: u64,
+    /// Waits for still pressure that timed out (`PsocError::NotSettled`;
+    /// after a reconnect the old reference stays in use).
+    pub reference_timeouts: u64,
+    /// Reconnects after which the board reported a different INFO.
+    pub board_changes: u64,
 }
 
 impl LinkCounters {

@@ -18,6 +18,7 @@ use super::duties::validate_duties;
 use super::error::PsocError;
 use super::handshake::Handshake;
 use super::reading::{channel_names, to_reading};
+use super::reference::{AtmosphericReference, Settler};
 
 /// How a lost transport is opened again.
 pub type Reopen = Box<dyn FnMut() -> Result<Box<dyn Transport>, TransportError> + Send>;
@@ -44,9 +45,6 @@ pub struct PsocLink {
     stream_rate: Option<u16>,
     channels: Vec<String>,
     latest: Option<Reading>,
-    latest_raw: Option<RawSample>,
-    /// SAMPLE frames taken in since the session began.
-    samples_seen: u64,
     /// Set by a FAULT frame, folded into the next reading's flags.
     fault_pending: bool,
     events: VecDeque<LinkEvent>,
@@ -58,6 +56,12 @@ pub struct PsocLink {
     last_reconnect_try_ns: Option<u64>,
     /// INFO re-requested after a reconnect and not answered yet.
     awaiting_info: bool,
+    /// Waiting for still vented pressure to (re-)take the reference.
+    settling: Option<Settler>,
+    /// The last reference taken from the stream (None: configured or not yet).
+    reference: Option<AtmosphericReference>,
+    /// Set when the board after a reconnect reported another INFO: what differs.
+    board_changed: Option<String>,
 }
 
 impl PsocLink {
@@ -110,8 +114,6 @@ impl PsocLink {
             stream_rate: None,
             channels: channel_names(n),
             latest: None,
-            latest_raw: None,
-            samples_seen: 0,
             fault_pending: false,
             events: VecDeque::new(),
             counters: LinkCounters::default(),
@@ -121,11 +123,17 @@ impl PsocLink {
             last_sent_ns: 0,
             last_reconnect_try_ns: None,
             awaiting_info: false,
+            settling: None,
+            reference: None,
+            board_changed: None,
         })
     }
 
     pub fn port(&self) -> &str {
         &self.port
+    }
+    pub fn config(&self) -> &PsocConfig {
+        &self.config
     }
     pub fn info(&self) -> &Info {
         self.model.info()
@@ -157,6 +165,15 @@ impl PsocLink {
     pub fn drain_events(&mut self) -> Vec<LinkEvent> {
         self.events.drain(..).collect()
     }
+    /// The atmospheric reference last taken from still vented pressure (None
+    /// when the calibration configures it, or before `start_stream`).
+    pub fn reference(&self) -> Option<&AtmosphericReference> {
+        self.reference.as_ref()
+    }
+    /// What differs when the board after a reconnect reported another INFO.
+    pub fn board_changed(&self) -> Option<&str> {
+        self.board_changed.as_deref()
+    }
     /// Host monotonic ns of the last frame we sent (for heartbeat pacing).
     pub fn last_sent_ns(&self) -> u64 {
         self.last_sent_ns
@@ -178,47 +195,107 @@ impl PsocLink {
         self.vent(now)?;
         self.send(Message::Start { rate_hz }, now)?;
         self.stream_rate = Some(rate_hz);
-        if self.model.calibration().atmospheric_kpa.is_some() {
-            return Ok(());
-        }
-        let wanted = self.config.atmosphere_samples.max(1);
-        let mut vented = Vec::with_capacity(wanted);
-        let deadline = now + self.config.handshake_timeout.as_nanos() as u64;
-        while vented.len() < wanted {
+        self.begin_settling(now);
+        while self.settling.is_some() {
             let t = clock.now_ns();
-            if t >= deadline {
-                return Err(PsocError::Timeout {
-                    port: self.port.clone(),
-                    what: "vented SAMPLE frames for the atmospheric reference",
-                    after: self.config.handshake_timeout,
-                });
-            }
-            let before = self.samples_seen;
             self.poll_inner(t, wait_slice(clock))?;
-            if let Some(raw) = self.latest_raw {
-                if self.samples_seen != before && raw.duty[..self.n].iter().all(|&d| d == 0) {
-                    vented.push(raw);
-                }
-            }
-            if clock.is_virtual() {
+            if clock.is_virtual() && self.settling.is_some() {
                 clock.sleep_until(t + 1_000_000);
             }
         }
-        self.model.capture_atmospheric(&vented)?;
-        // The newest reading was converted against the old reference.
-        if let (Some(raw), Some(old)) = (self.latest_raw, self.latest.as_ref()) {
-            let (host_ns, device_us, old_flags) = (old.host_ns, old.device_us, old.flags);
-            let mut fresh = self.reading(&raw, host_ns, device_us);
-            fresh.flags |= old_flags & flags::FAULT;
-            self.latest = Some(fresh);
-        }
         Ok(())
+    }
+
+    /// Wait for still vented pressure (unless the calibration configures the
+    /// reference): samples are taken in by `take_sample`, the timeout is
+    /// checked by `poll_inner`.
+    fn begin_settling(&mut self, now_ns: u64) {
+        if self.model.calibration().atmospheric_kpa.is_some() {
+            return;
+        }
+        self.settling = Some(Settler::new(
+            self.n,
+            self.config.atmosphere_still_kpa,
+            self.config.atmosphere_still.as_micros() as u64,
+            now_ns,
+        ));
+    }
+
+    /// Feed one sample to the wait for still pressure; take the reference
+    /// once it is still.
+    fn settle_with(&mut self, raw: &RawSample, device_us: u64, now_ns: u64) {
+        let Some(settler) = self.settling.as_mut() else {
+            return;
+        };
+        if raw.duty[..self.n].iter().any(|&d| d != 0) {
+            settler.interrupt();
+            return;
+        }
+        let abs = self.model.convert(raw).pressure_abs_kpa;
+        let Some(window) = settler.push(device_us, abs, *raw) else {
+            return;
+        };
+        let began = settler.began_ns;
+        if self.model.capture_atmospheric(&window).is_err() {
+            // Cannot happen (the settler checked the range); keep waiting.
+            settler.interrupt();
+            return;
+        }
+        self.settling = None;
+        self.counters.references_taken += 1;
+        let reference = AtmosphericReference {
+            atmospheric_kpa: self.model.atmospheric_kpa()[..self.n].to_vec(),
+            settle_s: now_ns.saturating_sub(began) as f64 / 1e9,
+            samples: window.len(),
+            taken_ns: now_ns,
+            index: self.counters.references_taken,
+        };
+        self.reference = Some(reference.clone());
+        self.push_event(LinkEvent::ReferenceTaken {
+            host_ns: now_ns,
+            reference,
+        });
+    }
+
+    /// The wait for still pressure ran out: `NotSettled`, the old reference stays.
+    fn check_settle_timeout(&mut self, now_ns: u64) -> Result<(), PsocError> {
+        let timeout = self.config.atmosphere_timeout;
+        let Some(settler) = self.settling.as_ref() else {
+            return Ok(());
+        };
+        if now_ns.saturating_sub(settler.began_ns) < timeout.as_nanos() as u64 {
+            return Ok(());
+        }
+        let settler = self.settling.take().expect("checked above");
+        self.counters.reference_timeouts += 1;
+        self.push_event(LinkEvent::ReferenceNotSettled {
+            host_ns: now_ns,
+            last_change_kpa: settler.last_change_kpa,
+        });
+        Err(PsocError::NotSettled {
+            port: self.port.clone(),
+            still_kpa: self.config.atmosphere_still_kpa,
+            still: self.config.atmosphere_still,
+            after: timeout,
+            last_change_kpa: settler.last_change_kpa,
+            last_mean_kpa: settler.last_mean_kpa,
+            plausible: {
+                let (lo, hi) = crate::sensors::PLAUSIBLE_ATMOSPHERE_KPA.into_inner();
+                format!("{lo}-{hi} kPa absolute")
+            },
+        })
     }
 
     /// Validate, clamp to the safe maximum and send SET_DUTY. Nothing is
     /// sent when validation fails.
     pub fn set_duty(&mut self, duties: &[f64], now_ns: u64) -> Result<(), PsocError> {
         validate_duties(duties, self.n)?;
+        if let Some(detail) = &self.board_changed {
+            return Err(PsocError::BoardChanged {
+                port: self.port.clone(),
+                detail: detail.clone(),
+            });
+        }
         let mut counts = [0u16; crate::protocol::MAX_CHANNELS];
         let mut applied = vec![0.0; self.n];
         for c in 0..self.n {
@@ -317,6 +394,7 @@ impl PsocLink {
         self.push_event(LinkEvent::Reconnected { host_ns: now_ns });
         self.commanded.iter_mut().for_each(|d| *d = 0.0);
         self.awaiting_info = true;
+        self.begin_settling(now_ns);
         let _ = self.send(Message::GetInfo, now_ns);
         let _ = self.vent(now_ns);
         if let Some(rate) = self.stream_rate {
@@ -368,6 +446,7 @@ impl PsocLink {
             }
         }
         self.expire_acks(now_ns);
+        self.check_settle_timeout(now_ns)?;
         if lost {
             self.lost(now_ns);
             return Err(PsocError::Disconnected {
@@ -431,9 +510,18 @@ impl PsocLink {
                 });
             }
             Message::Info(info) => {
-                // Only expected after a reconnect; a different board is a fault.
-                if self.awaiting_info && info.n_channels != self.model.info().n_channels {
+                // Only expected after a reconnect: the board must be the one the
+                // calibration and the duty limits were built for.
+                if self.awaiting_info && info != *self.model.info() {
+                    let detail = info_difference(self.model.info(), &info);
                     self.fault_pending = true;
+                    self.counters.board_changes += 1;
+                    self.push_event(LinkEvent::BoardChanged {
+                        host_ns: now_ns,
+                        detail: detail.clone(),
+                    });
+                    self.board_changed = Some(detail);
+                    let _ = self.vent(now_ns);
                 }
                 self.awaiting_info = false;
             }
@@ -454,15 +542,93 @@ impl PsocLink {
             reading.flags |= flags::FAULT;
         }
         self.fault_pending = false;
-        self.samples_seen += 1;
-        self.latest_raw = Some(raw);
         self.latest = Some(reading);
+        let before = self.counters.references_taken;
+        self.settle_with(&raw, device_us, now_ns);
+        if self.counters.references_taken != before {
+            // The newest reading was converted against the old reference.
+            let old = self.latest.take().expect("set above");
+            let mut fresh = self.reading(&raw, old.host_ns, old.device_us);
+            fresh.flags |= old.flags & flags::FAULT;
+            self.latest = Some(fresh);
+        }
     }
 
     /// Convert one SAMPLE into a reading in physical units.
     fn reading(&self, raw: &RawSample, host_ns: u64, device_us: Option<u64>) -> Reading {
         to_reading(&self.model, &self.commanded, raw, host_ns, device_us)
     }
+}
+
+/// The INFO fields that differ, `name before -> after`.
+fn info_difference(before: &Info, after: &Info) -> String {
+    let mut out = Vec::new();
+    let mut field = |name: &str, a: String, b: String| {
+        if a != b {
+            out.push(format!("{name} {a} -> {b}"));
+        }
+    };
+    field(
+        "serial",
+        before.serial.to_string(),
+        after.serial.to_string(),
+    );
+    field(
+        "fw_version",
+        format!("{:?}", before.fw_version),
+        format!("{:?}", after.fw_version),
+    );
+    field(
+        "protocol_version",
+        before.protocol_version.to_string(),
+        after.protocol_version.to_string(),
+    );
+    field(
+        "n_channels",
+        before.n_channels.to_string(),
+        after.n_channels.to_string(),
+    );
+    field(
+        "adc_bits",
+        before.adc_bits.to_string(),
+        after.adc_bits.to_string(),
+    );
+    field(
+        "pwm_bits",
+        before.pwm_bits.to_string(),
+        after.pwm_bits.to_string(),
+    );
+    field(
+        "adc_vref_mv",
+        before.adc_vref_mv.to_string(),
+        after.adc_vref_mv.to_string(),
+    );
+    field(
+        "supply_divider_milli",
+        before.supply_divider_milli.to_string(),
+        after.supply_divider_milli.to_string(),
+    );
+    field(
+        "pwm_high_mv",
+        before.pwm_high_mv.to_string(),
+        after.pwm_high_mv.to_string(),
+    );
+    field(
+        "max_rate_hz",
+        before.max_rate_hz.to_string(),
+        after.max_rate_hz.to_string(),
+    );
+    field(
+        "watchdog_ms",
+        before.watchdog_ms.to_string(),
+        after.watchdog_ms.to_string(),
+    );
+    field(
+        "overpressure_counts",
+        before.overpressure_counts.to_string(),
+        after.overpressure_counts.to_string(),
+    );
+    out.join(", ")
 }
 
 /// How long one handshake read may block: zero in virtual time (the clock

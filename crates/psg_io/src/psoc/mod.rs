@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! let mut link = PsocLink::open("/dev/ttyACM0", PsocConfig::default(), &*clock)?;  // GET_INFO handshake
-//! link.start_stream(100, &*clock)?;              // VENT, START, capture the atmosphere
+//! link.start_stream(100, &*clock)?;              // VENT, START, wait for still pressure, capture the atmosphere
 //! link.set_duty(&[0.2, 0.2, 0.0], now_ns)?;      // validated, clamped, sent
 //! link.poll(now_ns)?; link.latest();             // Source: kPa gauge, V, duties
 //! link.shutdown(now_ns);                          // VENT then STOP
@@ -22,6 +22,7 @@ mod error;
 mod handshake;
 mod link;
 mod reading;
+mod reference;
 
 pub use config::PsocConfig;
 pub use counters::{LinkCounters, LinkEvent};
@@ -29,3 +30,4 @@ pub use duties::validate_duties;
 pub use error::PsocError;
 pub use link::{PsocLink, Reopen};
 pub use reading::channel_names;
+pub use reference::AtmosphericReference;

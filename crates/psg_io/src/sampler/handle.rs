@@ -1,10 +1,11 @@
 //! The running sampler, as the caller holds it.
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::Sender;
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use crate::psoc::validate_duties;
+use crate::psoc::{validate_duties, AtmosphericReference};
 
 use super::batch::Batch;
 use super::error::SamplerError;
@@ -20,6 +21,9 @@ pub struct SamplerHandle {
     pub(super) columns: Vec<String>,
     pub(super) source_names: Vec<String>,
     pub(super) n_channels: Option<usize>,
+    /// `device_vents` as last reported by `stats()`.
+    pub(super) device_vents_reported: AtomicU64,
+    pub(super) reference: Option<AtmosphericReference>,
 }
 
 impl SamplerHandle {
@@ -37,14 +41,26 @@ impl SamplerHandle {
         self.atmospheric_kpa.as_deref()
     }
 
+    /// The reference taken at start (None when the calibration configures it).
+    pub fn reference(&self) -> Option<&AtmosphericReference> {
+        self.reference.as_ref()
+    }
+
     /// Queue duties for the next tick. Refused (nothing queued) when any is
     /// NaN, negative, above 1, or the count is wrong; the sampler thread
     /// clamps to the safe maximum before sending.
+    ///
+    /// It lifts a vent latch, but a vent the device did by itself only once
+    /// `stats()` has reported it: duties sent before the caller could know of
+    /// the vent are void (an error in `stats().errors`), so a loop of
+    /// `stats()`-check-then-`set_duty` can never re-pressurise a board that
+    /// vented itself between the two calls.
     pub fn set_duty(&self, duties: Vec<f64>) -> Result<(), SamplerError> {
         let n = self.n_channels.ok_or(SamplerError::NoDevice)?;
         validate_duties(&duties, n)?;
+        let reported = self.device_vents_reported.load(Ordering::Acquire);
         self.commands
-            .send(Command::SetDuty(duties))
+            .send(Command::SetDuty(duties, reported))
             .map_err(|_| SamplerError::NotRunning)
     }
 
@@ -100,6 +116,8 @@ impl SamplerHandle {
         let guard = self.shared.stats.lock().unwrap_or_else(|p| p.into_inner());
         let (stats, jitter) = &*guard;
         let mut out = stats.clone();
+        self.device_vents_reported
+            .fetch_max(out.device_vents, Ordering::AcqRel);
         out.p50_ms = jitter.quantile_ms(0.50);
         out.p99_ms = jitter.quantile_ms(0.99);
         out.max_ms = if jitter.count == 0 {

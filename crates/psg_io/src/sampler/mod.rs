@@ -161,6 +161,7 @@ impl Sampler {
             stats: Mutex::new((
                 SamplerStats {
                     running: true,
+                    reference: self.link.as_ref().and_then(|l| l.reference().cloned()),
                     ..SamplerStats::default()
                 },
                 Jitter::new(),
@@ -177,6 +178,7 @@ impl Sampler {
             .link
             .as_ref()
             .map(|l| l.model().atmospheric_kpa()[..l.n_channels()].to_vec());
+        let reference = self.link.as_ref().and_then(|l| l.reference().cloned());
         // Faults before the thread starts (during start_stream) are not news to it.
         let device_vents_seen = self
             .link
@@ -196,6 +198,7 @@ impl Sampler {
             pending_duty: None,
             vent_latch: None,
             device_vents_seen,
+            device_vents: 0,
             watchdog_bit: false,
             ticks: 0,
             overruns: 0,
@@ -213,6 +216,8 @@ impl Sampler {
             commands,
             thread: Mutex::new(Some(thread)),
             atmospheric_kpa,
+            reference,
+            device_vents_reported: std::sync::atomic::AtomicU64::new(0),
             columns: self.columns,
             source_names: self.source_names,
             n_channels,

@@ -20,7 +20,9 @@ pub(super) struct Buffered {
 }
 
 pub(super) enum Command {
-    SetDuty(Vec<f64>),
+    /// Duties, and how many device vents the caller's `stats()` had reported
+    /// when it sent them: a device vent newer than that is not lifted.
+    SetDuty(Vec<f64>, u64),
     Vent,
     Tare,
     Stop,

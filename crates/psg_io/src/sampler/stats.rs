@@ -1,5 +1,5 @@
 //! The statistics snapshot, and the bounded lists it keeps.
-use crate::psoc::{LinkCounters, LinkEvent};
+use crate::psoc::{AtmosphericReference, LinkCounters, LinkEvent};
 use crate::source::SourceStats;
 
 use super::latch::VentReason;
@@ -41,6 +41,13 @@ pub struct SamplerStats {
     pub vent_latch: Option<VentReason>,
     /// A controller is attached and still commanding (a vent turns it off).
     pub controller_active: bool,
+    /// Vents the device did by itself since start (FAULT watchdog or
+    /// overpressure, watchdog bit, reconnect). A `set_duty` lifts such a vent
+    /// only once a `stats()` has reported it (see `SamplerHandle::set_duty`).
+    pub device_vents: u64,
+    /// The atmospheric reference in use, as last taken from still vented
+    /// pressure (re-taken after each reconnect); None when configured.
+    pub reference: Option<AtmosphericReference>,
 }
 
 const MAX_ERRORS: usize = 64;

@@ -43,6 +43,8 @@ pub(super) struct Worker {
     pub(super) vent_latch: Option<VentReason>,
     /// The link's counts of device-side vents already acted on.
     pub(super) device_vents_seen: DeviceVents,
+    /// Vents the device did by itself since start (published in the stats).
+    pub(super) device_vents: u64,
     /// The previous row carried the device's watchdog bit.
     pub(super) watchdog_bit: bool,
     /// Counters since start, published after every tick.
@@ -155,8 +157,19 @@ impl Worker {
     fn take_commands(&mut self) -> bool {
         loop {
             match self.inbox.try_recv() {
-                Ok(Command::SetDuty(d)) => {
-                    // The user's explicit command is the only way out of a vent.
+                Ok(Command::SetDuty(d, reported)) => {
+                    // The user's explicit command is the only way out of a vent, but
+                    // not out of a device vent the user had not been told of yet: such
+                    // a command was decided before the board vented itself.
+                    let device_latch = self.vent_latch.is_some_and(|r| r != VentReason::Requested);
+                    if device_latch && reported < self.device_vents {
+                        self.note_error(format!(
+                            "set_duty ignored: the board vented itself ({:?}) before stats() \
+                             reported it; read stats() and command again",
+                            self.vent_latch.expect("device_latch")
+                        ));
+                        continue;
+                    }
                     self.vent_latch = None;
                     self.pending_duty = Some(DutyCommand::Set(d));
                 }
@@ -196,6 +209,7 @@ impl Worker {
         } else {
             return;
         };
+        self.device_vents += 1;
         self.latch_vent(reason);
     }
 
@@ -336,11 +350,15 @@ impl Worker {
         shared.realtime = self.realtime;
         shared.vent_latch = self.vent_latch;
         shared.controller_active = self.controller.is_some();
+        shared.device_vents = self.device_vents;
         let mut i = 0;
         if let Some(link) = self.link.as_mut() {
             set_source_stats(&mut shared.sources, i, link.name(), link.stats());
             i += 1;
             shared.link = Some(link.counters().clone());
+            if shared.reference.as_ref().map(|r| r.index) != link.reference().map(|r| r.index) {
+                shared.reference = link.reference().cloned(); // only when re-taken: no steady-state allocation
+            }
             for event in link.drain_events() {
                 push_bounded(&mut shared.events, event);
             }

@@ -22,6 +22,11 @@ use crate::protocol::{Info, RawSample, MAX_CHANNELS};
 /// Standard atmosphere, kPa: the gauge reference until one is captured or configured.
 pub const STANDARD_ATMOSPHERE_KPA: f64 = 101.325;
 
+/// Absolute pressures, kPa, that a vented sensor may read and still be taken
+/// for the atmosphere (sea level to high mountains, with margin); outside it
+/// the sensor or its supply is wrong.
+pub const PLAUSIBLE_ATMOSPHERE_KPA: std::ops::RangeInclusive<f64> = 50.0..=110.0;
+
 /// Where the gauge reference (atmospheric pressure) came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum AtmosphericSource {
@@ -152,8 +157,9 @@ impl SensorModel {
         let mut atm = self.atmospheric_kpa;
         for c in 0..n {
             let p = sum[c] / vented.len() as f64;
-            if !(50.0..=110.0).contains(&p) {
-                return Err(invalid(format!("channel {c} reads {p:.1} kPa absolute when vented (expected 50-110): check sensor and supply")));
+            if !PLAUSIBLE_ATMOSPHERE_KPA.contains(&p) {
+                let (lo, hi) = PLAUSIBLE_ATMOSPHERE_KPA.into_inner();
+                return Err(invalid(format!("channel {c} reads {p:.1} kPa absolute when vented (expected {lo}-{hi}): check sensor and supply")));
             }
             atm[c] = p;
         }

@@ -47,6 +47,11 @@ pub struct TestDevice {
     pub mute: bool,
     /// Atmospheric pressure this "room" has, kPa absolute.
     pub atmosphere_kpa: f64,
+    /// Gauge pressure left over from a pressurised run, venting while the
+    /// duty is 0: `(kPa at since_us, time constant s, since_us)`.
+    pub residual: Option<(f64, f64, u64)>,
+    /// A stuck pressure sensor: every channel reads this, kPa absolute.
+    pub stuck_abs_kpa: Option<f64>,
     pub disconnected: bool,
 }
 
@@ -63,6 +68,8 @@ impl TestDevice {
             next_sample_us: 0,
             mute: false,
             atmosphere_kpa: 98.0,
+            residual: None,
+            stuck_abs_kpa: None,
             disconnected: false,
         }
     }
@@ -149,12 +156,16 @@ impl TestDevice {
         for c in 0..3 {
             let ch = &cal.channels[c];
             let duty = f64::from(self.duty[c]) / 65535.0;
-            let gauge = if self.duty[c] == 0 {
-                0.0
-            } else {
-                ch.regulator.set_kpa(duty, 10.0)
+            let gauge = match (self.duty[c], self.residual) {
+                (0, None) => 0.0,
+                (0, Some((kpa, tau_s, since_us))) => {
+                    let dt_s = self.next_sample_us.saturating_sub(since_us) as f64 / 1e6;
+                    kpa * (-dt_s / tau_s).exp()
+                }
+                _ => ch.regulator.set_kpa(duty, 10.0),
             };
-            s.pressure[c] = to_counts(ch.pressure.vout(self.atmosphere_kpa + gauge, vs));
+            let abs = self.stuck_abs_kpa.unwrap_or(self.atmosphere_kpa + gauge);
+            s.pressure[c] = to_counts(ch.pressure.vout(abs, vs));
             s.flex[c] = to_counts(2.5);
             s.monitor[c] = to_counts(ch.regulator.monitor_volts(gauge));
             s.duty[c] = self.duty[c];
