@@ -252,7 +252,8 @@ def test_sigint_in_virtual_time_vents_and_saves(tmp_path):
 
 
 def test_disconnect_fault_saves_up_to_the_disconnect_and_exits_5(tmp_path):
-    faults = json.dumps({"disconnect_at_s": 1.0, "reconnect_after_s": 60.0})
+    # from START: the reference's 1 s settle, then about 1 s of the episode
+    faults = json.dumps({"disconnect_at_s": 2.0, "reconnect_after_s": 60.0})
     with sim("--faults", faults) as (_, ep):
         # --no-tare: the fault is timed from START, and a tare's settle wait would come first
         out = collect(
@@ -277,7 +278,7 @@ def test_disconnect_fault_saves_up_to_the_disconnect_and_exits_5(tmp_path):
 
 def test_reconnect_continues_in_a_new_episode(tmp_path):
     link = tmp_path / "ttyPSG"  # the stable path the emulator keeps pointing at its current pty
-    faults = json.dumps({"disconnect_at_s": 1.0, "reconnect_after_s": 0.5})
+    faults = json.dumps({"disconnect_at_s": 2.0, "reconnect_after_s": 0.5})
     with sim("--link", str(link), "--faults", faults) as (_, ep):
         out = collect(
             "--port",
@@ -304,6 +305,12 @@ def test_reconnect_continues_in_a_new_episode(tmp_path):
     assert second["end_reason"] == "completed" and second["complete"]
     assert first["sample_count"] + second["sample_count"] == 40  # the rest of the samples, numbering without gaps
     check_ok(tmp_path / "ds")
+    # The new session re-took the reference, from still pressure: the board came back
+    # vented by its watchdog, its chambers still emptying from the pattern's 0.5-0.78 duty.
+    before, after = first["atmosphere"], second["atmosphere"]
+    assert before["source"] == after["source"] == "captured"
+    assert after["settle_s"] >= after["still_s"] == 1.0 and after["still_kpa"] == 1.0
+    np.testing.assert_allclose(after["kpa"], before["kpa"], atol=1.5)  # the noise of 50-sample means
 
 
 def test_killed_emulator_process_is_a_disconnect(tmp_path):
@@ -434,11 +441,11 @@ def test_bench_collect_json_measures_cpu_against_a_separate_emulator():
 
 
 def test_board_that_vents_itself_ends_the_episode_and_is_not_repressurised(tmp_path):
-    # A saturated pressure reading trips the board's OVERPRESSURE vent 1.5 s in; psg-collect
+    # A saturated pressure reading trips the board's OVERPRESSURE vent 2 s in; psg-collect
     # must not lift the vent by commanding its pattern again: it saves, marks and exits 6.
     faults = json.dumps(
-        {"saturate_at_s": 1.5, "saturate_s": 30.0, "saturate_sensor": "pressure", "saturate_channel": 1}
-    )
+        {"saturate_at_s": 2.0, "saturate_s": 30.0, "saturate_sensor": "pressure", "saturate_channel": 1}
+    )  # from START: 1 s for the atmospheric reference, then about 1 s of the episode
     with sim("--faults", faults) as (_, ep):
         out = collect(
             *port_args(ep),
@@ -464,10 +471,11 @@ def test_board_that_vents_itself_ends_the_episode_and_is_not_repressurised(tmp_p
 
 
 def test_board_that_vents_itself_while_the_load_cell_is_tared_is_not_repressurised(tmp_path):
-    # The same fault 0.5 s in: it comes during the tare (the pressure's settle wait), before
-    # the episode. Nothing may re-command the board: exit 6, and no episode is written.
+    # The same fault 1.5 s in (after the atmospheric reference's 1 s settle): it comes during
+    # the tare (the pressure's settle wait), before the episode. Nothing may re-command the
+    # board: exit 6, and no episode is written.
     faults = json.dumps(
-        {"saturate_at_s": 0.5, "saturate_s": 30.0, "saturate_sensor": "pressure", "saturate_channel": 1}
+        {"saturate_at_s": 1.5, "saturate_s": 30.0, "saturate_sensor": "pressure", "saturate_channel": 1}
     )
     with sim("--faults", faults) as (_, ep):
         out = collect(

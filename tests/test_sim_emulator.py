@@ -155,7 +155,7 @@ def test_sampler_over_the_pty_sees_the_rig_respond() -> None:
     [
         ({"corrupt_rate": 0.002}, lambda s: s["crc_errors"] + s["malformed"] > 0),
         ({"drop_rate": 0.002}, lambda s: s["malformed"] + s["crc_errors"] > 0 and s["seq_gaps"] > 0),
-        ({"stall_at_s": 0.3, "stall_s": 0.8}, lambda s: s["seq_gaps"] >= 1),
+        ({"stall_at_s": 1.5, "stall_s": 0.8}, lambda s: s["seq_gaps"] >= 1),  # after start's 1 s settle
     ],
 )
 def test_stream_faults_are_counted_by_the_host(fault: dict[str, Any], check: Any) -> None:
@@ -166,7 +166,8 @@ def test_stream_faults_are_counted_by_the_host(fault: dict[str, Any], check: Any
 
 
 def test_stall_flags_rows_stale() -> None:
-    with sim("--seed", "4", "--faults", json.dumps({"stall_at_s": 0.3, "stall_s": 1.0})) as ep:
+    # fault times count from START; start() first waits 1 s for still vented pressure
+    with sim("--seed", "4", "--faults", json.dumps({"stall_at_s": 1.5, "stall_s": 1.0})) as ep:
         data, stats = sampler_run(ep["psoc"], 2.0)
     stale = (data["flags"] & 1) != 0
     assert stale.sum() >= 5, "rows during the stall are flagged stale"
@@ -175,7 +176,7 @@ def test_stall_flags_rows_stale() -> None:
 
 def test_disconnect_and_reappear_behind_the_symlink(tmp_path: Any) -> None:
     link = str(tmp_path / "ttyPSG")
-    faults = {"disconnect_at_s": 0.5, "reconnect_after_s": 0.5}
+    faults = {"disconnect_at_s": 1.5, "reconnect_after_s": 0.5}  # after start's 1 s settle
     with sim("--seed", "5", "--link", link, "--faults", json.dumps(faults)) as ep:
         first = os.path.realpath(link)
         assert first == ep["psoc"]

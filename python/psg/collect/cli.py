@@ -2,16 +2,22 @@
 
 Exit codes:
   0    every episode recorded completely
-  1    unexpected error (the message says what); or the load cell could not be tared (the
-       vented pressure did not settle in time, see --no-tare); or an episode ended early for
-       no reason below (the sampler stopped by itself): what was recorded is saved and marked
+  1    unexpected error (the message says what); or the vented pressure did not settle in
+       time: for the atmospheric reference at start (still for 1 s within 10 s, see
+       docs/protocol.md 4.1; nothing written) or for the load cell's tare (see --no-tare);
+       or an episode ended early for no reason below (the sampler stopped by itself):
+       what was recorded is saved and marked
   2    usage error (bad flags)
   3    the port is missing or busy, or the bridge cannot open a source: nothing written
   4    the dataset directory cannot be used (exists without --resume, mismatch on
        resume, locked by another process, does not parse)
   5    the link was lost mid-episode: the episode is saved up to the disconnect and marked
        incomplete. Also with --on-disconnect reconnect, even when the recording went on
-       in new episodes after the reconnect: not every episode is complete
+       in new episodes after the reconnect: not every episode is complete; and when the
+       recording cannot go on after the reconnect: the board that came back reports
+       another INFO than the recording began with (another board, or its calibration
+       constants changed: the message names the fields), or its vented pressure did not
+       settle for a new atmospheric reference. The episodes before are kept
   6    the board vented by itself (watchdog or overpressure FAULT): saved, marked, nothing re-commanded
        (also when it did so while the load cell was being tared: nothing recorded then)
   130  stopped by SIGINT, 143 stopped by SIGTERM: the episode is vented and saved
@@ -66,6 +72,48 @@ EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_PORT, EXIT_DATASET, EXIT_DISCONNECT, EXIT_
 
 class PortError(PsgError):
     """The device port is missing, busy or cannot be opened."""
+
+
+class PressureNotSettledError(PsgError):
+    """The vented pressure was not still in time for the atmospheric reference (exit 1)."""
+
+
+class RecordingCutError(PsgError):
+    """After a reconnect the recording cannot go on (another board, or no settled
+    reference); the episodes before are kept (exit 5)."""
+
+
+# INFO keys that are the host's, not the board's: they may differ across a reconnect.
+HOST_INFO_KEYS = frozenset({"port", "atmospheric_kpa", "atmosphere_settle_s", "atmosphere_samples"})
+
+
+def board_info(sampler: Sampler) -> dict[str, Any]:
+    """What the board reported (INFO) and the limits built from it and the calibration."""
+    return {k: v for k, v in _firmware(sampler).items() if k not in HOST_INFO_KEYS}
+
+
+def board_difference(before: dict[str, Any], after: dict[str, Any]) -> str:
+    """``key before -> after`` for every field that differs (empty when none)."""
+    keys = sorted(set(before) | set(after))
+    return ", ".join(f"{k} {before.get(k)} -> {after.get(k)}" for k in keys if before.get(k) != after.get(k))
+
+
+def atmosphere_meta(sampler: Sampler) -> dict[str, Any] | None:
+    """The episode's atmospheric reference: the one in use (re-taken after a reconnect),
+    how long the vented pressure took to be still, and the stillness rule."""
+    info = _firmware(sampler)
+    if "atmospheric_kpa" not in info:
+        return None
+    now = (sampler.stats() or {}).get("atmosphere") or {}
+    settle = now.get("settle_s", info.get("atmosphere_settle_s"))
+    return {
+        "kpa": [round(float(v), 4) for v in now.get("atmospheric_kpa", info["atmospheric_kpa"])],
+        "source": "captured" if settle is not None else "configured",  # configured: the calibration's atmospheric_kpa
+        "settle_s": None if settle is None else round(float(settle), 4),
+        "samples": now.get("samples", info.get("atmosphere_samples")),
+        "still_kpa": info.get("atmosphere_still_kpa"),
+        "still_s": info.get("atmosphere_still_s"),
+    }
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -278,6 +326,7 @@ class Rig:
         except BaseException:
             self.close()
             raise
+        self.board = board_info(self.sampler)  # what every reconnect must find again
         try:  # the layout follows the board: INFO's channel count, checked against --robot
             name = cfg.robot or (DEFAULT_ROBOT if cfg.emulate else None)
             self.robot: Robot = robot_for_device(int(_firmware(self.sampler).get("n_channels", 0)), name)
@@ -304,6 +353,8 @@ class Rig:
         try:
             s = self.io.Sampler(self.port, **kw)
             s.start()
+        except self.io.PressureNotSettled as e:
+            raise PressureNotSettledError(f"atmospheric reference: {e}") from None
         except (OSError, self.io.PsgError) as e:
             raise _open_error(self.port, e) from None
         return s
@@ -321,6 +372,8 @@ class Rig:
         return tare_loadcell(self.sampler, TareConfig(enabled=not self.cfg.no_tare), can_feeder=self.can_feeder)
 
     def reconnect(self, timeout_s: float, stopper: Stopper) -> bool:
+        """Open a new session (its start re-takes the atmospheric reference from still vented
+        pressure) and check that the board is the one the recording began with."""
         try:
             self.sampler.stop()
         except Exception:
@@ -329,9 +382,19 @@ class Rig:
         while time.monotonic() < deadline and stopper.reason is None:
             try:
                 self.sampler = self.open_sampler()
-                return True
             except PortError:
                 time.sleep(1.0)  # retry pacing against a device being re-plugged, not synchronisation
+                continue
+            except PressureNotSettledError as e:
+                raise RecordingCutError(f"after the reconnect: {e}") from None
+            changed = board_difference(self.board, board_info(self.sampler))
+            if changed:
+                self.sampler.stop()  # vents; nothing is commanded on a board the calibration is not for
+                raise RecordingCutError(
+                    f"after the reconnect the board reports another INFO than the recording began with "
+                    f"({changed}): another board, or its calibration changed; reopen with its calibration"
+                )
+            return True
         return False
 
     def close(self) -> None:
@@ -428,10 +491,16 @@ def _install_signals(stopper: Stopper) -> None:
 
 
 def record(
-    cfg: CollectConfig, rig: Rig | VirtualRig, writer: DatasetWriter, stopper: Stopper, display: LiveDisplay
+    cfg: CollectConfig,
+    rig: Rig | VirtualRig,
+    writer: DatasetWriter,
+    stopper: Stopper,
+    display: LiveDisplay,
+    results: list[EpisodeResult],
 ) -> tuple[list[EpisodeResult], int]:
+    """Record every scenario; each finished episode is appended to ``results`` at once, so
+    an error that ends the recording (RecordingCutError) still reports the episodes kept."""
     target, scenarios = cfg.samples, cfg.scenarios
-    results: list[EpisodeResult] = []
     lost_link = False  # an episode ended in a disconnect: the exit code says so even after a reconnect
     for k, scenario in enumerate(scenarios):
         actuation, behaviour = scenario.split("-")
@@ -465,6 +534,7 @@ def record(
                 "max_pressure_kpa": cfg.max_pressure,
                 "unmapped_features": mapper.unmapped,
                 "tare": rig.tare(),
+                "atmosphere": atmosphere_meta(sampler),  # the gauge reference and its settle time
             }
             try:
                 res = EpisodeLoop(
@@ -523,9 +593,13 @@ def main(argv: list[str] | None = None) -> int:
             ) as writer,
             LiveDisplay(enabled=not cfg.quiet) as display,
         ):
-            results, code = record(cfg, rig, writer, stopper, display)
+            results, code = record(cfg, rig, writer, stopper, display, results)
     except PortError as e:
         error, code = str(e), EXIT_PORT
+    except PressureNotSettledError as e:
+        error, code = str(e), EXIT_ERROR
+    except RecordingCutError as e:
+        error, code = str(e), EXIT_DISCONNECT
     except TareError as e:
         error, code = f"tare: {e}", EXIT_ERROR
     except DeviceVentedDuringTare as e:

@@ -122,15 +122,17 @@ class EpisodeLoop:
         self._last_ts = 0.0
         disconnected = False
         stopped_itself = False
-        vented_by_device: str | None = None
         self.state = LiveState(episode=f"episode {rec.episode_index} ({self.meta.get('scenario')})", target=self.target)
         commanded = self.pattern.duty_at(0.0)
-        if self.live:
+        # The check before every set_duty: a stats() that reported a board's own vent lets the
+        # next set_duty lift it (the sampler voids one sent before any stats() reported it).
+        vented_by_device: str | None = device_vent(first_stats)
+        if self.live and not vented_by_device:
             self.sampler.set_duty(commanded)
         last_stats = self.clock()
         counters: dict[str, Any] = {}
         try:
-            while self.mapper.next_frame < self.target and self.stopper.reason is None:
+            while self.mapper.next_frame < self.target and self.stopper.reason is None and not vented_by_device:
                 try:
                     batch = self.sampler.read(self.read_timeout_s)
                 except ConnectionError:
