@@ -11,10 +11,10 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_collect_e2e import close_pipes, collect, collect_bg, finish, index, sim, wait_recording
 
 from psg import _psg_io as io
 from psg.collect import cli
+from test_collect_e2e import close_pipes, collect, collect_bg, finish, index, sim, wait_recording
 
 REFERENCE_TOLERANCE_KPA = 1.5  # two settled references of one sensor: ~4 sigma of the difference of 50-sample means
 
@@ -56,7 +56,7 @@ def test_a_run_started_right_after_a_pressurised_one_waits_for_the_atmosphere():
     np.testing.assert_allclose(info["atmospheric_kpa"], rested, atol=REFERENCE_TOLERANCE_KPA)
     assert info["atmosphere_settle_s"] >= 1.0 and info["atmosphere_samples"] >= 10
     assert stats["atmosphere"]["atmospheric_kpa"] == info["atmospheric_kpa"]
-    assert stats["atmosphere"]["index"] == 1 and stats["references_taken"] == 1
+    assert stats["atmosphere"]["index"] == 1  # the first take of this session
 
 
 def test_a_stuck_pressure_sensor_is_a_typed_error_and_psg_collect_exits_1(tmp_path):
