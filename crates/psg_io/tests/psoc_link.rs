@@ -483,3 +483,20 @@ fn a_board_that_changed_across_a_reconnect_is_refused_duties() {
     assert!(matches!(err, PsocError::BoardChanged { .. }), "{err}");
     assert_eq!(link.commanded(), &[0.0, 0.0, 0.0]);
 }
+
+#[test]
+fn the_wait_for_still_pressure_feeds_the_board_watchdog() {
+    // The wait (1 s) outlasts the board's 500 ms watchdog: heartbeats go out
+    // at least every 200 ms, so the board never vents by itself meanwhile.
+    let (mut link, device, clock) = virtual_link(PsocConfig::default());
+    link.start_stream(100, &*clock).unwrap();
+    let received = device.lock().unwrap().received.clone();
+    let beats = received
+        .iter()
+        .filter(|m| matches!(m, Message::Heartbeat))
+        .count();
+    assert!(
+        beats >= 5,
+        "{beats} heartbeats in the 1 s wait: {received:?}"
+    );
+}

@@ -27,6 +27,9 @@ pub type Reopen = Box<dyn FnMut() -> Result<Box<dyn Transport>, TransportError> 
 const MAX_EVENTS: usize = 256;
 /// A command not acknowledged within this is counted as unacked.
 const ACK_TIMEOUT_NS: u64 = 1_000_000_000;
+/// Heartbeat period while `start_stream` waits for still pressure (the
+/// protocol asks for a frame at least every 200 ms).
+const SETTLE_HEARTBEAT_NS: u64 = 100_000_000;
 /// Largest per-poll read budget, so one poll cannot starve the sampler.
 const MAX_POLL_BYTES: usize = 64 * 1024;
 
@@ -198,6 +201,10 @@ impl PsocLink {
         self.begin_settling(now);
         while self.settling.is_some() {
             let t = clock.now_ns();
+            // The wait lasts longer than the board's watchdog (500 ms): feed it.
+            if t.saturating_sub(self.last_sent_ns) >= SETTLE_HEARTBEAT_NS {
+                self.heartbeat(t)?;
+            }
             self.poll_inner(t, wait_slice(clock))?;
             if clock.is_virtual() && self.settling.is_some() {
                 clock.sleep_until(t + 1_000_000);
