@@ -357,15 +357,11 @@ fn a_pressure_that_never_reads_as_the_atmosphere_is_a_typed_timeout() {
     let Err(err) = link.start_stream(100, &*clock) else {
         panic!("a stuck sensor must not become the reference")
     };
-    let PsocError::NotSettled {
-        after,
-        last_mean_kpa,
-        ..
-    } = &err
-    else {
+    let PsocError::NotSettled(detail) = &err else {
         panic!("expected NotSettled, got {err}")
     };
-    assert_eq!(*after, Duration::from_secs(3));
+    let (after, last_mean_kpa) = (detail.after, &detail.last_mean_kpa);
+    assert_eq!(after, Duration::from_secs(3));
     assert!(
         last_mean_kpa.iter().all(|&p| (p - 250.0).abs() < 1.0),
         "{last_mean_kpa:?}"

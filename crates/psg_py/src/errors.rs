@@ -204,7 +204,7 @@ pub fn psoc_err(e: &PsocError) -> PyErr {
         PsocError::Nack { .. } | PsocError::Protocol { .. } | PsocError::BoardChanged { .. } => {
             protocol_error(e.to_string())
         }
-        PsocError::NotSettled { .. } => new_err(ErrorKind::NotSettled, e.to_string()),
+        PsocError::NotSettled(_) => new_err(ErrorKind::NotSettled, e.to_string()),
         PsocError::Safety(_) => safety_error(e.to_string()),
         PsocError::Calibration(c) => calibration_error(c),
         PsocError::Disconnected { .. } => disconnected_error(e.to_string()),

@@ -5,6 +5,25 @@ use crate::error::CalibrationError;
 use crate::protocol::NackCode;
 use crate::transport::TransportError;
 
+/// What the wait for still vented pressure saw when it gave up
+/// ([`PsocError::NotSettled`]; boxed, so that every `Result` stays small).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("device {port}: the vented pressure was not still ({still_kpa} kPa over {still:?}) within {after:?} for the atmospheric reference (last change {last_change_kpa:.2} kPa, mean {last_mean_kpa:.1?} kPa absolute; expected {plausible}): is a valve or the supply leaking, or a sensor stuck?")]
+pub struct NotSettled {
+    pub port: String,
+    /// The stillness threshold and window it waited for.
+    pub still_kpa: f64,
+    pub still: Duration,
+    /// The timeout.
+    pub after: Duration,
+    /// The last full window's largest half-to-half change (NaN: never a full window).
+    pub last_change_kpa: f64,
+    /// The last full window's newer-half mean per channel, kPa absolute.
+    pub last_mean_kpa: Vec<f64>,
+    /// The range a reference must lie in.
+    pub plausible: String,
+}
+
 /// Why a device operation failed.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -35,16 +54,8 @@ pub enum PsocError {
     /// The vented pressure was never still (or never plausible) for the
     /// atmospheric reference within the timeout: a leaking valve, a supply
     /// still connected, a stuck sensor. No reference was taken.
-    #[error("device {port}: the vented pressure was not still ({still_kpa} kPa over {still:?}) within {after:?} for the atmospheric reference (last change {last_change_kpa:.2} kPa, mean {last_mean_kpa:.1?} kPa absolute; expected {plausible}): is a valve or the supply leaking, or a sensor stuck?")]
-    NotSettled {
-        port: String,
-        still_kpa: f64,
-        still: Duration,
-        after: Duration,
-        last_change_kpa: f64,
-        last_mean_kpa: Vec<f64>,
-        plausible: String,
-    },
+    #[error(transparent)]
+    NotSettled(Box<NotSettled>),
     /// The board that answered after a reconnect reports a different INFO
     /// (another board, other firmware or calibration constants): the
     /// calibration and duty limits no longer apply, so no duty is sent.

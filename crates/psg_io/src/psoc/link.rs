@@ -15,7 +15,7 @@ use super::arrival::ArrivalEstimator;
 use super::config::PsocConfig;
 use super::counters::{LinkCounters, LinkEvent};
 use super::duties::validate_duties;
-use super::error::PsocError;
+use super::error::{NotSettled, PsocError};
 use super::handshake::Handshake;
 use super::reading::{channel_names, to_reading};
 use super::reference::{AtmosphericReference, Settler};
@@ -279,7 +279,7 @@ impl PsocLink {
             host_ns: now_ns,
             last_change_kpa: settler.last_change_kpa,
         });
-        Err(PsocError::NotSettled {
+        Err(PsocError::NotSettled(Box::new(NotSettled {
             port: self.port.clone(),
             still_kpa: self.config.atmosphere_still_kpa,
             still: self.config.atmosphere_still,
@@ -290,7 +290,7 @@ impl PsocLink {
                 let (lo, hi) = crate::sensors::PLAUSIBLE_ATMOSPHERE_KPA.into_inner();
                 format!("{lo}-{hi} kPa absolute")
             },
-        })
+        })))
     }
 
     /// Validate, clamp to the safe maximum and send SET_DUTY. Nothing is

@@ -27,7 +27,7 @@ mod reference;
 pub use config::PsocConfig;
 pub use counters::{LinkCounters, LinkEvent};
 pub use duties::validate_duties;
-pub use error::PsocError;
+pub use error::{NotSettled, PsocError};
 pub use link::{PsocLink, Reopen};
 pub use reading::channel_names;
 pub use reference::AtmosphericReference;
