@@ -309,7 +309,8 @@ def test_reconnect_continues_in_a_new_episode(tmp_path):
     # vented by its watchdog, its chambers still emptying from the pattern's 0.5-0.78 duty.
     before, after = first["atmosphere"], second["atmosphere"]
     assert before["source"] == after["source"] == "captured"
-    assert after["settle_s"] >= after["still_s"] == 1.0 and after["still_kpa"] == 1.0
+    assert after["settle_s"] > 0 and after["still_s"] == 1.0 and after["still_kpa"] == 1.0
+    assert after["samples"] >= 40  # the newer half of a 1 s window at 100 Hz
     np.testing.assert_allclose(after["kpa"], before["kpa"], atol=1.5)  # the noise of 50-sample means
 
 

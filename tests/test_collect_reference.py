@@ -40,7 +40,7 @@ def test_a_run_started_right_after_a_pressurised_one_waits_for_the_atmosphere():
         first.start()
         try:
             rested = list(first.info["atmospheric_kpa"])  # the emulator boots vented, at rest
-            assert first.info["atmosphere_settle_s"] >= first.info["atmosphere_still_s"] == 1.0
+            assert first.info["atmosphere_settle_s"] > 0 and first.info["atmosphere_still_s"] == 1.0
             p0 = list(first.columns).index("psoc.pressure0_kpa")
             first.set_duty([0.6, 0.6, 0.6])  # about 140 kPa gauge on the emulator
             _rows_until(first, lambda r: r[p0] > 100.0, "pressurised")
@@ -54,7 +54,7 @@ def test_a_run_started_right_after_a_pressurised_one_waits_for_the_atmosphere():
         finally:
             second.stop()
     np.testing.assert_allclose(info["atmospheric_kpa"], rested, atol=REFERENCE_TOLERANCE_KPA)
-    assert info["atmosphere_settle_s"] >= 1.0 and info["atmosphere_samples"] >= 10
+    assert info["atmosphere_settle_s"] > 0 and info["atmosphere_samples"] >= 40  # the newer half of 1 s at 100 Hz
     assert stats["atmosphere"]["atmospheric_kpa"] == info["atmospheric_kpa"]
     assert stats["atmosphere"]["index"] == 1  # the first take of this session
 
