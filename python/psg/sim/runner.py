@@ -150,4 +150,3 @@ def main(argv: list[str] | None = None) -> int:
         pass
     emulator.stop()
     return 0
-
