@@ -57,11 +57,14 @@ def test_a_job_that_fails_in_its_worker_is_an_experiment_error_naming_it(tmp_pat
 
 
 def test_more_jobs_than_workers_all_finish_and_in_their_own_processes(tmp_path):
-    with Jobs(2, tmp_path) as jobs:
+    lines: list[str] = []
+    with Jobs(2, tmp_path, log=lines.append) as jobs:
         got = [jobs.submit(f"j{i}", lambda i=i: [i, os.getpid()]) for i in range(5)]
         values = [j.result() for j in got]
     assert [v[0] for v in values] == list(range(5))
     assert os.getpid() not in {v[1] for v in values}
+    assert sorted(line.split(":")[0].strip() for line in lines) == [f"j{i}" for i in range(5)]  # each said done once
+    assert all(": done in " in line for line in lines)
 
 
 def test_workers_zero_is_one_per_core_and_negative_is_refused():

@@ -133,10 +133,10 @@ def _a_predictive(q: Prepared, cfg: Any, seed: int, ttgan_dir: Path, timegan_dir
     return {"seed": seed, **_predictive(q, real, synth, cfg, seed)}
 
 
-def _jobs(cfg: Any) -> Jobs:
+def _jobs(cfg: Any, log: Log) -> Jobs:
     """The experiment's trainings, ``cfg.workers`` at a time; children leave results in the run store."""
     store = resume.current()
-    return Jobs(cfg.workers, None if store is None else store.root / "jobs")
+    return Jobs(cfg.workers, None if store is None else store.root / "jobs", log=log)
 
 
 def run_a(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
@@ -147,7 +147,7 @@ def run_a(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
     for group in groups:
         q = restrict(p, None if group == "Overall" else group)
         records: list[dict[str, Any]] = []
-        with _jobs(cfg) as jobs:
+        with _jobs(cfg, log) as jobs:
             # Every run's trainings are submitted first (the GANs before the sets that need them), then
             # collected in order; with one worker each runs when submitted, as a plain loop would.
             submitted = []
@@ -243,7 +243,7 @@ def run_compensation(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str
     target_groups = list(p.target_cols)
     full = len(p.train)
     records: list[dict[str, Any]] = []
-    with _jobs(cfg) as jobs:
+    with _jobs(cfg, log) as jobs:
         submitted = []  # (seed, the Complete job, [(fraction, original windows, the GAN job)])
         for r in range(cfg.runs):
             seed = cfg.seed + r
@@ -328,7 +328,7 @@ def run_b(p: Prepared, cfg: Any, gen_dir: Path, log: Log) -> dict[str, Any]:
         skewed = Windows.concat([p.train.take(~is_b), kept_b])
         removed = len(p.train) - len(skewed)
         test_b = p.test.behaviour == b
-        with _jobs(cfg) as jobs:
+        with _jobs(cfg, log) as jobs:
             submitted = []
             for r in range(cfg.runs):
                 seed = cfg.seed + r

@@ -22,6 +22,7 @@ import multiprocessing.connection
 import os
 import signal
 import tempfile
+import time
 import traceback
 from pathlib import Path
 from typing import Any, Callable, Generic, TypeVar
@@ -70,8 +71,11 @@ def _child(fn: Callable[[], Any], base: Path) -> None:
 class Job(Generic[T]):
     """One submitted job; :meth:`result` waits for it and reads what it left."""
 
-    def __init__(self, name: str, value: Any = None, process: Any = None, base: Path | None = None) -> None:
+    def __init__(
+        self, name: str, value: Any = None, process: Any = None, base: Path | None = None, jobs: Jobs | None = None
+    ) -> None:
         self.name = name  # what the job trains (for the error message)
+        self.jobs = jobs  # the pool that ran it (reports it finished)
         self._value = value  # the result, once read (inline: at once)
         self.process = process  # the child, until its result is read
         self.base = base  # the child's result files, without suffix
@@ -79,6 +83,8 @@ class Job(Generic[T]):
     def result(self) -> T:
         if self.process is not None:
             self.process.join()
+            if self.jobs is not None:
+                self.jobs.reap()
             code, self.process = self.process.exitcode, None
             if code != 0 or self.base is None or not self.base.with_suffix(".json").is_file():
                 raise ExperimentError(f"{self.name} failed in its worker process (exit code {code}; see above)")
@@ -89,11 +95,14 @@ class Job(Generic[T]):
 class Jobs:
     """``with Jobs(workers, tmp) as jobs: job = jobs.submit(name, fn); ...; job.result()``."""
 
-    def __init__(self, workers: int, tmp: Path | None = None) -> None:
+    def __init__(self, workers: int, tmp: Path | None = None, log: Callable[[str], None] | None = None) -> None:
         self.workers = resolve_workers(workers)  # processes at a time; 1 = inline
         self._tmpdir = tempfile.TemporaryDirectory(prefix="psg-jobs-") if tmp is None else None
         self.tmp = Path(tmp) if tmp is not None else Path(self._tmpdir.name)  # where children leave results
+        self.log = log  # progress: a line per finished child (the results are logged as they are read)
         self._children: list[Any] = []  # every child started and not yet reaped
+        self._started: dict[Any, float] = {}  # child -> its start (perf_counter)
+        self._finished = 0
         self._count = 0
         self._ctx = multiprocessing.get_context("fork") if self.workers > 1 else None
 
@@ -102,7 +111,7 @@ class Jobs:
         if self._ctx is None:
             return Job(name, value=fn(*args, **kwargs))
         while True:
-            self._children = [c for c in self._children if c.exitcode is None]
+            self.reap()
             if len(self._children) < self.workers:
                 break
             multiprocessing.connection.wait([c.sentinel for c in self._children])
@@ -113,7 +122,18 @@ class Jobs:
         process = self._ctx.Process(target=_child, args=(call, base), name=name, daemon=True)
         process.start()
         self._children.append(process)
-        return Job(name, process=process, base=base)
+        self._started[process] = time.perf_counter()
+        return Job(name, process=process, base=base, jobs=self)
+
+    def reap(self) -> None:
+        """Forget the children that ended, saying so (their results stay on disk until read)."""
+        for c in [c for c in self._children if c.exitcode is not None]:
+            self._children.remove(c)
+            self._finished += 1
+            took = time.perf_counter() - self._started.pop(c)
+            if self.log is not None:
+                state = "done" if c.exitcode == 0 else f"FAILED (exit code {c.exitcode})"
+                self.log(f"  {c.name}: {state} in {took:.0f} s ({self._finished} of {self._count} started)")
 
     def __enter__(self) -> Jobs:
         return self
