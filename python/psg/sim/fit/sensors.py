@@ -55,15 +55,9 @@ def identify(rec: Recording, defaults: dict) -> list[Estimate]:
         per_marker = m[..., 0].reshape(len(m), -1)
         runs = [r for k in range(per_marker.shape[1]) for r in _nan_runs(per_marker[:, k])]
         seconds = len(m) / rec.fps * per_marker.shape[1]
+        rate = f"{len(runs)} occlusions in {seconds:.0f} marker-seconds"
+        out.append(Estimate("mocap.occlusion_rate_hz", len(runs) / seconds, True, rate))
         if len(runs) >= 5:
-            out.append(
-                Estimate(
-                    "mocap.occlusion_rate_hz",
-                    len(runs) / seconds,
-                    True,
-                    f"{len(runs)} occlusions in {seconds:.0f} marker-seconds",
-                )
-            )
             out.append(
                 Estimate(
                     "mocap.occlusion_mean_s",
@@ -73,14 +67,6 @@ def identify(rec: Recording, defaults: dict) -> list[Estimate]:
                 )
             )
         else:
-            out.append(
-                Estimate(
-                    "mocap.occlusion_rate_hz",
-                    len(runs) / seconds,
-                    True,
-                    f"{len(runs)} occlusions in {seconds:.0f} marker-seconds",
-                )
-            )
             out.append(Estimate("mocap.occlusion_mean_s", mo["occlusion_mean_s"], False, "too few occlusions to time"))
     else:
         out.append(Estimate("mocap.noise_mm", mo["noise_mm"], False, "no marker target"))
