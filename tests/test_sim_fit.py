@@ -49,6 +49,20 @@ def test_recovers_perturbed_parameters_within_10_percent(tmp_path: Path) -> None
         assert not by_key[k].identified and "not identifiable" in by_key[k].basis, by_key[k]
 
 
+def test_episodes_re_emulated_side_by_side_match_one_at_a_time(tmp_path: Path) -> None:
+    from psg.sim.fit import read_recording
+    from psg.sim.fit.emulate import reemulate
+
+    rec = read_recording(record(tmp_path / "rec", samples=200))
+    config = write_config(tmp_path / "plant.toml", {"robot": "psf"})
+    together = reemulate(rec, config, "psf", [], seed=3)
+    alone = [reemulate(rec, config, "psf", [], seed=3, episodes=[k])[0] for k in range(len(rec.episodes))]
+    assert len(together) == len(rec.episodes) == 4
+    for a, b in zip(together, alone):
+        np.testing.assert_array_equal(a, b)  # same seeds, same values, NaN where the emulator has no signal
+    assert not np.array_equal(together[0], reemulate(rec, config, "psf", [], seed=4, episodes=[0])[0])
+
+
 def test_fit_of_an_imported_single_finger_writes_a_config_the_emulator_loads(tmp_path: Path) -> None:
     from psg._psg_io import Emulator
     from psg.sim import run_virtual

@@ -4,6 +4,8 @@ follow the recorded pressure), its signals laid out in the recording's own colum
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -71,8 +73,8 @@ def reemulate(
     from psg.sim.runner import run_virtual
 
     duties = episode_duties(rec, regulators)
-    out = []
-    for k in range(len(rec.episodes)) if episodes is None else episodes:
+
+    def one(k: int) -> np.ndarray:
         e = rec.episodes[k]
         n = len(e.pressure)
         run = run_virtual(
@@ -97,5 +99,10 @@ def reemulate(
                 continue
             v = run["values"][keep][:, c]
             values[rows[keep], j] = v[:, 0] if len(c) == 1 else np.sqrt(np.sum(v**2, axis=1))
-        out.append(values)
-    return out
+        return values
+
+    # Each episode is its own seeded virtual-time rig, run in Rust without the GIL: episodes run side by
+    # side, one per core, and give the same values as one after another.
+    which = list(range(len(rec.episodes)) if episodes is None else episodes)
+    with ThreadPoolExecutor(max_workers=max(1, min(len(which), os.cpu_count() or 1))) as pool:
+        return list(pool.map(one, which))
