@@ -570,70 +570,26 @@ impl PsocLink {
 /// The INFO fields that differ, `name before -> after`.
 fn info_difference(before: &Info, after: &Info) -> String {
     let mut out = Vec::new();
-    let mut field = |name: &str, a: String, b: String| {
-        if a != b {
-            out.push(format!("{name} {a} -> {b}"));
-        }
-    };
-    field(
-        "serial",
-        before.serial.to_string(),
-        after.serial.to_string(),
-    );
-    field(
-        "fw_version",
-        format!("{:?}", before.fw_version),
-        format!("{:?}", after.fw_version),
-    );
-    field(
-        "protocol_version",
-        before.protocol_version.to_string(),
-        after.protocol_version.to_string(),
-    );
-    field(
-        "n_channels",
-        before.n_channels.to_string(),
-        after.n_channels.to_string(),
-    );
-    field(
-        "adc_bits",
-        before.adc_bits.to_string(),
-        after.adc_bits.to_string(),
-    );
-    field(
-        "pwm_bits",
-        before.pwm_bits.to_string(),
-        after.pwm_bits.to_string(),
-    );
-    field(
-        "adc_vref_mv",
-        before.adc_vref_mv.to_string(),
-        after.adc_vref_mv.to_string(),
-    );
-    field(
-        "supply_divider_milli",
-        before.supply_divider_milli.to_string(),
-        after.supply_divider_milli.to_string(),
-    );
-    field(
-        "pwm_high_mv",
-        before.pwm_high_mv.to_string(),
-        after.pwm_high_mv.to_string(),
-    );
-    field(
-        "max_rate_hz",
-        before.max_rate_hz.to_string(),
-        after.max_rate_hz.to_string(),
-    );
-    field(
-        "watchdog_ms",
-        before.watchdog_ms.to_string(),
-        after.watchdog_ms.to_string(),
-    );
-    field(
-        "overpressure_counts",
-        before.overpressure_counts.to_string(),
-        after.overpressure_counts.to_string(),
+    macro_rules! compare {
+        ($($name:ident),*) => {$(
+            if before.$name != after.$name {
+                out.push(format!("{} {:?} -> {:?}", stringify!($name), before.$name, after.$name));
+            }
+        )*};
+    }
+    compare!(
+        serial,
+        fw_version,
+        protocol_version,
+        n_channels,
+        adc_bits,
+        pwm_bits,
+        adc_vref_mv,
+        supply_divider_milli,
+        pwm_high_mv,
+        max_rate_hz,
+        watchdog_ms,
+        overpressure_counts
     );
     out.join(", ")
 }
