@@ -48,6 +48,32 @@ def dtw_batch(
 
 # --- end dtw ---
 
+# --- gru ---
+# The loop over time of one GRU layer (nn.GRU's equations, gates r, z, n), for psg.models.gru's
+# autograd function. Arrays must be C-contiguous float32 (else ValueError; another dtype: TypeError).
+# Both calls run without the GIL.
+
+@final
+class GruTrace:
+    """Opaque: the gates and states of every step that gru_forward keeps for gru_backward."""
+
+def gru_forward(
+    gi: npt.NDArray[np.float32],  # (B, T, 3H): W_ih x + b_ih of every step
+    w_hh: npt.NDArray[np.float32],  # (3H, H)
+    b_hh: npt.NDArray[np.float32],  # (3H,)
+) -> tuple[npt.NDArray[np.float32], GruTrace]:
+    """The layer's output ``(B, T, H)`` from h_0 = 0, and its trace."""
+
+def gru_backward(
+    w_hh: npt.NDArray[np.float32],  # (3H, H), the forward's
+    b_hh: npt.NDArray[np.float32],  # (3H,), the forward's
+    trace: GruTrace,
+    dout: npt.NDArray[np.float32],  # (B, T, H): dL/d(output)
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    """``(dgi, dgh)``, each ``(B, T, 3H)``: dL/d(W_ih x + b_ih) and dL/d(W_hh h_prev + b_hh)."""
+
+# --- end gru ---
+
 # --- errors ---
 # Raised by every part of the native module. PsgError is psg.PsgError, the root of
 # every psg exception (the Python layers' too). DeviceTimeout is also a TimeoutError,

@@ -7,6 +7,7 @@ use pyo3::prelude::*;
 mod dtw_py;
 pub mod errors;
 mod external_py;
+mod gru_py;
 mod peripherals_py;
 mod protocol_py;
 mod rules_py;
@@ -20,6 +21,7 @@ fn _psg_io(m: &Bound<'_, PyModule>) -> PyResult<()> {
     dtw_py::register(m)?;
     errors::register(m)?;
     external_py::register(m)?;
+    gru_py::register(m)?;
     peripherals_py::register(m)?;
     protocol_py::register(m)?;
     rules_py::register(m)?;
