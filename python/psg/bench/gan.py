@@ -45,6 +45,7 @@ def measure(model: str, preset: str, steps: int, features: int, device: str) -> 
             device=device,
             checkpoint_every=0,
             fast_step=variant == "fast",
+            fused_gru=variant == "fast",
             holdout=0.0,
             early_stop=False,
         )

@@ -8,6 +8,7 @@ from typing import Iterator
 import numpy as np
 import torch
 
+from psg.models.gru import fused_applies, gru_sequence
 from psg.models.threads import torch_threads
 
 
@@ -48,5 +49,8 @@ class GRUHead(torch.nn.Module):
         self.sequence = sequence
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        out, last = self.gru(x)  # (B, T, hidden), (1, B, hidden)
-        return self.head(out if self.sequence else last[0])  # (B, T, out) or (B, out)
+        if fused_applies(self.gru, x):  # the same function, in one native call (psg.models.gru)
+            out = gru_sequence(self.gru, x)  # (B, T, hidden)
+        else:
+            out = self.gru(x)[0]  # (B, T, hidden)
+        return self.head(out if self.sequence else out[:, -1])  # (B, T, out) or (B, out)
