@@ -52,6 +52,39 @@ def score(run_or_file: Path, real: WindowSet, runs: int, a: argparse.Namespace) 
     return {k: res[k] for k in ("discriminative", "predictive", "marginal", "autocorrelation", "correlation", "wall_s")}
 
 
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """``["batch_size=128", "model.num_layers=2"]`` -> ``{"batch_size": 128, "model_args": {"num_layers": 2}}``.
+
+    Values are read as JSON (numbers, true/false, lists), anything else as a string. A key that is not a
+    TrainConfig field (or, after ``model.``, not a field of some model config) is refused.
+    """
+    from dataclasses import fields as dc_fields
+
+    from psg.gan.train import TrainConfig
+    from psg.models import MODELS
+
+    train_keys = {f.name for f in dc_fields(TrainConfig)} - {"model", "data", "out", "preset", "model_args"}
+    model_keys = {f.name for _, cfg_cls, _ in MODELS.values() for f in dc_fields(cfg_cls)}
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set wants KEY=VALUE, got {item!r}")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        if key.startswith("model."):
+            if key[6:] not in model_keys:
+                raise ValueError(f"--set {key}: no model field {key[6:]!r}; choose from {sorted(model_keys)}")
+            out.setdefault("model_args", {})[key[6:]] = value
+        elif key in train_keys:
+            out[key] = tuple(value) if isinstance(value, list) else value
+        else:
+            raise ValueError(f"--set {key}: not a training field; choose from {sorted(train_keys)} or model.<field>")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m psg.bench gan_quality", description=__doc__.split("\n\n")[1])
     p.add_argument("--data", default="sines", help="sines, stocks or a psg data-set directory")
@@ -69,20 +102,29 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", default="cpu", help="training and sampling device (the metrics run on the CPU)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/gan_quality/DATA-MODEL-M)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a preset field (batch_size=128, lr=2e-3) or a model field (model.num_layers=2); repeatable",
+    )
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
+    try:
+        overrides = parse_overrides(a.set)
+    except ValueError as exc:
+        p.error(str(exc))
     torch.set_num_threads(a.threads)
     name = Path(a.data).name if a.data not in ("sines", "stocks") else a.data
     out = a.out or Path("runs") / "gan_quality" / f"{name}-{a.model}-{a.budget_minutes:g}"
-    seq_len = PRESETS[a.preset].get("seq_len", 24)
+    seq_len = overrides.get("seq_len", PRESETS[a.preset].get("seq_len", 24))
     real = load_windows(a.data, seq_len, seed=a.seed)  # complete windows: the metrics take no gaps
     train_data = load_windows(a.data, seq_len, seed=a.seed, keep_gaps=True)
     run_dir = out / "run"
     shutil.rmtree(run_dir, ignore_errors=True)
     snaps = sorted(m for m in a.snapshots if m < a.budget_minutes)
-    cfg = make_config(
-        a.model,
-        a.preset,
+    settings: dict[str, Any] = dict(
         data=a.data,
         out=str(run_dir),
         budget_minutes=a.budget_minutes,
@@ -92,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         device=a.device,
         checkpoint_every=0,
     )
+    cfg = make_config(a.model, a.preset, **{**settings, **overrides})  # --set wins
     t0 = time.perf_counter()
     train(cfg, data=train_data, progress=False)
     train_s = time.perf_counter() - t0
@@ -127,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         "model": a.model,
         "budget_minutes": a.budget_minutes,
         "preset": a.preset,
+        "overrides": overrides,
         "wall_s": time.perf_counter() - t0,
         "train_s": train_s,
         "threads": a.threads,
