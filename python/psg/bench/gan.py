@@ -9,9 +9,10 @@ paper timings are single steps (``--paper-steps``, default 1, no warm-up: one TT
 tens of seconds on one CPU thread). On CUDA every preset gets one warm-up step.
 
 Each preset is timed with both step variants, alternating within one run: ``reference`` (each update
-its own forward pass, as the protocol is written) and ``fast`` (the fused joint iteration and the
-graph-free supervised step of ``psg.gan.train.Trainer``, same losses); ``speedup`` is their ratio per
-phase. ``--presets`` also accepts ``cpu`` (the CPU preset).
+its own forward pass, as the protocol is written, with ``torch.nn.GRU``) and ``fast`` (the fused joint
+iteration and the graph-free supervised step of ``psg.gan.train.Trainer``, and on the CPU the GRUs'
+loop over time in native code, ``psg.models.gru``; same losses); ``speedup`` is their ratio per phase.
+``--presets`` also accepts ``cpu`` (the CPU preset).
 """
 
 from __future__ import annotations
