@@ -93,12 +93,13 @@ class TrainConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     "timegan-paper": dict(seq_len=24, batch_size=128, iterations=50_000, lr=1e-3, betas=(0.9, 0.999), eps=1e-8),
     "ttgan-paper": dict(seq_len=50, batch_size=256, iterations=10_000, lr=5e-4, betas=(0.9, 0.98), eps=1e-9),
-    # Chosen for quality per minute on 2 CPU cores; its deviations from TimeGAN are listed in docs/models.md.
+    # Chosen for quality per minute on 2 CPU cores (a 3-minute sweep of batch, lr, depth and width:
+    # docs/models.md, which also lists its deviations from TimeGAN).
     "cpu": dict(
         seq_len=24,
         batch_size=64,
         iterations=20_000,
-        lr=1e-3,
+        lr=2e-3,
         betas=(0.9, 0.999),
         eps=1e-8,
         holdout=0.1,
