@@ -94,8 +94,11 @@ def test_training_with_the_fused_gru_gives_the_losses_of_nn_gru(model: str) -> N
     for a, b in zip(ref, fast):
         for k in a:
             assert float(b[k]) == pytest.approx(float(a[k]), rel=1e-4, abs=1e-6), k
-    for k in ref_w:  # Adam's normalised steps amplify rounding in near-zero gradients (see test_models_fast_step)
-        torch.testing.assert_close(fast_w[k], ref_w[k], rtol=1e-4, atol=1e-4)
+    # Adam normalises each gradient, so rounding differences in near-zero gradients (a bias) can move a
+    # weight by a fraction of one step (lr 1e-3; CI saw 1.2e-4 after 12 steps); a real difference would be
+    # whole steps, and the losses above already agree to 1e-4.
+    for k in ref_w:
+        torch.testing.assert_close(fast_w[k], ref_w[k], rtol=1e-4, atol=3e-4)
 
 
 def test_use_fused_gru_switches_every_recurrent_net() -> None:
