@@ -48,31 +48,50 @@ def dtw_batch(
 
 # --- end dtw ---
 
-# --- gru ---
-# The loop over time of one GRU layer (nn.GRU's equations, gates r, z, n), for psg.models.gru's
-# autograd function. Arrays must be C-contiguous float32 (else ValueError; another dtype: TypeError).
-# Both calls run without the GIL.
+# --- rnn ---
+# The loop over time of one GRU layer (nn.GRU's equations, gates r, z, n) or one LSTM layer (nn.LSTM's,
+# gates i, f, g, o), for psg.models.fused_rnn's autograd functions. Every array is time-major. Arrays must be C-contiguous float32
+# (else ValueError; another dtype: TypeError). Every call runs without the GIL.
 
 @final
 class GruTrace:
     """Opaque: the gates and states of every step that gru_forward keeps for gru_backward."""
 
 def gru_forward(
-    gi: npt.NDArray[np.float32],  # (B, T, 3H): W_ih x + b_ih of every step
+    gi: npt.NDArray[np.float32],  # (T, B, 3H): W_ih x + b_ih of every step
     w_hh: npt.NDArray[np.float32],  # (3H, H)
     b_hh: npt.NDArray[np.float32],  # (3H,)
 ) -> tuple[npt.NDArray[np.float32], GruTrace]:
-    """The layer's output ``(B, T, H)`` from h_0 = 0, and its trace."""
+    """The layer's output ``(T, B, H)`` from h_0 = 0, and its trace."""
 
 def gru_backward(
     w_hh: npt.NDArray[np.float32],  # (3H, H), the forward's
     b_hh: npt.NDArray[np.float32],  # (3H,), the forward's
     trace: GruTrace,
-    dout: npt.NDArray[np.float32],  # (B, T, H): dL/d(output)
+    dout: npt.NDArray[np.float32],  # (T, B, H): dL/d(output)
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
-    """``(dgi, dgh)``, each ``(B, T, 3H)``: dL/d(W_ih x + b_ih) and dL/d(W_hh h_prev + b_hh)."""
+    """``(dgi, dgh)``, each ``(T, B, 3H)``: dL/d(W_ih x + b_ih) and dL/d(W_hh h_prev + b_hh)."""
 
-# --- end gru ---
+@final
+class LstmTrace:
+    """Opaque: the gates and states of every step that lstm_forward keeps for lstm_backward."""
+
+def lstm_forward(
+    gi: npt.NDArray[np.float32],  # (T, B, 4H): W_ih x + b_ih of every step
+    w_hh: npt.NDArray[np.float32],  # (4H, H)
+    b_hh: npt.NDArray[np.float32],  # (4H,)
+) -> tuple[npt.NDArray[np.float32], LstmTrace]:
+    """The layer's output ``(T, B, H)`` from h_0 = c_0 = 0, and its trace."""
+
+def lstm_backward(
+    w_hh: npt.NDArray[np.float32],  # (4H, H), the forward's
+    b_hh: npt.NDArray[np.float32],  # (4H,), the forward's
+    trace: LstmTrace,
+    dout: npt.NDArray[np.float32],  # (T, B, H): dL/d(output)
+) -> npt.NDArray[np.float32]:
+    """``(T, B, 4H)``: dL/d(gate pre-activations), the same for the input and the recurrent side."""
+
+# --- end rnn ---
 
 # --- errors ---
 # Raised by every part of the native module. PsgError is psg.PsgError, the root of

@@ -1,24 +1,12 @@
 //! The fused GRU recurrence against a plain f64 transcription of the equations (forward) and against
 //! finite differences of that transcription (backward).
-use psg_nn::{GruError, GruShape, GruTrace, Recurrence};
+mod common;
 
-/// Deterministic values in [-1, 1) (a small LCG: the test needs no rand crate).
-fn values(n: usize, seed: u64) -> Vec<f32> {
-    let mut s = seed
-        .wrapping_mul(6364136223846793005)
-        .wrapping_add(1442695040888963407);
-    (0..n)
-        .map(|_| {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-        })
-        .collect()
-}
+use common::{f64s, values};
+use psg_nn::{Gru, GruTrace, Shape, ShapeError};
 
 struct Case {
-    shape: GruShape,
+    shape: Shape,
     gi: Vec<f32>,
     w_hh: Vec<f32>,
     b_hh: Vec<f32>,
@@ -26,7 +14,7 @@ struct Case {
 
 impl Case {
     fn new(batch: usize, steps: usize, hidden: usize) -> Self {
-        let shape = GruShape {
+        let shape = Shape {
             batch,
             steps,
             hidden,
@@ -41,17 +29,17 @@ impl Case {
             b_hh: values(3 * hidden, 5),
         }
     }
-    fn rec(&self) -> Recurrence<'_> {
-        Recurrence {
+    fn rec(&self) -> Gru<'_> {
+        Gru {
             w_hh: &self.w_hh,
             b_hh: &self.b_hh,
         }
     }
 }
 
-/// The equations as written, in f64: output (B, T, H) from gi (B, T, 3H).
-fn naive(shape: GruShape, gi: &[f64], w_hh: &[f64], b_hh: &[f64]) -> Vec<f64> {
-    let GruShape {
+/// The equations as written, in f64: output (T, B, H) from gi (T, B, 3H).
+fn naive(shape: Shape, gi: &[f64], w_hh: &[f64], b_hh: &[f64]) -> Vec<f64> {
+    let Shape {
         batch: b,
         steps: t,
         hidden: h,
@@ -61,7 +49,7 @@ fn naive(shape: GruShape, gi: &[f64], w_hh: &[f64], b_hh: &[f64]) -> Vec<f64> {
     for w in 0..b {
         let mut hs = vec![0.0; h];
         for s in 0..t {
-            let g = &gi[(w * t + s) * 3 * h..(w * t + s + 1) * 3 * h];
+            let g = &gi[(s * b + w) * 3 * h..(s * b + w + 1) * 3 * h];
             let rec = |row: usize| -> f64 {
                 (0..h).map(|c| w_hh[row * h + c] * hs[c]).sum::<f64>() + b_hh[row]
             };
@@ -74,19 +62,15 @@ fn naive(shape: GruShape, gi: &[f64], w_hh: &[f64], b_hh: &[f64]) -> Vec<f64> {
                 })
                 .collect();
             hs = next;
-            out[(w * t + s) * h..(w * t + s + 1) * h].copy_from_slice(&hs);
+            out[(s * b + w) * h..(s * b + w + 1) * h].copy_from_slice(&hs);
         }
     }
     out
 }
 
-fn f64s(v: &[f32]) -> Vec<f64> {
-    v.iter().map(|&x| x as f64).collect()
-}
-
 /// dW_hh = sum over windows and steps of dgh^T h_prev, and db_hh = sum of dgh (what the caller does).
 fn weight_grads(trace: &GruTrace, dgh: &[f32]) -> (Vec<f32>, Vec<f32>) {
-    let GruShape {
+    let Shape {
         batch: b,
         steps: t,
         hidden: h,
@@ -94,7 +78,7 @@ fn weight_grads(trace: &GruTrace, dgh: &[f32]) -> (Vec<f32>, Vec<f32>) {
     let (mut dw, mut db) = (vec![0.0; 3 * h * h], vec![0.0; 3 * h]);
     for w in 0..b {
         for s in 0..t {
-            let d = &dgh[(w * t + s) * 3 * h..(w * t + s + 1) * 3 * h];
+            let d = &dgh[(s * b + w) * 3 * h..(s * b + w + 1) * 3 * h];
             let hp = &trace.h[(s * b + w) * h..(s * b + w + 1) * h];
             for o in 0..3 * h {
                 db[o] += d[o];
@@ -181,7 +165,7 @@ fn wrong_sizes_are_typed_errors() {
     assert!(
         matches!(
             err,
-            GruError::Size {
+            ShapeError::Size {
                 name: "gi",
                 got: 89,
                 want: 90,
@@ -190,21 +174,21 @@ fn wrong_sizes_are_typed_errors() {
         ),
         "{err}"
     );
-    let short = Recurrence {
+    let short = Gru {
         w_hh: &c.w_hh[..10],
         ..c.rec()
     };
     assert!(matches!(
         short.forward(c.shape, &c.gi),
-        Err(GruError::Size { name: "w_hh", .. })
+        Err(ShapeError::Size { name: "w_hh", .. })
     ));
-    let empty = GruShape {
+    let empty = Shape {
         steps: 0,
         ..c.shape
     };
     assert_eq!(
         c.rec().forward(empty, &[]).unwrap_err(),
-        GruError::Empty(empty)
+        ShapeError::Empty(empty)
     );
     let (_, trace) = c.rec().forward(c.shape, &c.gi).unwrap();
     let err = c.rec().backward(&trace, &[0.0; 7]).unwrap_err();

@@ -11,7 +11,7 @@ tens of seconds on one CPU thread). On CUDA every preset gets one warm-up step.
 Each preset is timed with both step variants, alternating within one run: ``reference`` (each update
 its own forward pass, as the protocol is written, with ``torch.nn.GRU``) and ``fast`` (the fused joint
 iteration and the graph-free supervised step of ``psg.gan.train.Trainer``, and on the CPU the GRUs'
-loop over time in native code, ``psg.models.gru``; same losses); ``speedup`` is their ratio per phase.
+loop over time in native code, ``psg.models.fused_rnn``; same losses); ``speedup`` is their ratio per phase.
 ``--presets`` also accepts ``cpu`` (the CPU preset).
 """
 

@@ -43,7 +43,7 @@ from psg.gan import checkpoint
 from psg.gan.data import DataError, WindowSet, load_windows
 from psg.gan.log import LossLog, loss_text, progress_bars
 from psg.models import MODELS, build_model
-from psg.models.nets import use_fused_gru
+from psg.models.fused_rnn import use_fused_rnn
 from psg.models.threads import torch_threads
 from psg.models.timegan import reconstruction_loss
 
@@ -75,7 +75,7 @@ class TrainConfig:
         True  # the fused joint iteration (same losses as the reference one, fewer passes); False = reference
     )
     fused_gru: bool = (
-        True  # CPU: GRU layers run as one native call each (psg.models.gru; same function); False = nn.GRU
+        True  # CPU: GRU or LSTM layers as one native call each (psg.models.fused_rnn; same function); False = torch's
     )
     budget_minutes: float = 0.0  # wall-time budget of the whole run (0 = none: run the iterations)
     budget_split: tuple[float, float] = (0.15, 0.10)  # budget shares of the embedding and supervised phases (max)
@@ -242,7 +242,7 @@ class Trainer:
         self.model = build_model(
             cfg.model, n_features=self.x.shape[2], seq_len=cfg.seq_len, n_labels=n_labels, **cfg.model_args
         ).to(self.device)
-        use_fused_gru(self.model, cfg.fused_gru)
+        use_fused_rnn(self.model, cfg.fused_gru)
         self.net: torch.nn.Module = self.model
         if self.world > 1:  # every step is one forward of the whole model; unused nets are skipped
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, find_unused_parameters=True)

@@ -8,7 +8,7 @@ from typing import Iterator
 import numpy as np
 import torch
 
-from psg.models.gru import fused_applies, gru_sequence
+from psg.models.fused_rnn import FusedRecurrent
 from psg.models.threads import torch_threads
 
 
@@ -39,18 +39,15 @@ def random_batch(x: torch.Tensor, batch_size: int, gen: torch.Generator) -> torc
     return x[torch.randperm(len(x), generator=gen)[:batch_size]]
 
 
-class GRUHead(torch.nn.Module):
+class GRUHead(FusedRecurrent):
     """1-layer GRU followed by a linear layer, on every step (``sequence=True``) or on the last one."""
 
     def __init__(self, in_dim: int, hidden: int, out_dim: int, sequence: bool):
         super().__init__()
-        self.gru = torch.nn.GRU(in_dim, hidden, batch_first=True)
+        self.rnn = torch.nn.GRU(in_dim, hidden, batch_first=True)
         self.head = torch.nn.Linear(hidden, out_dim)
         self.sequence = sequence
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if fused_applies(self.gru, x):  # the same function, in one native call (psg.models.gru)
-            out = gru_sequence(self.gru, x)  # (B, T, hidden)
-        else:
-            out = self.gru(x)[0]  # (B, T, hidden)
+        out = self.run_rnn(x)  # (B, T, hidden), fused on the CPU (psg.models.fused_rnn)
         return self.head(out if self.sequence else out[:, -1])  # (B, T, out) or (B, out)

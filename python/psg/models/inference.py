@@ -15,6 +15,7 @@ from typing import Any, Mapping
 import torch
 import torch.nn as nn
 
+from psg.models.fused_rnn import FusedRecurrent
 from psg.models.nets import CELLS
 
 
@@ -64,8 +65,8 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 
-class _Body(nn.Module):
-    """Stacked recurrent layers: (B, T, I) -> (B, T, hidden)."""
+class _Body(FusedRecurrent):
+    """Stacked recurrent layers: (B, T, I) -> (B, T, hidden); fused on the CPU (psg.models.fused_rnn)."""
 
     def __init__(self, cfg: InferenceConfig):
         super().__init__()
@@ -79,8 +80,7 @@ class _Body(nn.Module):
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        h, _ = self.rnn(x)  # (B, T, hidden)
-        return h
+        return self.run_rnn(x)  # (B, T, hidden)
 
 
 class InferenceModel(nn.Module):

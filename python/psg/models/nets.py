@@ -18,16 +18,16 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from psg.models.gru import fused_applies, gru_sequence
+from psg.models.fused_rnn import FusedRecurrent
 
 CELLS = ("gru", "lstm")
 
 
-class RecurrentNet(nn.Module):
+class RecurrentNet(FusedRecurrent):
     """``num_layers`` x GRU/LSTM(hidden) -> Linear(out) at every step, optionally squashed by a sigmoid.
 
-    ``fused`` (on by default) runs a GRU on the CPU through the native kernel of :mod:`psg.models.gru`:
-    the same function of the same parameters, several times faster per step; False = ``nn.GRU``.
+    On the CPU the layers run through the native kernels of :mod:`psg.models.fused_rnn` (the same
+    function of the same parameters, several times faster per step) unless ``fused`` is False.
     """
 
     def __init__(self, in_dim: int, hidden: int, out_dim: int, num_layers: int, cell: str, sigmoid: bool):
@@ -38,22 +38,11 @@ class RecurrentNet(nn.Module):
         self.rnn = rnn_cls(in_dim, hidden, num_layers=num_layers, batch_first=True)
         self.head = nn.Linear(hidden, out_dim)
         self.sigmoid = sigmoid
-        self.fused = True
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self.fused and fused_applies(self.rnn, x):
-            h = gru_sequence(self.rnn, x)  # (B, T, I) -> (B, T, hidden)
-        else:
-            h, _ = self.rnn(x)  # (B, T, I) -> (B, T, hidden)
+        h = self.run_rnn(x)  # (B, T, I) -> (B, T, hidden)
         y = self.head(h)  # (B, T, O)
         return torch.sigmoid(y) if self.sigmoid else y
-
-
-def use_fused_gru(model: nn.Module, enabled: bool) -> None:
-    """Switch every :class:`RecurrentNet` inside ``model`` to the fused GRU (True) or to nn.GRU."""
-    for m in model.modules():
-        if isinstance(m, RecurrentNet):
-            m.fused = enabled
 
 
 def sinusoidal_positions(length: int, d_model: int) -> torch.Tensor:

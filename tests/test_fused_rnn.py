@@ -1,4 +1,5 @@
-"""The fused GRU (native loop over time, psg.models.gru) is nn.GRU: same outputs, same gradients."""
+"""The fused GRU and LSTM (native loop over time, psg.models.fused_rnn) are nn.GRU and nn.LSTM: same outputs,
+same gradients, same training."""
 
 from __future__ import annotations
 
@@ -6,23 +7,29 @@ import numpy as np
 import pytest
 import torch
 
-import psg.models.gru as G
+import psg.models.fused_rnn as G
 from psg import _psg_io
 from psg.gan import train as T
 from psg.gan.data import load_windows
-from psg.models.nets import RecurrentNet, use_fused_gru
+from psg.models.fused_rnn import use_fused_rnn
+from psg.models.nets import RecurrentNet
+
+CELLS = {"gru": torch.nn.GRU, "lstm": torch.nn.LSTM}
 
 
-def _grads(rnn: torch.nn.GRU, x: torch.Tensor, fused: bool) -> tuple[torch.Tensor, list[torch.Tensor]]:
-    y = G.gru_sequence(rnn, x) if fused else rnn(x)[0]
+def _grads(rnn: torch.nn.Module, x: torch.Tensor, fused: bool) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    y = G.fused_sequence(rnn, x) if fused else rnn(x)[0]
     g = torch.autograd.grad((y * torch.linspace(-1, 1, y.numel()).view_as(y)).sum(), [x, *rnn.parameters()])
     return y.detach(), list(g)
 
 
+@pytest.mark.parametrize("cell", CELLS)
 @pytest.mark.parametrize("batch,steps,inp,hidden,layers", [(1, 1, 1, 1, 1), (5, 7, 3, 4, 2), (64, 24, 6, 24, 3)])
-def test_outputs_and_gradients_match_nn_gru(batch: int, steps: int, inp: int, hidden: int, layers: int) -> None:
+def test_outputs_and_gradients_match_torch(
+    cell: str, batch: int, steps: int, inp: int, hidden: int, layers: int
+) -> None:
     torch.manual_seed(0)
-    rnn = torch.nn.GRU(inp, hidden, layers, batch_first=True)
+    rnn = CELLS[cell](inp, hidden, layers, batch_first=True)
     x = torch.randn(batch, steps, inp, requires_grad=True)
     assert G.fused_applies(rnn, x)
     (y_ref, g_ref), (y, g) = _grads(rnn, x, False), _grads(rnn, x, True)
@@ -31,29 +38,35 @@ def test_outputs_and_gradients_match_nn_gru(batch: int, steps: int, inp: int, hi
         torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5 * max(1.0, b.abs().max().item()))
 
 
-def test_a_non_contiguous_input_is_taken_as_is() -> None:
+@pytest.mark.parametrize("cell", CELLS)
+def test_a_non_contiguous_input_is_taken_as_is(cell: str) -> None:
     torch.manual_seed(1)
-    rnn = torch.nn.GRU(4, 6, 1, batch_first=True)
+    rnn = CELLS[cell](4, 6, 1, batch_first=True)
     x = torch.randn(8, 4, 5).transpose(1, 2)  # (8, 5, 4), not contiguous
-    torch.testing.assert_close(G.gru_sequence(rnn, x), rnn(x)[0], rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(G.fused_sequence(rnn, x), rnn(x)[0], rtol=1e-5, atol=1e-6)
 
 
-def test_a_weight_changed_before_backward_is_caught_as_with_nn_gru() -> None:
-    rnn = torch.nn.GRU(3, 4, 1, batch_first=True)
-    y = G.gru_sequence(rnn, torch.randn(2, 5, 3))
+@pytest.mark.parametrize("cell", CELLS)
+def test_a_weight_changed_before_backward_is_caught_as_by_torch(cell: str) -> None:
+    rnn = CELLS[cell](3, 4, 1, batch_first=True)
+    y = G.fused_sequence(rnn, torch.randn(2, 5, 3))
     with torch.no_grad():
         rnn.weight_hh_l0.add_(1.0)  # what an optimiser step between forward and backward does
     with pytest.raises(RuntimeError, match="modified by an inplace operation"):
         y.sum().backward()
 
 
-def test_where_it_does_not_apply_nn_gru_runs() -> None:
+def test_where_it_does_not_apply_torch_runs() -> None:
     net = RecurrentNet(3, 4, 2, 2, "gru", sigmoid=False)
     x = torch.randn(2, 5, 3)
     assert G.fused_applies(net.rnn, x)
     assert not G.fused_applies(net.rnn, x.double())  # float64
     assert not G.fused_applies(torch.nn.GRU(3, 4), x)  # time-major
-    assert not G.fused_applies(torch.nn.LSTM(3, 4, batch_first=True), x)
+    assert G.fused_applies(torch.nn.LSTM(3, 4, batch_first=True), x)
+    assert not G.fused_applies(torch.nn.LSTM(3, 4, batch_first=True, proj_size=2), x)
+    assert not G.fused_applies(torch.nn.RNN(3, 4, batch_first=True), x)
+    training_dropout = torch.nn.LSTM(3, 4, 2, batch_first=True, dropout=0.5)
+    assert not G.fused_applies(training_dropout, x) and G.fused_applies(training_dropout.eval(), x)
     assert not G.fused_applies(torch.nn.GRU(3, 4, batch_first=True, bidirectional=True), x)
 
 
@@ -68,10 +81,10 @@ def test_without_the_native_module_recurrent_nets_fall_back(monkeypatch: pytest.
 
 def test_the_native_calls_refuse_bad_arrays_with_value_errors() -> None:
     w_hh, b_hh = np.zeros((12, 4), np.float32), np.zeros(12, np.float32)
-    with pytest.raises(ValueError, match=r"gi must be \(B, T, 3H\)"):
+    with pytest.raises(ValueError, match=r"gi must be \(T, B, 3H\)"):
         _psg_io.gru_forward(np.zeros((2, 12), np.float32), w_hh, b_hh)
     with pytest.raises(ValueError, match="C-contiguous float32"):
-        _psg_io.gru_forward(np.zeros((2, 12, 3), np.float32).transpose(0, 2, 1), w_hh, b_hh)
+        _psg_io.gru_forward(np.zeros((3, 12, 2), np.float32).transpose(2, 0, 1), w_hh, b_hh)
     with pytest.raises(ValueError, match="b_hh has 11 values"):
         _psg_io.gru_forward(np.zeros((2, 3, 12), np.float32), w_hh, b_hh[:11])
     with pytest.raises(TypeError):
@@ -80,6 +93,17 @@ def test_the_native_calls_refuse_bad_arrays_with_value_errors() -> None:
     assert out.shape == (2, 3, 4) and not out.any()  # zero gates from h_0 = 0 keep h at 0
     with pytest.raises(ValueError, match="dout has 5 values"):
         _psg_io.gru_backward(w_hh, b_hh, trace, np.zeros(5, np.float32))
+    with pytest.raises(ValueError, match=r"gi must be \(T, B, 4H\)"):  # a GRU's 3H gates are not an LSTM's
+        _psg_io.lstm_forward(np.zeros((2, 3, 12), np.float32)[..., :6], w_hh, b_hh)
+    with pytest.raises(ValueError, match="w_hh has 48 values"):
+        _psg_io.lstm_forward(np.zeros((2, 3, 16), np.float32), w_hh, np.zeros(16, np.float32))
+    lw_hh, lb_hh = np.zeros((16, 4), np.float32), np.zeros(16, np.float32)
+    out, trace = _psg_io.lstm_forward(np.zeros((2, 3, 16), np.float32), lw_hh, lb_hh)
+    assert out.shape == (2, 3, 4) and not out.any()
+    with pytest.raises(ValueError, match="dout has 5 values"):
+        _psg_io.lstm_backward(lw_hh, lb_hh, trace, np.zeros(5, np.float32))
+    with pytest.raises(TypeError):  # one cell's trace is not the other's
+        _psg_io.lstm_backward(lw_hh, lb_hh, _psg_io.gru_forward(np.zeros((2, 3, 12), np.float32), w_hh, b_hh)[1], out)
 
 
 @pytest.mark.parametrize("model", ["timegan", "ttgan"])
@@ -101,11 +125,11 @@ def test_training_with_the_fused_gru_gives_the_losses_of_nn_gru(model: str) -> N
         torch.testing.assert_close(fast_w[k], ref_w[k], rtol=1e-4, atol=3e-4)
 
 
-def test_use_fused_gru_switches_every_recurrent_net() -> None:
+def test_use_fused_rnn_switches_every_recurrent_net() -> None:
     tr = T.Trainer(
         T.make_config("timegan", "tiny", data="memory", out="", seq_len=8, fused_gru=False), load_windows("sines", 8)
     )
     nets = [m for m in tr.model.modules() if isinstance(m, RecurrentNet)]
     assert len(nets) == 5 and not any(n.fused for n in nets)
-    use_fused_gru(tr.model, True)
+    use_fused_rnn(tr.model, True)
     assert all(n.fused for n in nets)

@@ -1,0 +1,160 @@
+"""GRU and LSTM layers that run as one fused native call each on the CPU (``psg_nn`` in Rust).
+
+PyTorch runs ``nn.GRU`` and ``nn.LSTM`` on a CPU one step at a time, about a dozen small operations
+per step and layer plus their autograd records; at psg's widths (the GANs' 24 units, the quick
+inference model's 32; batches of 32-128) that overhead is most of a training step.
+:func:`fused_sequence` computes the same function of the same module's parameters (so checkpoints,
+optimisers and CUDA are unaffected) with one native forward and one native backward call per layer.
+``tests/test_fused_rnn.py`` holds it to the modules' outputs and gradients.
+
+Used where it applies (:func:`fused_applies`): float32 tensors on the CPU, ``batch_first``
+unidirectional layers with biases from a zero initial state, no dropout while training, no LSTM
+projection, and no double backward (no psg loss needs one); and where the native module is built (a
+source tree on a GPU box has none: there the module itself runs, with the same results).
+"""
+
+from __future__ import annotations
+
+import functools
+from types import ModuleType
+from typing import Any
+
+import torch
+import torch.nn as nn
+
+
+@functools.cache
+def _native() -> ModuleType | None:
+    """psg._psg_io if it is built and has the kernels (an older build has not), else None."""
+    try:
+        from psg import _psg_io
+    except ImportError:
+        return None
+    return _psg_io if hasattr(_psg_io, "lstm_forward") else None
+
+
+def _input_projection(x: torch.Tensor, w_ih: torch.Tensor, b_ih: torch.Tensor) -> torch.Tensor:
+    """W_ih x + b_ih of every step, (T, B, I) -> (T, B, G·H): one product, on all of torch's threads."""
+    T, B, _ = x.shape
+    return torch.addmm(b_ih, x.reshape(T * B, -1), w_ih.t()).view(T, B, -1)
+
+
+def _recurrent(w_hh: torch.Tensor, b_hh: torch.Tensor) -> tuple[Any, Any]:
+    """The recurrent weight and bias as contiguous numpy arrays (views, no copy when contiguous)."""
+    return w_hh.detach().contiguous().numpy(), b_hh.detach().contiguous().numpy()
+
+
+def _weight_grads(
+    dgi: torch.Tensor, dgh: torch.Tensor, x: torch.Tensor, w_ih: torch.Tensor, out: torch.Tensor, needs_dx: bool
+) -> tuple[torch.Tensor | None, ...]:
+    """(dx, dW_ih, dW_hh, db_ih, db_hh) from the gate gradients dgi, dgh (T·B, G·H) of the input and
+    recurrent parts; h_prev is the output (T, B, H) one step back (h_0 = 0)."""
+    T, B, H = out.shape
+    h_prev = torch.cat([out.new_zeros(1, B, H), out[:-1]]).view(T * B, H)
+    dx = (dgi @ w_ih).view_as(x) if needs_dx else None
+    return dx, dgi.t() @ x.reshape(T * B, -1), dgh.t() @ h_prev, dgi.sum(0), dgh.sum(0)
+
+
+class FusedGRULayer(torch.autograd.Function):
+    """One GRU layer, time-major: x (T, B, I) -> output (T, B, H), h_0 = 0.
+
+    The matrix products with no dependence along time (the input projection forward; dx, dW_ih and
+    dW_hh backward) are PyTorch's, on all its threads; only the loop over time is native. Time-major,
+    every step's rows are one contiguous block, for the kernel and for the next layer.
+    """
+
+    @staticmethod
+    def forward(
+        ctx: Any, x: torch.Tensor, w_ih: torch.Tensor, w_hh: torch.Tensor, b_ih: torch.Tensor, b_hh: torch.Tensor
+    ) -> torch.Tensor:
+        gi = _input_projection(x, w_ih, b_ih)  # (T, B, 3H)
+        out, trace = _native().gru_forward(gi.detach().numpy(), *_recurrent(w_hh, b_hh))
+        out = torch.from_numpy(out)  # (T, B, H)
+        ctx.trace = trace
+        # Tensors are saved (not only the trace), so that autograd's version check catches a weight
+        # changed in place between forward and backward (an optimiser step), as it does for nn.GRU.
+        ctx.save_for_backward(x, w_ih, w_hh, b_hh, out)
+        return out
+
+    @staticmethod
+    def backward(ctx: Any, dout: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        x, w_ih, w_hh, b_hh, out = ctx.saved_tensors
+        T, B, H = out.shape
+        dgi, dgh = _native().gru_backward(*_recurrent(w_hh, b_hh), ctx.trace, dout.detach().contiguous().numpy())
+        dgi = torch.from_numpy(dgi).view(T * B, 3 * H)  # dL/d(W_ih x + b_ih)
+        dgh = torch.from_numpy(dgh).view(T * B, 3 * H)  # dL/d(W_hh h_prev + b_hh)
+        return _weight_grads(dgi, dgh, x, w_ih, out, ctx.needs_input_grad[0])
+
+
+class FusedLSTMLayer(torch.autograd.Function):
+    """One LSTM layer, time-major: x (T, B, I) -> output (T, B, H), h_0 = c_0 = 0. Split as
+    :class:`FusedGRULayer`."""
+
+    @staticmethod
+    def forward(
+        ctx: Any, x: torch.Tensor, w_ih: torch.Tensor, w_hh: torch.Tensor, b_ih: torch.Tensor, b_hh: torch.Tensor
+    ) -> torch.Tensor:
+        gi = _input_projection(x, w_ih, b_ih)  # (T, B, 4H)
+        out, trace = _native().lstm_forward(gi.detach().numpy(), *_recurrent(w_hh, b_hh))
+        out = torch.from_numpy(out)  # (T, B, H)
+        ctx.trace = trace
+        ctx.save_for_backward(x, w_ih, w_hh, b_hh, out)  # saved for the version check, as above
+        return out
+
+    @staticmethod
+    def backward(ctx: Any, dout: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        x, w_ih, w_hh, b_hh, out = ctx.saved_tensors
+        T, B, H = out.shape
+        da = _native().lstm_backward(*_recurrent(w_hh, b_hh), ctx.trace, dout.detach().contiguous().numpy())
+        da = torch.from_numpy(da).view(T * B, 4 * H)  # dL/d(gates): the input and recurrent sides alike
+        return _weight_grads(da, da, x, w_ih, out, ctx.needs_input_grad[0])
+
+
+_LAYERS: dict[type, type[torch.autograd.Function]] = {nn.GRU: FusedGRULayer, nn.LSTM: FusedLSTMLayer}
+
+
+def fused_applies(rnn: nn.Module, x: torch.Tensor) -> bool:
+    """Whether :func:`fused_sequence` computes ``rnn(x)[0]`` here (else use ``rnn`` itself)."""
+    return (
+        _native() is not None
+        and type(rnn) in _LAYERS
+        and x.device.type == "cpu"
+        and x.dtype == torch.float32
+        and rnn.batch_first
+        and rnn.bias
+        and not rnn.bidirectional
+        and getattr(rnn, "proj_size", 0) == 0
+        and (rnn.dropout == 0 or not rnn.training)
+    )
+
+
+def fused_sequence(rnn: nn.GRU | nn.LSTM, x: torch.Tensor) -> torch.Tensor:
+    """The output sequence of ``rnn(x)[0]`` (B, T, H) with every layer fused; zero initial state."""
+    layer = _LAYERS[type(rnn)]
+    h = x.transpose(0, 1).contiguous()  # (T, B, I): the layers work time-major
+    for k in range(rnn.num_layers):
+        w = [getattr(rnn, f"{name}_l{k}") for name in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")]
+        h = layer.apply(h, *w)  # (T, B, I or H) -> (T, B, H)
+    return h.transpose(0, 1).contiguous()  # (B, T, H)
+
+
+class FusedRecurrent(nn.Module):
+    """Base of the modules that hold a recurrent stack ``self.rnn`` (``nn.GRU`` or ``nn.LSTM``) and run
+    it fused where that applies. ``fused`` (on by default; :func:`use_fused_rnn`) is a switch, not
+    state: checkpoints hold only the stack's own parameters, so a model loads and runs either way."""
+
+    rnn: nn.GRU | nn.LSTM
+    fused: bool = True
+
+    def run_rnn(self, x: torch.Tensor) -> torch.Tensor:
+        """``self.rnn(x)[0]``: (B, T, I) -> (B, T, hidden), from a zero initial state."""
+        if self.fused and fused_applies(self.rnn, x):
+            return fused_sequence(self.rnn, x)
+        return self.rnn(x)[0]
+
+
+def use_fused_rnn(model: nn.Module, enabled: bool) -> None:
+    """Switch every :class:`FusedRecurrent` inside ``model`` to the fused layers (True) or to torch's."""
+    for m in model.modules():
+        if isinstance(m, FusedRecurrent):
+            m.fused = enabled
