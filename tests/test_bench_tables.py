@@ -29,6 +29,7 @@ TINY_ARGS = {
         *("--budget-minutes", "0.01", "--snapshots", "--runs", "1", "--disc-iterations", "1"),
         *("--pred-iterations", "1", "--out", str(tmp / "gq")),
     ],
+    "inference": lambda tmp: ["--presets", "quick", "--steps", "1"],
     "sampler": lambda tmp: ["--rate", "200", "--seconds", "0.3"],
     "sim": lambda tmp: ["--seconds", "2", "--plant-steps", "1000"],
 }

@@ -133,3 +133,22 @@ def test_use_fused_rnn_switches_every_recurrent_net() -> None:
     assert len(nets) == 5 and not any(n.fused for n in nets)
     use_fused_rnn(tr.model, True)
     assert all(n.fused for n in nets)
+
+
+def test_training_the_inference_model_fused_gives_the_losses_of_nn_lstm() -> None:
+    from psg.experiment.inference import InferenceTrainConfig, train_inference
+
+    rng = np.random.default_rng(0)
+    windows = rng.standard_normal((40, 12, 5)).astype(np.float32)
+    windows[3, 4:7, 4] = np.nan  # a missing target (masked)
+    runs = {}
+    for fused in (False, True):
+        cfg = InferenceTrainConfig(
+            preset="quick", max_epochs=3, batches_per_epoch=4, batch_size=8, lr=3e-3, fast_step=fused, patience=99
+        )
+        res = train_inference(windows, [0, 1, 2], {"force": [3], "markers": [4]}, cfg)
+        runs[fused] = [h["train_loss"] for h in res.history], res.model.state_dict()
+    (ref, ref_w), (fast, fast_w) = runs[False], runs[True]
+    assert fast == pytest.approx(ref, rel=1e-4)
+    for k in ref_w:  # Adam's per-weight normalisation: see the GAN test above
+        torch.testing.assert_close(fast_w[k], ref_w[k], rtol=1e-4, atol=3 * 3e-3 / 10)

@@ -106,9 +106,9 @@ def test_batches_per_epoch_gives_every_set_the_same_steps():
 
 
 def test_a_missing_target_adds_nothing_to_the_loss_or_its_gradient():
-    from psg.experiment.inference import _group_slices, _loss
+    from psg.experiment.inference import _loss, group_slices
 
-    slices = _group_slices({"force": [0, 1], "markers": [2, 3, 4]})
+    slices = group_slices({"force": [0, 1], "markers": [2, 3, 4]})
     truth = torch.rand(3, 6, 5)
     truth[1, 2, 3] = float("nan")  # an occluded marker coordinate
     pred = torch.rand(3, 6, 5, requires_grad=True)

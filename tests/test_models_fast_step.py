@@ -31,9 +31,10 @@ def test_fast_joint_iteration_matches_the_reference(model: str, threshold: float
         for k in a:
             assert float(b[k]) == pytest.approx(float(a[k]), rel=1e-4, abs=1e-6), k
     # Adam normalises each gradient, so float-rounding differences in near-zero gradients show up in the
-    # weights at a small fraction of one step (lr = 1e-3); a real difference would be a whole step.
+    # weights at a fraction of one step (lr = 1e-3; the fast step's fused Adam rounds differently from the
+    # reference loop: 0.2 of a step on one bias); a real difference would be whole steps.
     for k in ref_w:
-        torch.testing.assert_close(fast_w[k], ref_w[k], rtol=1e-4, atol=1e-4)
+        torch.testing.assert_close(fast_w[k], ref_w[k], rtol=1e-4, atol=3e-4)
 
 
 def test_fast_step_is_the_default_and_the_paper_presets_keep_the_protocol() -> None:

@@ -27,7 +27,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import torch
 
+from psg.models.fused_rnn import use_fused_rnn
 from psg.models.inference import InferenceConfig, InferenceModel
+from psg.models.optim import fast_adam_options
 from psg.models.threads import torch_threads
 
 SCHEDULES = ("constant", "cosine", "plateau")
@@ -55,6 +57,9 @@ class InferenceTrainConfig:
     seed: int = 0  # seeds the weights, the validation split and the batch order
     device: str = "cpu"  # torch device
     threads: int = 0  # torch CPU threads; 0 = leave torch's setting
+    # True: recurrent layers as one native call each on the CPU (psg.models.fused_rnn) and the fused Adam
+    # update (psg.models.optim); the same function, faster. False: torch's modules and loop (the reference).
+    fast_step: bool = True
 
 
 @dataclass
@@ -66,7 +71,8 @@ class InferenceResult:
     config: dict[str, Any]  # the training config, for the run record
 
 
-def _group_slices(target_cols: Mapping[str, Sequence[int]]) -> list[slice]:
+def group_slices(target_cols: Mapping[str, Sequence[int]]) -> list[slice]:
+    """Each target sub-group's slice of the concatenated target vector, in ``target_cols`` order."""
     out, start = [], 0
     for cols in target_cols.values():
         out.append(slice(start, start + len(cols)))
@@ -181,12 +187,9 @@ def _fit(
     dev = torch.device(cfg.device)
     x_val = torch.from_numpy(val[:, :, list(input_cols)]).to(dev)
     y_val = torch.from_numpy(val[:, :, flat_targets]).to(dev)
-    slices = _group_slices(target_cols)
+    slices = group_slices(target_cols)
 
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(cfg.seed)  # the same seed gives every condition the same initial weights
-        model = InferenceModel(mcfg).to(dev)
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    model, opt = make_model(mcfg, cfg)
     gen = torch.Generator().manual_seed(cfg.seed)
     per_epoch = cfg.batches_per_epoch or math.ceil(len(train_idx) / cfg.batch_size)
     total_steps = cfg.max_epochs * per_epoch
@@ -205,13 +208,7 @@ def _fit(
             for group in opt.param_groups:
                 group["lr"] = lr
             xb, yb = x[idx].to(dev), y[idx].to(dev)  # (B, T, I), (B, T, O)
-            loss = _loss(model(xb), yb, slices)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            if cfg.grad_clip > 0:  # one bad batch cannot throw the weights off (the 0.007 -> 0.051 jumps)
-                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-            opt.step()
-            total += loss.item() * len(idx)
+            total += train_step(model, opt, xb, yb, slices, cfg.grad_clip) * len(idx)
             step += 1
         model.eval()
         with torch.no_grad():
@@ -237,6 +234,36 @@ def _fit(
     model.load_state_dict(best_state)
     model.eval()
     return InferenceResult(model, mcfg, history, best_epoch, asdict(cfg))
+
+
+def make_model(mcfg: InferenceConfig, cfg: InferenceTrainConfig) -> tuple[InferenceModel, torch.optim.Optimizer]:
+    """The model with its initial weights from ``cfg.seed`` (the same for every condition), and its optimiser."""
+    dev = torch.device(cfg.device)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed)
+        model = InferenceModel(mcfg).to(dev)
+    use_fused_rnn(model, cfg.fast_step)
+    fast = fast_adam_options(dev) if cfg.fast_step else {}  # the reference variant keeps torch's defaults
+    return model, torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, **fast)
+
+
+def train_step(
+    model: InferenceModel,
+    opt: torch.optim.Optimizer,
+    xb: torch.Tensor,
+    yb: torch.Tensor,
+    slices: list[slice],
+    grad_clip: float,
+) -> float:
+    """One optimiser step on a mini-batch, inputs (B, T, I) and targets (B, T, O) with NaN where not
+    observed; returns the batch's loss."""
+    loss = _loss(model(xb), yb, slices)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    if grad_clip > 0:  # one bad batch cannot throw the weights off (the 0.007 -> 0.051 jumps)
+        torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+    opt.step()
+    return loss.item()
 
 
 def predict(model: InferenceModel, inputs: np.ndarray, batch_size: int = 1024) -> np.ndarray:

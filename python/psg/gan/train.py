@@ -44,6 +44,7 @@ from psg.gan.data import DataError, WindowSet, load_windows
 from psg.gan.log import LossLog, loss_text, progress_bars
 from psg.models import MODELS, build_model
 from psg.models.fused_rnn import use_fused_rnn
+from psg.models.optim import fast_adam_options
 from psg.models.threads import torch_threads
 from psg.models.timegan import reconstruction_loss
 
@@ -246,11 +247,10 @@ class Trainer:
         self.net: torch.nn.Module = self.model
         if self.world > 1:  # every step is one forward of the whole model; unused nets are skipped
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, find_unused_parameters=True)
-        # foreach: one multi-tensor Adam update instead of a Python loop over parameters (same formula)
+        # fast: a fused (or multi-tensor) Adam update instead of a Python loop over parameters (same formula)
+        adam_options = fast_adam_options(self.device) if cfg.fast_step else {}
         self.opts = {
-            name: torch.optim.Adam(
-                params, lr=cfg.lr, betas=tuple(cfg.betas), eps=cfg.eps, foreach=True if cfg.fast_step else None
-            )
+            name: torch.optim.Adam(params, lr=cfg.lr, betas=tuple(cfg.betas), eps=cfg.eps, **adam_options)
             for name, params in self.model.param_groups().items()
         }
         self.opt_params = {name: [p for g in o.param_groups for p in g["params"]] for name, o in self.opts.items()}
