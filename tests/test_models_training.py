@@ -120,3 +120,29 @@ def test_conditional_sampling_honours_the_label(tmp_path: Path) -> None:
     mixed, ids = gen.sample_labelled(400, None, seed=2)  # no label: the training mix of classes
     assert set(np.unique(ids)) == {0, 1}
     assert mixed[ids == 1, :, 0].mean() > mixed[ids == 0, :, 0].mean() + 1.0
+
+
+def test_joint_lr_applies_to_the_joint_phase_only_and_survives_a_restore() -> None:
+    from psg.gan import checkpoint
+    from psg.gan import train as T
+    from psg.gan.data import load_windows
+
+    cfg = T.make_config("timegan", "tiny", data="memory", out="", seq_len=8, iterations=2, lr=2e-3, joint_lr=5e-4)
+    tr = T.Trainer(cfg, load_windows("sines", 8))
+    rates = [(tr.step()[0], {g["lr"] for o in tr.opts.values() for g in o.param_groups}) for _ in range(6)]
+    assert [p for p, _ in rates] == ["embedding"] * 2 + ["supervised"] * 2 + ["joint"] * 2
+    assert [r for _, r in rates] == [{2e-3}] * 4 + [{5e-4}] * 2
+    # Optimiser states saved in the joint phase (they carry 5e-4) restored at a supervised step: the
+    # next step must go back to lr, even in a trainer that had set lr before the restore.
+    again = T.Trainer(cfg, load_windows("sines", 8))
+    again.step()
+    payload = {
+        "model": tr.model.state_dict(),
+        "optimizers": {n: o.state_dict() for n, o in tr.opts.items()},
+        "rng": checkpoint.rng_state(tr.batches),
+        "step": 2,
+        "train_state": tr.state,
+    }
+    again.restore(payload)
+    assert again.step()[0] == "supervised"
+    assert {g["lr"] for o in again.opts.values() for g in o.param_groups} == {2e-3}

@@ -69,8 +69,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     # (45 epochs x 50 mini-batches of 32 = 2250 steps, constant lr 6e-3, no clipping: on emulator data this
     # scored best; warm-up + cosine at peak 3e-3 with clipping under-trained, docs/experiments.md). 3 runs: 5 do not fit in 20 minutes on 2 cores (about 13 CPU minutes per seed,
     # docs/experiments.md). Each GAN (TTGAN and TimeGAN per seed) trains with psg.train's `cpu` preset for a
-    # 2-minute wall-time budget (24-step windows, TimeGAN's length) and is sampled from its best checkpoint: with
-    # the trainings side by side that keeps A near 20 minutes on 2 cores (1 minute gave 17-67 joint steps).
+    # 1.5-minute wall-time budget (24-step windows, TimeGAN's length) and is sampled from its best checkpoint: with
+    # the trainings side by side that keeps A near 20 minutes on 2 cores (2 minutes took 22.9 minutes with the
+    # fused kernels; the work is 45 CPU minutes, of which the GANs are 12 and the inference trainings 31).
     "quick": dict(
         window=24,
         train_samples=9000,
@@ -92,10 +93,10 @@ PRESETS: dict[str, dict[str, Any]] = {
             grad_clip=0.0,
             patience=8,
         ),
-        gan=dict(preset="cpu", budget_minutes=2.0, log_every=50, checkpoint_every=0),
-        timegan=dict(preset="cpu", budget_minutes=2.0, log_every=50, checkpoint_every=0),
+        gan=dict(preset="cpu", budget_minutes=1.5, log_every=50, checkpoint_every=0),
+        timegan=dict(preset="cpu", budget_minutes=1.5, log_every=50, checkpoint_every=0),
         predictive_epochs=10,
-        predictive_iterations=300,
+        predictive_iterations=200,
         tsne_points=300,
     ),
     # Seconds-long end-to-end run for the test suite; its numbers mean nothing.

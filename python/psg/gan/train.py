@@ -61,6 +61,7 @@ class TrainConfig:
     batch_size: int = 128  # windows per mini-batch, per process under torchrun
     iterations: int = 50_000  # iterations of *each* of the three phases
     lr: float = 1e-3  # Adam learning rate of all five optimisers
+    joint_lr: float = 0.0  # Adam learning rate in the joint phase (0 = lr; the autoencoder phases keep lr)
     betas: tuple[float, float] = (0.9, 0.999)  # Adam betas
     eps: float = 1e-8  # Adam epsilon
     d_threshold: float = 0.15  # the discriminator is stepped only when its loss exceeds this
@@ -254,6 +255,7 @@ class Trainer:
             for name, params in self.model.param_groups().items()
         }
         self.opt_params = {name: [p for g in o.param_groups for p in g["params"]] for name, o in self.opts.items()}
+        self._lr: float | None = None  # the rate the optimisers hold now (None: not set yet, or as loaded)
         self.batches = torch.Generator().manual_seed(cfg.seed + 7919 * self.rank)  # batches and noise
         self.pin = self.device.type == "cuda"  # noise is drawn on the host (same stream as the CPU) and copied async
         self.steps_done = 0
@@ -422,6 +424,7 @@ class Trainer:
 
     def step(self) -> tuple[str, int, dict[str, Any]]:
         phase, it = self.where(self.steps_done)
+        self._set_lr(self.cfg.joint_lr if phase == "joint" and self.cfg.joint_lr > 0 else self.cfg.lr)
         if phase == "embedding":
             parts = self.update("embedding", *self.batch())
         elif phase == "supervised" and self.cfg.fast_step and self.world == 1:
@@ -440,6 +443,14 @@ class Trainer:
             parts = self.joint_iteration()
         self.steps_done += 1
         return phase, it, parts
+
+    def _set_lr(self, lr: float) -> None:
+        """Give every optimiser this learning rate (a phase's); a no-op when they hold it already."""
+        if lr != self._lr:
+            for opt in self.opts.values():
+                for group in opt.param_groups:
+                    group["lr"] = lr
+            self._lr = lr
 
     # --- validation and quality ---------------------------------------------------------------
     @torch.no_grad()
@@ -525,6 +536,7 @@ class Trainer:
         self.model.load_state_dict(payload["model"])
         for name, opt in self.opts.items():
             opt.load_state_dict(payload["optimizers"][name])
+        self._lr = None  # the loaded groups carry the saved rate; the next step sets its phase's
         checkpoint.set_rng_state(payload["rng"], self.batches)
         if self.rank:  # other processes continue with their own, step-dependent stream
             self.batches.manual_seed(self.cfg.seed + 7919 * self.rank + payload["step"])
