@@ -250,3 +250,41 @@ pub(crate) fn tanh(v: f32) -> f32 {
     let mask = ((a < 0.625) as u32).wrapping_neg();
     f32::from_bits((small.to_bits() & mask) | (large.to_bits() & !mask))
 }
+
+/// What the kernels' unit tests share: deterministic inputs for one call of a cell with `gates` gates,
+/// and the comparison of the baseline build against the dispatched one.
+#[cfg(test)]
+pub(crate) mod testing {
+    use super::Shape;
+
+    pub const SHAPE: Shape = Shape {
+        batch: 4,
+        steps: 6,
+        hidden: 10,
+    };
+
+    /// (gi, w_hh, b_hh, dout) for SHAPE, values in [-1, 1).
+    pub fn inputs(gates: usize) -> [Vec<f32>; 4] {
+        let Shape {
+            batch: b,
+            steps: t,
+            hidden: h,
+        } = SHAPE;
+        let v = |n: usize, k: usize| {
+            (0..n)
+                .map(|i| ((i * 37 + k) % 101) as f32 / 50.0 - 1.0)
+                .collect()
+        };
+        [
+            v(t * b * gates * h, 1),
+            v(gates * h * h, 2),
+            v(gates * h, 3),
+            v(t * b * h, 4),
+        ]
+    }
+
+    /// Equal to 1e-6 (the two builds may round the exp polynomial differently, FMA or not).
+    pub fn close(a: &[f32], b: &[f32]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6)
+    }
+}

@@ -178,34 +178,18 @@ impl Lstm<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kernel::testing::{close, inputs, SHAPE};
 
     /// The baseline build of the loops (what a CPU without AVX2 runs) gives the dispatched results.
     #[test]
     fn baseline_and_dispatched_variants_agree() {
-        let (b, t, h) = (4, 6, 10);
-        let shape = Shape {
-            batch: b,
-            steps: t,
-            hidden: h,
-        };
-        let v = |n: usize, k: usize| {
-            (0..n)
-                .map(|i| ((i * 37 + k) % 101) as f32 / 50.0 - 1.0)
-                .collect::<Vec<f32>>()
-        };
-        let (gi, w_hh, b_hh, dout) = (
-            v(b * t * 4 * h, 1),
-            v(4 * h * h, 2),
-            v(4 * h, 3),
-            v(b * t * h, 4),
-        );
+        let [gi, w_hh, b_hh, dout] = inputs(4);
         let rec = Lstm {
             w_hh: &w_hh,
             b_hh: &b_hh,
         };
-        let (out, trace) = rec.forward(shape, &gi).unwrap();
-        let (out_base, trace_base) = rec.forward_in(shape, &gi);
-        let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+        let (out, trace) = rec.forward(SHAPE, &gi).unwrap();
+        let (out_base, trace_base) = rec.forward_in(SHAPE, &gi);
         assert!(close(&out, &out_base) && close(&trace.c, &trace_base.c));
         let (da, da_base) = (
             rec.backward(&trace, &dout).unwrap(),

@@ -2,8 +2,8 @@
 //! finite differences of that transcription (backward).
 mod common;
 
-use common::{f64s, values};
-use psg_nn::{Lstm, LstmTrace, Shape, ShapeError};
+use common::{check_against_finite_differences, f64s, values, weight_grads, worst_difference};
+use psg_nn::{Lstm, Shape, ShapeError};
 
 struct Case {
     shape: Shape,
@@ -70,40 +70,13 @@ fn naive(shape: Shape, gi: &[f64], w_hh: &[f64], b_hh: &[f64]) -> Vec<f64> {
     out
 }
 
-/// dW_hh = sum over windows and steps of da^T h_prev, and db_hh = sum of da (what the caller does).
-fn weight_grads(trace: &LstmTrace, da: &[f32]) -> (Vec<f32>, Vec<f32>) {
-    let Shape {
-        batch: b,
-        steps: t,
-        hidden: h,
-    } = trace.shape;
-    let (mut dw, mut db) = (vec![0.0; 4 * h * h], vec![0.0; 4 * h]);
-    for w in 0..b {
-        for s in 0..t {
-            let d = &da[(s * b + w) * 4 * h..(s * b + w + 1) * 4 * h];
-            let hp = &trace.h[(s * b + w) * h..(s * b + w + 1) * h];
-            for o in 0..4 * h {
-                db[o] += d[o];
-                for k in 0..h {
-                    dw[o * h + k] += d[o] * hp[k];
-                }
-            }
-        }
-    }
-    (dw, db)
-}
-
 #[test]
 fn forward_matches_the_equations() {
     for (b, t, h) in [(1, 1, 1), (3, 5, 4), (7, 11, 32), (5, 3, 13)] {
         let c = Case::new(b, t, h);
         let (out, trace) = c.lstm().forward(c.shape, &c.gi).unwrap();
         let want = naive(c.shape, &f64s(&c.gi), &f64s(&c.w_hh), &f64s(&c.b_hh));
-        let worst = out
-            .iter()
-            .zip(&want)
-            .map(|(a, w)| (*a as f64 - w).abs())
-            .fold(0.0, f64::max);
+        let worst = worst_difference(&out, &want);
         assert!(
             worst < 1e-5,
             "shape {:?}: worst difference {worst}",
@@ -126,8 +99,8 @@ fn backward_matches_finite_differences() {
     let dout = values(3 * 4 * 3, 9);
     let (_, trace) = c.lstm().forward(c.shape, &c.gi).unwrap();
     let da = c.lstm().backward(&trace, &dout).unwrap();
-    let (dw_hh, db_hh) = weight_grads(&trace, &da);
-    let got = [&da, &dw_hh, &db_hh];
+    let (dw_hh, db_hh) = weight_grads(&trace.h, &da, c.shape.hidden, 4);
+    let got = [&da[..], &dw_hh[..], &db_hh[..]];
     let base = [f64s(&c.gi), f64s(&c.w_hh), f64s(&c.b_hh)];
     let loss = |p: &[Vec<f64>; 3]| -> f64 {
         naive(c.shape, &p[0], &p[1], &p[2])
@@ -136,21 +109,7 @@ fn backward_matches_finite_differences() {
             .map(|(o, d)| o * *d as f64)
             .sum()
     };
-    for (which, g) in got.iter().enumerate() {
-        assert_eq!(g.len(), base[which].len());
-        for k in 0..g.len() {
-            let eps = 1e-6;
-            let (mut plus, mut minus) = (base.clone(), base.clone());
-            plus[which][k] += eps;
-            minus[which][k] -= eps;
-            let numeric = (loss(&plus) - loss(&minus)) / (2.0 * eps);
-            assert!(
-                (g[k] as f64 - numeric).abs() < 1e-4,
-                "input {which} index {k}: fused {} numeric {numeric}",
-                g[k]
-            );
-        }
-    }
+    check_against_finite_differences(got, base, loss);
 }
 
 #[test]
