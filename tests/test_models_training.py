@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import numpy as np
@@ -85,11 +86,14 @@ def test_cli_trains_and_reports_bad_input_clearly(tmp_path: Path, capsys: pytest
                 "--no-progress",
                 "--cell",
                 "lstm",
+                "--joint-lr",
+                "5e-4",
             ]
         )
         == 0
     )
     assert load_run(out).model.cfg.cell == "lstm"
+    assert json.loads((out / "config.json").read_text())["joint_lr"] == 5e-4
     assert T.main(["--resume", str(out), "--no-progress"]) == 0  # already finished: a no-op, still fine
     assert (
         T.main(["ttgan", "--data", str(tmp_path / "missing.csv"), "--preset", "tiny", "--out", str(tmp_path / "x")])

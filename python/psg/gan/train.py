@@ -858,6 +858,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--batch-size", type=int)
     p.add_argument("--seq-len", type=int)
     p.add_argument("--lr", type=float)
+    p.add_argument("--joint-lr", type=float, help="learning rate of the joint phase alone (default: --lr)")
     p.add_argument("--cell", choices=("gru", "lstm"), help="recurrent cell (default gru)")
     p.add_argument("--label-key", help="CTTGAN: episode meta key or CSV column with the class (e.g. behaviour)")
     p.add_argument("--device", help="cpu or cuda")
@@ -884,6 +885,7 @@ def main(argv: list[str] | None = None) -> int:
                 batch_size=a.batch_size,
                 seq_len=a.seq_len,
                 lr=a.lr,
+                joint_lr=a.joint_lr,
                 label_key=a.label_key,
                 device=a.device,
                 seed=a.seed,
