@@ -18,7 +18,7 @@
 //!
 //! Layouts (row-major f32), all time-major so that each step's rows are one contiguous block: `gi`
 //! is (T, B, 3H), the output (T, B, H); `w_hh` is (3H, H), `b_hh` (3H).
-use crate::kernel::{best_simd, sigmoid, tanh, GateWeights, Shape, ShapeError};
+use crate::kernel::{best_simd, recurrent_backward, sigmoid, tanh, GateWeights, Shape, ShapeError};
 
 /// The recurrent parameters of a layer, borrowed (PyTorch's `weight_hh_l{k}` and `bias_hh_l{k}`).
 #[derive(Debug, Clone, Copy)]
@@ -136,7 +136,6 @@ impl Gru<'_> {
             hidden: h,
         } = trace.shape;
         let (g, bh) = (3 * h, b * h);
-        let weights = GateWeights::new(self.w_hh, self.b_hh, h);
         let mut dgh = vec![0.0; t * b * g];
         let mut dgi = vec![0.0; t * b * g];
         let mut dh = vec![0.0; bh]; // dL/dh_s, flowing back through time
@@ -186,7 +185,7 @@ impl Gru<'_> {
                     *v = d * z; // the direct path h_s = ... + z h_{s-1}
                 }
             }
-            weights.backward(dgh_s, 1.0, &mut dh); // ... plus the path through the recurrent product
+            recurrent_backward(dgh_s, self.w_hh, h, 1.0, &mut dh); // ... plus the path through the recurrent product
         }
         GruGrads { dgi, dgh }
     }

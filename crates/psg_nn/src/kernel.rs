@@ -145,9 +145,8 @@ pub(crate) fn gemm(
     }
 }
 
-/// The recurrent weights of one call, W_hh^T transposed once for the per-step products.
+/// The forward pass's recurrent product: W_hh^T transposed once per call, for every step's product.
 pub(crate) struct GateWeights<'a> {
-    w_hh: &'a [f32],
     b_hh: &'a [f32],
     hidden: usize,
     /// W_hh^T (H, G·H), row-major: a plain operand packs faster than a strided view of W_hh
@@ -155,7 +154,7 @@ pub(crate) struct GateWeights<'a> {
 }
 
 impl<'a> GateWeights<'a> {
-    pub fn new(w_hh: &'a [f32], b_hh: &'a [f32], hidden: usize) -> Self {
+    pub fn new(w_hh: &[f32], b_hh: &'a [f32], hidden: usize) -> Self {
         let g = b_hh.len();
         let mut w_t = vec![0.0; w_hh.len()];
         for (r, row) in w_hh.chunks_exact(hidden).enumerate() {
@@ -163,12 +162,7 @@ impl<'a> GateWeights<'a> {
                 w_t[c * g + r] = *v;
             }
         }
-        GateWeights {
-            w_hh,
-            b_hh,
-            hidden,
-            w_t,
-        }
+        GateWeights { b_hh, hidden, w_t }
     }
 
     /// `rows` (B, G·H) = b_hh + h . W_hh^T: the recurrent part of every gate for one step, from h (B, H).
@@ -186,21 +180,27 @@ impl<'a> GateWeights<'a> {
             rows,
         );
     }
+}
 
-    /// `dh` (B, H) = d . W_hh + beta dh, from one step's pre-activation gradients `d` (B, G·H): the
-    /// gradient that flows to h_{t-1} through the recurrent product.
-    pub fn backward(&self, d: &[f32], beta: f32, dh: &mut [f32]) {
-        let (hd, g) = (self.hidden, self.b_hh.len());
-        gemm(
-            dh.len() / hd,
-            g,
-            hd,
-            View::rows(d, g),
-            View::rows(self.w_hh, hd),
-            beta,
-            dh,
-        );
-    }
+/// `dh` (B, H) = d . W_hh + beta dh, from one step's pre-activation gradients `d` (B, G·H): the
+/// gradient that flows to h_{t-1} through the recurrent product (W_hh as PyTorch stores it, (G·H, H)).
+pub(crate) fn recurrent_backward(
+    d: &[f32],
+    w_hh: &[f32],
+    hidden: usize,
+    beta: f32,
+    dh: &mut [f32],
+) {
+    let g = w_hh.len() / hidden;
+    gemm(
+        dh.len() / hidden,
+        g,
+        hidden,
+        View::rows(d, g),
+        View::rows(w_hh, hidden),
+        beta,
+        dh,
+    );
 }
 
 /// e^x in f32 (Cephes' expf: range reduction by ln 2 and a degree-6 polynomial, relative error

@@ -16,7 +16,7 @@
 //!
 //! Layouts (row-major f32), all time-major so that each step's rows are one contiguous block: `gi`
 //! is (T, B, 4H), the output (T, B, H); `w_hh` is (4H, H), `b_hh` (4H).
-use crate::kernel::{best_simd, sigmoid, tanh, GateWeights, Shape, ShapeError};
+use crate::kernel::{best_simd, recurrent_backward, sigmoid, tanh, GateWeights, Shape, ShapeError};
 
 /// The recurrent parameters of a layer, borrowed (PyTorch's `weight_hh_l{k}` and `bias_hh_l{k}`).
 #[derive(Debug, Clone, Copy)]
@@ -124,7 +124,6 @@ impl Lstm<'_> {
             hidden: h,
         } = trace.shape;
         let (g, bh) = (4 * h, b * h);
-        let weights = GateWeights::new(self.w_hh, self.b_hh, h);
         let mut da = vec![0.0; t * b * g];
         let mut dh = vec![0.0; bh]; // dL/dh_s through later steps (the recurrent product)
         let mut dc = vec![0.0; bh]; // dL/dc_s through later steps
@@ -169,7 +168,7 @@ impl Lstm<'_> {
                     *dc *= f; // dL/dc_{s-1} through c_s = f c_{s-1} + ...
                 }
             }
-            weights.backward(da_s, 0.0, &mut dh); // dh_{s-1} = da_s . W_hh
+            recurrent_backward(da_s, self.w_hh, h, 0.0, &mut dh); // dh_{s-1} = da_s . W_hh
         }
         da
     }

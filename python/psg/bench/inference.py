@@ -47,10 +47,10 @@ def measure(preset: str, steps: int, device: str) -> dict[str, Any]:
     rng = np.random.default_rng(0)
     x = torch.from_numpy(rng.random((batch, WINDOW, mcfg.n_inputs), dtype=np.float32)).to(device)
     y = rng.random((batch, WINDOW, mcfg.n_outputs), dtype=np.float32)
-    markers = group_slices(targets)[list(targets).index("markers")]
+    slices = group_slices(targets)
+    markers = slices[list(targets).index("markers")]
     y[:, :, markers][rng.random(y[:, :, markers].shape) < MISSING] = np.nan
     y_t = torch.from_numpy(y).to(device)
-    slices = group_slices(targets)
     runs = {v: make_model(mcfg, cfg) for v, cfg in cfgs.items()}
     times: dict[str, list[float]] = {v: [] for v in runs}
     for k in range(steps + 2):

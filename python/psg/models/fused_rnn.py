@@ -55,6 +55,26 @@ def _weight_grads(
     return dx, dgi.t() @ x.reshape(T * B, -1), dgh.t() @ h_prev, dgi.sum(0), dgh.sum(0)
 
 
+def _forward(
+    ctx: Any,
+    kernel: Any,
+    x: torch.Tensor,
+    w_ih: torch.Tensor,
+    w_hh: torch.Tensor,
+    b_ih: torch.Tensor,
+    b_hh: torch.Tensor,
+) -> torch.Tensor:
+    """One layer's forward, x (T, B, I) -> output (T, B, H): the input projection (T, B, G·H), then the
+    native loop ``kernel`` (``gru_forward`` or ``lstm_forward``), whose trace goes to ``ctx``."""
+    gi = _input_projection(x, w_ih, b_ih)
+    out, ctx.trace = kernel(gi.detach().numpy(), *_recurrent(w_hh, b_hh))
+    out = torch.from_numpy(out)
+    # Tensors are saved (not only the trace), so that autograd's version check catches a weight
+    # changed in place between forward and backward (an optimiser step), as it does for torch's modules.
+    ctx.save_for_backward(x, w_ih, w_hh, b_hh, out)
+    return out
+
+
 class FusedGRULayer(torch.autograd.Function):
     """One GRU layer, time-major: x (T, B, I) -> output (T, B, H), h_0 = 0.
 
@@ -67,14 +87,7 @@ class FusedGRULayer(torch.autograd.Function):
     def forward(
         ctx: Any, x: torch.Tensor, w_ih: torch.Tensor, w_hh: torch.Tensor, b_ih: torch.Tensor, b_hh: torch.Tensor
     ) -> torch.Tensor:
-        gi = _input_projection(x, w_ih, b_ih)  # (T, B, 3H)
-        out, trace = _native().gru_forward(gi.detach().numpy(), *_recurrent(w_hh, b_hh))
-        out = torch.from_numpy(out)  # (T, B, H)
-        ctx.trace = trace
-        # Tensors are saved (not only the trace), so that autograd's version check catches a weight
-        # changed in place between forward and backward (an optimiser step), as it does for nn.GRU.
-        ctx.save_for_backward(x, w_ih, w_hh, b_hh, out)
-        return out
+        return _forward(ctx, _native().gru_forward, x, w_ih, w_hh, b_ih, b_hh)
 
     @staticmethod
     def backward(ctx: Any, dout: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
@@ -94,12 +107,7 @@ class FusedLSTMLayer(torch.autograd.Function):
     def forward(
         ctx: Any, x: torch.Tensor, w_ih: torch.Tensor, w_hh: torch.Tensor, b_ih: torch.Tensor, b_hh: torch.Tensor
     ) -> torch.Tensor:
-        gi = _input_projection(x, w_ih, b_ih)  # (T, B, 4H)
-        out, trace = _native().lstm_forward(gi.detach().numpy(), *_recurrent(w_hh, b_hh))
-        out = torch.from_numpy(out)  # (T, B, H)
-        ctx.trace = trace
-        ctx.save_for_backward(x, w_ih, w_hh, b_hh, out)  # saved for the version check, as above
-        return out
+        return _forward(ctx, _native().lstm_forward, x, w_ih, w_hh, b_ih, b_hh)
 
     @staticmethod
     def backward(ctx: Any, dout: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
