@@ -39,6 +39,40 @@ def test_outputs_and_gradients_match_torch(
 
 
 @pytest.mark.parametrize("cell", CELLS)
+def test_frozen_weights_pass_the_same_input_gradient_and_leave_the_weights_alone(cell: str) -> None:
+    torch.manual_seed(2)
+    rnn = CELLS[cell](3, 5, 2, batch_first=True)
+    x = torch.randn(4, 6, 3, requires_grad=True)
+    _, (dx_ref, *_) = _grads(rnn, x, False)
+    with G.frozen_weights(rnn):
+        y = G.fused_sequence(rnn, x)
+    assert all(p.requires_grad for p in rnn.parameters())  # restored on leaving the block
+    (y * torch.linspace(-1, 1, y.numel()).view_as(y)).sum().backward()
+    torch.testing.assert_close(x.grad, dx_ref, rtol=1e-4, atol=1e-6)
+    assert all(p.grad is None for p in rnn.parameters())
+
+
+def test_per_step_keeps_time_major_memory_and_gives_the_layers_values() -> None:
+    torch.manual_seed(3)
+    rnn, head = torch.nn.GRU(3, 5, 2, batch_first=True), torch.nn.Linear(5, 2)
+    h = G.fused_sequence(rnn, torch.randn(4, 6, 3))  # (B, T, H), a view of (T, B, H) memory
+    assert not h.is_contiguous() and h.transpose(0, 1).is_contiguous()
+    y = G.per_step(head, h)
+    torch.testing.assert_close(y, head(h.contiguous()), rtol=1e-6, atol=1e-6)
+    assert y.shape == (4, 6, 2) and y.transpose(0, 1).is_contiguous()  # the next fused net enters without a copy
+    x = torch.randn(4, 6, 5)
+    assert G.per_step(head, x).is_contiguous()  # batch-major input: the layer as it is
+
+
+def test_frozen_weights_restores_requires_grad_after_an_error() -> None:
+    rnn = torch.nn.GRU(2, 3, batch_first=True)
+    rnn.bias_hh_l0.requires_grad_(False)  # a parameter frozen before stays frozen
+    with pytest.raises(RuntimeError, match="inside the block"), G.frozen_weights(rnn):
+        raise RuntimeError("inside the block")
+    assert [p.requires_grad for p in rnn.parameters()] == [True, True, True, False]
+
+
+@pytest.mark.parametrize("cell", CELLS)
 def test_a_non_contiguous_input_is_taken_as_is(cell: str) -> None:
     torch.manual_seed(1)
     rnn = CELLS[cell](4, 6, 1, batch_first=True)

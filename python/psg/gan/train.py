@@ -43,7 +43,7 @@ from psg.gan import checkpoint
 from psg.gan.data import DataError, WindowSet, load_windows
 from psg.gan.log import LossLog, loss_text, progress_bars
 from psg.models import MODELS, build_model
-from psg.models.fused_rnn import use_fused_rnn
+from psg.models.fused_rnn import frozen_weights, use_fused_rnn
 from psg.models.optim import fast_adam_options
 from psg.models.threads import torch_threads
 from psg.models.timegan import reconstruction_loss
@@ -386,6 +386,8 @@ class Trainer:
         * Calls of one net on different inputs are batched: s on [E^; H] and d on [H^; E^] (and on
           [H; H^; E^] in the discriminator check); each loss still averages its own part.
         * The discriminator check keeps its graph, so a discriminator step needs no second forward.
+        * A net that a step only passes a gradient through runs with :func:`frozen_weights`, so the
+          fused layers skip weight gradients that the step would discard.
         """
         mdl, parts = self.model, {}
         for _ in range(2):
@@ -399,12 +401,16 @@ class Trainer:
                 s_out = mdl.supervisor(torch.cat([e_hat, target]))  # [s(E^); s(H)]
                 h_hat = s_out[:B]
                 gs = F.mse_loss(s_out[B:, :-1], target[:, 1:])
-                y = mdl.discriminate(torch.cat([h_hat, e_hat]), None if c is None else torch.cat([c, c]))
-                g_loss, g_parts = mdl.generator_loss(y[:B], y[B:], gs, mdl.recovery(h_hat), x, c, m)
+                with frozen_weights(mdl.discriminator, mdl.recovery):  # G moves g and s only
+                    y = mdl.discriminate(torch.cat([h_hat, e_hat]), None if c is None else torch.cat([c, c]))
+                    x_hat = mdl.recovery(h_hat)
+                g_loss, g_parts = mdl.generator_loss(y[:B], y[B:], gs, x_hat, x, c, m)
             self._descend("generator", g_loss)
             with self.autocast():
                 e0 = reconstruction_loss(x_tilde, x, m)
-                e = e0 + 0.1 * mdl.supervised_mse(h)  # s has just moved: GS with the new supervisor
+                with frozen_weights(mdl.supervisor):  # E moves e and r only
+                    gs_new = mdl.supervised_mse(h)  # s has just moved: GS with the new supervisor
+                e = e0 + 0.1 * gs_new
             self._descend("embedder", e)
             parts.update({k: v.detach() for k, v in g_parts.items()})
             parts.update({"e": e.detach(), "e0": e0.detach()})

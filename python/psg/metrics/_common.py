@@ -8,7 +8,7 @@ from typing import Iterator
 import numpy as np
 import torch
 
-from psg.models.fused_rnn import FusedRecurrent
+from psg.models.fused_rnn import FusedRecurrent, per_step
 from psg.models.threads import torch_threads
 
 
@@ -50,4 +50,4 @@ class GRUHead(FusedRecurrent):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         out = self.run_rnn(x)  # (B, T, hidden), fused on the CPU (psg.models.fused_rnn)
-        return self.head(out if self.sequence else out[:, -1])  # (B, T, out) or (B, out)
+        return per_step(self.head, out) if self.sequence else self.head(out[:, -1])  # (B, T, out) or (B, out)

@@ -15,7 +15,9 @@ source tree on a GPU box has none: there the module itself runs, with the same r
 
 from __future__ import annotations
 
+import contextlib
 import functools
+from collections.abc import Iterator
 from types import ModuleType
 from typing import Any
 
@@ -45,14 +47,29 @@ def _recurrent(w_hh: torch.Tensor, b_hh: torch.Tensor) -> tuple[Any, Any]:
 
 
 def _weight_grads(
-    dgi: torch.Tensor, dgh: torch.Tensor, x: torch.Tensor, w_ih: torch.Tensor, out: torch.Tensor, needs_dx: bool
+    dgi: torch.Tensor,
+    dgh: torch.Tensor,
+    x: torch.Tensor,
+    w_ih: torch.Tensor,
+    out: torch.Tensor,
+    needs: tuple[bool, ...],
 ) -> tuple[torch.Tensor | None, ...]:
     """(dx, dW_ih, dW_hh, db_ih, db_hh) from the gate gradients dgi, dgh (T·B, G·H) of the input and
-    recurrent parts; h_prev is the output (T, B, H) one step back (h_0 = 0)."""
+    recurrent parts, each only where ``needs`` (the Function's ``needs_input_grad``) asks for it: a net
+    whose weights a step does not move (:func:`frozen_weights`) skips the weight products."""
     T, B, H = out.shape
-    h_prev = torch.cat([out.new_zeros(1, B, H), out[:-1]]).view(T * B, H)
-    dx = (dgi @ w_ih).view_as(x) if needs_dx else None
-    return dx, dgi.t() @ x.reshape(T * B, -1), dgh.t() @ h_prev, dgi.sum(0), dgh.sum(0)
+    dx = (dgi @ w_ih).view_as(x) if needs[0] else None
+    dw_ih = dgi.t() @ x.reshape(T * B, -1) if needs[1] else None
+    # h_prev of step t is the output of step t - 1, and h_0 = 0: step 0 adds nothing to dW_hh.
+    dw_hh = dgh[B:].t() @ out[:-1].reshape((T - 1) * B, H) if needs[2] else None
+    db_ih = dgi.sum(0) if needs[3] else None
+    if not needs[4]:
+        db_hh = None
+    elif dgh is dgi and db_ih is not None:  # LSTM: one gate gradient for both biases; own tensors
+        db_hh = db_ih.clone()
+    else:
+        db_hh = dgh.sum(0)
+    return dx, dw_ih, dw_hh, db_ih, db_hh
 
 
 def _forward(
@@ -96,7 +113,7 @@ class FusedGRULayer(torch.autograd.Function):
         dgi, dgh = _native().gru_backward(*_recurrent(w_hh, b_hh), ctx.trace, dout.detach().contiguous().numpy())
         dgi = torch.from_numpy(dgi).view(T * B, 3 * H)  # dL/d(W_ih x + b_ih)
         dgh = torch.from_numpy(dgh).view(T * B, 3 * H)  # dL/d(W_hh h_prev + b_hh)
-        return _weight_grads(dgi, dgh, x, w_ih, out, ctx.needs_input_grad[0])
+        return _weight_grads(dgi, dgh, x, w_ih, out, ctx.needs_input_grad)
 
 
 class FusedLSTMLayer(torch.autograd.Function):
@@ -115,7 +132,7 @@ class FusedLSTMLayer(torch.autograd.Function):
         T, B, H = out.shape
         da = _native().lstm_backward(*_recurrent(w_hh, b_hh), ctx.trace, dout.detach().contiguous().numpy())
         da = torch.from_numpy(da).view(T * B, 4 * H)  # dL/d(gates): the input and recurrent sides alike
-        return _weight_grads(da, da, x, w_ih, out, ctx.needs_input_grad[0])
+        return _weight_grads(da, da, x, w_ih, out, ctx.needs_input_grad)
 
 
 _LAYERS: dict[type, type[torch.autograd.Function]] = {nn.GRU: FusedGRULayer, nn.LSTM: FusedLSTMLayer}
@@ -137,13 +154,29 @@ def fused_applies(rnn: nn.Module, x: torch.Tensor) -> bool:
 
 
 def fused_sequence(rnn: nn.GRU | nn.LSTM, x: torch.Tensor) -> torch.Tensor:
-    """The output sequence of ``rnn(x)[0]`` (B, T, H) with every layer fused; zero initial state."""
+    """The output sequence of ``rnn(x)[0]`` (B, T, H) with every layer fused; zero initial state.
+
+    The result is a transposed view of time-major memory, not a copy: :func:`per_step` applies a
+    per-step layer to it without one, and an input in that order (the output of another fused net)
+    enters without one.
+    """
     layer = _LAYERS[type(rnn)]
-    h = x.transpose(0, 1).contiguous()  # (T, B, I): the layers work time-major
+    h = x.transpose(0, 1).contiguous()  # (T, B, I): the layers work time-major (no copy if x is a view)
     for k in range(rnn.num_layers):
         w = [getattr(rnn, f"{name}_l{k}") for name in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")]
         h = layer.apply(h, *w)  # (T, B, I or H) -> (T, B, H)
-    return h.transpose(0, 1).contiguous()  # (B, T, H)
+    return h.transpose(0, 1)  # (B, T, H), a view
+
+
+def per_step(layer: nn.Module, h: torch.Tensor) -> torch.Tensor:
+    """``layer(h)`` for a layer that acts on each step alone (a Linear), h (B, T, H) -> (B, T, O).
+
+    An h that is a view of time-major memory (:func:`fused_sequence`) is fed time-major and the result
+    is a view in the same order: ``layer(h)`` itself would first copy h into batch-major order.
+    """
+    if h.dim() == 3 and not h.is_contiguous() and h.transpose(0, 1).is_contiguous():
+        return layer(h.transpose(0, 1)).transpose(0, 1)
+    return layer(h)
 
 
 class FusedRecurrent(nn.Module):
@@ -155,10 +188,30 @@ class FusedRecurrent(nn.Module):
     fused: bool = True
 
     def run_rnn(self, x: torch.Tensor) -> torch.Tensor:
-        """``self.rnn(x)[0]``: (B, T, I) -> (B, T, hidden), from a zero initial state."""
+        """``self.rnn(x)[0]``: (B, T, I) -> (B, T, hidden), from a zero initial state; fused, a view of
+        time-major memory (apply per-step layers with :func:`per_step`)."""
         if self.fused and fused_applies(self.rnn, x):
             return fused_sequence(self.rnn, x)
         return self.rnn(x)[0]
+
+
+@contextlib.contextmanager
+def frozen_weights(*modules: nn.Module) -> Iterator[None]:
+    """Record the forward passes inside the block without the modules' parameters in the graph.
+
+    For a step that moves other nets' weights and only passes a gradient *through* these modules (the
+    generator step through the discriminator, for example): ``backward(inputs=...)`` would discard
+    their weight gradients, but a custom autograd Function (the fused layers) still computes them;
+    frozen, it skips those products. The gradient reaching the inputs is unchanged.
+    """
+    params = [p for m in modules for p in m.parameters() if p.requires_grad]
+    for p in params:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in params:
+            p.requires_grad_(True)
 
 
 def use_fused_rnn(model: nn.Module, enabled: bool) -> None:

@@ -15,7 +15,7 @@ from typing import Any, Mapping
 import torch
 import torch.nn as nn
 
-from psg.models.fused_rnn import FusedRecurrent
+from psg.models.fused_rnn import FusedRecurrent, per_step
 from psg.models.nets import CELLS
 
 
@@ -99,10 +99,10 @@ class InferenceModel(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if self.cfg.separate_models:
-            outs = [self.heads[g](self.bodies[g](x)) for g in self.cfg.targets]  # each (B, T, O_g)
+            outs = [per_step(self.heads[g], self.bodies[g](x)) for g in self.cfg.targets]  # each (B, T, O_g)
         else:
             h = self.body(x)  # (B, T, hidden)
-            outs = [self.heads[g](h) for g in self.cfg.targets]
+            outs = [per_step(self.heads[g], h) for g in self.cfg.targets]
         return torch.cat(outs, dim=-1)  # (B, T, sum O_g)
 
     def split(self, y: torch.Tensor) -> dict[str, torch.Tensor]:

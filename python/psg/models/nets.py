@@ -18,7 +18,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from psg.models.fused_rnn import FusedRecurrent
+from psg.models.fused_rnn import FusedRecurrent, per_step
 
 CELLS = ("gru", "lstm")
 
@@ -41,7 +41,7 @@ class RecurrentNet(FusedRecurrent):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h = self.run_rnn(x)  # (B, T, I) -> (B, T, hidden)
-        y = self.head(h)  # (B, T, O)
+        y = per_step(self.head, h)  # (B, T, O); fused, still time-major in memory
         return torch.sigmoid(y) if self.sigmoid else y
 
 
