@@ -1,4 +1,5 @@
-"""``psg.bench gan_quality --set``: preset overrides for quality sweeps, checked before any training."""
+"""``psg.bench gan_quality``: ``--set`` preset overrides for quality sweeps, checked before any training, and
+``--score-only``, which scores a trained run again without training it."""
 
 from __future__ import annotations
 
@@ -36,3 +37,20 @@ def test_a_run_with_overrides_records_them(tmp_path: Path, capsys: pytest.Captur
     assert config["batch_size"] == 8 and config["model_args"]["hidden"] == 4
     with pytest.raises(SystemExit):
         main([*args[:-3], "--set", "nope=1"])
+
+
+def test_score_only_scores_the_run_again_without_training(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["--data", "sines", "--model", "timegan", "--preset", "tiny", "--budget-minutes", "0.01", "--snapshots"]
+    args += ["--runs", "1", "--disc-iterations", "1", "--pred-iterations", "1", "--out", str(tmp_path / "gq")]
+    with pytest.raises(SystemExit):  # nothing trained there yet: refused before any work
+        main([*args, "--score-only"])
+    assert "no finished training" in capsys.readouterr().err
+    assert main([*args, "--json"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    best = tmp_path / "gq" / "run" / "checkpoints" / "best.pt"
+    written = best.stat().st_mtime_ns
+    assert main([*args, "--score-only", "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert best.stat().st_mtime_ns == written  # the checkpoint was not trained or written again
+    assert again["steps"] == first["steps"] and again["best_step"] == first["best_step"]
+    assert again["discriminative"]["mean"] == first["discriminative"]["mean"]  # same checkpoint, same seed

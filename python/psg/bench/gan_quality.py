@@ -109,6 +109,11 @@ def main(argv: list[str] | None = None) -> int:
         metavar="KEY=VALUE",
         help="override a preset field (batch_size=128, lr=2e-3) or a model field (model.num_layers=2); repeatable",
     )
+    p.add_argument(
+        "--score-only",
+        action="store_true",
+        help="do not train: score OUT/run as an earlier call trained it (after scoring failed or was stopped)",
+    )
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
     try:
@@ -122,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     real = load_windows(a.data, seq_len, seed=a.seed)  # complete windows: the metrics take no gaps
     train_data = load_windows(a.data, seq_len, seed=a.seed, keep_gaps=True)
     run_dir = out / "run"
-    shutil.rmtree(run_dir, ignore_errors=True)
+    if a.score_only and not (run_dir / "summary.json").is_file():
+        p.error(f"--score-only: {run_dir} holds no finished training (no summary.json)")
     snaps = sorted(m for m in a.snapshots if m < a.budget_minutes)
     settings: dict[str, Any] = dict(
         data=a.data,
@@ -136,9 +142,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     cfg = make_config(a.model, a.preset, **{**settings, **overrides})  # --set wins
     t0 = time.perf_counter()
-    train(cfg, data=train_data, progress=False)
-    train_s = time.perf_counter() - t0
+    if not a.score_only:
+        shutil.rmtree(run_dir, ignore_errors=True)
+        train(cfg, data=train_data, progress=False)
     summary = json.loads((run_dir / "summary.json").read_text())
+    train_s = summary["elapsed_s"] if a.score_only else time.perf_counter() - t0
     final = score(run_dir, real, a.runs, a)
     snapshots = []
     for m in snaps:
@@ -171,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         "budget_minutes": a.budget_minutes,
         "preset": a.preset,
         "overrides": overrides,
-        "wall_s": time.perf_counter() - t0,
+        "wall_s": time.perf_counter() - t0 + (train_s if a.score_only else 0.0),
         "train_s": train_s,
         "threads": a.threads,
         "steps": summary["steps"],
