@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     out = a.out or Path("runs") / "gan_quality" / f"{name}-{a.model}-{a.budget_minutes:g}"
     seq_len = overrides.get("seq_len", PRESETS[a.preset].get("seq_len", 24))
     real = load_windows(a.data, seq_len, seed=a.seed)  # complete windows: the metrics take no gaps
-    train_data = load_windows(a.data, seq_len, seed=a.seed, keep_gaps=True)
+    train_data = None if a.score_only else load_windows(a.data, seq_len, seed=a.seed, keep_gaps=True)
     run_dir = out / "run"
     if a.score_only and not (run_dir / "summary.json").is_file():
         p.error(f"--score-only: {run_dir} holds no finished training (no summary.json)")
@@ -142,11 +142,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     cfg = make_config(a.model, a.preset, **{**settings, **overrides})  # --set wins
     t0 = time.perf_counter()
-    if not a.score_only:
+    if train_data is not None:
         shutil.rmtree(run_dir, ignore_errors=True)
         train(cfg, data=train_data, progress=False)
     summary = json.loads((run_dir / "summary.json").read_text())
     train_s = summary["elapsed_s"] if a.score_only else time.perf_counter() - t0
+    scoring_t0 = time.perf_counter()
     final = score(run_dir, real, a.runs, a)
     snapshots = []
     for m in snaps:
@@ -179,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         "budget_minutes": a.budget_minutes,
         "preset": a.preset,
         "overrides": overrides,
-        "wall_s": time.perf_counter() - t0 + (train_s if a.score_only else 0.0),
+        "wall_s": train_s + time.perf_counter() - scoring_t0,
         "train_s": train_s,
         "threads": a.threads,
         "steps": summary["steps"],

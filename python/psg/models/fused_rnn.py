@@ -63,12 +63,7 @@ def _weight_grads(
     # h_prev of step t is the output of step t - 1, and h_0 = 0: step 0 adds nothing to dW_hh.
     dw_hh = dgh[B:].t() @ out[:-1].reshape((T - 1) * B, H) if needs[2] else None
     db_ih = dgi.sum(0) if needs[3] else None
-    if not needs[4]:
-        db_hh = None
-    elif dgh is dgi and db_ih is not None:  # LSTM: one gate gradient for both biases; own tensors
-        db_hh = db_ih.clone()
-    else:
-        db_hh = dgh.sum(0)
+    db_hh = dgh.sum(0) if needs[4] else None
     return dx, dw_ih, dw_hh, db_ih, db_hh
 
 
