@@ -11,6 +11,7 @@ import pytest
 
 from psg.collect.actuation import OscillatoryPattern, RandomPattern, make_pattern
 from psg.collect.mapping import SAMPLER_AFTER_OVERRUN, SAMPLER_STALE_SOURCE_BASE, RowMapper, gripper_sources
+from psg.collect.session import episode_counters, sampler_counters
 from psg.dataset.features import FEATURE_NAMES, GRIPPER
 from psg.dataset.schema import FLAG_MISSING, FLAG_OVERRUN, FLAG_TICK_DROPPED, source_stale_flag
 
@@ -96,6 +97,17 @@ def test_mapping_fills_skipped_ticks_and_blanks_stale_sources():
     assert (q["flags"] & FLAG_MISSING).all()
     f2, q2 = m.map(_batch([14, 15], cols))  # a repeated tick is never recorded twice
     assert q2["frame_index"].tolist() == [5]
+
+
+def test_a_row_the_sampler_dropped_counts_once_in_drops():
+    # 5 rows dropped (buffer full) and 1 tick overrun: the mapper fills 6 placeholder rows for them.
+    base = sampler_counters({"dropped_rows": 2, "overruns": 0, "sources": {"psoc": {"gaps": 1}}})
+    now = sampler_counters(
+        {"dropped_rows": 7, "overruns": 1, "sources": {"psoc": {"gaps": 3}, "loadcell": {"gaps": 1}}}
+    )
+    c = episode_counters(base, now, placeholders=6)
+    assert c["drops"] == 6 + 3  # each lost row once, plus the frames the sources lost
+    assert (c["placeholder_rows"], c["sampler_dropped_rows"], c["overruns"]) == (6, 5, 1)
 
 
 def _cli(*args, cwd=None):

@@ -82,6 +82,27 @@ def sampler_counters(stats: Mapping[str, Any]) -> dict[str, float]:
     }
 
 
+def episode_counters(base: Mapping[str, float], now: Mapping[str, float], placeholders: int) -> dict[str, int]:
+    """An episode's counters from the sampler's at its start (``base``) and now, and its placeholder rows.
+
+    A row the sampler dropped (its buffer was full) or never took (an overrun) leaves its tick out of
+    the batch, and the mapper fills that tick with a placeholder row: the placeholders already count
+    every lost row once. ``drops`` adds the frames the sources lost (``gaps``), which lose no row.
+    """
+    d = {k: int(now[k] - base[k]) for k in base if k != "p99_ms"}
+    return {
+        "drops": placeholders + d["gaps"],
+        "overruns": d["overruns"],
+        "crc_errors": d["crc_errors"],
+        "malformed_frames": d["malformed"],
+        "duplicate_frames": d["duplicates"],  # arrived twice: neither data nor drops
+        "reordered_frames": d["reordered"],  # arrived late: stale, not drops
+        "disconnects": d["disconnects"],
+        "placeholder_rows": placeholders,
+        "sampler_dropped_rows": d["dropped_rows"],  # of the placeholders: the host read too slowly
+    }
+
+
 DEVICE_VENTS = ("watchdog", "overpressure")  # vents the board decided itself (a FAULT), not the host
 
 
@@ -198,19 +219,9 @@ class EpisodeLoop:
             now = sampler_counters(self.sampler.stats())
         except Exception:  # a dead link must not stop the save
             now = dict(base)
-        d = {k: now[k] - base[k] for k in base if k != "p99_ms"}
-        elapsed = (
-            self._last_ts
-        )  # of the newest recorded row on the sampler clock: wall time, or rig time in virtual time
-        out = {
-            "drops": int(placeholders + d["dropped_rows"] + d["gaps"]),
-            "overruns": int(d["overruns"]),
-            "crc_errors": int(d["crc_errors"]),
-            "malformed_frames": int(d["malformed"]),
-            "duplicate_frames": int(d["duplicates"]),  # arrived twice: neither data nor drops
-            "reordered_frames": int(d["reordered"]),  # arrived late: stale, not drops
-            "disconnects": int(d["disconnects"]),
-            "placeholder_rows": int(placeholders),
+        elapsed = self._last_ts  # of the newest recorded row on the sampler clock: wall time, or rig time
+        out: dict[str, Any] = {
+            **episode_counters(base, now, placeholders),
             "jitter_p99_ms": now["p99_ms"],
             "rate_hz_achieved": (rows - 1) / elapsed if elapsed > 0 and rows > 1 else None,
         }
