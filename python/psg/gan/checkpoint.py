@@ -7,6 +7,7 @@ A checkpoint is one ``torch.save`` file holding only tensors and plain Python va
     step            optimiser steps done so far (the global step counter of the run)
     config          the resolved run config (dict; model config under "model")
     model           state_dict of the model
+    ema             {state_dict key: averaged weight} of the sampling nets ({} without ``ema_decay``); samples use it
     optimizers      {name: optimizer state_dict}
     rng             {"torch": ByteTensor, "batch": ByteTensor, "numpy": dict, "python": tuple}
     scaler          MinMaxScaler.state_dict()
@@ -89,6 +90,7 @@ def save(
     batch_generator: torch.Generator | None = None,
     rng: dict[str, Any] | None = None,
     train_state: dict[str, Any] | None = None,
+    ema: dict[str, torch.Tensor] | None = None,
 ) -> Path:
     """Write a checkpoint atomically (temporary file, then rename) and return its path.
 
@@ -105,6 +107,7 @@ def save(
         "step": int(step),
         "config": config,
         "model": model if isinstance(model, dict) else model.state_dict(),
+        "ema": ema or {},
         "optimizers": {k: o if isinstance(o, dict) else o.state_dict() for k, o in optimizers.items()},
         "rng": rng,
         "scaler": scaler,

@@ -83,7 +83,7 @@ def load_run(run_dir: Path | str, device: str = "cpu") -> TrainedGenerator:
     model_cls, cfg_cls, _ = MODELS[cfg["model"]]
     known = {f.name for f in fields(cfg_cls)}
     model = model_cls(cfg_cls(**{k: v for k, v in cfg["model_config"].items() if k in known}))
-    model.load_state_dict(payload["model"])
+    model.load_state_dict({**payload["model"], **payload.get("ema", {})})  # averaged weights where training kept them
     model.to(device).eval()
     return TrainedGenerator(model, MinMaxScaler.from_state_dict(payload["scaler"]), payload["data"], cfg)
 

@@ -13,7 +13,9 @@ Stopping at quality (all optional, on in the ``cpu`` preset): a ``holdout`` frac
 kept out of training; the embedding and supervised phases end when their loss on it plateaus
 (``early_stop``); the joint phase scores the generator every ``quality_every`` steps against the held-out
 windows (:func:`quality_score`) and keeps the best model in ``checkpoints/best.pt``;
-``budget_minutes`` bounds the wall time (split across the phases, see :class:`Budget`).
+``budget_minutes`` bounds the wall time (split across the phases, see :class:`Budget`). With ``ema_decay``
+(on in the ``cpu`` preset) the quality score, best.pt and the samples use an average of the generator's
+recent weights (:mod:`psg.gan.ema`); training itself is unchanged.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from psg import PsgError
 from psg.dataset import MinMaxScaler
 from psg.gan import checkpoint
 from psg.gan.data import DataError, WindowSet, load_windows
+from psg.gan.ema import WeightAverage
 from psg.gan.log import LossLog, loss_text, progress_bars
 from psg.models import MODELS, build_model
 from psg.models.fused_rnn import frozen_weights, use_fused_rnn
@@ -65,6 +68,7 @@ class TrainConfig:
     betas: tuple[float, float] = (0.9, 0.999)  # Adam betas
     eps: float = 1e-8  # Adam epsilon
     d_threshold: float = 0.15  # the discriminator is stepped only when its loss exceeds this
+    ema_decay: float = 0.0  # joint phase: average g, s, r weights with this decay for scores and samples (0 = off)
     seed: int = 0  # seeds weights, data shuffling, batches and noise (process r uses seed + r for batches)
     device: str = "cpu"  # "cpu" or "cuda" (under torchrun each process takes cuda:LOCAL_RANK)
     checkpoint_every: int = 1000  # steps between checkpoints; 0 = only at the end
@@ -109,6 +113,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         val_every=50,
         patience=6,
         quality_every=100,
+        ema_decay=0.999,
         checkpoint_every=0,
         log_every=50,
         model_args=dict(hidden=24, num_layers=3, d_model=64, n_blocks=2, n_heads=4, d_ff=128),
@@ -255,6 +260,7 @@ class Trainer:
             for name, params in self.model.param_groups().items()
         }
         self.opt_params = {name: [p for g in o.param_groups for p in g["params"]] for name, o in self.opts.items()}
+        self.ema = WeightAverage(self.model, cfg.ema_decay) if cfg.ema_decay else None  # psg.gan.ema
         self._lr: float | None = None  # the rate the optimisers hold now (None: not set yet, or as loaded)
         self.batches = torch.Generator().manual_seed(cfg.seed + 7919 * self.rank)  # batches and noise
         self.pin = self.device.type == "cuda"  # noise is drawn on the host (same stream as the CPU) and copied async
@@ -447,6 +453,8 @@ class Trainer:
             parts = self.joint_iteration_fast()
         else:
             parts = self.joint_iteration()
+        if phase == "joint" and self.ema is not None:
+            self.ema.update(it)
         self.steps_done += 1
         return phase, it, parts
 
@@ -471,6 +479,7 @@ class Trainer:
         """:func:`quality_score` of (up to 1000) samples against the complete held-out windows.
 
         Samples use their own seeded generator, so scoring never changes the training's random stream.
+        With ``ema_decay`` they come from the averaged weights, as best.pt's samples will.
         """
         x, m, c = self.val
         if m is not None:
@@ -479,7 +488,8 @@ class Trainer:
         x, c = x[:1000], None if c is None else c[:1000]
         if len(x) < 2:
             return math.nan
-        synthetic = self.model.sample(len(x), c, generator=torch.Generator().manual_seed(self.cfg.seed + 1))
+        with self.ema.applied() if self.ema is not None else contextlib.nullcontext():
+            synthetic = self.model.sample(len(x), c, generator=torch.Generator().manual_seed(self.cfg.seed + 1))
         return quality_score(x.cpu().numpy(), synthetic.float().cpu().numpy())
 
     # --- persistence --------------------------------------------------------------------------
@@ -507,6 +517,7 @@ class Trainer:
                 step=self.steps_done,
                 config=self.resolved_config(),
                 model=self.model.state_dict(),
+                ema={} if self.ema is None else self.ema.state_dict(),
                 optimizers={k: o.state_dict() for k, o in self.opts.items()},
                 rng=checkpoint.rng_state(self.batches),
                 scaler=self.scaler.state_dict(),
@@ -540,6 +551,8 @@ class Trainer:
 
     def restore(self, payload: dict[str, Any]) -> None:
         self.model.load_state_dict(payload["model"])
+        if self.ema is not None:
+            self.ema.load_state_dict(payload.get("ema") or {})  # none yet: it starts again at the next joint step
         for name, opt in self.opts.items():
             opt.load_state_dict(payload["optimizers"][name])
         self._lr = None  # the loaded groups carry the saved rate; the next step sets its phase's
@@ -865,6 +878,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seq-len", type=int)
     p.add_argument("--lr", type=float)
     p.add_argument("--joint-lr", type=float, help="learning rate of the joint phase alone (default: --lr)")
+    p.add_argument(
+        "--ema-decay",
+        type=float,
+        help="sample from an average of the generator's weights with this decay (0: off; psg.gan.ema)",
+    )
     p.add_argument("--cell", choices=("gru", "lstm"), help="recurrent cell (default gru)")
     p.add_argument("--label-key", help="CTTGAN: episode meta key or CSV column with the class (e.g. behaviour)")
     p.add_argument("--device", help="cpu or cuda")
@@ -892,6 +910,7 @@ def main(argv: list[str] | None = None) -> int:
                 seq_len=a.seq_len,
                 lr=a.lr,
                 joint_lr=a.joint_lr,
+                ema_decay=a.ema_decay,
                 label_key=a.label_key,
                 device=a.device,
                 seed=a.seed,
