@@ -72,6 +72,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     # 1.5-minute wall-time budget (24-step windows, TimeGAN's length) and is sampled from its best checkpoint: with
     # the trainings side by side that keeps A near 20 minutes on 2 cores (2 minutes took 22.9 minutes with the
     # fused kernels; the work is 45 CPU minutes, of which the GANs are 12 and the inference trainings 31).
+    # The GANs sample their own weights, not the `cpu` preset's weight average: at 1.5 minutes the average
+    # made the synthetic windows worse (Synthetic 27.7 against 17.9 % force NRMSE, docs/experiments.md).
     "quick": dict(
         window=24,
         train_samples=9000,
@@ -93,8 +95,8 @@ PRESETS: dict[str, dict[str, Any]] = {
             grad_clip=0.0,
             patience=8,
         ),
-        gan=dict(preset="cpu", budget_minutes=1.5, log_every=50, checkpoint_every=0),
-        timegan=dict(preset="cpu", budget_minutes=1.5, log_every=50, checkpoint_every=0),
+        gan=dict(preset="cpu", budget_minutes=1.5, ema_decay=0.0, log_every=50, checkpoint_every=0),
+        timegan=dict(preset="cpu", budget_minutes=1.5, ema_decay=0.0, log_every=50, checkpoint_every=0),
         predictive_epochs=10,
         predictive_iterations=200,
         tsne_points=300,
