@@ -33,9 +33,9 @@ class WeightAverage:
         if not 0.0 < decay < 1.0:
             raise ValueError(f"EMA decay must lie in (0, 1), got {decay}")
         self.decay = decay
-        self.names = [n for n, _ in model.named_parameters() if n.split(".", 1)[0] in SAMPLING_NETS]
-        named = dict(model.named_parameters())
-        self.params = [named[n] for n in self.names]
+        averaged = [(n, p) for n, p in model.named_parameters() if n.split(".", 1)[0] in SAMPLING_NETS]
+        self.names = [n for n, _ in averaged]
+        self.params = [p for _, p in averaged]
         self.shadow: list[torch.Tensor] | None = None  # None until the first update (the joint phase)
 
     @torch.no_grad()
@@ -58,12 +58,12 @@ class WeightAverage:
             return
         with torch.no_grad():
             own = [p.detach().clone() for p in self.params]
-            torch._foreach_copy_([p.data for p in self.params], self.shadow)
+            torch._foreach_copy_(self.params, self.shadow)
         try:
             yield
         finally:
             with torch.no_grad():
-                torch._foreach_copy_([p.data for p in self.params], own)
+                torch._foreach_copy_(self.params, own)
 
     def state_dict(self) -> dict[str, torch.Tensor]:
         """{model state_dict key: shadow tensor}; empty before the first update."""
