@@ -45,13 +45,22 @@ def test_row_flags_are_distinct_bits_below_the_source_bits() -> None:
 def test_the_vent_bit_python_reads_is_the_one_the_sampler_sets() -> None:
     from psg.collect.mapping import SAMPLER_VENTED
 
-    sampler = native.virtual_sampler(np.full((40, 3), 0.3), loadcell=False, mocap=False)
+    # A schedule far longer than the test reads: virtual time runs fast, and a short one
+    # can end (and the sampler stop) before vent() is called.
+    sampler = native.virtual_sampler(np.full((1_000_000, 3), 0.3), loadcell=False, mocap=False)
     with sampler:
-        sampler.read(timeout=5.0)
+        before: list[int] = []
+        while len(before) < 100_000 and not (before and not before[-1] & SAMPLER_VENTED):
+            batch = sampler.read(timeout=5.0)["flags"].tolist()
+            assert batch, "the virtual sampler stopped producing rows"
+            before.extend(batch)  # tick 0 is read vented; the schedule's duties follow
         sampler.vent()
-        flags = []
-        while sampler.running:
-            flags.extend(sampler.read(timeout=1.0)["flags"].tolist())
+        flags: list[int] = []
+        while len(flags) < 100_000 and not (flags and flags[-1] & SAMPLER_VENTED):
+            batch = sampler.read(timeout=5.0)["flags"].tolist()
+            assert batch, "the virtual sampler stopped producing rows"
+            flags.extend(batch)
+    assert before and not before[-1] & SAMPLER_VENTED, "rows under the schedule do not carry the bit"
     assert flags and flags[-1] & SAMPLER_VENTED, "rows after vent() carry the vented bit"
 
 
