@@ -122,3 +122,28 @@ def test_a_holdout_that_leaves_nothing_to_train_on_is_refused() -> None:
     data.windows = data.windows[:3]
     with pytest.raises(ValueError, match="too few"):
         T.Trainer(T.make_config("timegan", "tiny", data="memory", out="", holdout=0.9), data)
+
+
+def test_the_joint_lr_falls_linearly_over_the_last_share_of_its_iterations() -> None:
+    cfg = T.make_config("timegan", "tiny", data="sines", iterations=10, lr=1e-3, joint_lr_decay=0.5)
+    tr = T.Trainer(cfg, load_windows("sines", 8))
+    seen: dict[str, list[float]] = {"embedding": [], "supervised": [], "joint": []}
+    while not tr.finished:
+        phase, _, _ = tr.step()
+        seen[phase].append(tr.opts["generator"].param_groups[0]["lr"])
+    assert seen["embedding"] == seen["supervised"] == [1e-3] * 10, "only the joint phase decays"
+    # Iteration i has done i/10 of the phase; the last half falls from 1 to 0.2 of the rate.
+    np.testing.assert_allclose(seen["joint"], 1e-3 * np.array([1, 1, 1, 1, 1, 1, 0.8, 0.6, 0.4, 0.2]), rtol=1e-12)
+
+
+def test_with_a_budget_the_joint_lr_follows_the_clock(tmp_path: Path) -> None:
+    cfg = T.make_config(
+        "timegan", "tiny", data="sines", out=str(tmp_path / "c"), iterations=10**7, budget_minutes=0.05,
+        joint_lr_decay=1.0, quality_every=20, checkpoint_every=0, log_every=50,
+    )  # fmt: skip
+    tr = T.Trainer(cfg, load_windows("sines", 8))
+    (tmp_path / "c").mkdir()
+    T.run(tr, tmp_path / "c", progress=False)
+    assert tr.state["stopped"][2] == "budget" and tr.joint_clock > 0
+    # 10**7 iterations would leave the rate at 1.0 of itself; the clock took it most of the way to 0.
+    assert 0 <= tr.opts["generator"].param_groups[0]["lr"] <= 0.5e-3

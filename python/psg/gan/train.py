@@ -65,6 +65,7 @@ class TrainConfig:
     iterations: int = 50_000  # iterations of *each* of the three phases
     lr: float = 1e-3  # Adam learning rate of all five optimisers
     joint_lr: float = 0.0  # Adam learning rate in the joint phase (0 = lr; the autoencoder phases keep lr)
+    joint_lr_decay: float = 0.0  # joint lr falls linearly to 0 over this last share of the phase (0 = constant)
     betas: tuple[float, float] = (0.9, 0.999)  # Adam betas
     eps: float = 1e-8  # Adam epsilon
     d_threshold: float = 0.15  # the discriminator is stepped only when its loss exceeds this
@@ -262,6 +263,7 @@ class Trainer:
         self.opt_params = {name: [p for g in o.param_groups for p in g["params"]] for name, o in self.opts.items()}
         self.ema = WeightAverage(self.model, cfg.ema_decay) if cfg.ema_decay else None  # psg.gan.ema
         self._lr: float | None = None  # the rate the optimisers hold now (None: not set yet, or as loaded)
+        self.joint_clock = 0.0  # share of the joint phase's budget time used (run() sets it; 0 without a budget)
         self.batches = torch.Generator().manual_seed(cfg.seed + 7919 * self.rank)  # batches and noise
         self.pin = self.device.type == "cuda"  # noise is drawn on the host (same stream as the CPU) and copied async
         self.steps_done = 0
@@ -436,7 +438,7 @@ class Trainer:
 
     def step(self) -> tuple[str, int, dict[str, Any]]:
         phase, it = self.where(self.steps_done)
-        self._set_lr(self.cfg.joint_lr if phase == "joint" and self.cfg.joint_lr > 0 else self.cfg.lr)
+        self._set_lr(self.phase_lr(phase, it))
         if phase == "embedding":
             parts = self.update("embedding", *self.batch())
         elif phase == "supervised" and self.cfg.fast_step and self.world == 1:
@@ -457,6 +459,18 @@ class Trainer:
             self.ema.update(it)
         self.steps_done += 1
         return phase, it, parts
+
+    def phase_lr(self, phase: str, it: int) -> float:
+        """The learning rate of iteration ``it`` of ``phase``: the joint phase's falls linearly to 0 over
+        its last ``joint_lr_decay`` share, of budget time or of iterations, whichever ends the phase first."""
+        cfg = self.cfg
+        if phase != "joint":
+            return cfg.lr
+        lr = cfg.joint_lr if cfg.joint_lr > 0 else cfg.lr
+        if cfg.joint_lr_decay <= 0:
+            return lr
+        done = max(self.joint_clock, it / cfg.iterations)
+        return lr * min(1.0, max(0.0, 1.0 - done) / cfg.joint_lr_decay)
 
     def _set_lr(self, lr: float) -> None:
         """Give every optimiser this learning rate (a phase's); a no-op when they hold it already."""
@@ -610,6 +624,9 @@ def run(
         tm["setup"] += time.perf_counter() - t0  # data loading, model building, logs (counted in the budget)
         while not trainer.finished and trainer.steps_done < end:
             t_step = time.perf_counter()
+            if budget.total > 0 and trainer.where(trainer.steps_done)[0] == "joint":  # for joint_lr_decay
+                t_joint = st["phase_start_s"][2]
+                trainer.joint_clock = (now() - t_joint) / max(budget.total - t_joint, 1e-9)
             phase, it, parts = timed(trainer.where(trainer.steps_done)[0], trainer.step)
             longest = max(longest, time.perf_counter() - t_step)
             p, s = PHASES.index(phase), trainer.steps_done
@@ -879,6 +896,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lr", type=float)
     p.add_argument("--joint-lr", type=float, help="learning rate of the joint phase alone (default: --lr)")
     p.add_argument(
+        "--joint-lr-decay",
+        type=float,
+        help="the joint lr falls linearly to 0 over this last share of the joint phase's time (0: constant)",
+    )
+    p.add_argument(
         "--ema-decay",
         type=float,
         help="sample from an average of the generator's weights with this decay (0: off; psg.gan.ema)",
@@ -911,6 +933,7 @@ def main(argv: list[str] | None = None) -> int:
                 lr=a.lr,
                 joint_lr=a.joint_lr,
                 ema_decay=a.ema_decay,
+                joint_lr_decay=a.joint_lr_decay,
                 label_key=a.label_key,
                 device=a.device,
                 seed=a.seed,
