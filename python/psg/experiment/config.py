@@ -95,8 +95,10 @@ PRESETS: dict[str, dict[str, Any]] = {
             grad_clip=0.0,
             patience=8,
         ),
-        gan=dict(preset="cpu", budget_minutes=1.5, ema_decay=0.0, log_every=50, checkpoint_every=0),
-        timegan=dict(preset="cpu", budget_minutes=1.5, ema_decay=0.0, log_every=50, checkpoint_every=0),
+        gan=dict(preset="cpu", budget_minutes=1.5, ema_decay=0.0, joint_lr_decay=0.0, log_every=50, checkpoint_every=0),
+        timegan=dict(
+            preset="cpu", budget_minutes=1.5, ema_decay=0.0, joint_lr_decay=0.0, log_every=50, checkpoint_every=0
+        ),
         predictive_epochs=10,
         predictive_iterations=200,
         tsne_points=300,

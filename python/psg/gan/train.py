@@ -115,6 +115,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         patience=6,
         quality_every=100,
         ema_decay=0.999,
+        joint_lr_decay=0.3,  # still improving at 15 minutes: the last 30 % of the joint time anneals
         checkpoint_every=0,
         log_every=50,
         model_args=dict(hidden=24, num_layers=3, d_model=64, n_blocks=2, n_heads=4, d_ff=128),
