@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from _sampler_util import rows_until
 from psg import _psg_io as native
 from psg.collect.mapping import RowMapper
 from psg.collect.robots import ROBOTS, sampler_sources
@@ -49,19 +50,12 @@ def test_the_vent_bit_python_reads_is_the_one_the_sampler_sets() -> None:
     # can end (and the sampler stop) before vent() is called.
     sampler = native.virtual_sampler(np.full((1_000_000, 3), 0.3), loadcell=False, mocap=False)
     with sampler:
-        before: list[int] = []
-        while len(before) < 100_000 and not (before and not before[-1] & SAMPLER_VENTED):
-            batch = sampler.read(timeout=5.0)["flags"].tolist()
-            assert batch, "the virtual sampler stopped producing rows"
-            before.extend(batch)  # tick 0 is read vented; the schedule's duties follow
+        # tick 0 is read vented; the schedule's duties follow
+        before = rows_until(sampler, lambda r: not r["flags"][-1] & SAMPLER_VENTED)["flags"]
         sampler.vent()
-        flags: list[int] = []
-        while len(flags) < 100_000 and not (flags and flags[-1] & SAMPLER_VENTED):
-            batch = sampler.read(timeout=5.0)["flags"].tolist()
-            assert batch, "the virtual sampler stopped producing rows"
-            flags.extend(batch)
-    assert before and not before[-1] & SAMPLER_VENTED, "rows under the schedule do not carry the bit"
-    assert flags and flags[-1] & SAMPLER_VENTED, "rows after vent() carry the vented bit"
+        flags = rows_until(sampler, lambda r: r["flags"][-1] & SAMPLER_VENTED)["flags"]
+    assert len(before) and not before[-1] & SAMPLER_VENTED, "rows under the schedule do not carry the bit"
+    assert len(flags) and flags[-1] & SAMPLER_VENTED, "rows after vent() carry the vented bit"
 
 
 def test_the_load_cell_channels_are_the_rdt_sources_columns() -> None:

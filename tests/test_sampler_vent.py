@@ -7,24 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from _sampler_util import rows_until
 from psg._psg_io import ROW_FLAGS, virtual_sampler
 
 SAMPLER_VENTED = ROW_FLAGS["VENTED"]
-
-
-def _rows_until(sampler, cond, limit: int = 200_000) -> dict[str, np.ndarray]:
-    """Read batches (waiting in Rust) until ``cond(rows so far)`` holds; concatenated rows."""
-    parts: list[dict[str, np.ndarray]] = []
-    seen = 0
-    while seen < limit:
-        b = sampler.read(5.0)
-        assert len(b["tick"]), "the virtual sampler stopped producing rows"
-        parts.append(b)
-        seen += len(b["tick"])
-        rows = {k: np.concatenate([p[k] for p in parts]) for k in ("tick", "values", "flags")}
-        if cond(rows):
-            return rows
-    raise AssertionError("condition never met")
 
 
 def test_vent_beats_the_schedule_and_set_duty_lifts_the_latch() -> None:
@@ -35,15 +21,15 @@ def test_vent_beats_the_schedule_and_set_duty_lifts_the_latch() -> None:
     cmd = [cols.index(f"psoc.cmd_duty{c}") for c in range(3)]  # what the host last sent
     sampler.start()
     try:
-        before = _rows_until(sampler, lambda r: (r["values"][:, duty] > 0.39).all(axis=1).any())
+        before = rows_until(sampler, lambda r: (r["values"][:, duty] > 0.39).all(axis=1).any())
         assert sampler.stats()["controller_active"] is True
         sampler.vent()
         # Rows after the vent went out: the host's commanded duty drops to 0.
-        vented = _rows_until(sampler, lambda r: (r["values"][:, cmd] == 0).all(axis=1)[-1] and len(r["tick"]) > 100)
+        vented = rows_until(sampler, lambda r: (r["values"][:, cmd] == 0).all(axis=1)[-1] and len(r["tick"]) > 100)
         stats = sampler.stats()
         assert stats["vent_latched"] == "requested" and stats["controller_active"] is False
         sampler.set_duty([0.2, 0.2, 0.2])
-        resumed = _rows_until(sampler, lambda r: (np.abs(r["values"][:, duty] - 0.2) < 1e-4).all(axis=1).any())
+        resumed = rows_until(sampler, lambda r: (np.abs(r["values"][:, duty] - 0.2) < 1e-4).all(axis=1).any())
         assert sampler.stats()["vent_latched"] is None
         assert sampler.stats()["controller_active"] is False  # the schedule stays off
     finally:
