@@ -625,10 +625,11 @@ def run(
         tm["setup"] += time.perf_counter() - t0  # data loading, model building, logs (counted in the budget)
         while not trainer.finished and trainer.steps_done < end:
             t_step = time.perf_counter()
-            if budget.total > 0 and trainer.where(trainer.steps_done)[0] == "joint":  # for joint_lr_decay
+            upcoming = trainer.where(trainer.steps_done)[0]
+            if budget.total > 0 and upcoming == "joint":  # for joint_lr_decay
                 t_joint = st["phase_start_s"][2]
                 trainer.joint_clock = (now() - t_joint) / max(budget.total - t_joint, 1e-9)
-            phase, it, parts = timed(trainer.where(trainer.steps_done)[0], trainer.step)
+            phase, it, parts = timed(upcoming, trainer.step)
             longest = max(longest, time.perf_counter() - t_step)
             p, s = PHASES.index(phase), trainer.steps_done
             extra: dict[str, float] = {}
