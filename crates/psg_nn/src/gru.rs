@@ -18,7 +18,10 @@
 //!
 //! Layouts (row-major f32), all time-major so that each step's rows are one contiguous block: `gi`
 //! is (T, B, 3H), the output (T, B, H); `w_hh` is (3H, H), `b_hh` (3H).
-use crate::kernel::{best_simd, recurrent_backward, sigmoid, tanh, GateWeights, Shape, ShapeError};
+use crate::kernel::{
+    best_simd, recurrent_backward, sigmoid, tanh, Fused, GateWeights, MulAdd, Separate, Shape,
+    ShapeError,
+};
 
 /// The recurrent parameters of a layer, borrowed (PyTorch's `weight_hh_l{k}` and `bias_hh_l{k}`).
 #[derive(Debug, Clone, Copy)]
@@ -57,13 +60,16 @@ impl Gru<'_> {
     pub fn forward(&self, shape: Shape, gi: &[f32]) -> Result<(Vec<f32>, GruTrace), ShapeError> {
         shape.check_weights(3, self.w_hh, self.b_hh)?;
         shape.check("gi", gi.len(), shape.batch * shape.steps * 3 * shape.hidden)?;
-        Ok(best_simd(|| self.forward_in(shape, gi)))
+        Ok(best_simd(
+            || self.forward_in::<Fused>(shape, gi),
+            || self.forward_in::<Separate>(shape, gi),
+        ))
     }
 
     /// The forward pass; inlined into each instruction-set variant (AVX2 + FMA, and the baseline),
     /// so that its gate loops vectorise for it.
     #[inline(always)]
-    fn forward_in(&self, shape: Shape, gi: &[f32]) -> (Vec<f32>, GruTrace) {
+    fn forward_in<M: MulAdd>(&self, shape: Shape, gi: &[f32]) -> (Vec<f32>, GruTrace) {
         let Shape {
             batch: b,
             steps: t,
@@ -92,7 +98,7 @@ impl Gru<'_> {
                 let rz_w = &mut rz[w * 2 * h..(w + 1) * 2 * h];
                 // r and z side by side: (B, 2H) in the trace, one vectorised loop.
                 for ((v, a), c) in rz_w.iter_mut().zip(&gi_w[..2 * h]).zip(&gh_w[..2 * h]) {
-                    *v = sigmoid(a + c);
+                    *v = sigmoid::<M>(a + c);
                 }
                 let (r, z) = rz_w.split_at(h);
                 let rows = w * h..(w + 1) * h;
@@ -104,7 +110,7 @@ impl Gru<'_> {
                     .zip(&gh_w[2 * h..])
                     .zip(r)
                 {
-                    *v = tanh(a + r * c);
+                    *v = tanh::<M>(M::mul_add(*r, *c, *a));
                 }
                 for (((v, cand), z), hp) in h_next[rows.clone()]
                     .iter_mut()
@@ -125,7 +131,11 @@ impl Gru<'_> {
         let shape = trace.shape;
         shape.check_weights(3, self.w_hh, self.b_hh)?;
         shape.check("dout", dout.len(), shape.batch * shape.steps * shape.hidden)?;
-        Ok(best_simd(|| self.backward_in(trace, dout)))
+        // no activations in the backward pass: one code for both instruction sets
+        Ok(best_simd(
+            || self.backward_in(trace, dout),
+            || self.backward_in(trace, dout),
+        ))
     }
 
     #[inline(always)]
@@ -205,7 +215,7 @@ mod tests {
             b_hh: &b_hh,
         };
         let (out, trace) = rec.forward(SHAPE, &gi).unwrap();
-        let (out_base, trace_base) = rec.forward_in(SHAPE, &gi);
+        let (out_base, trace_base) = rec.forward_in::<Separate>(SHAPE, &gi);
         assert!(close(&out, &out_base) && close(&trace.n, &trace_base.n));
         let (g, g_base) = (
             rec.backward(&trace, &dout).unwrap(),

@@ -70,10 +70,40 @@ impl Shape {
     }
 }
 
-/// Runs `f` compiled for AVX2 + FMA where the CPU has them, else for the baseline. The loops inside
-/// `f` are vectorised for the chosen set only if they are inlined into it (`#[inline(always)]`).
+/// The multiply-add of the activations' polynomials: fused (one instruction, one rounding) in the
+/// code compiled for FMA, a product and a sum in the baseline code, where a fused one would be a libm
+/// call per value. Fused, the gate loops of a GRU step take about a third less time.
+pub(crate) trait MulAdd {
+    /// a · b + c
+    fn mul_add(a: f32, b: f32, c: f32) -> f32;
+}
+
+/// [`MulAdd`] as the FMA instruction.
+pub(crate) enum Fused {}
+
+/// [`MulAdd`] as a product and a sum (instruction sets without FMA).
+pub(crate) enum Separate {}
+
+impl MulAdd for Fused {
+    #[inline(always)]
+    fn mul_add(a: f32, b: f32, c: f32) -> f32 {
+        a.mul_add(b, c)
+    }
+}
+
+impl MulAdd for Separate {
+    #[inline(always)]
+    fn mul_add(a: f32, b: f32, c: f32) -> f32 {
+        a * b + c
+    }
+}
+
+/// Runs `fused` compiled for AVX2 + FMA where the CPU has them, else `separate` compiled for the
+/// baseline (aarch64 has FMA in its baseline and runs `fused`). The loops inside each are vectorised
+/// for the chosen set only if they are inlined into it (`#[inline(always)]`); the two closures are
+/// the same kernel instantiated with [`Fused`] and with [`Separate`].
 #[inline(always)]
-pub(crate) fn best_simd<R>(f: impl FnOnce() -> R) -> R {
+pub(crate) fn best_simd<R>(fused: impl FnOnce() -> R, separate: impl FnOnce() -> R) -> R {
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
         #[target_feature(enable = "avx2,fma")]
@@ -81,9 +111,12 @@ pub(crate) fn best_simd<R>(f: impl FnOnce() -> R) -> R {
             f()
         }
         // SAFETY: the CPU has the features that `avx2` is compiled for.
-        return unsafe { avx2(f) };
+        return unsafe { avx2(fused) };
     }
-    f()
+    if cfg!(target_arch = "aarch64") {
+        return fused();
+    }
+    separate()
 }
 
 /// A row-major view of a matrix in a slice, with arbitrary strides (so a strided row set costs nothing).
@@ -207,45 +240,46 @@ pub(crate) fn recurrent_backward(
 /// about 2e-7). Written branch-free so that the gate loops vectorise; libm's call per value is
 /// most of a step's time otherwise.
 #[inline(always)]
-fn exp(x: f32) -> f32 {
+fn exp<M: MulAdd>(x: f32) -> f32 {
     const LOG2E: f32 = std::f32::consts::LOG2_E;
     const LN2_HI: f32 = 0.693_359_4;
     const LN2_LO: f32 = -2.121_944_4e-4;
     const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23: adding and subtracting it rounds to an integer
     let x = x.clamp(-87.0, 88.0);
-    let k = (x * LOG2E + ROUND) - ROUND;
-    let r = x - k * LN2_HI - k * LN2_LO;
+    let k_round = M::mul_add(x, LOG2E, ROUND); // k + ROUND, k = round(x log2 e)
+    let k = k_round - ROUND;
+    let r = M::mul_add(-k, LN2_LO, M::mul_add(-k, LN2_HI, x));
     let mut p = 1.987_569_1e-4;
-    p = p * r + 1.398_199_9e-3;
-    p = p * r + 8.333_452e-3;
-    p = p * r + 4.166_579_6e-2;
-    p = p * r + 1.666_666_5e-1;
-    p = p * r + 0.5; // Cephes: 5.0000001201e-1, which is 0.5 in f32
-    let e_r = p * r * r + r + 1.0;
+    p = M::mul_add(p, r, 1.398_199_9e-3);
+    p = M::mul_add(p, r, 8.333_452e-3);
+    p = M::mul_add(p, r, 4.166_579_6e-2);
+    p = M::mul_add(p, r, 1.666_666_5e-1);
+    p = M::mul_add(p, r, 0.5); // Cephes: 5.0000001201e-1, which is 0.5 in f32
+    let e_r = M::mul_add(p * r, r, r + 1.0);
     // 2^k from k's integer in the mantissa of k + ROUND (no float-to-int cast, which blocks vectorising)
-    let k_int = (k + ROUND).to_bits().wrapping_sub(ROUND.to_bits());
+    let k_int = k_round.to_bits().wrapping_sub(ROUND.to_bits());
     e_r * f32::from_bits(k_int.wrapping_add(127) << 23)
 }
 
 #[inline(always)]
-pub(crate) fn sigmoid(v: f32) -> f32 {
-    1.0 / (1.0 + exp(-v))
+pub(crate) fn sigmoid<M: MulAdd>(v: f32) -> f32 {
+    1.0 / (1.0 + exp::<M>(-v))
 }
 
 /// tanh in f32 (Cephes' tanhf: an odd polynomial below |v| = 0.625, 1 - 2 / (e^{2|v|} + 1) above,
 /// relative error about 2e-7). Both branches are computed and one is selected, so that the loops
 /// vectorise; the exp form alone loses the relative precision of small values to cancellation.
 #[inline(always)]
-pub(crate) fn tanh(v: f32) -> f32 {
+pub(crate) fn tanh<M: MulAdd>(v: f32) -> f32 {
     let a = v.abs();
     let s = v * v;
     let mut p = -5.704_988_7e-3;
-    p = p * s + 2.063_909e-2;
-    p = p * s - 5.373_971_6e-2;
-    p = p * s + 1.333_144_2e-1;
-    p = p * s - 3.333_328e-1;
-    let small = p * s * v + v;
-    let large = (1.0 - 2.0 / (exp(a + a) + 1.0)).copysign(v);
+    p = M::mul_add(p, s, 2.063_909e-2);
+    p = M::mul_add(p, s, -5.373_971_6e-2);
+    p = M::mul_add(p, s, 1.333_144_2e-1);
+    p = M::mul_add(p, s, -3.333_328e-1);
+    let small = M::mul_add(p * s, v, v);
+    let large = (1.0 - 2.0 / (exp::<M>(a + a) + 1.0)).copysign(v);
     // select by mask, not by branch, so that a compiler cannot split the loop into two paths
     let mask = ((a < 0.625) as u32).wrapping_neg();
     f32::from_bits((small.to_bits() & mask) | (large.to_bits() & !mask))
@@ -286,5 +320,34 @@ pub(crate) mod testing {
     /// Equal to 1e-6 (the two builds may round the exp polynomial differently, FMA or not).
     pub fn close(a: &[f32], b: &[f32]) -> bool {
         a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{sigmoid, tanh, Fused, MulAdd, Separate};
+
+    /// The largest error of sigmoid and tanh against f64 on [-12, 12], for one multiply-add.
+    fn worst<M: MulAdd>() -> (f64, f64) {
+        let xs = (-120_000..=120_000).map(|i| i as f32 * 1e-4);
+        xs.fold((0.0, 0.0), |(s, t), x| {
+            let v = f64::from(x);
+            let s_err = (f64::from(sigmoid::<M>(x)) - 1.0 / (1.0 + (-v).exp())).abs();
+            // tanh relative, small values included (the polynomial branch keeps their precision)
+            let t_ref = v.tanh();
+            let t_err =
+                (f64::from(tanh::<M>(x)) - t_ref).abs() / t_ref.abs().max(f64::MIN_POSITIVE);
+            (s.max(s_err), t.max(t_err))
+        })
+    }
+
+    #[test]
+    fn activations_are_f32_accurate_fused_or_not() {
+        for (name, (s, t)) in [
+            ("fused", worst::<Fused>()),
+            ("separate", worst::<Separate>()),
+        ] {
+            assert!(s < 3e-7 && t < 3e-7, "{name}: sigmoid {s:e}, tanh {t:e}");
+        }
     }
 }

@@ -16,7 +16,10 @@
 //!
 //! Layouts (row-major f32), all time-major so that each step's rows are one contiguous block: `gi`
 //! is (T, B, 4H), the output (T, B, H); `w_hh` is (4H, H), `b_hh` (4H).
-use crate::kernel::{best_simd, recurrent_backward, sigmoid, tanh, GateWeights, Shape, ShapeError};
+use crate::kernel::{
+    best_simd, recurrent_backward, sigmoid, tanh, Fused, GateWeights, MulAdd, Separate, Shape,
+    ShapeError,
+};
 
 /// The recurrent parameters of a layer, borrowed (PyTorch's `weight_hh_l{k}` and `bias_hh_l{k}`).
 #[derive(Debug, Clone, Copy)]
@@ -45,12 +48,15 @@ impl Lstm<'_> {
     pub fn forward(&self, shape: Shape, gi: &[f32]) -> Result<(Vec<f32>, LstmTrace), ShapeError> {
         shape.check_weights(4, self.w_hh, self.b_hh)?;
         shape.check("gi", gi.len(), shape.batch * shape.steps * 4 * shape.hidden)?;
-        Ok(best_simd(|| self.forward_in(shape, gi)))
+        Ok(best_simd(
+            || self.forward_in::<Fused>(shape, gi),
+            || self.forward_in::<Separate>(shape, gi),
+        ))
     }
 
     /// The forward pass; inlined into each instruction-set variant so that its gate loops vectorise.
     #[inline(always)]
-    fn forward_in(&self, shape: Shape, gi: &[f32]) -> (Vec<f32>, LstmTrace) {
+    fn forward_in<M: MulAdd>(&self, shape: Shape, gi: &[f32]) -> (Vec<f32>, LstmTrace) {
         let Shape {
             batch: b,
             steps: t,
@@ -79,9 +85,9 @@ impl Lstm<'_> {
             for w in 0..b {
                 let (i_f, rest) = gates[w * g..(w + 1) * g].split_at_mut(2 * h);
                 let (gg, o) = rest.split_at_mut(h);
-                i_f.iter_mut().for_each(|v| *v = sigmoid(*v));
-                gg.iter_mut().for_each(|v| *v = tanh(*v));
-                o.iter_mut().for_each(|v| *v = sigmoid(*v));
+                i_f.iter_mut().for_each(|v| *v = sigmoid::<M>(*v));
+                gg.iter_mut().for_each(|v| *v = tanh::<M>(*v));
+                o.iter_mut().for_each(|v| *v = sigmoid::<M>(*v));
                 let (i, f) = i_f.split_at(h);
                 let rows = w * h..(w + 1) * h;
                 let c_w = &mut c_next[rows.clone()];
@@ -96,7 +102,7 @@ impl Lstm<'_> {
                 }
                 let tc = &mut tanh_c[rows.clone()];
                 for (v, c) in tc.iter_mut().zip(&*c_w) {
-                    *v = tanh(*c);
+                    *v = tanh::<M>(*c);
                 }
                 for ((v, o), tc) in h_next[rows].iter_mut().zip(&*o).zip(&*tc) {
                     *v = o * tc;
@@ -113,7 +119,11 @@ impl Lstm<'_> {
         let shape = trace.shape;
         shape.check_weights(4, self.w_hh, self.b_hh)?;
         shape.check("dout", dout.len(), shape.batch * shape.steps * shape.hidden)?;
-        Ok(best_simd(|| self.backward_in(trace, dout)))
+        // no activations in the backward pass: one code for both instruction sets
+        Ok(best_simd(
+            || self.backward_in(trace, dout),
+            || self.backward_in(trace, dout),
+        ))
     }
 
     #[inline(always)]
@@ -188,7 +198,7 @@ mod tests {
             b_hh: &b_hh,
         };
         let (out, trace) = rec.forward(SHAPE, &gi).unwrap();
-        let (out_base, trace_base) = rec.forward_in(SHAPE, &gi);
+        let (out_base, trace_base) = rec.forward_in::<Separate>(SHAPE, &gi);
         assert!(close(&out, &out_base) && close(&trace.c, &trace_base.c));
         let (da, da_base) = (
             rec.backward(&trace, &dout).unwrap(),
