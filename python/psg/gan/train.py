@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import json
 import math
 import os
@@ -564,6 +565,15 @@ class Trainer:
             writer.submit(write)
         return path
 
+    def release(self) -> None:
+        """Drop the DistributedDataParallel wrapper, whose reducer holds the process group, so that it is
+        gone before the group is destroyed. Left to the interpreter's exit, it outlived its gloo group
+        and aborted the process ("terminate called without an active exception") in about 1 run of 3
+        under torchrun with torch 2.16; the weights stay in ``self.model``."""
+        if self.net is not self.model:
+            self.net = self.model
+            gc.collect()  # the wrapper's hooks hold it in reference cycles
+
     def restore(self, payload: dict[str, Any]) -> None:
         self.model.load_state_dict(payload["model"])
         if self.ema is not None:
@@ -833,7 +843,10 @@ def train(
         if trainer.rank == 0:
             run_dir.mkdir(parents=True, exist_ok=True)
             (run_dir / "config.json").write_text(json.dumps(trainer.resolved_config(), indent=2) + "\n")
-        return run_interruptibly(trainer, run_dir, stop_at, progress, started)
+        try:
+            return run_interruptibly(trainer, run_dir, stop_at, progress, started)
+        finally:
+            trainer.release()  # before _process_group destroys the group
 
 
 def config_from_checkpoint(payload: dict[str, Any]) -> TrainConfig:
@@ -872,7 +885,10 @@ def resume(
             )
         trainer = Trainer(cfg, data, MinMaxScaler.from_state_dict(payload["scaler"]))
         trainer.restore(payload)
-        return run_interruptibly(trainer, run_dir, stop_at, progress)
+        try:
+            return run_interruptibly(trainer, run_dir, stop_at, progress)
+        finally:
+            trainer.release()  # before _process_group destroys the group
 
 
 def main(argv: list[str] | None = None) -> int:
