@@ -48,6 +48,18 @@ def test_ttgan_paper_defaults() -> None:
     assert len(m.embedder.blocks) == 3 and m.supervisor.rnn.num_layers == 2 and m.generator.rnn.num_layers == 3
 
 
+@pytest.mark.parametrize("causal", [False, True])
+def test_a_causal_embedder_never_sees_later_steps_and_the_default_does(causal: bool) -> None:
+    torch.manual_seed(0)
+    m = build_model("ttgan", causal=causal, **TINY)
+    x = torch.rand(2, 8, 3)
+    later = x.clone()
+    later[:, 5:] = torch.rand(2, 3, 3)  # change steps 5..7 only
+    h, h_later = m.embedder(x), m.embedder(later)
+    assert torch.allclose(h[:, :5], h_later[:, :5], atol=1e-6) == causal  # the mask, or the authors' whole window
+    assert not torch.allclose(h[:, 5:], h_later[:, 5:])
+
+
 def test_conditional_model_needs_its_label_and_unconditional_refuses_labels() -> None:
     m = _model("cttgan")
     with pytest.raises(ValueError, match="conditional"):

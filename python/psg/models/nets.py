@@ -5,7 +5,7 @@ Two kinds of per-time-step sequence networks:
 * :class:`RecurrentNet`: stacked GRU/LSTM (tanh) followed by a per-step dense layer. Every TimeGAN net
   and TTGAN's generator, supervisor and discriminator are one of these.
 * :class:`TransformerNet`: TTGAN's embedder and recovery, a post-LN Transformer encoder with fixed
-  sinusoidal position embeddings, no mask and no dropout.
+  sinusoidal position embeddings and no dropout; no mask (the authors'), or a causal one (``causal``).
 
 Shapes: B batch, T time steps, I input width, O output width, D d_model.
 """
@@ -56,13 +56,14 @@ def sinusoidal_positions(length: int, d_model: int) -> torch.Tensor:
 
 
 class SelfAttention(nn.Module):
-    """Multi-head self-attention over all steps (no mask: the embedder sees the whole window)."""
+    """Multi-head self-attention: over all steps (the authors'), or with ``causal`` over steps <= t only."""
 
-    def __init__(self, d_model: int, n_heads: int):
+    def __init__(self, d_model: int, n_heads: int, causal: bool = False):
         super().__init__()
         if d_model % n_heads:
             raise ValueError(f"d_model {d_model} is not divisible by n_heads {n_heads}")
         self.n_heads = n_heads
+        self.causal = causal
         self.qkv = nn.Linear(d_model, 3 * d_model)
         self.proj = nn.Linear(d_model, d_model)
 
@@ -70,16 +71,16 @@ class SelfAttention(nn.Module):
         B, T, D = x.shape
         q, k, v = self.qkv(x).split(D, dim=2)  # 3 x (B, T, D)
         q, k, v = (t.view(B, T, self.n_heads, D // self.n_heads).transpose(1, 2) for t in (q, k, v))  # (B, nh, T, hd)
-        y = F.scaled_dot_product_attention(q, k, v)  # (B, nh, T, hd)
+        y = F.scaled_dot_product_attention(q, k, v, is_causal=self.causal)  # (B, nh, T, hd)
         return self.proj(y.transpose(1, 2).reshape(B, T, D))  # (B, T, D)
 
 
 class Block(nn.Module):
     """Post-LN encoder block as in the authors' Keras code: x = LN(x + MHA(x)); x = LN(x + FFN(x))."""
 
-    def __init__(self, d_model: int, n_heads: int, d_ff: int):
+    def __init__(self, d_model: int, n_heads: int, d_ff: int, causal: bool = False):
         super().__init__()
-        self.attn = SelfAttention(d_model, n_heads)
+        self.attn = SelfAttention(d_model, n_heads, causal)
         self.ln1 = nn.LayerNorm(d_model, eps=1e-6)
         # The authors' feed-forward is a 1x1 Conv1D, i.e. the same Linear applied at every step.
         self.ffn = nn.Sequential(nn.Linear(d_model, d_ff), nn.ReLU(), nn.Linear(d_ff, d_model))
@@ -93,11 +94,21 @@ class Block(nn.Module):
 class TransformerNet(nn.Module):
     """Linear(in -> d_model) + sinusoidal positions -> n_blocks post-LN blocks -> Linear(out) -> sigmoid."""
 
-    def __init__(self, in_dim: int, out_dim: int, seq_len: int, d_model: int, n_blocks: int, n_heads: int, d_ff: int):
+    def __init__(
+        self,
+        in_dim: int,
+        out_dim: int,
+        seq_len: int,
+        d_model: int,
+        n_blocks: int,
+        n_heads: int,
+        d_ff: int,
+        causal: bool = False,
+    ):
         super().__init__()
         self.inp = nn.Linear(in_dim, d_model)
         self.register_buffer("pos", sinusoidal_positions(seq_len, d_model), persistent=False)  # (T, D)
-        self.blocks = nn.ModuleList(Block(d_model, n_heads, d_ff) for _ in range(n_blocks))
+        self.blocks = nn.ModuleList(Block(d_model, n_heads, d_ff, causal) for _ in range(n_blocks))
         self.head = nn.Linear(d_model, out_dim)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

@@ -30,6 +30,7 @@ class TTGANConfig(TimeGANConfig):
     n_blocks: int = 3  # encoder blocks in each of embedder and recovery
     n_heads: int = 8  # attention heads per block (d_model must be divisible by it)
     d_ff: int = 512  # feed-forward width inside each block
+    causal: bool = False  # attend to steps <= t only (H_t from X_<=t, as in the RNNs); the authors' attend to all
 
 
 class TTGAN(TimeGAN):
@@ -37,7 +38,14 @@ class TTGAN(TimeGAN):
 
     def build_autoencoder(self, cfg: TimeGANConfig) -> tuple[nn.Module, nn.Module]:
         assert isinstance(cfg, TTGANConfig)
-        args = dict(seq_len=cfg.seq_len, d_model=cfg.d_model, n_blocks=cfg.n_blocks, n_heads=cfg.n_heads, d_ff=cfg.d_ff)
+        args = dict(
+            seq_len=cfg.seq_len,
+            d_model=cfg.d_model,
+            n_blocks=cfg.n_blocks,
+            n_heads=cfg.n_heads,
+            d_ff=cfg.d_ff,
+            causal=cfg.causal,
+        )
         return (
             TransformerNet(cfg.n_features, cfg.hidden, **args),  # (B,T,F) -> (B,T,H)
             TransformerNet(cfg.hidden, cfg.n_features, **args),
