@@ -95,7 +95,16 @@ PRESETS: dict[str, dict[str, Any]] = {
             grad_clip=0.0,
             patience=8,
         ),
-        gan=dict(preset="cpu", budget_minutes=1.5, ema_decay=0.0, joint_lr_decay=0.0, log_every=50, checkpoint_every=0),
+        # TTGAN keeps the width it was measured with (the `cpu` preset is narrower since; not measured at 1.5 min).
+        gan=dict(
+            preset="cpu",
+            budget_minutes=1.5,
+            ema_decay=0.0,
+            joint_lr_decay=0.0,
+            log_every=50,
+            checkpoint_every=0,
+            model_args=dict(d_model=64, n_blocks=2, d_ff=128),
+        ),
         timegan=dict(
             preset="cpu", budget_minutes=1.5, ema_decay=0.0, joint_lr_decay=0.0, log_every=50, checkpoint_every=0
         ),

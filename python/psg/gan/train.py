@@ -119,7 +119,9 @@ PRESETS: dict[str, dict[str, Any]] = {
         joint_lr_decay=0.3,  # still improving at 15 minutes: the last 30 % of the joint time anneals
         checkpoint_every=0,
         log_every=50,
-        model_args=dict(hidden=24, num_layers=3, d_model=64, n_blocks=2, n_heads=4, d_ff=128),
+        # TTGAN's Transformers at d_model 32, 1 block, FFN 64: twice the joint steps of d_model 64 x 2 blocks
+        # in 15 minutes, and lower disc on 6 of 6 seeds (docs/models.md, "TTGAN's width").
+        model_args=dict(hidden=24, num_layers=3, d_model=32, n_blocks=1, n_heads=4, d_ff=64),
     ),
     "tiny": dict(
         seq_len=8,
