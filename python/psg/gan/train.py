@@ -106,7 +106,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "cpu": dict(
         seq_len=24,
         batch_size=64,
-        iterations=20_000,
+        iterations=40_000,  # a cap only: at 15 minutes on a fast 2-core machine the budget, not the count, ends the run
         lr=2e-3,
         betas=(0.9, 0.999),
         eps=1e-8,
