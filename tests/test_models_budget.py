@@ -110,6 +110,16 @@ def test_best_checkpoint_holds_the_best_score_and_survives_resume(tmp_path: Path
     assert all(torch.equal(a[k], best["model"][k]) for k in a)
 
 
+def test_scores_from_the_first_share_of_the_joint_phase_are_logged_but_never_kept(tmp_path: Path) -> None:
+    run = T.train(_quality_cfg(tmp_path / "r", quality_from=0.95), progress=False)
+    scores = {int(r["step"]): float(r["quality"]) for r in _rows(run) if r["quality"]}
+    assert len(scores) == 6  # every 2nd of 12 joint iterations, global steps 26..36
+    assert min(scores.values()) < scores[36]  # an earlier score was better: only the rule keeps it out
+    # 11 of 12 joint iterations is under 95 %: only the last score counts
+    summary = json.loads((run / "summary.json").read_text())
+    assert (summary["best_step"], summary["best_score"]) == (36, pytest.approx(scores[36]))
+
+
 def test_snapshots_copy_the_best_so_far(tmp_path: Path) -> None:
     run = T.train(_quality_cfg(tmp_path / "s", snapshot_minutes=[100.0]), progress=False)  # never reached: at the end
     snap = checkpoint.load(run / "checkpoints" / "best_at_100min.pt")

@@ -92,6 +92,8 @@ class TrainConfig:
     val_every: int = 50  # steps between held-out losses in the embedding and supervised phases
     patience: int = 6  # held-out checks without a 1 % improvement before a phase ends
     quality_every: int = 0  # joint steps between quality scores (0 = never; best.pt needs it)
+    quality_from: float = 0.1  # share of the joint phase (its time with a budget, else its iterations) whose
+    # scores are logged but cannot make best.pt: the first generators can match the score and not the data
     snapshot_minutes: list[float] = field(default_factory=list)  # copy best.pt to best_at_<M>min.pt at these minutes
     keep_gaps: bool = True  # data-set windows with NaN gaps are kept and trained with masked losses
     tf32: bool = False  # CUDA: allow TF32 matmuls (ignored on the CPU)
@@ -473,8 +475,11 @@ class Trainer:
         lr = cfg.joint_lr if cfg.joint_lr > 0 else cfg.lr
         if cfg.joint_lr_decay <= 0:
             return lr
-        done = max(self.joint_clock, it / cfg.iterations)
-        return lr * min(1.0, max(0.0, 1.0 - done) / cfg.joint_lr_decay)
+        return lr * min(1.0, max(0.0, 1.0 - self.joint_progress(it)) / cfg.joint_lr_decay)
+
+    def joint_progress(self, it: int) -> float:
+        """Share of the joint phase done after ``it`` iterations: of budget time or of iterations, whichever is further."""
+        return max(self.joint_clock, it / self.cfg.iterations)
 
     def _set_lr(self, lr: float) -> None:
         """Give every optimiser this learning rate (a phase's); a no-op when they hold it already."""
@@ -664,7 +669,8 @@ def run(
                 and ((it + 1) % cfg.quality_every == 0 or reason)
             ):  # and at the end: a budget run always has a best
                 extra["quality"] = q = timed("quality", trainer.quality)
-                if lead and q < st["best_score"]:
+                eligible = trainer.joint_progress(it + 1) >= cfg.quality_from or bool(reason)
+                if lead and q < st["best_score"] and eligible:
                     st["best_score"], st["best_step"] = q, s
                     timed("checkpoints", lambda: trainer.save(run_dir, writer, best=True))
             logged = s % max(1, cfg.log_every) == 0 or bool(reason) or bool(extra)
