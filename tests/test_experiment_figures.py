@@ -12,7 +12,7 @@ from psg.experiment.synth import describe_generator
 def test_the_generator_line_gives_the_resolved_settings_not_the_preset_names() -> None:
     line = describe_generator(make_config("quick"), "ttgan")
     assert "preset `cpu`" in line and "within a 1.5-minute budget" in line and "batch 64" in line
-    assert "windows of 24" in line and "hidden 24" in line and "d_model 64" in line  # cpu preset + quick's own width
+    assert "windows of 24" in line and "hidden 24" in line and "d_model 32" in line  # the cpu preset's values
     line = describe_generator(make_config("quick", gan={"batch_size": 32, "model_args": {"d_model": 48}}), "ttgan")
     assert "batch 32" in line and "d_model 48" in line  # an experiment's overrides, not the preset's values
 

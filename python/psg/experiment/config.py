@@ -57,6 +57,12 @@ class ExperimentConfig:
 # Inference training: AdamW, early stopping on the shared real validation block with the best weights restored,
 # the same optimiser steps for every training set. The default schedule (2 warm-up epochs, cosine decay, gradient
 # norm clipped at 1) is InferenceTrainConfig's; `quick` overrides it with what measured best (docs/experiments.md).
+# Both GANs of `quick`: psg.train's `cpu` preset (TTGAN at its d_model 32 x 1 width since docs/experiments.md,
+# "Experiment A with the `cpu` preset's TTGAN width") for 1.5 minutes, without the weight average or the decay.
+QUICK_GAN: dict[str, Any] = dict(
+    preset="cpu", budget_minutes=1.5, ema_decay=0.0, joint_lr_decay=0.0, log_every=50, checkpoint_every=0
+)
+
 PRESETS: dict[str, dict[str, Any]] = {
     # The paper's sizes and full training; meant for a GPU.
     "paper": dict(
@@ -95,19 +101,8 @@ PRESETS: dict[str, dict[str, Any]] = {
             grad_clip=0.0,
             patience=8,
         ),
-        # TTGAN keeps the width it was measured with (the `cpu` preset is narrower since; not measured at 1.5 min).
-        gan=dict(
-            preset="cpu",
-            budget_minutes=1.5,
-            ema_decay=0.0,
-            joint_lr_decay=0.0,
-            log_every=50,
-            checkpoint_every=0,
-            model_args=dict(d_model=64, n_blocks=2, d_ff=128),
-        ),
-        timegan=dict(
-            preset="cpu", budget_minutes=1.5, ema_decay=0.0, joint_lr_decay=0.0, log_every=50, checkpoint_every=0
-        ),
+        gan=dict(QUICK_GAN),
+        timegan=dict(QUICK_GAN),
         predictive_epochs=10,
         predictive_iterations=200,
         tsne_points=300,
