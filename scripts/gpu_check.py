@@ -153,7 +153,7 @@ def environment(check: Check) -> str:
     import torch
 
     from psg._native import native_available
-    from psg.gan.train import main as train_main
+    from psg.gan.cli import main as train_main
 
     cuda = torch.cuda.is_available()
     env: dict[str, Any] = {
@@ -304,7 +304,7 @@ def quality_iterations(check: Check, budget_s: float) -> int:
 
 
 def train(check: Check) -> str:
-    from psg.gan.train import main as train_main
+    from psg.gan.cli import main as train_main
 
     sizes, run = SIZES[check.device], check.work / "quality_run"
     budget_s = check.slice_s("train") - 10  # room for loading sines and the final checkpoint

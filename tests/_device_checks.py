@@ -28,7 +28,7 @@ HERE = Path(__file__).resolve()
 sys.path.insert(0, str(HERE.parent))  # _models_util, when run as a script
 
 from _models_util import labelled_levels  # noqa: E402
-from psg.gan import checkpoint  # noqa: E402
+from psg.gan import checkpoint, cli  # noqa: E402
 from psg.gan import train as T  # noqa: E402
 from psg.gan.generate import load_run  # noqa: E402
 from psg.gan.generate import main as generate_main  # noqa: E402
@@ -180,7 +180,7 @@ def _torchrun_child(tmp: Path, device: str) -> int:
             yield
 
     T._process_group = watched_group
-    rc = T.main(
+    rc = cli.main(
         [
             "ttgan",
             "--data",

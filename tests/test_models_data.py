@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from _dataset_util import synthetic
+from psg.gan import cli
 from psg.gan import train as T
 from psg.gan.data import DataError, load_windows, stocks_csv
 from psg.gan.generate import load_run
@@ -81,7 +82,7 @@ def test_random_bytes_name_the_file_and_never_suggest_unpickling(tmp_path: Path,
     with pytest.raises(DataError) as exc:
         load_windows(str(bad), 8)
     assert str(bad) in str(exc.value) and words in str(exc.value) and "allow_pickle" not in str(exc.value)
-    assert T.main(["timegan", "--data", str(bad), "--preset", "tiny", "--out", str(tmp_path / "run")]) == 2
+    assert cli.main(["timegan", "--data", str(bad), "--preset", "tiny", "--out", str(tmp_path / "run")]) == 2
     assert not (tmp_path / "run").exists()
 
 

@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from _models_util import labelled_levels
+from psg.gan import cli
 from psg.gan import train as T
 from psg.gan.generate import load_run
 
@@ -72,7 +73,7 @@ def test_discriminator_is_stepped_only_above_the_threshold(tmp_path: Path) -> No
 def test_cli_trains_and_reports_bad_input_clearly(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "cli"
     assert (
-        T.main(
+        cli.main(
             [
                 "timegan",
                 "--data",
@@ -94,13 +95,13 @@ def test_cli_trains_and_reports_bad_input_clearly(tmp_path: Path, capsys: pytest
     )
     assert load_run(out).model.cfg.cell == "lstm"
     assert json.loads((out / "config.json").read_text())["joint_lr"] == 5e-4
-    assert T.main(["--resume", str(out), "--no-progress"]) == 0  # already finished: a no-op, still fine
+    assert cli.main(["--resume", str(out), "--no-progress"]) == 0  # already finished: a no-op, still fine
     assert (
-        T.main(["ttgan", "--data", str(tmp_path / "missing.csv"), "--preset", "tiny", "--out", str(tmp_path / "x")])
+        cli.main(["ttgan", "--data", str(tmp_path / "missing.csv"), "--preset", "tiny", "--out", str(tmp_path / "x")])
         == 2
     )
     assert "CSV file not found" in capsys.readouterr().err
-    assert T.main(["cttgan", "--data", "sines", "--preset", "tiny", "--out", str(tmp_path / "y")]) == 2
+    assert cli.main(["cttgan", "--data", "sines", "--preset", "tiny", "--out", str(tmp_path / "y")]) == 2
     assert "needs labelled windows" in capsys.readouterr().err
 
 

@@ -7,7 +7,9 @@ with the TimeGAN protocol: discriminative (2000 iterations) and predictive (5000
 the quality-against-minutes curve: the best-so-far checkpoint is copied at each of ``--snapshots``
 minutes (those below M), and each copy is scored too (``--snapshot-runs`` repetitions), next to its
 cheap quality score, so the output also shows whether that score ranks checkpoints like the
-discriminative score.
+discriminative score. ``--best-of K`` trains K seeds side by side (``--threads`` split between them,
+:mod:`psg.gan.best_of`) and scores the one with the best quality score; each snapshot is then the copy
+the same rule picks at that minute, and ``best_of`` lists the candidates.
 
 Prints one JSON object (``--json``): ``data``, ``model``, ``budget_minutes``, ``wall_s``, ``threads``,
 ``preset``, ``steps`` {embedding, supervised, joint}, ``discriminative`` and ``predictive`` {mean, std,
@@ -27,7 +29,7 @@ from typing import Any
 
 import torch
 
-from psg.gan import checkpoint
+from psg.gan import best_of, checkpoint
 from psg.gan.data import WindowSet, load_windows
 from psg.gan.evaluate import evaluate, prepare
 from psg.gan.generate import load_run
@@ -50,6 +52,34 @@ def score(run_or_file: Path, real: WindowSet, runs: int, a: argparse.Namespace) 
     r, s = prepare(real, synthetic, "auto", a.seed)
     res = evaluate(r, s, runs=runs, seed=a.seed, disc_iterations=a.disc_iterations, pred_iterations=a.pred_iterations)
     return {k: res[k] for k in ("discriminative", "predictive", "marginal", "autocorrelation", "correlation", "wall_s")}
+
+
+def _candidates(run_dir: Path) -> list[Path]:
+    """The candidates' run directories of a best-of run (empty for one run)."""
+    record = run_dir / best_of.RECORD
+    if not record.is_file():
+        return []
+    return [run_dir / c["run"] for c in json.loads(record.read_text())["candidates"]]
+
+
+def _snapshot(runs: list[Path], minutes: float) -> tuple[Path, dict[str, Any]]:
+    """The best-so-far copy at ``minutes``; of several candidates, the one the best-of rule would pick then."""
+    picks = []
+    for run in runs:
+        f = run / "checkpoints" / f"best_at_{minutes:g}min.pt"
+        st = checkpoint.load(f)
+        q = st["train_state"].get("best_score")
+        picks.append((q if q is not None else float("inf"), str(f), st))
+    _, f, st = min(picks, key=lambda t: t[0])
+    return Path(f), st
+
+
+def _best_of_record(parent: Path) -> dict[str, Any]:
+    record = json.loads((parent / best_of.RECORD).read_text())
+    keys = ("seed", "best_score", "best_step", "steps")
+    cands = [{k: c[k] for k in keys} for c in record["candidates"]]
+    chosen = next(c["seed"] for c in record["candidates"] if c["run"] == record["chosen"])
+    return {"k": len(cands), "chosen_seed": chosen, "candidates": cands}
 
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
@@ -114,6 +144,14 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="do not train: score OUT/run as an earlier call trained it (after scoring failed or was stopped)",
     )
+    p.add_argument(
+        "--best-of",
+        type=int,
+        default=1,
+        metavar="K",
+        help="train seeds SEED..SEED+K-1 side by side, --threads split between them, and score the one with the "
+        "best quality score (psg.gan.best_of)",
+    )
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
     try:
@@ -125,9 +163,10 @@ def main(argv: list[str] | None = None) -> int:
     out = a.out or Path("runs") / "gan_quality" / f"{name}-{a.model}-{a.budget_minutes:g}"
     seq_len = overrides.get("seq_len", PRESETS[a.preset].get("seq_len", 24))
     real = load_windows(a.data, seq_len, seed=a.seed)  # complete windows: the metrics take no gaps
-    train_data = None if a.score_only else load_windows(a.data, seq_len, seed=a.seed, keep_gaps=True)
-    run_dir = out / "run"
-    if a.score_only and not (run_dir / "summary.json").is_file():
+    fresh = not a.score_only
+    train_data = load_windows(a.data, seq_len, seed=a.seed, keep_gaps=True) if fresh and a.best_of < 2 else None
+    run_dir = out / "run"  # with --best-of: the best-of directory, its candidates inside
+    if a.score_only and not ((run_dir / "summary.json").is_file() or (run_dir / best_of.RECORD).is_file()):
         p.error(f"--score-only: {run_dir} holds no finished training (no summary.json)")
     snaps = sorted(m for m in a.snapshots if m < a.budget_minutes)
     settings: dict[str, Any] = dict(
@@ -142,17 +181,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     cfg = make_config(a.model, a.preset, **{**settings, **overrides})  # --set wins
     t0 = time.perf_counter()
-    if train_data is not None:
+    if fresh:
         shutil.rmtree(run_dir, ignore_errors=True)
-        train(cfg, data=train_data, progress=False)
+        if a.best_of > 1:
+            best_of.train_best_of(cfg, a.best_of, progress=False)
+        else:
+            train(cfg, data=train_data, progress=False)
+    candidates = _candidates(run_dir)
+    run_dir = best_of.chosen_run(run_dir) or run_dir
     summary = json.loads((run_dir / "summary.json").read_text())
     train_s = summary["elapsed_s"] if a.score_only else time.perf_counter() - t0
     scoring_t0 = time.perf_counter()
     final = score(run_dir, real, a.runs, a)
     snapshots = []
     for m in snaps:
-        f = run_dir / "checkpoints" / f"best_at_{m:g}min.pt"
-        st = checkpoint.load(f)
+        f, st = _snapshot(candidates or [run_dir], m)
         s = score(f, real, a.snapshot_runs, a)
         q = st["train_state"].get("best_score")  # inf: no score yet (the snapshot is the model of that moment)
         snapshots.append(
@@ -195,6 +238,7 @@ def main(argv: list[str] | None = None) -> int:
         "autocorrelation": final["autocorrelation"],
         "correlation": final["correlation"],
         "metrics_runs": a.runs,
+        "best_of": _best_of_record(run_dir.parent) if candidates else None,
         "snapshots": snapshots,
         "target": None if target is None else {"discriminative": target[0], "predictive": target[1]},
         "published": PUBLISHED.get(name, {}),

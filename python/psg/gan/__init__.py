@@ -3,7 +3,9 @@
 One concern a module, in the order data flows::
 
     data        resolve ``--data`` (a psg dataset, ``sines``, ``stocks``, a CSV) into scaled windows
-    train       the three-phase training loop, presets, DDP (``python -m psg.train``)
+    train       the three-phase training loop, presets, DDP
+    best_of     K seeds side by side, one process each; keeps the run with the best quality score
+    cli         ``python -m psg.train``: the command line over both
     log         losses.csv and the progress display
     checkpoint  weights + optimisers + RNG + config + scaler + version (``weights_only`` loads)
     generate    a run directory -> synthetic windows as a dataset (``python -m psg.generate``)

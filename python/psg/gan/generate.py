@@ -20,7 +20,7 @@ import torch
 
 from psg import PsgError
 from psg.dataset import MinMaxScaler, write_dataset
-from psg.gan import checkpoint
+from psg.gan import best_of, checkpoint
 from psg.models import MODELS, TimeGAN
 from psg.util.argtypes import positive_int
 
@@ -76,8 +76,10 @@ class TrainedGenerator:
 
 
 def load_run(run_dir: Path | str, device: str = "cpu") -> TrainedGenerator:
-    """The model of a run directory (its best checkpoint when it kept one, else its last) or of one file."""
-    best = Path(run_dir) / "checkpoints" / "best.pt"  # written when training tracked a quality score
+    """The model of a run directory (its best checkpoint when it kept one, else its last) or of one file.
+    A best-of directory (``--best-of``, :mod:`psg.gan.best_of`) stands for its chosen run."""
+    run_dir = best_of.chosen_run(run_dir) or Path(run_dir)
+    best = run_dir / "checkpoints" / "best.pt"  # written when training tracked a quality score
     payload = checkpoint.load(best if best.is_file() else Path(run_dir), map_location=device)
     cfg = payload["config"]
     model_cls, cfg_cls, _ = MODELS[cfg["model"]]

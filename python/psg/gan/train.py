@@ -3,6 +3,8 @@
     python -m psg.train timegan|ttgan|cttgan --data DIR|sines|stocks|FILE.csv [--preset P]
         [--iterations N] [--budget-minutes M] [--device cpu|cuda] [--seed S] --out RUN_DIR
     python -m psg.train --resume RUN_DIR
+    python -m psg.train ttgan --data stocks --preset cpu --budget-minutes 15 --best-of 2 --out RUN_DIR
+                                                      # 2 seeds side by side, the better kept (psg.gan.best_of)
     torchrun --nproc_per_node 2 -m psg.train ...      # DistributedDataParallel (gloo on CPU, nccl on GPU)
 
 A run directory holds ``config.json``, ``losses.csv`` and ``checkpoints/`` (``step_XXXXXXXX.pt`` every
@@ -20,7 +22,6 @@ recent weights (:mod:`psg.gan.ema`); training itself is unchanged.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import gc
 import json
@@ -836,13 +837,19 @@ def _process_group(cfg: TrainConfig) -> Iterator[None]:
 
 
 def train(
-    cfg: TrainConfig, *, data: WindowSet | None = None, stop_at: int | None = None, progress: bool | None = None
+    cfg: TrainConfig,
+    *,
+    data: WindowSet | None = None,
+    stop_at: int | None = None,
+    progress: bool | None = None,
+    started: float | None = None,
 ) -> Path:
-    """Train from scratch into ``cfg.out``; returns the run directory. ``stop_at`` pauses at a global step."""
+    """Train from scratch into ``cfg.out``; returns the run directory. ``stop_at`` pauses at a global step;
+    ``started`` (a ``time.perf_counter()`` value, default now) is when the run's clock and budget start."""
     run_dir = Path(cfg.out)
     if (run_dir / "checkpoints" / checkpoint.LAST).exists():
         raise FileExistsError(f"{run_dir} already holds a run: use --resume {run_dir} or another --out")
-    started = time.perf_counter()
+    started = time.perf_counter() if started is None else started
     with torch_threads(cfg.threads), _process_group(cfg):  # the caller's thread count comes back
         data = data or load_windows(
             cfg.data, cfg.seq_len, label_key=cfg.label_key, seed=cfg.seed, keep_gaps=cfg.keep_gaps
@@ -897,97 +904,3 @@ def resume(
             return run_interruptibly(trainer, run_dir, stop_at, progress)
         finally:
             trainer.release()  # before _process_group destroys the group
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m psg.train",
-        description=__doc__.split("\n\n")[0],
-        usage="%(prog)s MODEL --data DATA --out RUN_DIR [options]\n       %(prog)s --resume RUN_DIR [options]",
-    )
-    p.add_argument("model", nargs="?", choices=sorted(MODELS), help="which model to train")
-    p.add_argument("--data", help="sines, stocks, FILE.csv, FILE.npy or a psg data-set directory")
-    p.add_argument("--preset", choices=sorted(PRESETS), help="defaults: timegan-paper for timegan, else ttgan-paper")
-    p.add_argument("--out", metavar="RUN_DIR", help="where the run goes (required, except with --resume)")
-    p.add_argument("--resume", metavar="RUN_DIR", help="continue this run from its last checkpoint")
-    p.add_argument("--iterations", type=int, help="iterations per phase (the most, with a budget or early stop)")
-    p.add_argument(
-        "--budget-minutes",
-        type=float,
-        help="train to the best quality reachable in this wall time "
-        "(holds out 10%% of the windows and keeps checkpoints/best.pt)",
-    )
-    p.add_argument("--batch-size", type=int)
-    p.add_argument("--seq-len", type=int)
-    p.add_argument("--lr", type=float)
-    p.add_argument("--joint-lr", type=float, help="learning rate of the joint phase alone (default: --lr)")
-    p.add_argument(
-        "--joint-lr-decay",
-        type=float,
-        help="the joint lr falls linearly to 0 over this last share of the joint phase's time (0: constant)",
-    )
-    p.add_argument(
-        "--ema-decay",
-        type=float,
-        help="sample from an average of the generator's weights with this decay (0: off; psg.gan.ema)",
-    )
-    p.add_argument("--cell", choices=("gru", "lstm"), help="recurrent cell (default gru)")
-    p.add_argument("--label-key", help="CTTGAN: episode meta key or CSV column with the class (e.g. behaviour)")
-    p.add_argument("--device", help="cpu or cuda")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--checkpoint-every", type=int, help="steps between checkpoints (0: only at the end)")
-    p.add_argument("--log-every", type=int, help="steps between losses.csv rows")
-    p.add_argument("--threads", type=int, help="torch CPU threads")
-    p.add_argument("--stop-at", type=int, help="pause (with a checkpoint) at this global step")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    a = p.parse_args(argv)
-    progress = False if a.no_progress else None
-    try:
-        if a.resume:
-            out = resume(a.resume, stop_at=a.stop_at, progress=progress, device=a.device)
-        else:
-            if not (a.model and a.data and a.out):
-                p.error("give MODEL, --data and --out (or --resume RUN_DIR)")
-            cfg = make_config(
-                a.model,
-                a.preset,
-                data=a.data,
-                out=a.out,
-                iterations=a.iterations,
-                batch_size=a.batch_size,
-                seq_len=a.seq_len,
-                lr=a.lr,
-                joint_lr=a.joint_lr,
-                ema_decay=a.ema_decay,
-                joint_lr_decay=a.joint_lr_decay,
-                label_key=a.label_key,
-                device=a.device,
-                seed=a.seed,
-                checkpoint_every=a.checkpoint_every,
-                log_every=a.log_every,
-                threads=a.threads,
-                budget_minutes=a.budget_minutes,
-                model_args={"cell": a.cell} if a.cell else None,
-            )
-            out = train(cfg, stop_at=a.stop_at, progress=progress)
-    except (DataError, checkpoint.CheckpointError, FileExistsError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except TrainingInterrupted as stop:
-        if int(os.environ.get("RANK", "0")) == 0:
-            print(
-                f"psg.train: {stop}; checkpoint {stop.checkpoint_path} saved. "
-                f"Resume with: python -m psg.train --resume {stop.run_dir}",
-                file=sys.stderr,
-            )
-        return stop.exit_code
-    except KeyboardInterrupt:  # before the first step (loading data), or a second Ctrl-C
-        print("psg.train: interrupted before a step could be saved; nothing new was checkpointed", file=sys.stderr)
-        return 130
-    if int(os.environ.get("RANK", "0")) == 0:
-        print(out)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
