@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -49,8 +51,8 @@ def test_best_of_trains_each_seed_as_psg_train_would_and_keeps_the_lowest_score(
 
 def test_a_killed_candidate_is_named_the_other_kept_and_resume_finishes_the_pick(tmp_path: Path) -> None:
     out = tmp_path / "k"
-    # Budgeted, so both candidates run for 4.8 s whatever the machine; checkpoints every 10 steps.
-    cfg = _cfg(out, iterations=10**7, budget_minutes=0.08, checkpoint_every=10, log_every=10)
+    # 600 steps each, a checkpoint every 50: seed 1 is killed after its first, long before its end.
+    cfg = _cfg(out, iterations=200, quality_every=50, checkpoint_every=50, log_every=10)
     errors: list[BaseException] = []
 
     def body() -> None:
@@ -82,7 +84,7 @@ def test_a_killed_candidate_is_named_the_other_kept_and_resume_finishes_the_pick
     assert [c["status"] for c in record["candidates"]] == ["done", "done"]
     low = min(record["candidates"], key=lambda c: c["best_score"])
     assert chosen == out / low["run"]
-    assert json.loads((out / "seed-1" / "summary.json").read_text())["stopped"]["joint"] == "budget"
+    assert json.loads((out / "seed-1" / "summary.json").read_text())["steps"]["joint"] == 200
 
 
 def test_best_of_refuses_what_it_cannot_pick_from(tmp_path: Path) -> None:
@@ -99,23 +101,12 @@ def test_best_of_refuses_what_it_cannot_pick_from(tmp_path: Path) -> None:
 
 
 def test_ctrl_c_reaches_every_candidate_once_and_resume_continues_them(tmp_path: Path) -> None:
-    import subprocess
-    import sys
 
     out = tmp_path / "i"
-    cmd = [
-        sys.executable,
-        "-m",
-        "psg.train",
-        "ttgan",
-        "--data",
-        "sines",
-        "--preset",
-        "tiny",
-        "--iterations",
-        "10000000",
-    ]
-    cmd += ["--budget-minutes", "0.2", "--checkpoint-every", "10", "--best-of", "2", "--no-progress", "--out", str(out)]
+    # 600 steps each (the budget only turns on the held-out split), a checkpoint every 50
+    train_args = ["ttgan", "--data", "sines", "--preset", "tiny", "--iterations", "200", "--budget-minutes", "30"]
+    cmd = [sys.executable, "-m", "psg.train", *train_args]
+    cmd += ["--checkpoint-every", "50", "--best-of", "2", "--no-progress", "--out", str(out)]
     parent = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     firsts = [out / f"seed-{s}" / "checkpoints" / "last.pt" for s in (0, 1)]
     deadline = time.monotonic() + 120
@@ -134,3 +125,39 @@ def test_ctrl_c_reaches_every_candidate_once_and_resume_continues_them(tmp_path:
     record = json.loads((out / best_of.RECORD).read_text())
     assert [c["status"] for c in record["candidates"]] == ["done", "done"]
     assert resumed.stdout.strip() == str(out / record["chosen"])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG and /proc are Linux's")
+def test_a_parent_killed_by_sigkill_stops_its_candidates_and_resume_goes_on(tmp_path: Path) -> None:
+
+    out = tmp_path / "p"
+    # 600 steps each (the budget only turns on the held-out split), a checkpoint every 50
+    train_args = ["ttgan", "--data", "sines", "--preset", "tiny", "--iterations", "200", "--budget-minutes", "30"]
+    cmd = [sys.executable, "-m", "psg.train", *train_args]
+    cmd += ["--checkpoint-every", "50", "--best-of", "2", "--no-progress", "--out", str(out)]
+    parent = subprocess.Popen(cmd, stderr=subprocess.DEVNULL)
+    firsts = [out / f"seed-{s}" / "checkpoints" / "last.pt" for s in (0, 1)]
+    deadline = time.monotonic() + 120
+    while not all(f.exists() for f in firsts) and time.monotonic() < deadline and parent.poll() is None:
+        time.sleep(0.05)  # polling for the files, not timing the test
+    assert all(f.exists() for f in firsts), "the candidates saved no checkpoint"
+    pids = [c["pid"] for c in json.loads((out / best_of.RECORD).read_text())["candidates"]]
+    parent.kill()
+    parent.wait(timeout=60)
+
+    def alive(pid: int) -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return Path(f"/proc/{pid}/stat").is_file() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+
+    deadline = time.monotonic() + 60
+    while any(alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)  # waiting for the candidates to stop, however long their last step takes
+    assert not any(alive(p) for p in pids), "a candidate outlived its parent"
+    resumed = subprocess.run([sys.executable, "-m", "psg.train", "--resume", str(out), "--no-progress"],
+                             capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr
+    record = json.loads((out / best_of.RECORD).read_text())
+    assert [c["status"] for c in record["candidates"]] == ["done", "done"]

@@ -5,7 +5,8 @@ Why: a small GAN step uses one CPU core well and a second one hardly at all, and
 decides more of a 15-minute run's discriminative score than the choice among its checkpoints does. The
 quality score (:func:`psg.gan.train.quality_score`) ranks finished runs of different seeds much as the
 discriminative score does (docs/models.md, "Seeds side by side"), so K seeds in the same wall time, each
-on its share of the cores, and a pick by that score make better use of the machine than one run on all.
+on its share of the cores, and a pick by that score can do better than one run on all of them (measured
+there: on Stocks the better of 2 in 4 of 5 rounds, a gain not yet shown by its interval).
 
 Each candidate is exactly ``python -m psg.train ... --seed S --out OUT/seed-S`` with ``threads // K``
 threads: its own data shuffle, held-out split, weights and noise. A budget counts from the moment the
@@ -17,11 +18,13 @@ parent starts, so process start-up is inside it. The parent writes::
 and :func:`psg.gan.generate.load_run` (so ``psg.generate`` and the experiments) given OUT uses the
 chosen run. Signals to the parent are forwarded once each to the candidates, which checkpoint and stop
 as a single run does; ``--resume OUT`` continues them all and picks again. A candidate that fails or is
-killed is reported by seed; the other candidates' runs are kept.
+killed is reported by seed; the other candidates' runs are kept. If the parent itself dies (kill -9),
+Linux sends each candidate SIGTERM, so they checkpoint and stop, and ``--resume OUT`` goes on.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -66,13 +69,22 @@ def _candidate(conn: Any, job: Any, started: float | None) -> None:
     from psg.gan.train import TrainingInterrupted, resume, train  # the child imports torch itself
 
     os.setpgrp()  # a terminal's Ctrl-C reaches the parent only; the parent forwards it once
+    if sys.platform.startswith("linux"):  # the parent's death, even by kill -9, stops it as SIGTERM does
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # 1 = PR_SET_PDEATHSIG
+
+    def report(*outcome: Any) -> None:
+        with contextlib.suppress(OSError):  # a dead parent reads nothing; the run directory says it all
+            conn.send(outcome)
+
     try:
         run = resume(job, progress=False) if isinstance(job, str) else train(job, progress=False, started=started)
-        conn.send(("done", str(run)))
+        report("done", str(run))
     except TrainingInterrupted as stop:
-        conn.send(("interrupted", stop.signum, stop.step, stop.total))
+        report("interrupted", stop.signum, stop.step, stop.total)
     except BaseException as exc:  # noqa: BLE001 - reported by seed in the parent
-        conn.send(("failed", f"{type(exc).__name__}: {exc}"))
+        report("failed", f"{type(exc).__name__}: {exc}")
     finally:
         conn.close()
 
