@@ -54,28 +54,18 @@ def score(run_or_file: Path, real: WindowSet, runs: int, a: argparse.Namespace) 
     return {k: res[k] for k in ("discriminative", "predictive", "marginal", "autocorrelation", "correlation", "wall_s")}
 
 
-def _candidates(run_dir: Path) -> list[Path]:
-    """The candidates' run directories of a best-of run (empty for one run)."""
-    record = run_dir / best_of.RECORD
-    if not record.is_file():
-        return []
-    return [run_dir / c["run"] for c in json.loads(record.read_text())["candidates"]]
-
-
 def _snapshot(runs: list[Path], minutes: float) -> tuple[Path, dict[str, Any]]:
     """The best-so-far copy at ``minutes``; of several candidates, the one the best-of rule would pick then."""
-    picks = []
-    for run in runs:
-        f = run / "checkpoints" / f"best_at_{minutes:g}min.pt"
-        st = checkpoint.load(f)
-        q = st["train_state"].get("best_score")
-        picks.append((q if q is not None else float("inf"), str(f), st))
-    _, f, st = min(picks, key=lambda t: t[0])
-    return Path(f), st
+    copies = [(f, checkpoint.load(f)) for f in (run / "checkpoints" / f"best_at_{minutes:g}min.pt" for run in runs)]
+
+    def kept_score(copy: tuple[Path, dict[str, Any]]) -> float:
+        q = copy[1]["train_state"].get("best_score")
+        return float("inf") if q is None else q
+
+    return min(copies, key=kept_score)
 
 
-def _best_of_record(parent: Path) -> dict[str, Any]:
-    record = json.loads((parent / best_of.RECORD).read_text())
+def _best_of_summary(record: dict[str, Any]) -> dict[str, Any]:
     keys = ("seed", "best_score", "best_step", "steps")
     cands = [{k: c[k] for k in keys} for c in record["candidates"]]
     chosen = next(c["seed"] for c in record["candidates"] if c["run"] == record["chosen"])
@@ -166,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     fresh = not a.score_only
     train_data = load_windows(a.data, seq_len, seed=a.seed, keep_gaps=True) if fresh and a.best_of < 2 else None
     run_dir = out / "run"  # with --best-of: the best-of directory, its candidates inside
-    if a.score_only and not ((run_dir / "summary.json").is_file() or (run_dir / best_of.RECORD).is_file()):
+    if a.score_only and not ((run_dir / "summary.json").is_file() or best_of.read_record(run_dir)):
         p.error(f"--score-only: {run_dir} holds no finished training (no summary.json)")
     snaps = sorted(m for m in a.snapshots if m < a.budget_minutes)
     settings: dict[str, Any] = dict(
@@ -187,7 +177,8 @@ def main(argv: list[str] | None = None) -> int:
             best_of.train_best_of(cfg, a.best_of, progress=False)
         else:
             train(cfg, data=train_data, progress=False)
-    candidates = _candidates(run_dir)
+    record = best_of.read_record(run_dir)  # None for one run
+    candidates = [run_dir / c["run"] for c in record["candidates"]] if record else []
     run_dir = best_of.chosen_run(run_dir) or run_dir
     summary = json.loads((run_dir / "summary.json").read_text())
     train_s = summary["elapsed_s"] if a.score_only else time.perf_counter() - t0
@@ -238,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         "autocorrelation": final["autocorrelation"],
         "correlation": final["correlation"],
         "metrics_runs": a.runs,
-        "best_of": _best_of_record(run_dir.parent) if candidates else None,
+        "best_of": _best_of_summary(record) if record else None,
         "snapshots": snapshots,
         "target": None if target is None else {"discriminative": target[0], "predictive": target[1]},
         "published": PUBLISHED.get(name, {}),

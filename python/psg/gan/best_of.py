@@ -53,12 +53,18 @@ def candidate_dir(out: Path, seed: int) -> Path:
     return Path(out) / f"seed-{seed}"
 
 
+def read_record(path: Path | str) -> dict[str, Any] | None:
+    """``path``'s best_of.json (the pick and the candidates), or None when ``path`` is not a best-of run."""
+    record = Path(path) / RECORD
+    return json.loads(record.read_text()) if record.is_file() else None
+
+
 def chosen_run(path: Path | str) -> Path | None:
     """The chosen candidate's run directory when ``path`` is a best-of run, None when it is not one."""
-    record = Path(path) / RECORD
-    if not record.is_file():
+    record = read_record(path)
+    if record is None:
         return None
-    chosen = json.loads(record.read_text()).get("chosen")
+    chosen = record.get("chosen")
     if not chosen:
         raise CheckpointError(f"the best-of run {path} has no pick yet: continue it with --resume {path}")
     return Path(path) / chosen
@@ -241,7 +247,9 @@ def train_best_of(cfg: Any, k: int, *, progress: bool | None = None) -> Path:
 def resume_best_of(out: Path | str, *, progress: bool | None = None) -> Path:
     """Continue every candidate of a best-of run from its last checkpoint, then pick again."""
     out = Path(out)
-    record = json.loads((out / RECORD).read_text())
+    record = read_record(out)
+    if record is None:
+        raise CandidateFailed(f"{out} is not a best-of run (no {RECORD})")
     seeds = [int(c["seed"]) for c in record["candidates"]]
     missing = [s for s in seeds if not (candidate_dir(out, s) / "checkpoints").is_dir()]
     if missing:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from pathlib import Path
 
 from psg.gan import best_of, checkpoint
 from psg.gan import train as T
@@ -66,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     progress = False if a.no_progress else None
     try:
-        if a.resume and (Path(a.resume) / best_of.RECORD).is_file():
+        if a.resume and best_of.read_record(a.resume) is not None:
             if a.stop_at is not None or a.device:
                 p.error("--resume of a best-of run takes no --stop-at or --device")
             out = best_of.resume_best_of(a.resume, progress=progress)
