@@ -10,6 +10,21 @@ use pyo3::prelude::*;
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+/// mimalloc's `mi_option_purge_delay` (its place in `mi_option_e`, mimalloc.h; the sys crate leaves
+/// it unnamed): how long, in ms, a freed page stays mapped before it goes back to the OS.
+const PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+
+/// Keeps the pages that freed buffers leave mapped, so that the recurrent kernels' next call does not
+/// fault them in again: a training step frees and reallocates the same traces, every few ms to every
+/// few s. The module's memory is then its peak. A `MIMALLOC_PURGE_DELAY` in the environment wins.
+fn keep_freed_pages() {
+    if std::env::var_os("MIMALLOC_PURGE_DELAY").is_some() {
+        return;
+    }
+    // SAFETY: a plain call into mimalloc's option table, made once at import, under the GIL.
+    unsafe { libmimalloc_sys::mi_option_set(PURGE_DELAY, -1) }
+}
+
 mod dtw_py;
 pub mod errors;
 mod external_py;
@@ -23,6 +38,7 @@ mod sim_py;
 
 #[pymodule]
 fn _psg_io(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    keep_freed_pages();
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     dtw_py::register(m)?;
     errors::register(m)?;
