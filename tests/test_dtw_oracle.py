@@ -73,6 +73,9 @@ def test_univariate_float32_and_strided_inputs_are_accepted():
     wide = np.repeat(a, 2, axis=1)[:, ::2]  # a non-contiguous view equal to a
     assert not wide.flags.c_contiguous
     assert dtw(wide, b) == expected
+    fortran = np.asfortranarray(a)  # contiguous, values in column order: read by index, not by memory
+    assert fortran.flags.f_contiguous and not fortran.flags.c_contiguous
+    assert dtw(fortran, np.asfortranarray(b)) == expected
     assert dtw(a[:, 0], b[:, 0]) == dtw(a[:, :1], b[:, :1])
     assert dtw([0.0, 1.0, 2.0], [0.0, 0.0, 1.0, 2.0], window=3) == 0.0
 

@@ -119,6 +119,8 @@ def test_the_native_calls_refuse_bad_arrays_with_value_errors() -> None:
         _psg_io.gru_forward(np.zeros((2, 12), np.float32), w_hh, b_hh)
     with pytest.raises(ValueError, match="C-contiguous float32"):
         _psg_io.gru_forward(np.zeros((3, 12, 2), np.float32).transpose(2, 0, 1), w_hh, b_hh)
+    with pytest.raises(ValueError, match="C-contiguous float32"):  # Fortran order is contiguous too, and wrong
+        _psg_io.gru_forward(np.asfortranarray(np.ones((2, 3, 12), np.float32)), w_hh, b_hh)
     with pytest.raises(ValueError, match="b_hh has 11 values"):
         _psg_io.gru_forward(np.zeros((2, 3, 12), np.float32), w_hh, b_hh[:11])
     with pytest.raises(TypeError):

@@ -19,11 +19,12 @@ fn band(window: Option<usize>) -> Band {
     window.map_or(Band::Auto, Band::Width)
 }
 
-/// C-ordered values of an array, borrowed when it is already contiguous.
+/// C-ordered values of an array, borrowed when it is already C-contiguous (a Fortran-ordered array is
+/// contiguous too, with its values in another order: it is copied like any other view).
 fn values<'a>(a: &'a PyReadonlyArrayDyn<'_, f64>) -> Cow<'a, [f64]> {
     match a.as_slice() {
-        Ok(s) => Cow::Borrowed(s),
-        Err(_) => Cow::Owned(a.as_array().iter().copied().collect()),
+        Ok(s) if a.is_c_contiguous() => Cow::Borrowed(s),
+        _ => Cow::Owned(a.as_array().iter().copied().collect()),
     }
 }
 

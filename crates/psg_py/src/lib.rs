@@ -25,6 +25,7 @@ fn keep_freed_pages() {
     unsafe { libmimalloc_sys::mi_option_set(PURGE_DELAY, -1) }
 }
 
+mod arrays;
 mod dtw_py;
 pub mod errors;
 mod external_py;

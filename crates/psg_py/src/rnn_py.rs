@@ -7,6 +7,8 @@ use psg_nn::{Gru, GruTrace, Lstm, LstmTrace, Shape};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
+use crate::arrays::c_slice;
+
 type Array<'py> = Bound<'py, PyArrayDyn<f32>>;
 
 /// What `gru_forward` keeps for `gru_backward` (opaque: the gates and states of every step).
@@ -16,11 +18,6 @@ struct PyGruTrace(GruTrace);
 /// What `lstm_forward` keeps for `lstm_backward` (opaque: the gates and states of every step).
 #[pyclass(name = "LstmTrace", module = "psg._psg_io", frozen)]
 struct PyLstmTrace(LstmTrace);
-
-fn slice<'a>(name: &str, a: &'a PyReadonlyArrayDyn<'_, f32>) -> PyResult<&'a [f32]> {
-    a.as_slice()
-        .map_err(|_| PyValueError::new_err(format!("{name} must be a C-contiguous float32 array")))
-}
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -58,10 +55,10 @@ fn gru_forward<'py>(
 ) -> PyResult<(Array<'py>, PyGruTrace)> {
     let shape = shape_of(&gi, 3)?;
     let gru = Gru {
-        w_hh: slice("w_hh", &w_hh)?,
-        b_hh: slice("b_hh", &b_hh)?,
+        w_hh: c_slice("w_hh", &w_hh)?,
+        b_hh: c_slice("b_hh", &b_hh)?,
     };
-    let gi = slice("gi", &gi)?;
+    let gi = c_slice("gi", &gi)?;
     let (out, trace) = py.detach(|| gru.forward(shape, gi)).map_err(value_error)?;
     Ok((to_array(py, out, shape, shape.hidden)?, PyGruTrace(trace)))
 }
@@ -77,10 +74,10 @@ fn gru_backward<'py>(
     dout: PyReadonlyArrayDyn<'py, f32>,
 ) -> PyResult<(Array<'py>, Array<'py>)> {
     let gru = Gru {
-        w_hh: slice("w_hh", &w_hh)?,
-        b_hh: slice("b_hh", &b_hh)?,
+        w_hh: c_slice("w_hh", &w_hh)?,
+        b_hh: c_slice("b_hh", &b_hh)?,
     };
-    let dout = slice("dout", &dout)?;
+    let dout = c_slice("dout", &dout)?;
     let grads = py
         .detach(|| gru.backward(&trace.0, dout))
         .map_err(value_error)?;
@@ -101,10 +98,10 @@ fn lstm_forward<'py>(
 ) -> PyResult<(Array<'py>, PyLstmTrace)> {
     let shape = shape_of(&gi, 4)?;
     let lstm = Lstm {
-        w_hh: slice("w_hh", &w_hh)?,
-        b_hh: slice("b_hh", &b_hh)?,
+        w_hh: c_slice("w_hh", &w_hh)?,
+        b_hh: c_slice("b_hh", &b_hh)?,
     };
-    let gi = slice("gi", &gi)?;
+    let gi = c_slice("gi", &gi)?;
     let (out, trace) = py.detach(|| lstm.forward(shape, gi)).map_err(value_error)?;
     Ok((to_array(py, out, shape, shape.hidden)?, PyLstmTrace(trace)))
 }
@@ -120,10 +117,10 @@ fn lstm_backward<'py>(
     dout: PyReadonlyArrayDyn<'py, f32>,
 ) -> PyResult<Array<'py>> {
     let lstm = Lstm {
-        w_hh: slice("w_hh", &w_hh)?,
-        b_hh: slice("b_hh", &b_hh)?,
+        w_hh: c_slice("w_hh", &w_hh)?,
+        b_hh: c_slice("b_hh", &b_hh)?,
     };
-    let dout = slice("dout", &dout)?;
+    let dout = c_slice("dout", &dout)?;
     let da = py
         .detach(|| lstm.backward(&trace.0, dout))
         .map_err(value_error)?;
