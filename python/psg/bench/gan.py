@@ -4,9 +4,11 @@ Training speed of each generative model on this CPU: steps per second of each ph
 supervised, joint; one joint step = 2 generator + 2 embedder updates + 1 discriminator check) at the
 ``tiny`` preset and at the model's paper preset (timegan-paper: T 24, batch 128; ttgan-paper: T 50,
 batch 256), on random windows of ``--features`` features. It also extrapolates the wall time of a full
-run at that preset (3 x iterations steps). Tiny timings are medians of K steps after one warm-up step;
-paper timings are single steps (``--paper-steps``, default 1, no warm-up: one TTGAN joint step takes
-tens of seconds on one CPU thread). On CUDA every preset gets one warm-up step.
+run at that preset (3 x iterations steps). Tiny timings are medians of ``--steps`` K steps after one
+warm-up step. The paper and ``cpu`` presets are timed over ``--paper-steps`` steps (default 1): at the
+paper presets with no warm-up (one TTGAN joint step takes tens of seconds on one CPU thread), at ``cpu``
+after one (its first step carries one-time costs, up to several times a step). On CUDA every preset
+gets one warm-up step.
 
 Each preset is timed with both step variants, alternating within one run: ``reference`` (each update
 its own forward pass, as the protocol is written, with ``torch.nn.GRU``) and ``fast`` (the fused joint
@@ -69,7 +71,9 @@ def measure(model: str, preset: str, steps: int, features: int, device: str) -> 
         "parameters": sum(p.numel() for p in trainer.model.parameters()),
         "timed_steps": steps,
     }
-    warm_up = 1 if preset == "tiny" or device.startswith("cuda") else 0  # CUDA's first step sets kernels up
+    # CUDA's first step sets kernels up; a CPU's first step allocates and sets up torch's kernels too,
+    # which a paper preset's long steps hide and a small preset's do not
+    warm_up = 1 if preset in ("tiny", "cpu") or device.startswith("cuda") else 0
     full_run_s = {"reference": 0.0, "fast": 0.0}
     for i, phase in enumerate(PHASES):
         times: dict[str, list[float]] = {"reference": [], "fast": []}
@@ -103,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
     p.add_argument("--presets", nargs="+", default=["tiny", "paper"], choices=("tiny", "paper", "cpu"))
     p.add_argument("--steps", type=int, default=5, help="timed steps per phase at tiny (after one warm-up)")
-    p.add_argument("--paper-steps", type=int, default=1, help="timed steps per phase at the paper presets")
+    p.add_argument("--paper-steps", type=int, default=1, help="timed steps per phase at the paper and cpu presets")
     p.add_argument("--features", type=int, default=6, help="features per step of the random windows")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: a shared machine)")
     p.add_argument("--device", default="cpu")
