@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+import pytest
+import torch
 
 from psg.gan.data import WindowSet
 
@@ -23,3 +27,16 @@ def labelled_levels(n: int = 200, seq_len: int = 6, seed: int = 0) -> WindowSet:
         fps=10.0,
         source="memory",
     )
+
+
+def assert_same_training(ref: tuple[list[dict[str, Any]], dict], fast: tuple[list[dict[str, Any]], dict]) -> None:
+    """Two runs of the same steps, each (losses of every step, final state_dict), trained alike: the
+    losses to 1e-4 and the weights to a fraction of an Adam step. Adam normalises each gradient, so
+    rounding differences in near-zero gradients (a bias) can move a weight by a fraction of one step
+    (lr 1e-3; CI saw 1.2e-4 after 12 steps); a real difference would be whole steps."""
+    (ref_losses, ref_w), (fast_losses, fast_w) = ref, fast
+    for a, b in zip(ref_losses, fast_losses, strict=True):
+        for k in a:
+            assert float(b[k]) == pytest.approx(float(a[k]), rel=1e-4, abs=1e-6), k
+    for k in ref_w:
+        torch.testing.assert_close(fast_w[k], ref_w[k], rtol=1e-4, atol=3e-4)

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 import psg.models.fused_rnn as G
+from _models_util import assert_same_training
 from psg import _psg_io
 from psg.gan import train as T
 from psg.gan.data import load_windows
@@ -150,15 +151,7 @@ def test_training_with_the_fused_gru_gives_the_losses_of_nn_gru(model: str) -> N
         cfg = T.make_config(model, "tiny", data="memory", out="", seq_len=8, iterations=4, fused_gru=fused)
         tr = T.Trainer(cfg, data)
         runs[fused] = [tr.step()[2] for _ in range(12)], tr.model.state_dict()  # 4 steps of each phase
-    (ref, ref_w), (fast, fast_w) = runs[False], runs[True]
-    for a, b in zip(ref, fast):
-        for k in a:
-            assert float(b[k]) == pytest.approx(float(a[k]), rel=1e-4, abs=1e-6), k
-    # Adam normalises each gradient, so rounding differences in near-zero gradients (a bias) can move a
-    # weight by a fraction of one step (lr 1e-3; CI saw 1.2e-4 after 12 steps); a real difference would be
-    # whole steps, and the losses above already agree to 1e-4.
-    for k in ref_w:
-        torch.testing.assert_close(fast_w[k], ref_w[k], rtol=1e-4, atol=3e-4)
+    assert_same_training(runs[False], runs[True])
 
 
 def test_use_fused_rnn_switches_every_recurrent_net() -> None:

@@ -93,6 +93,31 @@ def lstm_backward(
 
 # --- end rnn ---
 
+# --- attention ---
+# Multi-head self-attention softmax(Q K^T / sqrt(d)) V of every head, for psg.models.fused_attention's
+# autograd function. Arrays must be C-contiguous float32 (else ValueError; another dtype: TypeError).
+# Every call runs without the GIL.
+
+@final
+class AttentionTrace:
+    """Opaque: every head's attention weights, kept by attention_forward for attention_backward."""
+
+def attention_forward(
+    qkv: npt.NDArray[np.float32],  # (B, T, 3D): [Q | K | V] on the last axis, head h at h*d..(h+1)*d of each
+    heads: int,  # D = heads * d
+    causal: bool = False,  # step t attends to steps <= t only
+) -> tuple[npt.NDArray[np.float32], AttentionTrace]:
+    """The output ``(B, T, D)``, heads side by side, and the trace."""
+
+def attention_backward(
+    trace: AttentionTrace,
+    qkv: npt.NDArray[np.float32],  # (B, T, 3D), the forward's
+    dy: npt.NDArray[np.float32],  # (B, T, D): dL/d(output)
+) -> npt.NDArray[np.float32]:
+    """``(B, T, 3D)``: dL/d(qkv)."""
+
+# --- end attention ---
+
 # --- errors ---
 # Raised by every part of the native module. PsgError is psg.PsgError, the root of
 # every psg exception (the Python layers' too). DeviceTimeout is also a TimeoutError,

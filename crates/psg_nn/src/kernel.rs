@@ -240,7 +240,7 @@ pub(crate) fn recurrent_backward(
 /// about 2e-7). Written branch-free so that the gate loops vectorise; libm's call per value is
 /// most of a step's time otherwise.
 #[inline(always)]
-fn exp<M: MulAdd>(x: f32) -> f32 {
+pub(crate) fn exp<M: MulAdd>(x: f32) -> f32 {
     const LOG2E: f32 = std::f32::consts::LOG2_E;
     const LN2_HI: f32 = 0.693_359_4;
     const LN2_LO: f32 = -2.121_944_4e-4;

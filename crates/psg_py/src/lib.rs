@@ -26,6 +26,7 @@ fn keep_freed_pages() {
 }
 
 mod arrays;
+mod attention_py;
 mod dtw_py;
 pub mod errors;
 mod external_py;
@@ -41,6 +42,7 @@ mod sim_py;
 fn _psg_io(m: &Bound<'_, PyModule>) -> PyResult<()> {
     keep_freed_pages();
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    attention_py::register(m)?;
     dtw_py::register(m)?;
     errors::register(m)?;
     external_py::register(m)?;

@@ -11,9 +11,10 @@ after one (its first step carries one-time costs, up to several times a step). O
 gets one warm-up step.
 
 Each preset is timed with both step variants, alternating within one run: ``reference`` (each update
-its own forward pass, as the protocol is written, with ``torch.nn.GRU``) and ``fast`` (the fused joint
-iteration and the graph-free supervised step of ``psg.gan.train.Trainer``, and on the CPU the GRUs'
-loop over time in native code, ``psg.models.fused_rnn``; same losses); ``speedup`` is their ratio per phase.
+its own forward pass, as the protocol is written, with ``torch.nn.GRU`` and torch's attention) and ``fast``
+(the fused joint iteration and the graph-free supervised step of ``psg.gan.train.Trainer``, and on the CPU
+the GRUs' loop over time and TTGAN's attention in native code, ``psg.models.fused_rnn`` and
+``psg.models.fused_attention``; same losses); ``speedup`` is their ratio per phase.
 ``--presets`` also accepts ``cpu`` (the CPU preset).
 """
 
@@ -49,6 +50,7 @@ def measure(model: str, preset: str, steps: int, features: int, device: str) -> 
             checkpoint_every=0,
             fast_step=variant == "fast",
             fused_gru=variant == "fast",
+            fused_attention=variant == "fast",
             holdout=0.0,
             early_stop=False,
         )

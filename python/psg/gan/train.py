@@ -48,6 +48,7 @@ from psg.gan.data import DataError, WindowSet, load_windows
 from psg.gan.ema import WeightAverage
 from psg.gan.log import LossLog, loss_text, progress_bars
 from psg.models import MODELS, build_model
+from psg.models.fused_attention import use_fused_attention
 from psg.models.fused_rnn import frozen_weights, use_fused_rnn
 from psg.models.optim import fast_adam_options
 from psg.models.threads import torch_threads
@@ -85,6 +86,9 @@ class TrainConfig:
     )
     fused_gru: bool = (
         True  # CPU: GRU or LSTM layers as one native call each (psg.models.fused_rnn; same function); False = torch's
+    )
+    fused_attention: bool = (
+        True  # CPU: TTGAN's attention as one native call (psg.models.fused_attention); False = torch's
     )
     budget_minutes: float = 0.0  # wall-time budget of the whole run (0 = none: run the iterations)
     budget_split: tuple[float, float] = (0.15, 0.10)  # budget shares of the embedding and supervised phases (max)
@@ -258,6 +262,7 @@ class Trainer:
             cfg.model, n_features=self.x.shape[2], seq_len=cfg.seq_len, n_labels=n_labels, **cfg.model_args
         ).to(self.device)
         use_fused_rnn(self.model, cfg.fused_gru)
+        use_fused_attention(self.model, cfg.fused_attention)
         self.net: torch.nn.Module = self.model
         if self.world > 1:  # every step is one forward of the whole model; unused nets are skipped
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, find_unused_parameters=True)

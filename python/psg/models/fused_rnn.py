@@ -16,7 +16,6 @@ source tree on a GPU box has none: there the module itself runs, with the same r
 from __future__ import annotations
 
 import contextlib
-import functools
 from collections.abc import Iterator
 from types import ModuleType
 from typing import Any
@@ -24,15 +23,12 @@ from typing import Any
 import torch
 import torch.nn as nn
 
+from psg.models.native import native_kernels
 
-@functools.cache
+
 def _native() -> ModuleType | None:
-    """psg._psg_io if it is built and has the kernels (an older build has not), else None."""
-    try:
-        from psg import _psg_io
-    except ImportError:
-        return None
-    return _psg_io if hasattr(_psg_io, "lstm_forward") else None
+    """psg._psg_io if it is built and has the recurrent kernels (an older build has not), else None."""
+    return native_kernels("lstm_forward")
 
 
 def _input_projection(x: torch.Tensor, w_ih: torch.Tensor, b_ih: torch.Tensor) -> torch.Tensor:

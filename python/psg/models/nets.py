@@ -18,6 +18,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from psg.models.fused_attention import FusedAttention, FusedAttentionSwitch, fused_attention_applies
 from psg.models.fused_rnn import FusedRecurrent, per_step
 
 CELLS = ("gru", "lstm")
@@ -55,8 +56,12 @@ def sinusoidal_positions(length: int, d_model: int) -> torch.Tensor:
     return table
 
 
-class SelfAttention(nn.Module):
-    """Multi-head self-attention: over all steps (the authors'), or with ``causal`` over steps <= t only."""
+class SelfAttention(FusedAttentionSwitch):
+    """Multi-head self-attention: over all steps (the authors'), or with ``causal`` over steps <= t only.
+
+    On the CPU it runs as one native call (:mod:`psg.models.fused_attention`; the same function) unless
+    ``fused`` is False.
+    """
 
     def __init__(self, d_model: int, n_heads: int, causal: bool = False):
         super().__init__()
@@ -69,7 +74,10 @@ class SelfAttention(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         B, T, D = x.shape
-        q, k, v = self.qkv(x).split(D, dim=2)  # 3 x (B, T, D)
+        qkv = self.qkv(x)  # (B, T, 3D)
+        if self.fused and fused_attention_applies(qkv, self.n_heads):
+            return self.proj(FusedAttention.apply(qkv, self.n_heads, self.causal))  # (B, T, D)
+        q, k, v = qkv.split(D, dim=2)  # 3 x (B, T, D)
         q, k, v = (t.view(B, T, self.n_heads, D // self.n_heads).transpose(1, 2) for t in (q, k, v))  # (B, nh, T, hd)
         y = F.scaled_dot_product_attention(q, k, v, is_causal=self.causal)  # (B, nh, T, hd)
         return self.proj(y.transpose(1, 2).reshape(B, T, D))  # (B, T, D)

@@ -1,4 +1,5 @@
 //! Helpers shared by the kernel tests.
+#![allow(dead_code)] // each test binary includes this module and uses only part of it
 
 /// Deterministic values in [-1, 1) (a small LCG: the test needs no rand crate).
 pub fn values(n: usize, seed: u64) -> Vec<f32> {
