@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import pytest
-import torch
 
-from _models_util import labelled_levels
+from _models_util import assert_same_training, labelled_levels
 from psg.gan import train as T
 from psg.gan.data import load_windows
 
@@ -25,16 +24,10 @@ def test_fast_joint_iteration_matches_the_reference(model: str, threshold: float
         tr = T.Trainer(cfg, data)
         losses = [tr.step()[2] for _ in range(12)]  # 4 embedding, 4 supervised, 4 joint steps
         runs[fast] = losses, tr.model.state_dict()
-    (ref, ref_w), (fast, fast_w) = runs[False], runs[True]
-    for a, b in zip(ref, fast):
+    for a, b in zip(runs[False][0], runs[True][0]):
         assert a.keys() == b.keys()
-        for k in a:
-            assert float(b[k]) == pytest.approx(float(a[k]), rel=1e-4, abs=1e-6), k
-    # Adam normalises each gradient, so float-rounding differences in near-zero gradients show up in the
-    # weights at a fraction of one step (lr = 1e-3; the fast step's fused Adam rounds differently from the
-    # reference loop: 0.2 of a step on one bias); a real difference would be whole steps.
-    for k in ref_w:
-        torch.testing.assert_close(fast_w[k], ref_w[k], rtol=1e-4, atol=3e-4)
+    # the fast step's fused Adam rounds differently from the reference loop: 0.2 of a step on one bias
+    assert_same_training(runs[False], runs[True])
 
 
 def test_fast_step_is_the_default_and_the_paper_presets_keep_the_protocol() -> None:

@@ -312,8 +312,9 @@ fn backward_in<M: MulAdd>(trace: &AttentionTrace, qkv: &[f32], dy: &[f32]) -> Ve
     let (w, scale) = (shape.width(), shape.scale());
     let mut dqkv = vec![0.0; batch * t * 3 * w];
     let mut head = Head::new(shape);
-    let mut d_out = vec![0.0; t * d]; // the head's dL/dO (T, d)
-                                      // dS and P transposed (T, T): column j of each, contiguous, for dK_j = dS^T_j Q and dV_j = P^T_j dO
+    // the head's dL/dO (T, d)
+    let mut d_out = vec![0.0; t * d];
+    // dS and P transposed (T, T): column j of each contiguous, for dK_j = dS^T_j Q and dV_j = P^T_j dO
     let (mut ds_t, mut p_t) = (vec![0.0; t * t], vec![0.0; t * t]);
     let mut ds = vec![0.0; t]; // one row of dL/dS
     for b in 0..batch {

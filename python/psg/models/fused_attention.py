@@ -15,6 +15,7 @@ module is built (a source tree on a GPU box has none: there torch's kernel runs,
 
 from __future__ import annotations
 
+from types import ModuleType
 from typing import Any
 
 import torch
@@ -28,10 +29,15 @@ from psg.models.native import native_kernels
 MAX_HEAD_DIM = 16
 
 
+def _native() -> ModuleType | None:
+    """psg._psg_io if it is built with the attention kernel, else None."""
+    return native_kernels("attention_forward")
+
+
 def fused_attention_applies(qkv: torch.Tensor, heads: int) -> bool:
     """Whether :class:`FusedAttention` computes the attention of ``qkv`` (B, T, 3D) over ``heads`` here."""
     return (
-        native_kernels("attention_forward") is not None
+        _native() is not None
         and qkv.device.type == "cpu"
         and qkv.dtype == torch.float32
         and qkv.shape[-1] // (3 * heads) <= MAX_HEAD_DIM
@@ -45,7 +51,7 @@ class FusedAttention(torch.autograd.Function):
     @staticmethod
     def forward(ctx: Any, qkv: torch.Tensor, heads: int, causal: bool) -> torch.Tensor:
         qkv = qkv.contiguous()
-        y, ctx.trace = native_kernels("attention_forward").attention_forward(qkv.detach().numpy(), heads, causal)
+        y, ctx.trace = _native().attention_forward(qkv.detach().numpy(), heads, causal)
         # qkv is saved (not only the trace) so that autograd's version check sees an in-place change.
         ctx.save_for_backward(qkv)
         return torch.from_numpy(y)
@@ -53,8 +59,7 @@ class FusedAttention(torch.autograd.Function):
     @staticmethod
     def backward(ctx: Any, dy: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
         (qkv,) = ctx.saved_tensors
-        native = native_kernels("attention_forward")
-        dqkv = native.attention_backward(ctx.trace, qkv.detach().numpy(), dy.detach().contiguous().numpy())
+        dqkv = _native().attention_backward(ctx.trace, qkv.detach().numpy(), dy.detach().contiguous().numpy())
         return torch.from_numpy(dqkv), None, None
 
 
