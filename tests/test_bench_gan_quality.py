@@ -54,3 +54,45 @@ def test_score_only_scores_the_run_again_without_training(tmp_path: Path, capsys
     assert best.stat().st_mtime_ns == written  # the checkpoint was not trained or written again
     assert again["steps"] == first["steps"] and again["best_step"] == first["best_step"]
     assert again["discriminative"]["mean"] == first["discriminative"]["mean"]  # same checkpoint, same seed
+
+
+def test_quality_plot_draws_the_runs_and_prints_their_means(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from psg.bench import quality_plot
+
+    args = ["--data", "sines", "--preset", "tiny", "--budget-minutes", "0.01", "--snapshots"]
+    args += ["--runs", "1", "--disc-iterations", "1", "--pred-iterations", "1", "--json"]
+    for model, seed in (("timegan", 0), ("timegan", 1), ("ttgan", 0)):
+        assert main([*args, "--model", model, "--seed", str(seed), "--out", str(tmp_path / f"{model}{seed}")]) == 0
+    results = [json.loads((tmp_path / d / "results.json").read_text()) for d in ("timegan0", "timegan1")]
+    capsys.readouterr()
+    out = tmp_path / "fig" / "quality.png"
+    dirs = [str(tmp_path / d) for d in ("timegan0", "timegan1", "ttgan0")]
+    assert quality_plot.main([*dirs, "--out", str(out), "--json"]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = json.loads(capsys.readouterr().out)["means"]
+    assert [(r["series"], r["minutes"], r["runs"]) for r in rows] == [("timegan", 0.01, 2), ("ttgan", 0.01, 1)]
+    disc = sum(r["snapshots"][-1]["discriminative"]["mean"] for r in results) / 2
+    assert rows[0]["discriminative"] == pytest.approx(disc)
+
+
+@pytest.mark.parametrize(
+    "content,message",
+    [
+        (None, "no such file"),
+        ("not json {", "not JSON"),
+        ('{"data": "sines"}', "not a gan_quality result"),
+        ('{"data": "sines", "model": "ttgan", "snapshots": []}', "without snapshots"),
+        ('{"data": "sines", "model": "ttgan", "snapshots": [{"minutes": 2}]}', "both scores"),
+    ],
+)
+def test_quality_plot_refuses_what_is_not_a_result(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: str | None, message: str
+) -> None:
+    from psg.bench import quality_plot
+
+    bad = tmp_path / "results.json"
+    if content is not None:
+        bad.write_text(content)
+    out = tmp_path / "quality.png"
+    assert quality_plot.main([str(bad), "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err and not out.exists()

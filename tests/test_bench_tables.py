@@ -9,7 +9,9 @@ must come out whole on exactly one body line of the table, every title on one li
 from __future__ import annotations
 
 import importlib
+import json
 import pkgutil
+from pathlib import Path
 
 import pytest
 import rich.console
@@ -17,6 +19,17 @@ import rich.table
 
 import psg.bench
 from _dataset_util import synthetic
+
+
+def _quality_result(tmp: Path) -> Path:
+    """A ``gan_quality`` results.json with the fields ``quality_plot`` reads (two snapshots)."""
+    snap = [
+        {"minutes": m, "discriminative": {"mean": d}, "predictive": {"mean": 0.1}} for m, d in ((2, 0.3), (15, 0.1))
+    ]
+    res = {"data": "sines", "model": "timegan", "snapshots": snap, "target": {"discriminative": 0.05}}
+    (tmp / "results.json").write_text(json.dumps(res))
+    return tmp / "results.json"
+
 
 # The smallest run of each bench that still prints its whole table (tmp: a scratch directory).
 TINY_ARGS = {
@@ -30,6 +43,7 @@ TINY_ARGS = {
         *("--pred-iterations", "1", "--out", str(tmp / "gq")),
     ],
     "inference": lambda tmp: ["--presets", "quick", "--steps", "1"],
+    "quality_plot": lambda tmp: [str(_quality_result(tmp)), "--out", str(tmp / "quality.png")],
     "sampler": lambda tmp: ["--rate", "200", "--seconds", "0.3"],
     "sim": lambda tmp: ["--seconds", "2", "--plant-steps", "1000"],
 }
