@@ -96,3 +96,24 @@ def test_quality_plot_refuses_what_is_not_a_result(
     out = tmp_path / "quality.png"
     assert quality_plot.main([str(bad), "--out", str(out)]) == 2
     assert message in capsys.readouterr().err and not out.exists()
+
+
+def test_mix_scores_the_candidates_of_a_best_of_run_together(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["--data", "sines", "--model", "ttgan", "--preset", "tiny", "--budget-minutes", "0.02", "--snapshots"]
+    args += ["--runs", "1", "--disc-iterations", "1", "--pred-iterations", "1", "--best-of", "2", "--threads", "2"]
+    args += ["--out", str(tmp_path / "gq"), "--json"]
+    assert main(args) == 0
+    picked = json.loads(capsys.readouterr().out)
+    assert main([*args, "--score-only", "--mix"]) == 0
+    mixed = json.loads(capsys.readouterr().out)
+    assert picked["best_of"]["mix"] is False and mixed["best_of"]["mix"] is True
+    assert mixed["steps"] == picked["steps"]  # the same training, scored again
+    assert mixed["marginal"] != picked["marginal"]  # on other windows: half of them from the other candidate
+    one = ["--data", "sines", "--model", "timegan", "--preset", "tiny", "--out", str(tmp_path / "one")]
+    one += ["--pred-iterations", "1"]
+    assert main([*one, "--budget-minutes", "0.01", "--snapshots", "--runs", "1", *("--disc-iterations", "1")]) == 0
+    with pytest.raises(SystemExit):
+        main([*one, "--score-only", "--mix"])
+    assert "not a best-of run" in capsys.readouterr().err

@@ -9,16 +9,20 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import torch
 
+from _models_util import labelled_levels
 from psg.gan import best_of, cli
 from psg.gan import train as T
 from psg.gan.checkpoint import CheckpointError
-from psg.gan.generate import load_run
+from psg.gan.generate import LabelError, MixedGenerator, TrainedGenerator, load_run
+from psg.gan.generate import main as main_generate
 
 
 def _cfg(out: Path, **kw: Any) -> T.TrainConfig:
@@ -161,3 +165,43 @@ def test_a_parent_killed_by_sigkill_stops_its_candidates_and_resume_goes_on(tmp_
     assert resumed.returncode == 0, resumed.stderr
     record = json.loads((out / best_of.RECORD).read_text())
     assert [c["status"] for c in record["candidates"]] == ["done", "done"]
+
+
+def test_mix_samples_every_candidate_alike_and_the_choice_can_be_overridden(tmp_path: Path) -> None:
+    out = tmp_path / "m"
+    chosen = best_of.train_best_of(_cfg(out, seed=3), 2, mix=True, progress=False)
+    record = json.loads((out / best_of.RECORD).read_text())
+    assert record["mix"] is True and chosen == out / record["chosen"]  # the best is still named
+    gen = load_run(out)
+    assert isinstance(gen, MixedGenerator) and gen.config["seed"] == 3
+    windows, ids = gen.sample_labelled(7, seed=11)
+    assert windows.shape == (7, 8, 5) and ids is None
+    # Window i comes from candidate i % 2, candidate j sampled with seed 11 + j as it would be alone.
+    np.testing.assert_array_equal(windows[0::2], load_run(out / "seed-3").sample_labelled(4, seed=11)[0])
+    np.testing.assert_array_equal(windows[1::2], load_run(out / "seed-4").sample_labelled(3, seed=12)[0])
+    np.testing.assert_array_equal(gen.sample_labelled(1, seed=11)[0], windows[:1])  # n < K: the first only
+    picked = load_run(out, mix=False)  # the run's own choice overridden: the chosen candidate alone
+    assert isinstance(picked, TrainedGenerator)
+    for a, b in zip(picked.model.state_dict().values(), load_run(chosen).model.state_dict().values()):
+        assert torch.equal(a, b)
+    assert main_generate([str(out), "--n", "5", "--out", str(tmp_path / "syn.npy")]) == 0
+    assert np.load(tmp_path / "syn.npy").shape == (5, 8, 5)
+
+
+def test_a_best_of_run_trained_without_mix_can_be_mixed_and_labels_are_split_by_window(tmp_path: Path) -> None:
+    runs = []
+    for seed in (0, 1):
+        cfg = T.make_config("cttgan", "tiny", data="memory", out=str(tmp_path / f"c{seed}"), iterations=1, seq_len=6)
+        runs.append(T.train(replace(cfg, seed=seed), data=labelled_levels(n=40), progress=False))
+    mixed = MixedGenerator([load_run(r) for r in runs])
+    _, ids = mixed.sample_labelled(5, ["high", 0, "1", "low", "high"])
+    assert ids.tolist() == [1, 0, 1, 0, 1]  # each window keeps the label asked for it
+    with pytest.raises(LabelError, match="3 labels for 5 windows"):
+        mixed.sample_labelled(5, ["high", "low", "high"])
+    out = tmp_path / "b"
+    best_of.train_best_of(_cfg(out), 2, progress=False)
+    assert isinstance(load_run(out), TrainedGenerator) and isinstance(load_run(out, mix=True), MixedGenerator)
+    assert best_of.sampled_runs(tmp_path / "c0") is None  # a single run is no best-of run
+    with pytest.raises(SystemExit):  # --mix without --best-of: a usage error
+        cli.main(["ttgan", "--data", "sines", "--preset", "tiny", "--out", str(tmp_path / "x"), "--mix"])
+    assert not (tmp_path / "x").exists()

@@ -9,7 +9,9 @@ minutes (those below M), and each copy is scored too (``--snapshot-runs`` repeti
 cheap quality score, so the output also shows whether that score ranks checkpoints like the
 discriminative score. ``--best-of K`` trains K seeds side by side (``--threads`` split between them,
 :mod:`psg.gan.best_of`) and scores the one with the best quality score; each snapshot is then the copy
-the same rule picks at that minute, and ``best_of`` lists the candidates.
+the same rule picks at that minute, and ``best_of`` lists the candidates. With ``--mix`` it scores the
+mixture of all K candidates instead (window i from candidate i % K; at a snapshot, of their copies of
+that minute); ``--score-only --mix`` mixes the candidates of an earlier best-of run.
 
 Prints one JSON object (``--json``): ``data``, ``model``, ``budget_minutes``, ``wall_s``, ``threads``,
 ``preset``, ``steps`` {embedding, supervised, joint}, ``discriminative`` and ``predictive`` {mean, std,
@@ -32,7 +34,7 @@ import torch
 from psg.gan import best_of, checkpoint
 from psg.gan.data import WindowSet, load_windows
 from psg.gan.evaluate import evaluate, prepare
-from psg.gan.generate import load_run
+from psg.gan.generate import MixedGenerator, load_run
 from psg.gan.train import PRESETS, make_config, train
 
 # (discriminative, predictive), lower is better; TimeGAN paper (NeurIPS 2019, Table 2) and Diffusion-TS (ICLR 2024).
@@ -43,9 +45,17 @@ PUBLISHED = {
 TARGETS = {"sines": (0.05, 0.10), "stocks": (0.10, 0.040)}  # issue 10's targets at M = 15, this 2-core machine
 
 
-def score(run_or_file: Path, real: WindowSet, runs: int, a: argparse.Namespace) -> dict[str, Any]:
-    """The TimeGAN-protocol scores of one checkpoint, on as many synthetic windows as there are real ones."""
-    gen = load_run(run_or_file, a.device)
+def score(target: Path | list[Path], real: WindowSet, runs: int, a: argparse.Namespace) -> dict[str, Any]:
+    """The TimeGAN-protocol scores of one checkpoint (a run, a file, or several files sampled alike), on as
+    many synthetic windows as there are real ones."""
+    if isinstance(target, list):
+        gen: Any = (
+            MixedGenerator([load_run(f, a.device) for f in target])
+            if len(target) > 1
+            else load_run(target[0], a.device)
+        )
+    else:
+        gen = load_run(target, a.device)
     synthetic = WindowSet(
         gen.sample_labelled(len(real.windows), seed=a.seed)[0], real.feature_names, source="generated"
     )
@@ -54,22 +64,24 @@ def score(run_or_file: Path, real: WindowSet, runs: int, a: argparse.Namespace) 
     return {k: res[k] for k in ("discriminative", "predictive", "marginal", "autocorrelation", "correlation", "wall_s")}
 
 
-def _snapshot(runs: list[Path], minutes: float) -> tuple[Path, dict[str, Any]]:
-    """The best-so-far copy at ``minutes``; of several candidates, the one the best-of rule would pick then."""
-    copies = [(f, checkpoint.load(f)) for f in (run / "checkpoints" / f"best_at_{minutes:g}min.pt" for run in runs)]
+def _snapshot(runs: list[Path], minutes: float) -> tuple[Path, dict[str, Any], list[Path]]:
+    """The best-so-far copy at ``minutes``; of several candidates, the one the best-of rule would pick then
+    (and every candidate's copy, for a mixture)."""
+    files = [run / "checkpoints" / f"best_at_{minutes:g}min.pt" for run in runs]
+    copies = [(f, checkpoint.load(f)) for f in files]
 
     def kept_score(copy: tuple[Path, dict[str, Any]]) -> float:
         q = copy[1]["train_state"].get("best_score")
         return float("inf") if q is None else q
 
-    return min(copies, key=kept_score)
+    return (*min(copies, key=kept_score), files)
 
 
-def _best_of_summary(record: dict[str, Any]) -> dict[str, Any]:
+def _best_of_summary(record: dict[str, Any], mix: bool) -> dict[str, Any]:
     keys = ("seed", "best_score", "best_step", "steps")
     cands = [{k: c[k] for k in keys} for c in record["candidates"]]
     chosen = next(c["seed"] for c in record["candidates"] if c["run"] == record["chosen"])
-    return {"k": len(cands), "chosen_seed": chosen, "candidates": cands}
+    return {"k": len(cands), "chosen_seed": chosen, "mix": mix, "candidates": cands}
 
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
@@ -142,8 +154,16 @@ def main(argv: list[str] | None = None) -> int:
         help="train seeds SEED..SEED+K-1 side by side, --threads split between them, and score the one with the "
         "best quality score (psg.gan.best_of)",
     )
+    p.add_argument(
+        "--mix",
+        action="store_true",
+        help="with --best-of: score the mixture of all K candidates (window i from candidate i %% K), not the best "
+        "one; with --score-only it mixes an earlier best-of run's candidates",
+    )
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
+    if a.mix and a.best_of < 2 and not a.score_only:
+        p.error("--mix mixes the candidates of --best-of K: give --best-of")
     try:
         overrides = parse_overrides(a.set)
     except ValueError as exc:
@@ -158,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     run_dir = out / "run"  # with --best-of: the best-of directory, its candidates inside
     if a.score_only and not ((run_dir / "summary.json").is_file() or best_of.read_record(run_dir)):
         p.error(f"--score-only: {run_dir} holds no finished training (no summary.json)")
+    if a.mix and a.score_only and best_of.read_record(run_dir) is None:
+        p.error(f"--mix: {run_dir} is one run, not a best-of run; there are no candidates to mix")
     snaps = sorted(m for m in a.snapshots if m < a.budget_minutes)
     settings: dict[str, Any] = dict(
         data=a.data,
@@ -174,20 +196,21 @@ def main(argv: list[str] | None = None) -> int:
     if fresh:
         shutil.rmtree(run_dir, ignore_errors=True)
         if a.best_of > 1:
-            best_of.train_best_of(cfg, a.best_of, progress=False)
+            best_of.train_best_of(cfg, a.best_of, mix=a.mix, progress=False)
         else:
             train(cfg, data=train_data, progress=False)
     record = best_of.read_record(run_dir)  # None for one run
     candidates = [run_dir / c["run"] for c in record["candidates"]] if record else []
+    mix = bool(record) and (a.mix or bool(record.get("mix")))  # score all candidates alike
     run_dir = best_of.chosen_run(run_dir) or run_dir
     summary = json.loads((run_dir / "summary.json").read_text())
     train_s = summary["elapsed_s"] if a.score_only else time.perf_counter() - t0
     scoring_t0 = time.perf_counter()
-    final = score(run_dir, real, a.runs, a)
+    final = score(candidates if mix else run_dir, real, a.runs, a)
     snapshots = []
     for m in snaps:
-        f, st = _snapshot(candidates or [run_dir], m)
-        s = score(f, real, a.snapshot_runs, a)
+        f, st, files = _snapshot(candidates or [run_dir], m)
+        s = score(files if mix else f, real, a.snapshot_runs, a)
         q = st["train_state"].get("best_score")  # inf: no score yet (the snapshot is the model of that moment)
         snapshots.append(
             {
@@ -229,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         "autocorrelation": final["autocorrelation"],
         "correlation": final["correlation"],
         "metrics_runs": a.runs,
-        "best_of": _best_of_summary(record) if record else None,
+        "best_of": _best_of_summary(record, mix) if record else None,
         "snapshots": snapshots,
         "target": None if target is None else {"discriminative": target[0], "predictive": target[1]},
         "published": PUBLISHED.get(name, {}),

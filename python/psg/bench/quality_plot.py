@@ -54,9 +54,10 @@ def load_result(path: Path) -> dict[str, Any]:
 
 
 def series_name(res: dict[str, Any]) -> str:
-    """What a thick line stands for: the model, and K when the run kept the best of K seeds."""
-    k = (res.get("best_of") or {}).get("k", 1)
-    return res["model"] + (f", best of {k}" if k > 1 else "")
+    """What a thick line stands for: the model, and K when the run kept the best of K seeds (or mixed them)."""
+    best_of = res.get("best_of") or {}
+    k = best_of.get("k", 1)
+    return res["model"] + ("" if k < 2 else f", mix of {k}" if best_of.get("mix") else f", best of {k}")
 
 
 def means(results: list[dict[str, Any]]) -> dict[tuple[str, str], dict[str, list[tuple[float, float, int]]]]:

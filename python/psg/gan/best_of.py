@@ -12,11 +12,12 @@ Each candidate is exactly ``python -m psg.train ... --seed S --out OUT/seed-S`` 
 threads: its own data shuffle, held-out split, weights and noise. A budget counts from the moment the
 parent starts, so process start-up is inside it. The parent writes::
 
-    OUT/best_of.json   {"chosen": "seed-S", "candidates": [{seed, run, status, best_score, best_step, steps}]}
+    OUT/best_of.json   {"chosen": "seed-S", "mix": false, "candidates": [{seed, run, status, best_score, ...}]}
     OUT/seed-S/        each candidate's run directory
 
 and :func:`psg.gan.generate.load_run` (so ``psg.generate`` and the experiments) given OUT uses the
-chosen run. Signals to the parent are forwarded once each to the candidates, which checkpoint and stop
+chosen run; with ``--mix`` (``mix: true``) it samples every candidate alike instead, window i from
+candidate i % K (:class:`psg.gan.generate.MixedGenerator`). Signals to the parent are forwarded once each to the candidates, which checkpoint and stop
 as a single run does; ``--resume OUT`` continues them all and picks again. A candidate that fails or is
 killed is reported by seed; the other candidates' runs are kept. If the parent itself dies (kill -9),
 Linux sends each candidate SIGTERM, so they checkpoint and stop, and ``--resume OUT`` goes on.
@@ -68,6 +69,18 @@ def chosen_run(path: Path | str) -> Path | None:
     if not chosen:
         raise CheckpointError(f"the best-of run {path} has no pick yet: continue it with --resume {path}")
     return Path(path) / chosen
+
+
+def sampled_runs(path: Path | str, mix: bool | None = None) -> list[Path] | None:
+    """The run directories a best-of run samples: the chosen one, or with ``mix`` (None: as the run was
+    trained, ``--mix``) every candidate. None when ``path`` is not a best-of run."""
+    chosen = chosen_run(path)
+    if chosen is None:
+        return None
+    record = read_record(path) or {}
+    if not (record.get("mix", False) if mix is None else mix):
+        return [chosen]
+    return [Path(path) / c["run"] for c in record["candidates"]]
 
 
 def _candidate(conn: Any, job: Any, started: float | None) -> None:
@@ -134,7 +147,7 @@ def _watch(out: Path, seeds: list[int], procs: list[Any], total_s: float, enable
 
 
 def _launch(
-    out: Path, seeds: list[int], jobs: list[Any], started: float | None, watch_s: float, progress: bool
+    out: Path, seeds: list[int], jobs: list[Any], started: float | None, watch_s: float, progress: bool, mix: bool
 ) -> Path:
     """Run the candidates side by side, forward signals, then pick (or say which failed)."""
     from psg.gan.train import TrainingInterrupted
@@ -159,7 +172,7 @@ def _launch(
             {"seed": s, "run": candidate_dir(out, s).name, "status": "running", "pid": p.pid}
             for s, p in zip(seeds, procs)
         ]
-        _write_record(out, None, running)
+        _write_record(out, None, running, mix)
         _watch(out, seeds, procs, watch_s, progress)
         for p in procs:
             p.join()
@@ -170,10 +183,10 @@ def _launch(
     candidates = [_candidate_record(out, s, o) for s, o in zip(seeds, outcomes)]
     done = [c for c in candidates if c["status"] == "done" and c["best_score"] is not None]
     chosen = min(done, key=lambda c: c["best_score"]) if done and len(done) == len(candidates) else None
-    _write_record(out, chosen["run"] if chosen else None, candidates)
+    _write_record(out, chosen["run"] if chosen else None, candidates, mix)
     for c in candidates:  # after each candidate's own "where the time went"
         score = "-" if c["best_score"] is None else f"{c['best_score']:.4g}"
-        mark = "  <- chosen" if chosen is c else ""
+        mark = ("  <- best" if mix else "  <- chosen") if chosen is c else ""
         print(f"best-of: seed {c['seed']:<4} {c['status']:<11} best quality {score}{mark}", file=sys.stderr)
     stopped = [o for o in outcomes if o[0] == "interrupted"]
     if stopped:  # each stopped candidate saved a checkpoint of its step; the step counts are summed
@@ -198,8 +211,11 @@ def _outcome(reader: Any, exitcode: int | None) -> tuple[Any, ...]:
         return ("failed", f"the process died (exit code {exitcode}) without a report")
 
 
-def _write_record(out: Path, chosen: str | None, candidates: list[dict[str, Any]]) -> None:
-    record = {"chosen": chosen, "rule": "the lowest best quality score", "candidates": candidates}
+def _write_record(out: Path, chosen: str | None, candidates: list[dict[str, Any]], mix: bool) -> None:
+    rule = "the lowest best quality score"
+    if mix:
+        rule = "sampled: every candidate alike (window i from candidate i % K); chosen: " + rule
+    record = {"chosen": chosen, "mix": mix, "rule": rule, "candidates": candidates}
     tmp = out / (RECORD + ".tmp")
     tmp.write_text(json.dumps(record, indent=2) + "\n")
     tmp.replace(out / RECORD)  # atomic: a reader sees the old record or the new one
@@ -225,8 +241,11 @@ def _threads_each(threads: int, k: int) -> int:
     return max(1, (threads or os.cpu_count() or 1) // k)
 
 
-def train_best_of(cfg: Any, k: int, *, progress: bool | None = None) -> Path:
-    """Train seeds ``cfg.seed .. cfg.seed + k - 1`` side by side into ``cfg.out``; the chosen run's directory."""
+def train_best_of(cfg: Any, k: int, *, mix: bool = False, progress: bool | None = None) -> Path:
+    """Train seeds ``cfg.seed .. cfg.seed + k - 1`` side by side into ``cfg.out``; the chosen run's directory.
+
+    ``mix``: the run samples all K candidates alike (:func:`sampled_runs`), not only the chosen one.
+    """
     if k < 2:
         raise ValueError(f"--best-of wants at least 2 candidates, got {k}")
     if not (cfg.holdout > 0 and cfg.quality_every > 0):
@@ -241,7 +260,7 @@ def train_best_of(cfg: Any, k: int, *, progress: bool | None = None) -> Path:
     seeds = [cfg.seed + i for i in range(k)]
     per = _threads_each(cfg.threads, k)
     jobs = [replace(cfg, seed=s, out=str(candidate_dir(out, s)), threads=per) for s in seeds]
-    return _launch(out, seeds, jobs, started, 60 * cfg.budget_minutes, _show(progress))
+    return _launch(out, seeds, jobs, started, 60 * cfg.budget_minutes, _show(progress), mix)
 
 
 def resume_best_of(out: Path | str, *, progress: bool | None = None) -> Path:
@@ -255,7 +274,7 @@ def resume_best_of(out: Path | str, *, progress: bool | None = None) -> Path:
     if missing:
         raise CandidateFailed(f"seeds {missing} of {out} never saved a checkpoint; start a new run instead")
     jobs = [str(candidate_dir(out, s)) for s in seeds]
-    return _launch(out, seeds, jobs, None, 0.0, _show(progress))
+    return _launch(out, seeds, jobs, None, 0.0, _show(progress), bool(record.get("mix", False)))
 
 
 def _show(progress: bool | None) -> bool:

@@ -62,7 +62,14 @@ def main(argv: list[str] | None = None) -> int:
         help="train seeds SEED..SEED+K-1 side by side (threads split between them) and keep the run with the "
         "best quality score (needs a held-out split: the cpu preset; psg.gan.best_of)",
     )
+    p.add_argument(
+        "--mix",
+        action="store_true",
+        help="with --best-of: sample every candidate alike (window i from candidate i %% K) instead of the best one",
+    )
     a = p.parse_args(argv)
+    if a.mix and not a.best_of:
+        p.error("--mix mixes the candidates of --best-of K: give --best-of")
     progress = False if a.no_progress else None
     try:
         if a.resume and best_of.read_record(a.resume) is not None:
@@ -98,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
             if a.best_of and a.stop_at is not None:
                 p.error("--best-of takes no --stop-at")
             out = (
-                best_of.train_best_of(cfg, a.best_of, progress=progress)
+                best_of.train_best_of(cfg, a.best_of, mix=a.mix, progress=progress)
                 if a.best_of
                 else train(cfg, stop_at=a.stop_at, progress=progress)
             )

@@ -75,12 +75,78 @@ class TrainedGenerator:
         return self.scaler.inverse_transform(x).astype(np.float32), None if c is None else c.numpy()
 
 
-def load_run(run_dir: Path | str, device: str = "cpu") -> TrainedGenerator:
+@dataclass
+class MixedGenerator:
+    """Equal parts of several trained generators: window i comes from member i % K.
+
+    What a ``--best-of K --mix`` run samples (:mod:`psg.gan.best_of`): the candidates are the same
+    configuration trained from different seeds, and each misses the data in its own way, so their
+    mixture can be closer to the data than the best of them (docs/models.md, "Mixing the candidates").
+    Member j draws its windows with the sampling seed ``seed + j``.
+    """
+
+    members: list[TrainedGenerator]
+
+    def __post_init__(self) -> None:
+        first = self.members[0].data
+        for m in self.members[1:]:
+            for key in ("feature_names", "label_names"):
+                if list(m.data.get(key) or []) != list(first.get(key) or []):
+                    raise checkpoint.CheckpointError(
+                        f"the generators to mix differ in {key}: {first.get(key)} and {m.data.get(key)}"
+                    )
+
+    @property
+    def data(self) -> dict[str, Any]:
+        return self.members[0].data
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return self.members[0].config
+
+    @property
+    def conditional(self) -> bool:
+        return self.members[0].conditional
+
+    def sample_labelled(self, n: int, label: Any = None, seed: int = 0) -> tuple[np.ndarray, np.ndarray | None]:
+        """(windows (n, T, F) in physical units, class id per window or None), members interleaved."""
+        k = len(self.members)
+        per_window = label is not None and not isinstance(label, (str, int, np.integer))
+        wanted = list(label) if per_window else None
+        if wanted is not None and len(wanted) != n:
+            raise LabelError(f"{len(wanted)} labels for {n} windows")
+        parts = [  # a member whose share is empty (n < K) is not asked
+            m.sample_labelled(len(range(j, n, k)), wanted[j::k] if wanted is not None else label, seed + j)
+            for j, m in enumerate(self.members[: max(1, min(n, k))])
+        ]
+        windows = np.empty((n, *parts[0][0].shape[1:]), dtype=parts[0][0].dtype)
+        ids = None if parts[0][1] is None else np.empty(n, dtype=parts[0][1].dtype)
+        for j, (w, c) in enumerate(parts):
+            windows[j::k] = w
+            if ids is not None:
+                ids[j::k] = c
+        return windows, ids
+
+
+Generator = TrainedGenerator | MixedGenerator
+
+
+def load_run(run_dir: Path | str, device: str = "cpu", *, mix: bool | None = None) -> Generator:
     """The model of a run directory (its best checkpoint when it kept one, else its last) or of one file.
-    A best-of directory (``--best-of``, :mod:`psg.gan.best_of`) stands for its chosen run."""
-    run_dir = best_of.chosen_run(run_dir) or Path(run_dir)
+
+    A best-of directory (``--best-of``, :mod:`psg.gan.best_of`) stands for its chosen run, or with
+    ``--mix`` for all its candidates alike (a :class:`MixedGenerator`); ``mix`` overrides the run's own
+    choice.
+    """
+    runs = best_of.sampled_runs(run_dir, mix)
+    if runs is None or len(runs) == 1:
+        return _load_one(runs[0] if runs else Path(run_dir), device)
+    return MixedGenerator([_load_one(r, device) for r in runs])
+
+
+def _load_one(run_dir: Path, device: str) -> TrainedGenerator:
     best = run_dir / "checkpoints" / "best.pt"  # written when training tracked a quality score
-    payload = checkpoint.load(best if best.is_file() else Path(run_dir), map_location=device)
+    payload = checkpoint.load(best if best.is_file() else run_dir, map_location=device)
     cfg = payload["config"]
     model_cls, cfg_cls, _ = MODELS[cfg["model"]]
     known = {f.name for f in fields(cfg_cls)}
@@ -90,9 +156,9 @@ def load_run(run_dir: Path | str, device: str = "cpu") -> TrainedGenerator:
     return TrainedGenerator(model, MinMaxScaler.from_state_dict(payload["scaler"]), payload["data"], cfg)
 
 
-def sample(run_or_model: Path | str | TrainedGenerator, n: int, label: Any = None, seed: int = 0) -> np.ndarray:
+def sample(run_or_model: Path | str | Generator, n: int, label: Any = None, seed: int = 0) -> np.ndarray:
     """n synthetic windows (n, T, F) in physical units; ``label`` as in :meth:`TrainedGenerator.label_ids`."""
-    gen = run_or_model if isinstance(run_or_model, TrainedGenerator) else load_run(run_or_model)
+    gen = run_or_model if isinstance(run_or_model, (TrainedGenerator, MixedGenerator)) else load_run(run_or_model)
     return gen.sample_labelled(n, label, seed)[0]
 
 
@@ -103,9 +169,7 @@ def default_groups(names: list[str]) -> dict[str, Any]:
     return {"inputs": names[:-1], "targets": {"all": names[-1:]}}
 
 
-def write_output(
-    out: Path, gen: TrainedGenerator, windows: np.ndarray, labels: np.ndarray | None, run_dir: str = ""
-) -> Path:
+def write_output(out: Path, gen: Generator, windows: np.ndarray, labels: np.ndarray | None, run_dir: str = "") -> Path:
     if out.suffix == ".npy":
         out.parent.mkdir(parents=True, exist_ok=True)
         np.save(out, windows)
