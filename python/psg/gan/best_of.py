@@ -17,9 +17,10 @@ parent starts, so process start-up is inside it. The parent writes::
 
 and :func:`psg.gan.generate.load_run` (so ``psg.generate`` and the experiments) given OUT uses the
 chosen run; with ``--mix`` (``mix: true``) it samples every candidate alike instead, window i from
-candidate i % K (:class:`psg.gan.generate.MixedGenerator`). Signals to the parent are forwarded once each to the candidates, which checkpoint and stop
-as a single run does; ``--resume OUT`` continues them all and picks again. A candidate that fails or is
-killed is reported by seed; the other candidates' runs are kept. If the parent itself dies (kill -9),
+candidate i % K (:class:`psg.gan.generate.MixedGenerator`). Signals to the parent are forwarded once
+each to the candidates, which checkpoint and stop as a single run does; ``--resume OUT`` continues
+them all and picks again. A candidate that fails or is killed is reported by seed; the other
+candidates' runs are kept. If the parent itself dies (kill -9),
 Linux sends each candidate SIGTERM, so they checkpoint and stop, and ``--resume OUT`` goes on.
 """
 

@@ -88,6 +88,8 @@ class MixedGenerator:
     members: list[TrainedGenerator]
 
     def __post_init__(self) -> None:
+        if not self.members:
+            raise ValueError("a mixture needs at least one generator")
         first = self.members[0].data
         for m in self.members[1:]:
             for key in ("feature_names", "label_names"):
