@@ -20,8 +20,8 @@ chosen run; with ``--mix`` (``mix: true``) it samples every candidate alike inst
 candidate i % K (:class:`psg.gan.generate.MixedGenerator`). Signals to the parent are forwarded once
 each to the candidates, which checkpoint and stop as a single run does; ``--resume OUT`` continues
 them all and picks again. A candidate that fails or is killed is reported by seed; the other
-candidates' runs are kept. If the parent itself dies (kill -9),
-Linux sends each candidate SIGTERM, so they checkpoint and stop, and ``--resume OUT`` goes on.
+candidates' runs are kept. If the parent itself dies (kill -9), Linux sends each candidate SIGTERM,
+so they checkpoint and stop, and ``--resume OUT`` goes on.
 """
 
 from __future__ import annotations
