@@ -11,7 +11,9 @@ discriminative score. ``--best-of K`` trains K seeds side by side (``--threads``
 :mod:`psg.gan.best_of`) and scores the one with the best quality score; each snapshot is then the copy
 the same rule picks at that minute, and ``best_of`` lists the candidates. With ``--mix`` it scores the
 mixture of all K candidates instead (window i from candidate i % K; at a snapshot, of their copies of
-that minute); ``--score-only --mix`` mixes the candidates of an earlier best-of run.
+that minute); ``--score-only --mix`` mixes the candidates of an earlier best-of run. A run trained with
+``--set mix_late=N`` is scored as it samples, its best checkpoint and its late ones alike (``--late off``:
+the best alone; the snapshots are the best-so-far copies alone either way).
 
 Prints one JSON object (``--json``): ``data``, ``model``, ``budget_minutes``, ``wall_s``, ``threads``,
 ``preset``, ``steps`` {embedding, supervised, joint}, ``discriminative`` and ``predictive`` {mean, std,
@@ -34,7 +36,7 @@ import torch
 from psg.gan import best_of, checkpoint
 from psg.gan.data import WindowSet, load_windows
 from psg.gan.evaluate import evaluate, prepare
-from psg.gan.generate import MixedGenerator, load_run
+from psg.gan.generate import load_members
 from psg.gan.train import PRESETS, make_config, train
 
 # (discriminative, predictive), lower is better; TimeGAN paper (NeurIPS 2019, Table 2) and Diffusion-TS (ICLR 2024).
@@ -48,14 +50,7 @@ TARGETS = {"sines": (0.05, 0.10), "stocks": (0.10, 0.040)}  # issue 10's targets
 def score(target: Path | list[Path], real: WindowSet, runs: int, a: argparse.Namespace) -> dict[str, Any]:
     """The TimeGAN-protocol scores of one checkpoint (a run, a file, or several files sampled alike), on as
     many synthetic windows as there are real ones."""
-    if isinstance(target, list):
-        gen: Any = (
-            MixedGenerator([load_run(f, a.device) for f in target])
-            if len(target) > 1
-            else load_run(target[0], a.device)
-        )
-    else:
-        gen = load_run(target, a.device)
+    gen = load_members(target if isinstance(target, list) else [target], a.device, late=a.late)
     synthetic = WindowSet(
         gen.sample_labelled(len(real.windows), seed=a.seed)[0], real.feature_names, source="generated"
     )
@@ -160,8 +155,16 @@ def main(argv: list[str] | None = None) -> int:
         help="with --best-of: score the mixture of all K candidates (window i from candidate i %% K), not the best "
         "one; with --score-only it mixes an earlier best-of run's candidates",
     )
+    p.add_argument(
+        "--late",
+        choices=("on", "off"),
+        default=None,
+        help="a run trained with mix_late (--set mix_late=N): score its best checkpoint with its late ones (on, "
+        "as it samples) or alone (off); default: as the run samples",
+    )
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
+    a.late = None if a.late is None else a.late == "on"
     if a.mix and a.best_of < 2 and not a.score_only:
         p.error("--mix mixes the candidates of --best-of K: give --best-of")
     try:
@@ -207,6 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     train_s = summary["elapsed_s"] if a.score_only else time.perf_counter() - t0
     scoring_t0 = time.perf_counter()
     final = score(candidates if mix else run_dir, real, a.runs, a)
+    late = 0 if a.late is False else sum(len(checkpoint.late_files(r)) for r in (candidates if mix else [run_dir]))
     snapshots = []
     for m in snaps:
         f, st, files = _snapshot(candidates or [run_dir], m)
@@ -253,6 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         "correlation": final["correlation"],
         "metrics_runs": a.runs,
         "best_of": _best_of_summary(record, mix) if record else None,
+        "late_members": late,  # mix_late checkpoints scored with the best one(s)
         "snapshots": snapshots,
         "target": None if target is None else {"discriminative": target[0], "predictive": target[1]},
         "published": PUBLISHED.get(name, {}),

@@ -35,6 +35,17 @@ from psg import PsgError
 
 FORMAT = "psg-gan-checkpoint/1"
 LAST = "last.pt"
+BEST = "best.pt"  # the checkpoint with the best quality score (psg.gan.train)
+LATE = "late_"  # late_XXXXXXXX.pt: the mix_late checkpoints of the joint phase's end, sampled with best.pt
+
+
+def late_name(step: int) -> str:
+    return f"{LATE}{step:08d}.pt"
+
+
+def late_files(run_dir: Path) -> list[Path]:
+    """A run's mix_late checkpoints, oldest first (none when it was trained without ``mix_late``)."""
+    return sorted((Path(run_dir) / "checkpoints").glob(f"{LATE}*.pt"))
 
 
 class CheckpointError(PsgError, RuntimeError):

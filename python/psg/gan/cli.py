@@ -46,6 +46,13 @@ def main(argv: list[str] | None = None) -> int:
         type=float,
         help="sample from an average of the generator's weights with this decay (0: off; psg.gan.ema)",
     )
+    p.add_argument(
+        "--mix-late",
+        type=int,
+        metavar="N",
+        help="also keep N checkpoints spread over the joint phase's last 30%% and sample them alike with the "
+        "best one (0: the best alone)",
+    )
     p.add_argument("--cell", choices=("gru", "lstm"), help="recurrent cell (default gru)")
     p.add_argument("--label-key", help="CTTGAN: episode meta key or CSV column with the class (e.g. behaviour)")
     p.add_argument("--device", help="cpu or cuda")
@@ -92,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
                 lr=a.lr,
                 joint_lr=a.joint_lr,
                 ema_decay=a.ema_decay,
+                mix_late=a.mix_late,
                 joint_lr_decay=a.joint_lr_decay,
                 label_key=a.label_key,
                 device=a.device,

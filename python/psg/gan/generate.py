@@ -10,6 +10,7 @@ next to real data, and shown by ``python -m psg.dataset info``), or ``FILE.npy``
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -133,22 +134,52 @@ class MixedGenerator:
 Generator = TrainedGenerator | MixedGenerator
 
 
-def load_run(run_dir: Path | str, device: str = "cpu", *, mix: bool | None = None) -> Generator:
+def load_run(
+    run_dir: Path | str, device: str = "cpu", *, mix: bool | None = None, late: bool | None = None
+) -> Generator:
     """The model of a run directory (its best checkpoint when it kept one, else its last) or of one file.
 
     A best-of directory (``--best-of``, :mod:`psg.gan.best_of`) stands for its chosen run, or with
     ``--mix`` for all its candidates alike (a :class:`MixedGenerator`); ``mix`` overrides the run's own
-    choice.
+    choice. A run trained with ``mix_late`` samples its best checkpoint and its late checkpoints alike;
+    ``late=False`` takes the best checkpoint alone, ``late=True`` insists on the late ones.
     """
-    runs = best_of.sampled_runs(run_dir, mix)
-    if runs is None or len(runs) == 1:
-        return _load_one(runs[0] if runs else Path(run_dir), device)
-    return MixedGenerator([_load_one(r, device) for r in runs])
+    return load_members([run_dir], device, mix=mix, late=late)
 
 
-def _load_one(run_dir: Path, device: str) -> TrainedGenerator:
-    best = run_dir / "checkpoints" / "best.pt"  # written when training tracked a quality score
-    payload = checkpoint.load(best if best.is_file() else run_dir, map_location=device)
+def load_members(
+    paths: Sequence[Path | str], device: str = "cpu", *, mix: bool | None = None, late: bool | None = None
+) -> Generator:
+    """What :func:`load_run` gives for each of ``paths`` (runs, best-of runs or files), sampled alike: one
+    :class:`MixedGenerator` whose members are the runs' checkpoints, interleaved run by run."""
+    runs = [r for p in paths for r in (best_of.sampled_runs(p, mix) or [Path(p)])]
+    return mixture([_load_file(f, device) for f in interleaved([sampled_files(r, late) for r in runs])])
+
+
+def sampled_files(run: Path, late: bool | None = None) -> list[Path]:
+    """The checkpoint files one run directory (or one file) samples: best.pt, or its last checkpoint without
+    one; then, unless ``late`` is False, its ``mix_late`` checkpoints."""
+    run = Path(run)
+    if run.is_file():
+        return [run]
+    best = run / "checkpoints" / checkpoint.BEST  # written when training tracked a quality score
+    lates = [] if late is False else checkpoint.late_files(run)
+    if late and not lates:
+        raise checkpoint.CheckpointError(f"{run} has no late checkpoints: train it with --mix-late N")
+    return [best if best.is_file() else checkpoint.resolve(run), *lates]
+
+
+def interleaved(groups: list[list[Path]]) -> list[Path]:
+    """[[a0, a1], [b0, b1, b2]] -> [a0, b0, a1, b1, b2]: every run's members spread alike over the windows."""
+    return [f for rank in itertools.zip_longest(*groups) for f in rank if f is not None]
+
+
+def mixture(members: list[TrainedGenerator]) -> Generator:
+    return members[0] if len(members) == 1 else MixedGenerator(members)
+
+
+def _load_file(path: Path, device: str) -> TrainedGenerator:
+    payload = checkpoint.load(path, map_location=device)
     cfg = payload["config"]
     model_cls, cfg_cls, _ = MODELS[cfg["model"]]
     known = {f.name for f in fields(cfg_cls)}

@@ -73,6 +73,9 @@ class TrainConfig:
     eps: float = 1e-8  # Adam epsilon
     d_threshold: float = 0.15  # the discriminator is stepped only when its loss exceeds this
     ema_decay: float = 0.0  # joint phase: average g, s, r weights with this decay for scores and samples (0 = off)
+    mix_late: int = 0  # joint phase: also keep this many checkpoints spread over its last (1 - late_from), as
+    # checkpoints/late_XXXXXXXX.pt, and sample them alike with best.pt (0 = best.pt alone; psg.gan.generate)
+    late_from: float = 0.7  # share of the joint phase (time or iterations) after which the mix_late checkpoints fall
     seed: int = 0  # seeds weights, data shuffling, batches and noise (process r uses seed + r for batches)
     device: str = "cpu"  # "cpu" or "cuda" (under torchrun each process takes cuda:LOCAL_RANK)
     checkpoint_every: int = 1000  # steps between checkpoints; 0 = only at the end
@@ -171,6 +174,15 @@ def quality_score(real: np.ndarray, synthetic: np.ndarray) -> float:
     return marginal_score(real, synthetic) + autocorrelation_score(real, synthetic) + correlation_score(real, synthetic)
 
 
+def late_due(cfg: TrainConfig, saved: list[int], progress: float, last_step: bool) -> bool:
+    """Whether this joint step writes the next ``mix_late`` checkpoint: the i-th of N falls at the share
+    ``late_from + (1 - late_from) * i / N`` of the joint phase, the N-th at its last step."""
+    n = len(saved)
+    if n >= cfg.mix_late:
+        return False
+    return last_step or progress >= cfg.late_from + (1.0 - cfg.late_from) * (n + 1) / cfg.mix_late
+
+
 class Budget:
     """Wall-time deadlines of the phases (seconds of run time, counted across resumes).
 
@@ -239,6 +251,8 @@ class Trainer:
             raise ValueError(f"unknown model {cfg.model!r}; expected one of {sorted(MODELS)}")
         if data.windows.shape[1] != cfg.seq_len:
             raise DataError(f"data windows have {data.windows.shape[1]} steps, config seq_len is {cfg.seq_len}")
+        if cfg.mix_late < 0 or not 0.0 <= cfg.late_from < 1.0:
+            raise ValueError(f"mix_late must be >= 0 and late_from in [0, 1), got {cfg.mix_late} and {cfg.late_from}")
         conditional = MODELS[cfg.model][2]
         if conditional and data.labels is None:
             raise DataError(f"{cfg.model} needs labelled windows: give --label-key (episode meta key or CSV column)")
@@ -291,6 +305,7 @@ class Trainer:
             "best_score": math.inf,
             "best_step": -1,  # the joint phase's best quality score and where
             "snapshots_done": [],  # snapshot_minutes already written
+            "late_saved": [],  # steps of the mix_late checkpoints written so far
             "timings": {
                 "setup": 0.0,
                 "embedding": 0.0,
@@ -555,15 +570,16 @@ class Trainer:
             )
         )
 
-    def save(self, run_dir: Path, writer: CheckpointWriter | None = None, best: bool = False) -> Path:
-        """Checkpoint step_XXXXXXXX.pt (and last.pt), or best.pt; in the background when given a writer."""
+    def save(self, run_dir: Path, writer: CheckpointWriter | None = None, name: str = "") -> Path:
+        """Checkpoint step_XXXXXXXX.pt (and last.pt), or the file ``name`` (best.pt, late_*.pt); in the
+        background when given a writer."""
         ckdir = run_dir / "checkpoints"
-        path = ckdir / ("best.pt" if best else f"step_{self.steps_done:08d}.pt")
+        path = ckdir / (name or f"step_{self.steps_done:08d}.pt")
         payload, keep = self._payload(), max(1, self.cfg.keep_checkpoints)  # frozen now, written later
 
         def write() -> None:
             checkpoint.save(path, **payload)
-            if best:
+            if name:
                 return
             tmp = ckdir / (checkpoint.LAST + ".tmp")
             tmp.unlink(missing_ok=True)
@@ -678,7 +694,10 @@ def run(
                 eligible = trainer.joint_progress(it + 1) >= cfg.quality_from or bool(reason)
                 if lead and q < st["best_score"] and eligible:
                     st["best_score"], st["best_step"] = q, s
-                    timed("checkpoints", lambda: trainer.save(run_dir, writer, best=True))
+                    timed("checkpoints", lambda: trainer.save(run_dir, writer, checkpoint.BEST))
+            if lead and p == 2 and late_due(cfg, st["late_saved"], trainer.joint_progress(it + 1), bool(reason)):
+                st["late_saved"].append(s)  # the averaged weights of this step, one member of the mixture
+                timed("checkpoints", lambda s=s: trainer.save(run_dir, writer, checkpoint.late_name(s)))
             logged = s % max(1, cfg.log_every) == 0 or bool(reason) or bool(extra)
             if logged:  # the only place the losses are read back from the device
                 parts = {k: float(v) for k, v in parts.items()}
@@ -695,7 +714,7 @@ def run(
                     if minute not in st["snapshots_done"] and (t_now >= 60 * minute or trainer.finished):
                         st["snapshots_done"].append(minute)
                         writer.wait()
-                        best = run_dir / "checkpoints" / "best.pt"
+                        best = run_dir / "checkpoints" / checkpoint.BEST
                         target = run_dir / "checkpoints" / f"best_at_{minute:g}min.pt"
                         if best.exists():
                             shutil.copyfile(best, target)
