@@ -17,7 +17,9 @@ kept out of training; the embedding and supervised phases end when their loss on
 windows (:func:`quality_score`) and keeps the best model in ``checkpoints/best.pt``;
 ``budget_minutes`` bounds the wall time (split across the phases, see :class:`Budget`). With ``ema_decay``
 (on in the ``cpu`` preset) the quality score, best.pt and the samples use an average of the generator's
-recent weights (:mod:`psg.gan.ema`); training itself is unchanged.
+recent weights (:mod:`psg.gan.ema`); training itself is unchanged. With ``mix_late`` N the joint phase's
+end also writes N ``late_*.pt`` checkpoints, which :func:`psg.gan.generate.load_run` samples alike with
+best.pt.
 """
 
 from __future__ import annotations
