@@ -14,6 +14,7 @@ from psg.bench.gan_quality import main as main_quality
 from psg.gan import best_of, checkpoint
 from psg.gan import train as T
 from psg.gan.generate import MixedGenerator, TrainedGenerator, interleaved, load_members, load_run
+from psg.gan.generate import main as main_generate
 
 # tiny TTGAN, 40 iterations a phase, no early stop: the joint phase is global steps 80..119
 JOINT_START = 80
@@ -59,6 +60,11 @@ def test_a_run_samples_its_best_and_late_checkpoints_alike(tmp_path: Path) -> No
     alone = load_run(run, late=False)  # the best checkpoint alone
     assert isinstance(alone, TrainedGenerator)
     np.testing.assert_array_equal(alone.sample_labelled(4, seed=5)[0], best.sample_labelled(4, seed=5)[0])
+    # psg.generate samples as trained, or with --late off the best checkpoint alone
+    assert main_generate([str(run), "--n", "10", "--seed", "5", "--out", str(tmp_path / "mixed.npy")]) == 0
+    np.testing.assert_array_equal(np.load(tmp_path / "mixed.npy"), windows)
+    assert main_generate([str(run), "--n", "4", "--seed", "5", "--late", "off", "--out", str(tmp_path / "b.npy")]) == 0
+    np.testing.assert_array_equal(np.load(tmp_path / "b.npy"), best.sample_labelled(4, seed=5)[0])
 
 
 def test_a_resumed_run_writes_each_late_checkpoint_once(tmp_path: Path) -> None:

@@ -1,6 +1,6 @@
 """Sample a trained model: synthetic windows in physical units, written as a data set or an array.
 
-    python -m psg.generate RUN_DIR --n N [--label L] [--seed S] [--device cpu|cuda] --out OUT
+    python -m psg.generate RUN_DIR --n N [--label L] [--seed S] [--device cpu|cuda] [--late on|off] --out OUT
 
 ``OUT`` is a new directory (a ``psg.dataset`` data set, one episode per window, all windows packed into
 one Parquet file, each episode's meta holding its label and the generator; readable by ``psg.dataset.load``
@@ -237,6 +237,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--label", help="CTTGAN: the class to generate (its name, or its index); default: the training mix")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
+    p.add_argument(
+        "--late",
+        choices=("on", "off"),
+        help="a run trained with --mix-late: sample its late checkpoints with the best one (on) or the best "
+        "alone (off); default: as trained",
+    )
     p.add_argument("--out", required=True, help="a new data-set directory, or FILE.npy")
     a = p.parse_args(argv)
     out = Path(a.out)
@@ -245,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     if out.suffix == ".npy" and out.exists():
         p.error(f"--out {out}: exists; choose a new file")
     try:
-        gen = load_run(a.run_dir, a.device)
+        gen = load_run(a.run_dir, a.device, late=None if a.late is None else a.late == "on")
         windows, labels = gen.sample_labelled(a.n, a.label, a.seed)
         out = write_output(out, gen, windows, labels, str(a.run_dir))
     except (checkpoint.CheckpointError, LabelError, ValueError, FileExistsError) as exc:
