@@ -36,7 +36,7 @@ import torch
 from psg.gan import best_of, checkpoint
 from psg.gan.data import WindowSet, load_windows
 from psg.gan.evaluate import evaluate, prepare
-from psg.gan.generate import load_members
+from psg.gan.generate import late_option, load_members
 from psg.gan.train import PRESETS, make_config, train
 
 # (discriminative, predictive), lower is better; TimeGAN paper (NeurIPS 2019, Table 2) and Diffusion-TS (ICLR 2024).
@@ -164,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
-    a.late = None if a.late is None else a.late == "on"
+    a.late = late_option(a.late)
     if a.mix and a.best_of < 2 and not a.score_only:
         p.error("--mix mixes the candidates of --best-of K: give --best-of")
     try:

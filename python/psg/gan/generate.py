@@ -174,6 +174,11 @@ def interleaved(groups: list[list[Path]]) -> list[Path]:
     return [f for rank in itertools.zip_longest(*groups) for f in rank if f is not None]
 
 
+def late_option(value: str | None) -> bool | None:
+    """A ``--late on|off`` command-line value as :func:`load_run`'s ``late`` (None: as the run was trained)."""
+    return None if value is None else value == "on"
+
+
 def mixture(members: list[TrainedGenerator]) -> Generator:
     return members[0] if len(members) == 1 else MixedGenerator(members)
 
@@ -251,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
     if out.suffix == ".npy" and out.exists():
         p.error(f"--out {out}: exists; choose a new file")
     try:
-        gen = load_run(a.run_dir, a.device, late=None if a.late is None else a.late == "on")
+        gen = load_run(a.run_dir, a.device, late=late_option(a.late))
         windows, labels = gen.sample_labelled(a.n, a.label, a.seed)
         out = write_output(out, gen, windows, labels, str(a.run_dir))
     except (checkpoint.CheckpointError, LabelError, ValueError, FileExistsError) as exc:
