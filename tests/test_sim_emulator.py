@@ -247,3 +247,27 @@ def test_bad_config_is_refused_with_the_key() -> None:
         [sys.executable, "-m", "psg.sim", "--faults", '{"drop_rate": 3}'], capture_output=True, text=True, timeout=30
     )
     assert proc.returncode == 2 and "faults.drop_rate" in proc.stderr
+
+
+def test_a_stall_of_the_emulator_process_does_not_trip_the_watchdog() -> None:
+    # A loaded host can deschedule the emulator's process; the host's heartbeats pile up in
+    # the pty meanwhile. A real board took them in as they came: so must the emulator, or
+    # its watchdog (0.5 s) vents a board whose host never went quiet.
+    from psg._psg_io import Sampler
+
+    with sim("--seed", "7") as ep:
+        proc = ep["_proc"]
+        with Sampler(ep["psoc"], rate_hz=20.0) as s:
+            s.set_duty([0.3] * 3)
+            assert len(s.read(timeout=1.0)["tick"]) > 0
+            os.kill(proc.pid, signal.SIGSTOP)
+            try:
+                time.sleep(0.8)  # the stall's length, not a wait for anything
+            finally:
+                os.kill(proc.pid, signal.SIGCONT)
+            seen = 0
+            while seen < 20:  # rows from after the stall: the board's output since caught up
+                seen += len(s.read(timeout=1.0)["tick"])
+            stats = s.stats()
+    assert stats["vent_latched"] is None and stats["device_vents"] == 0, stats
+    assert stats["faults"]["watchdog"] == 0, stats["faults"]

@@ -9,6 +9,10 @@ use crate::firmware::emulated_hal::EmulatedHal;
 use crate::firmware::{AdcInput, BoardInfo, Firmware, State};
 use crate::plant::{Rig, RigSnapshot};
 
+/// A catch-up longer than this is a stall of the emulator's own thread (it
+/// steps the plant every millisecond or so), not a pause of the host.
+pub const STALL_US: u64 = 50_000;
+
 pub struct Device {
     firmware: Firmware,
     hal: EmulatedHal,
@@ -105,6 +109,33 @@ impl Device {
         let step = self.hal.rig.step_us();
         while self.hal.rig.t_us() + step <= t_us {
             self.hal.rig.step();
+            self.poll();
+        }
+    }
+
+    /// Run to plant time `t_us`, taking in `bytes` the host sent since the
+    /// previous call. Normally they reach the firmware at once, as in
+    /// [`Device::receive`] then [`Device::advance_to_us`]. After a stall of the
+    /// emulator itself (its thread not scheduled for longer than
+    /// [`STALL_US`], which a real board never does) the bytes that piled up
+    /// were sent while the plant stood still: they are spread evenly over the
+    /// catch-up, as a host that kept sending delivered them, so that the
+    /// firmware's watchdog does not take the emulator's stall for a silent host.
+    pub fn advance_receiving(&mut self, t_us: u64, bytes: &[u8]) {
+        let step = self.hal.rig.step_us();
+        let steps = t_us.saturating_sub(self.hal.rig.t_us()) / step;
+        if bytes.is_empty() || steps * step <= STALL_US {
+            self.receive(bytes);
+            self.advance_to_us(t_us);
+            return;
+        }
+        self.poll();
+        let mut given = 0;
+        for k in 1..=steps {
+            self.hal.rig.step();
+            let upto = (bytes.len() as u64 * k / steps) as usize;
+            self.receive(&bytes[given..upto]);
+            given = upto;
             self.poll();
         }
     }

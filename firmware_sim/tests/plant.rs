@@ -395,3 +395,61 @@ fn unequal_fingers_push_the_bulb_sideways_away_from_the_strongest() {
         "{measured:?} vs {uneven:?}"
     );
 }
+
+/// Watchdog FAULTs a board sends when, after 0.3 s of steady heartbeats, the
+/// next `gap_us` reach it through `deliver` (the bytes the host sent meanwhile).
+fn watchdog_faults_after(
+    gap_us: u64,
+    host_kept_sending: bool,
+    deliver: fn(&mut Device, u64, &[u8]),
+) -> usize {
+    let mut dev = Device::new(&SimConfig::default(), 0).unwrap();
+    let heartbeat = |seq: u16| {
+        let mut hb = vec![];
+        Frame::new(seq, 0, Message::Heartbeat).encode(&mut hb);
+        hb
+    };
+    let mut t = 0;
+    for seq in 0..3 {
+        t += 100_000;
+        dev.advance_receiving(t, &heartbeat(seq));
+    }
+    let mut piled = vec![];
+    if host_kept_sending {
+        (0..gap_us / 100_000).for_each(|k| piled.extend(heartbeat(3 + k as u16)));
+    }
+    deliver(&mut dev, t + gap_us, &piled);
+    let (mut out, mut faults) = (vec![], 0);
+    dev.take_output(&mut out);
+    StreamDecoder::new().feed(&out, |f| {
+        if let Message::Fault { code, .. } = f.msg {
+            faults += usize::from(code == psg_io::protocol::FaultCode::WatchdogVented);
+        }
+    });
+    faults
+}
+
+#[test]
+fn a_stall_of_the_emulator_is_not_taken_for_a_silent_host() {
+    // The host sent a heartbeat every 0.1 s while the emulator's thread was not
+    // scheduled for 0.7 s: spread over the catch-up, they keep the watchdog fed.
+    assert_eq!(
+        watchdog_faults_after(700_000, true, Device::advance_receiving),
+        0
+    );
+    // Taken in at once, at the plant time the stall began, they would not.
+    let at_once: fn(&mut Device, u64, &[u8]) = |dev, t, bytes| {
+        dev.receive(bytes);
+        dev.advance_to_us(t);
+    };
+    assert_eq!(watchdog_faults_after(700_000, true, at_once), 1);
+    // A host that really went quiet for 0.7 s trips it (watchdog_ms 500), once.
+    assert_eq!(
+        watchdog_faults_after(700_000, false, Device::advance_receiving),
+        1
+    );
+    assert_eq!(
+        watchdog_faults_after(300_000, false, Device::advance_receiving),
+        0
+    );
+}

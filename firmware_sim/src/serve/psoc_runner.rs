@@ -151,6 +151,7 @@ impl Worker {
         let boot_ns = monotonic_ns();
         let now_us = move || (monotonic_ns() - boot_ns) / 1000;
         let mut buf = [0u8; 4096];
+        let mut rx = Vec::new(); // what the host sent since the previous pass
         let mut out = Vec::new();
         let mut wire = Vec::new();
         let mut disconnect: Option<(u64, u64)> = None; // (close at, reopen at), µs
@@ -160,9 +161,10 @@ impl Worker {
             let now = now_us();
             let mut device = lock(&self.shared.device);
             // Host → device.
+            rx.clear();
             if let Some(pty) = self.pty.as_mut() {
                 while let Ok(n @ 1..) = pty.read(&mut buf) {
-                    device.receive(&buf[..n]);
+                    rx.extend_from_slice(&buf[..n]);
                 }
             }
             if let Some(tcp) = self.tcp.as_mut() {
@@ -172,10 +174,10 @@ impl Worker {
                     if n == 0 {
                         break;
                     }
-                    device.receive(&buf[..n]);
+                    rx.extend_from_slice(&buf[..n]);
                 }
             }
-            device.advance_to_us(now);
+            device.advance_receiving(now, &rx);
             out.clear();
             device.take_output(&mut out);
             if !armed {
