@@ -16,6 +16,7 @@ LOSS_COLUMNS = (
     "g_u",
     "g_u_e",
     "v",
+    "v_step",  # with step_moments only
     "e",
     "d",
     "d_stepped",

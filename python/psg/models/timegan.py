@@ -14,6 +14,7 @@ Losses (constants from the authors' code, see docs/models.md), every BCE on logi
                                                       (windows with gaps: MSE and V over observed values)
     GS = MSE(H[:, 1:], s(H)[:, :-1])                   one-step-ahead supervision
     G  = BCE(1, d(H^)) + gamma BCE(1, d(E^)) + 100 sqrt(GS) + 100 V(r(H^), X)
+         [+ 100 w V(dX^, dX) on the steps dX, with step_moments w > 0: not TimeGAN's, off by default]
     E  = E0 + 0.1 GS
     D  = BCE(1, d(H)) + BCE(0, d(H^)) + gamma BCE(0, d(E^))
 
@@ -45,6 +46,7 @@ class TimeGANConfig:
     latent_activation: str = "sigmoid"  # output of g and s: "sigmoid" (TimeGAN, CTTGAN) or "linear" (ttgan.py)
     gamma: float = 1.0  # weight of the adversarial terms on E^ (the path that bypasses the supervisor)
     class_moments: bool = True  # conditional only: match V per label inside the batch (see docs/models.md)
+    step_moments: float = 0.0  # weight of V on the steps X[t+1] - X[t] next to V on X (0: TimeGAN's loss)
 
 
 def moment_loss(x_hat: torch.Tensor, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
@@ -152,11 +154,17 @@ class TimeGAN(nn.Module):
         c: torch.Tensor | None,
         m: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """G = BCE(1, d(H^)) + gamma BCE(1, d(E^)) + 100 sqrt(GS) + 100 V(X^, X), from its pieces."""
+        """G = BCE(1, d(H^)) + gamma BCE(1, d(E^)) + 100 sqrt(GS) + 100 V(X^, X), from its pieces;
+        with ``step_moments`` w > 0, + 100 w V(dX^, dX) on the steps dX = X[:, 1:] - X[:, :-1]."""
         g_u, g_u_e = bce(y_fake, 1.0), bce(y_fake_e, 1.0)
         v = self.moments(x_hat, x, c, m)
         loss = g_u + self.cfg.gamma * g_u_e + 100 * torch.sqrt(gs) + 100 * v
-        return loss, {"g": loss, "g_u": g_u, "g_u_e": g_u_e, "gs": gs, "v": v}
+        parts = {"g_u": g_u, "g_u_e": g_u_e, "gs": gs, "v": v}
+        if self.cfg.step_moments > 0:  # a step is observed only where both of its ends are
+            m_step = None if m is None else m[:, 1:] * m[:, :-1]
+            parts["v_step"] = self.moments(x_hat.diff(dim=1), x.diff(dim=1), c, m_step)
+            loss = loss + 100 * self.cfg.step_moments * parts["v_step"]
+        return loss, {"g": loss, **parts}
 
     def discriminator_loss(self, y_real: torch.Tensor, y_fake: torch.Tensor, y_fake_e: torch.Tensor) -> torch.Tensor:
         """D = BCE(1, d(H)) + BCE(0, d(H^)) + gamma BCE(0, d(E^))."""
