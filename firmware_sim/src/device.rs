@@ -105,12 +105,7 @@ impl Device {
     /// Run firmware and plant up to plant time `t_us`: the firmware polls at
     /// the current instant (taking in what the host sent) and after every step.
     pub fn advance_to_us(&mut self, t_us: u64) {
-        self.poll();
-        let step = self.hal.rig.step_us();
-        while self.hal.rig.t_us() + step <= t_us {
-            self.hal.rig.step();
-            self.poll();
-        }
+        self.advance_receiving(t_us, &[]);
     }
 
     /// Run to plant time `t_us`, taking in `bytes` the host sent since the
@@ -124,18 +119,17 @@ impl Device {
     pub fn advance_receiving(&mut self, t_us: u64, bytes: &[u8]) {
         let step = self.hal.rig.step_us();
         let steps = t_us.saturating_sub(self.hal.rig.t_us()) / step;
-        if bytes.is_empty() || steps * step <= STALL_US {
-            self.receive(bytes);
-            self.advance_to_us(t_us);
-            return;
-        }
+        let spread = steps * step > STALL_US;
+        let mut given = if spread { 0 } else { bytes.len() };
+        self.receive(&bytes[..given]);
         self.poll();
-        let mut given = 0;
         for k in 1..=steps {
             self.hal.rig.step();
-            let upto = (bytes.len() as u64 * k / steps) as usize;
-            self.receive(&bytes[given..upto]);
-            given = upto;
+            if spread {
+                let upto = (bytes.len() as u64 * k / steps) as usize;
+                self.receive(&bytes[given..upto]);
+                given = upto;
+            }
             self.poll();
         }
     }
