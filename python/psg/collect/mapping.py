@@ -38,7 +38,6 @@ SAMPLER_MISSING = ROW_FLAGS["MISSING"]
 SAMPLER_VENTED = ROW_FLAGS["VENTED"]
 SAMPLER_FAULT = ROW_FLAGS["FAULT"]
 SAMPLER_WATCHDOG = ROW_FLAGS["WATCHDOG"]
-SAMPLER_DISCONNECTED = ROW_FLAGS["DISCONNECTED"]
 SAMPLER_AFTER_OVERRUN = ROW_FLAGS["AFTER_OVERRUN"]
 SAMPLER_STALE_SOURCE_BASE = ROW_FLAGS["STALE_SOURCE_BASE"]  # a bit index: source i's stale bit is 1 << (base + i)
 
@@ -143,9 +142,3 @@ class RowMapper:
             quality[f"age_{s}_ms"] = a
         self.next_frame += n
         return feats, quality
-
-    @staticmethod
-    def disconnected(batch: Mapping[str, Any]) -> bool:
-        """Whether the newest row of ``batch`` reports a lost link."""
-        f = np.asarray(batch.get("flags", []))
-        return bool(len(f) and int(f[-1]) & SAMPLER_DISCONNECTED)

@@ -171,18 +171,21 @@ class EpisodeLoop:
                     self._last_ts = float(seen[-1]) if len(seen) else self._last_ts
                     placeholders += int(np.isnan(q["timestamp"]).sum())
                     self._latest(feats, q)
+                stats = self.sampler.stats()
+                # The PSoC link was lost since the episode began, even if it is back by now (a short
+                # loss may show in no row of a batch): end the episode, a reconnect checks the board.
+                # A silent load cell or mocap flags rows disconnected too; only the PSoC ends it.
+                if psoc_disconnects(stats) > lost_before:
+                    disconnected = True
+                    break
                 # A board that vented itself (watchdog, overpressure) is never re-pressurised by the
                 # pattern: commanding again would lift the sampler's vent latch. End the episode.
-                vented_by_device = device_vent(self.sampler.stats())
+                vented_by_device = device_vent(stats)
                 if vented_by_device:
                     break
                 if self.live:
                     commanded = self.pattern.duty_at(self.mapper.next_frame / self.rate_hz)
                     self.sampler.set_duty(commanded)
-                # a silent load cell or mocap also flags rows disconnected; only the PSoC ends the episode
-                if RowMapper.disconnected(batch) and psoc_disconnects(self.sampler.stats()) > lost_before:
-                    disconnected = True
-                    break
                 if len(batch["tick"]) == 0 and not self.sampler.running:
                     stopped_itself = True
                     break

@@ -296,26 +296,32 @@ impl Worker {
         (values, row)
     }
 
-    /// The latest commanded duties, or a heartbeat when nothing else went
-    /// out for `heartbeat_interval`.
+    /// The latest commanded duties, and a heartbeat when nothing else went
+    /// out for `heartbeat_interval`: also when the link refused the duties
+    /// (a board that changed across a reconnect), which sent nothing, so the
+    /// device's watchdog never starves while the host is alive.
     fn send_commands(&mut self, now: u64) {
         let Some(link) = self.link.as_mut() else {
             return;
         };
-        let result = match self.pending_duty.take() {
+        let commanded = match self.pending_duty.take() {
             Some(DutyCommand::Vent) => link.vent(now),
             Some(DutyCommand::Set(d)) => link.set_duty(&d, now),
-            None if self.config.heartbeat
-                && now.saturating_sub(link.last_sent_ns()) + self.period_ns as u64 / 2
-                    >= self.config.heartbeat_interval.as_nanos() as u64 =>
-            {
-                link.heartbeat(now)
-            }
             None => Ok(()),
         };
-        match result {
-            Ok(()) | Err(PsocError::Disconnected { .. }) => {}
-            Err(e) => self.note_error(format!("psoc: {e}")),
+        let heartbeat = if self.config.heartbeat
+            && now.saturating_sub(link.last_sent_ns()) + self.period_ns as u64 / 2
+                >= self.config.heartbeat_interval.as_nanos() as u64
+        {
+            link.heartbeat(now)
+        } else {
+            Ok(())
+        };
+        for result in [commanded, heartbeat] {
+            match result {
+                Ok(()) | Err(PsocError::Disconnected { .. }) => {}
+                Err(e) => self.note_error(format!("psoc: {e}")),
+            }
         }
     }
 
