@@ -7,10 +7,10 @@ use std::time::{Duration, Instant};
 use common::TestDevice;
 use psg_io::clock::{Clock, MonotonicClock, VirtualClock};
 use psg_io::protocol::{FaultCode, Message};
-use psg_io::psoc::{PsocConfig, PsocLink};
+use psg_io::psoc::{PsocConfig, PsocLink, Reopen};
 use psg_io::sampler::{row_flags, Batch, Sampler, SamplerConfig, SamplerHandle, VentReason};
 use psg_io::source::{Reading, Source, SourceError, SourceStats};
-use psg_io::transport::memory_pair;
+use psg_io::transport::{memory_pair, Transport, TransportError};
 
 /// A source whose value is its poll count; optionally slow: every `slow_every`
 /// polls it takes `slow_ns` of (virtual) time.
@@ -497,13 +497,28 @@ fn gated_sampler(
     std::sync::mpsc::Receiver<u64>,
     std::sync::mpsc::Sender<()>,
 ) {
+    gated_sampler_with(cfg, at, None, PsocConfig::default())
+}
+
+/// [`gated_sampler`] with the link's `reopen` (a cable plugged back in) and settings.
+#[allow(clippy::type_complexity)]
+fn gated_sampler_with(
+    cfg: SamplerConfig,
+    at: Vec<u64>,
+    reopen: Option<Reopen>,
+    psoc: PsocConfig,
+) -> (
+    Sampler,
+    Arc<Mutex<TestDevice>>,
+    std::sync::mpsc::Receiver<u64>,
+    std::sync::mpsc::Sender<()>,
+) {
     let (host, device) = memory_pair();
     let device = Arc::new(Mutex::new(TestDevice::new(Box::new(device))));
     let clock = VirtualClock::new(1_000_000_000);
     let stepped = device.clone();
     clock.on_advance(Box::new(move |now| stepped.lock().unwrap().step_to(now)));
-    let link =
-        PsocLink::with_transport(Box::new(host), None, PsocConfig::default(), &*clock).unwrap();
+    let link = PsocLink::with_transport(Box::new(host), reopen, psoc, &*clock).unwrap();
     let (reached_tx, reached) = std::sync::mpsc::channel();
     let (resume, resume_rx) = std::sync::mpsc::channel();
     let gate = Gate {
@@ -846,4 +861,85 @@ fn a_set_duty_sent_before_stats_reported_a_device_vent_does_not_lift_it() {
         "only the duty sent once stats() had reported the vent"
     );
     assert_eq!(handle.stats().vent_latch, None, "that one lifts the latch");
+}
+
+#[test]
+fn duties_refused_on_a_changed_board_still_leave_its_watchdog_fed() {
+    // The cable is pulled at tick SWAP_AT and another board (serial 777) answers
+    // the reconnect. From tick FROM on the host commands a duty at every tick,
+    // as psg-collect's episode loop does; the link refuses each (board changed),
+    // and nothing else would go out, so the heartbeat must: a real board vents
+    // itself after 500 ms without a frame.
+    const SWAP_AT: u64 = 10;
+    const FROM: u64 = 20;
+    const TICKS: u64 = 40;
+    let (next_host, next_device) = memory_pair();
+    let mut spare = Some(next_host);
+    let reopen: Reopen = Box::new(move || match spare.take() {
+        Some(t) => Ok(Box::new(t) as Box<dyn Transport>),
+        None => Err(TransportError::NotFound {
+            path: "memory".into(),
+        }),
+    });
+    let psoc = PsocConfig {
+        reconnect_interval: Duration::from_millis(10),
+        ..PsocConfig::default()
+    };
+    let gates: Vec<u64> = std::iter::once(SWAP_AT).chain(FROM..TICKS).collect();
+    let (sampler, device, reached, resume) =
+        gated_sampler_with(config(10.0, TICKS), gates, Some(reopen), psoc);
+    let handle = sampler.start().unwrap();
+
+    assert_eq!(reached.recv().unwrap(), SWAP_AT);
+    let mut next = TestDevice::new(Box::new(next_device));
+    next.info.serial = 777;
+    drop(std::mem::replace(&mut *device.lock().unwrap(), next));
+    resume.send(()).unwrap();
+
+    let mut received_before = 0;
+    for tick in FROM..TICKS {
+        assert_eq!(reached.recv().unwrap(), tick);
+        if tick == FROM {
+            let stats = handle.stats();
+            let link = stats.link.as_ref().unwrap();
+            assert_eq!(
+                (link.reconnects, link.board_changes),
+                (1, 1),
+                "the new board is in place before the duties start"
+            );
+            received_before = device.lock().unwrap().received.len();
+        }
+        let _ = handle.stats(); // acknowledge the reconnect's vent, so the duty is not set aside for it
+        handle.set_duty(vec![0.3, 0.3, 0.3]).unwrap();
+        resume.send(()).unwrap();
+    }
+    let _ = read_all(&handle);
+    handle.stop();
+    let stats = handle.stats();
+
+    let refused = stats
+        .errors
+        .iter()
+        .filter(|e| e.contains("psoc:") && e.contains("777"))
+        .count() as u64;
+    assert_eq!(
+        refused,
+        TICKS - FROM,
+        "every duty reached the link and was refused: {:?}",
+        stats.errors
+    );
+    let received = device.lock().unwrap().received.clone();
+    let during = &received[received_before..];
+    assert!(
+        set_duties(during).is_empty(),
+        "no duty reaches another board"
+    );
+    let heartbeats = during
+        .iter()
+        .filter(|m| matches!(m, Message::Heartbeat))
+        .count() as u64;
+    assert!(
+        heartbeats >= TICKS - FROM - 1,
+        "one heartbeat a tick while the duties were refused, got {heartbeats}: {during:?}"
+    );
 }
