@@ -29,7 +29,9 @@ def labelled_levels(n: int = 200, seq_len: int = 6, seed: int = 0) -> WindowSet:
     )
 
 
-def assert_same_training(ref: tuple[list[dict[str, Any]], dict], fast: tuple[list[dict[str, Any]], dict]) -> None:
+def assert_same_training(
+    ref: tuple[list[dict[str, Any]], dict], fast: tuple[list[dict[str, Any]], dict], weight_atol: float = 3e-4
+) -> None:
     """Two runs of the same steps, each (losses of every step, final state_dict), trained alike: the
     losses to 1e-4 and the weights to a fraction of an Adam step. Adam normalises each gradient, so
     rounding differences in near-zero gradients (a bias) can move a weight by a fraction of one step
@@ -39,4 +41,4 @@ def assert_same_training(ref: tuple[list[dict[str, Any]], dict], fast: tuple[lis
         for k in a:
             assert float(b[k]) == pytest.approx(float(a[k]), rel=1e-4, abs=1e-6), k
     for k in ref_w:
-        torch.testing.assert_close(fast_w[k], ref_w[k], rtol=1e-4, atol=3e-4)
+        torch.testing.assert_close(fast_w[k], ref_w[k], rtol=1e-4, atol=weight_atol)

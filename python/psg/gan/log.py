@@ -17,6 +17,7 @@ LOSS_COLUMNS = (
     "g_u_e",
     "v",
     "v_step",  # with step_moments only
+    "sw",  # with sliced only
     "e",
     "d",
     "d_stepped",

@@ -15,6 +15,7 @@ Losses (constants from the authors' code, see docs/models.md), every BCE on logi
     GS = MSE(H[:, 1:], s(H)[:, :-1])                   one-step-ahead supervision
     G  = BCE(1, d(H^)) + gamma BCE(1, d(E^)) + 100 sqrt(GS) + 100 V(r(H^), X)
          [+ 100 w V(dX^, dX) on the steps dX, with step_moments w > 0: not TimeGAN's, off by default]
+         [+ 100 w sqrt(SW2(X^, X)), sliced moments of whole windows, with sliced w > 0: not TimeGAN's, off]
     E  = E0 + 0.1 GS
     D  = BCE(1, d(H)) + BCE(0, d(H^)) + gamma BCE(0, d(E^))
 
@@ -47,6 +48,8 @@ class TimeGANConfig:
     gamma: float = 1.0  # weight of the adversarial terms on E^ (the path that bypasses the supervisor)
     class_moments: bool = True  # conditional only: match V per label inside the batch (see docs/models.md)
     step_moments: float = 0.0  # weight of V on the steps X[t+1] - X[t] next to V on X (0: TimeGAN's loss)
+    sliced: float = 0.0  # weight of the sliced distance between whole windows X^ and X (0: TimeGAN's loss)
+    sliced_directions: int = 256  # fixed random unit directions in window space (T*F) that it projects on
 
 
 def moment_loss(x_hat: torch.Tensor, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
@@ -65,6 +68,29 @@ def moment_loss(x_hat: torch.Tensor, x: torch.Tensor, mask: torch.Tensor | None 
     seen = (mask.sum(dim=0) > 0).to(x.dtype)  # a (step, feature) with no observation in the batch adds nothing
     n = seen.sum().clamp_min(1.0)
     return ((std_hat - std).abs() * seen).sum() / n + ((x_hat.mean(dim=0) - mean).abs() * seen).sum() / n
+
+
+def sliced_distance(x_hat: torch.Tensor, x: torch.Tensor, directions: torch.Tensor, mask: torch.Tensor | None = None):
+    """SW2: mean squared difference of the sorted projections of whole windows on each direction.
+
+    x_hat, x (B, T, F); directions (K, T*F), unit rows. It compares the two batches' distributions along
+    each direction, so it sees what moves the features and the steps together, where V sees one value at a
+    time. With ``mask`` only complete real windows count (a projection of a window with a gap is not
+    observed); their quantiles are compared with the generated ones at as many levels as there are.
+    """
+    if mask is not None:
+        x = x[mask.flatten(1).all(dim=1)]
+    if len(x) < 2:
+        return (x_hat * 0).sum()  # no complete window in the batch: no term, but a graph
+    p_hat = x_hat.flatten(1) @ directions.T  # (B, K)
+    p = x.flatten(1) @ directions.T  # (B', K)
+    if len(p) == len(p_hat):
+        q_hat, q = p_hat.sort(dim=0).values, p.sort(dim=0).values
+    else:
+        n = len(p)
+        levels = (torch.arange(n, dtype=p.dtype, device=p.device) + 0.5) / n
+        q_hat, q = torch.quantile(p_hat, levels, dim=0), p.sort(dim=0).values  # (n, K) each
+    return ((q_hat - q) ** 2).mean()
 
 
 def reconstruction_loss(x_tilde: torch.Tensor, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
@@ -93,6 +119,10 @@ class TimeGAN(nn.Module):
         self.generator = RecurrentNet(Fd + K, H, H, L, cfg.cell, sigmoid=squash)  # (B,T,F+K) -> (B,T,H)
         self.supervisor = RecurrentNet(H, H, H, L - 1, cfg.cell, sigmoid=squash)  # (B,T,H) -> (B,T,H)
         self.discriminator = RecurrentNet(H + K, H, 1, L, cfg.cell, sigmoid=False)  # (B,T,H+K) -> (B,T,1)
+        if cfg.sliced > 0:  # fixed, from a constant seed: the same in every run and after a resume, not saved
+            g = torch.Generator().manual_seed(0)
+            dirs = torch.randn(cfg.sliced_directions, cfg.seq_len * Fd, generator=g)
+            self.register_buffer("slice_directions", dirs / dirs.norm(dim=1, keepdim=True), persistent=False)
 
     def build_autoencoder(self, cfg: TimeGANConfig) -> tuple[nn.Module, nn.Module]:
         """Embedder (B,T,F) -> (B,T,H) and recovery (B,T,H) -> (B,T,F); TTGAN overrides this."""
@@ -155,7 +185,8 @@ class TimeGAN(nn.Module):
         m: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """G = BCE(1, d(H^)) + gamma BCE(1, d(E^)) + 100 sqrt(GS) + 100 V(X^, X), from its pieces;
-        with ``step_moments`` w > 0, + 100 w V(dX^, dX) on the steps dX = X[:, 1:] - X[:, :-1]."""
+        with ``step_moments`` w > 0, + 100 w V(dX^, dX) on the steps dX = X[:, 1:] - X[:, :-1];
+        with ``sliced`` w > 0, + 100 w sqrt(SW2(X^, X)) (:func:`sliced_distance`)."""
         g_u, g_u_e = bce(y_fake, 1.0), bce(y_fake_e, 1.0)
         v = self.moments(x_hat, x, c, m)
         loss = g_u + self.cfg.gamma * g_u_e + 100 * torch.sqrt(gs) + 100 * v
@@ -164,6 +195,9 @@ class TimeGAN(nn.Module):
             m_step = None if m is None else m[:, 1:] * m[:, :-1]
             parts["v_step"] = self.moments(x_hat.diff(dim=1), x.diff(dim=1), c, m_step)
             loss = loss + 100 * self.cfg.step_moments * parts["v_step"]
+        if self.cfg.sliced > 0:
+            parts["sw"] = sliced_distance(x_hat, x, self.slice_directions, m)
+            loss = loss + 100 * self.cfg.sliced * torch.sqrt(parts["sw"] + 1e-12)
         return loss, {"g": loss, **parts}
 
     def discriminator_loss(self, y_real: torch.Tensor, y_fake: torch.Tensor, y_fake_e: torch.Tensor) -> torch.Tensor:
