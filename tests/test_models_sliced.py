@@ -48,6 +48,12 @@ def test_the_directions_are_the_same_in_every_model() -> None:
     torch.testing.assert_close(a, b, rtol=0, atol=0)
 
 
+def test_a_negative_weight_or_no_direction_is_refused() -> None:
+    for bad in (dict(sliced=-1.0), dict(sliced=1.0, sliced_directions=0)):
+        with pytest.raises(ValueError, match="sliced"):
+            build_model("timegan", **TINY, **bad)
+
+
 def test_only_complete_real_windows_count_and_a_gap_reaches_no_gradient() -> None:
     m = torch.ones(8, 6, 3)
     m[0, 2, 1] = 0  # window 0 has a gap: it leaves the real side, 7 windows against 8 generated

@@ -15,7 +15,7 @@ Losses (constants from the authors' code, see docs/models.md), every BCE on logi
     GS = MSE(H[:, 1:], s(H)[:, :-1])                   one-step-ahead supervision
     G  = BCE(1, d(H^)) + gamma BCE(1, d(E^)) + 100 sqrt(GS) + 100 V(r(H^), X)
          [+ 100 w V(dX^, dX) on the steps dX, with step_moments w > 0: not TimeGAN's, off by default]
-         [+ 100 w sqrt(SW2(X^, X)), sliced moments of whole windows, with sliced w > 0: not TimeGAN's, off]
+         [+ 100 w sqrt(SW2(X^, X)), the sliced distance of whole windows, with sliced w > 0: not TimeGAN's, off]
     E  = E0 + 0.1 GS
     D  = BCE(1, d(H)) + BCE(0, d(H^)) + gamma BCE(0, d(E^))
 
@@ -70,7 +70,9 @@ def moment_loss(x_hat: torch.Tensor, x: torch.Tensor, mask: torch.Tensor | None 
     return ((std_hat - std).abs() * seen).sum() / n + ((x_hat.mean(dim=0) - mean).abs() * seen).sum() / n
 
 
-def sliced_distance(x_hat: torch.Tensor, x: torch.Tensor, directions: torch.Tensor, mask: torch.Tensor | None = None):
+def sliced_distance(
+    x_hat: torch.Tensor, x: torch.Tensor, directions: torch.Tensor, mask: torch.Tensor | None = None
+) -> torch.Tensor:
     """SW2: mean squared difference of the sorted projections of whole windows on each direction.
 
     x_hat, x (B, T, F); directions (K, T*F), unit rows. It compares the two batches' distributions along
@@ -112,6 +114,10 @@ class TimeGAN(nn.Module):
             raise ValueError("num_layers must be >= 2 (the supervisor has num_layers - 1 layers)")
         if cfg.latent_activation not in ("sigmoid", "linear"):
             raise ValueError(f"latent_activation must be 'sigmoid' or 'linear', got {cfg.latent_activation!r}")
+        if cfg.sliced < 0 or (cfg.sliced > 0 and cfg.sliced_directions < 1):
+            raise ValueError(
+                f"sliced must be >= 0 with at least one direction, got {cfg.sliced}, {cfg.sliced_directions}"
+            )
         self.cfg = cfg
         Fd, H, K, L = cfg.n_features, cfg.hidden, cfg.n_labels, cfg.num_layers
         squash = cfg.latent_activation == "sigmoid"
