@@ -100,3 +100,14 @@ def test_fast_joint_iteration_matches_the_reference_with_sliced(model: str) -> N
     # to a whole step (seen: 8.4e-4 in one of 192 generator weights, TTGAN). The losses of every step
     # still agree to 1e-4; a real difference in the mathematics would show there first.
     assert_same_training(runs[False], runs[True], weight_atol=1e-3)
+
+
+def test_the_cpu_preset_turns_it_on_for_ttgan_alone_and_quick_experiments_keep_it_off() -> None:
+    from psg.experiment.config import make_config as experiment_config
+
+    assert T.make_config("ttgan", "cpu").model_args["sliced"] == 1.0
+    assert T.make_config("ttgan", "cpu", model_args={"sliced": 0.0}).model_args["sliced"] == 0.0  # --set wins
+    for model, preset in (("timegan", "cpu"), ("cttgan", "cpu"), ("ttgan", "ttgan-paper"), ("ttgan", "tiny")):
+        assert T.make_config(model, preset).model_args.get("sliced", 0.0) == 0.0, (model, preset)
+    quick = experiment_config("quick")
+    assert quick.gan.model_args["sliced"] == 0.0 and quick.timegan.model_args["sliced"] == 0.0

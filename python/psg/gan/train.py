@@ -147,6 +147,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     ),
 }
 DEFAULT_PRESET = {"timegan": "timegan-paper", "ttgan": "ttgan-paper", "cttgan": "ttgan-paper"}
+# What a preset adds to the model_args of one model only, where it was measured for that model alone.
+PRESET_MODEL_ARGS: dict[tuple[str, str], dict[str, Any]] = {
+    # The sliced distance of whole windows: TTGAN Stocks disc 0.142 -> 0.062 over 5 seeds at 15 minutes, lower on
+    # 5 of 5 (docs/models.md, "Measured: the sliced distance"). Not measured for TimeGAN or CTTGAN: off there.
+    ("cpu", "ttgan"): dict(sliced=1.0),
+}
 
 
 def make_config(model: str, preset: str | None = None, **overrides: Any) -> TrainConfig:
@@ -155,7 +161,11 @@ def make_config(model: str, preset: str | None = None, **overrides: Any) -> Trai
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; expected one of {sorted(PRESETS)}")
     values = {**PRESETS[preset], **{k: v for k, v in overrides.items() if v is not None}}
-    values["model_args"] = {**PRESETS[preset].get("model_args", {}), **(overrides.get("model_args") or {})}
+    values["model_args"] = {
+        **PRESETS[preset].get("model_args", {}),
+        **PRESET_MODEL_ARGS.get((preset, model), {}),
+        **(overrides.get("model_args") or {}),
+    }
     if values.get("budget_minutes") and not values.get("holdout"):  # a budget keeps the best model: it needs a score
         values.setdefault("quality_every", 0)
         values["holdout"] = 0.1
