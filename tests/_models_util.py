@@ -42,3 +42,21 @@ def assert_same_training(
             assert float(b[k]) == pytest.approx(float(a[k]), rel=1e-4, abs=1e-6), k
     for k in ref_w:
         torch.testing.assert_close(fast_w[k], ref_w[k], rtol=1e-4, atol=weight_atol)
+
+
+def train_reference_and_fast(model: str, model_args: dict[str, Any], steps: int = 12) -> dict[bool, tuple[list, dict]]:
+    """{fast_step: (losses of every step, final state_dict)} of the tiny preset on 8-step Sines windows with
+    ``model_args``: 4 embedding, 4 supervised and 4 joint steps for the default 12."""
+    from psg.gan import train as T
+    from psg.gan.data import load_windows
+
+    data = load_windows("sines", 8)
+    runs = {}
+    for fast in (False, True):
+        cfg = T.make_config(
+            model, "tiny", data="memory", out="", seq_len=8, iterations=4, fast_step=fast, model_args=model_args
+        )
+        tr = T.Trainer(cfg, data)
+        losses = [tr.step()[2] for _ in range(steps)]
+        runs[fast] = losses, tr.model.state_dict()
+    return runs

@@ -6,9 +6,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from _models_util import assert_same_training
+from _models_util import assert_same_training, train_reference_and_fast
 from psg.gan import train as T
-from psg.gan.data import load_windows
 from psg.models import build_model
 from psg.models.timegan import sliced_distance
 
@@ -59,16 +58,12 @@ def test_only_complete_real_windows_count_and_a_gap_reaches_no_gradient() -> Non
     m[0, 2, 1] = 0  # window 0 has a gap: it leaves the real side, 7 windows against 8 generated
     grads = []
     for fill in (0.0, 1e3):
-        _, loss, parts, x_hat, x = _generator_loss(1.0, m, fill)
+        model, loss, parts, x_hat, x = _generator_loss(1.0, m, fill)
         assert torch.isfinite(loss) and torch.isfinite(parts["sw"])
-        torch.testing.assert_close(parts["sw"], sliced_distance(x_hat, x[1:], _dirs()))
+        torch.testing.assert_close(parts["sw"], sliced_distance(x_hat, x[1:], model.slice_directions))
         loss.backward()
         grads.append(x_hat.grad.clone())
     torch.testing.assert_close(grads[0], grads[1], rtol=0, atol=0)
-
-
-def _dirs() -> torch.Tensor:
-    return build_model("timegan", **TINY, sliced=1.0, sliced_directions=32).slice_directions
 
 
 def test_a_batch_without_a_complete_real_window_adds_nothing() -> None:
@@ -84,17 +79,8 @@ def test_a_batch_without_a_complete_real_window_adds_nothing() -> None:
 
 @pytest.mark.parametrize("model", ["timegan", "ttgan"])
 def test_fast_joint_iteration_matches_the_reference_with_sliced(model: str) -> None:
-    data = load_windows("sines", 8)
-    runs = {}
-    for fast in (False, True):
-        cfg = T.make_config(
-            model, "tiny", data="memory", out="", seq_len=8, iterations=4, fast_step=fast,
-            model_args={"sliced": 1.0},
-        )  # fmt: skip
-        tr = T.Trainer(cfg, data)
-        losses = [tr.step()[2] for _ in range(12)]  # 4 embedding, 4 supervised, 4 joint steps
-        assert "sw" in losses[-1]
-        runs[fast] = losses, tr.model.state_dict()
+    runs = train_reference_and_fast(model, {"sliced": 1.0})  # 4 embedding, 4 supervised, 4 joint steps
+    assert all("sw" in losses[-1] for losses, _ in runs.values())
     # Weights to within one Adam step (the tiny preset's lr, 1e-3): the term's gradient is large next to
     # the others, and Adam turns a rounding difference in an element whose gradient is near zero into up
     # to a whole step (seen: 8.4e-4 in one of 192 generator weights, TTGAN). The losses of every step

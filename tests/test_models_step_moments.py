@@ -6,9 +6,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from _models_util import assert_same_training
-from psg.gan import train as T
-from psg.gan.data import load_windows
+from _models_util import assert_same_training, train_reference_and_fast
 from psg.models import build_model
 from psg.models.timegan import moment_loss
 
@@ -54,15 +52,6 @@ def test_a_step_with_a_gap_at_either_end_gives_no_gradient() -> None:
 
 @pytest.mark.parametrize("model", ["timegan", "ttgan"])
 def test_fast_joint_iteration_matches_the_reference_with_step_moments(model: str) -> None:
-    data = load_windows("sines", 8)
-    runs = {}
-    for fast in (False, True):
-        cfg = T.make_config(
-            model, "tiny", data="memory", out="", seq_len=8, iterations=4, fast_step=fast,
-            model_args={"step_moments": 1.0},
-        )  # fmt: skip
-        tr = T.Trainer(cfg, data)
-        losses = [tr.step()[2] for _ in range(12)]  # 4 embedding, 4 supervised, 4 joint steps
-        assert "v_step" in losses[-1]
-        runs[fast] = losses, tr.model.state_dict()
+    runs = train_reference_and_fast(model, {"step_moments": 1.0})  # 4 embedding, 4 supervised, 4 joint steps
+    assert all("v_step" in losses[-1] for losses, _ in runs.values())
     assert_same_training(runs[False], runs[True])
