@@ -88,12 +88,13 @@ def test_fast_joint_iteration_matches_the_reference_with_sliced(model: str) -> N
     assert_same_training(runs[False], runs[True], weight_atol=1e-3)
 
 
-def test_the_cpu_preset_turns_it_on_for_ttgan_alone_and_quick_experiments_keep_it_off() -> None:
+def test_the_cpu_preset_turns_it_on_for_ttgan_and_timegan_and_quick_experiments_keep_it_off() -> None:
     from psg.experiment.config import make_config as experiment_config
 
-    assert T.make_config("ttgan", "cpu").model_args["sliced"] == 1.0
-    assert T.make_config("ttgan", "cpu", model_args={"sliced": 0.0}).model_args["sliced"] == 0.0  # --set wins
-    for model, preset in (("timegan", "cpu"), ("cttgan", "cpu"), ("ttgan", "ttgan-paper"), ("ttgan", "tiny")):
+    for model in ("ttgan", "timegan"):
+        assert T.make_config(model, "cpu").model_args["sliced"] == 1.0
+        assert T.make_config(model, "cpu", model_args={"sliced": 0.0}).model_args["sliced"] == 0.0  # --set wins
+    for model, preset in (("cttgan", "cpu"), ("ttgan", "ttgan-paper"), ("timegan", "timegan-paper"), ("ttgan", "tiny")):
         assert T.make_config(model, preset).model_args.get("sliced", 0.0) == 0.0, (model, preset)
     quick = experiment_config("quick")
     assert quick.gan.model_args["sliced"] == 0.0 and quick.timegan.model_args["sliced"] == 0.0

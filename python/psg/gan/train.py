@@ -149,9 +149,11 @@ PRESETS: dict[str, dict[str, Any]] = {
 DEFAULT_PRESET = {"timegan": "timegan-paper", "ttgan": "ttgan-paper", "cttgan": "ttgan-paper"}
 # What a preset adds to the model_args of one model only, where it was measured for that model alone.
 PRESET_MODEL_ARGS: dict[tuple[str, str], dict[str, Any]] = {
-    # The sliced distance of whole windows: TTGAN Stocks disc 0.142 -> 0.062 over 5 seeds at 15 minutes, lower on
-    # 5 of 5 (docs/models.md, "Measured: the sliced distance"). Not measured for TimeGAN or CTTGAN: off there.
+    # The sliced distance of whole windows (docs/models.md, "Measured: the sliced distance"), Stocks at 15 minutes:
+    # TTGAN disc 0.142 -> 0.062 over 5 seeds, lower on 5 of 5, and 0.049 [0.022, 0.076] over 11; TimeGAN 0.081 ->
+    # 0.016 in 3 pairs side by side, lower on 3 of 3. Not measured for CTTGAN: off there.
     ("cpu", "ttgan"): dict(sliced=1.0),
+    ("cpu", "timegan"): dict(sliced=1.0),
 }
 
 
