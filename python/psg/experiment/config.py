@@ -59,7 +59,7 @@ class ExperimentConfig:
 # norm clipped at 1) is InferenceTrainConfig's; `quick` overrides it with what measured best (docs/experiments.md).
 # Both GANs of `quick`: psg.train's `cpu` preset (TTGAN at its d_model 32 x 1 width since docs/experiments.md,
 # "Experiment A with the `cpu` preset's TTGAN width") for 1.5 minutes, without the weight average or the decay,
-# and without TTGAN's sliced term (measured at 15 minutes on Stocks and Sines, not in experiment A).
+# and without the sliced term (measured at 15 minutes on Stocks and Sines, not in experiment A).
 QUICK_GAN: dict[str, Any] = dict(
     preset="cpu",
     budget_minutes=1.5,
