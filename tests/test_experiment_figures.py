@@ -15,6 +15,9 @@ def test_the_generator_line_gives_the_resolved_settings_not_the_preset_names() -
     assert "windows of 24" in line and "hidden 24" in line and "d_model 32" in line  # the cpu preset's values
     line = describe_generator(make_config("quick", gan={"batch_size": 32, "model_args": {"d_model": 48}}), "ttgan")
     assert "batch 32" in line and "d_model 48" in line  # an experiment's overrides, not the preset's values
+    assert line.endswith("; the sliced distance, weight 1")  # the cpu preset's loss is not the protocol's
+    line = describe_generator(make_config("quick", gan={"model_args": {"sliced": 0.0}}), "cttgan")
+    assert line.startswith("CTTGAN") and "sliced" not in line
 
 
 def test_report_names_the_generators_and_embeds_pca_and_tsne(tmp_path: Path) -> None:

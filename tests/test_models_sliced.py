@@ -88,7 +88,7 @@ def test_fast_joint_iteration_matches_the_reference_with_sliced(model: str) -> N
     assert_same_training(runs[False], runs[True], weight_atol=1e-3)
 
 
-def test_the_cpu_preset_turns_it_on_for_ttgan_and_timegan_and_quick_experiments_keep_it_off() -> None:
+def test_the_cpu_preset_turns_it_on_for_ttgan_and_timegan_and_quick_experiments_use_it() -> None:
     from psg.experiment.config import make_config as experiment_config
 
     for model in ("ttgan", "timegan"):
@@ -96,5 +96,6 @@ def test_the_cpu_preset_turns_it_on_for_ttgan_and_timegan_and_quick_experiments_
         assert T.make_config(model, "cpu", model_args={"sliced": 0.0}).model_args["sliced"] == 0.0  # --set wins
     for model, preset in (("cttgan", "cpu"), ("ttgan", "ttgan-paper"), ("timegan", "timegan-paper"), ("ttgan", "tiny")):
         assert T.make_config(model, preset).model_args.get("sliced", 0.0) == 0.0, (model, preset)
-    quick = experiment_config("quick")
-    assert quick.gan.model_args["sliced"] == 0.0 and quick.timegan.model_args["sliced"] == 0.0
+    quick = experiment_config("quick")  # experiment B's CTTGAN trains from quick.gan: it has the term as well
+    assert quick.gan.model_args["sliced"] == 1.0 and quick.timegan.model_args["sliced"] == 1.0
+    assert experiment_config("paper").gan.model_args.get("sliced", 0.0) == 0.0  # the paper presets: the protocol's loss

@@ -58,8 +58,10 @@ class ExperimentConfig:
 # the same optimiser steps for every training set. The default schedule (2 warm-up epochs, cosine decay, gradient
 # norm clipped at 1) is InferenceTrainConfig's; `quick` overrides it with what measured best (docs/experiments.md).
 # Both GANs of `quick`: psg.train's `cpu` preset (TTGAN at its d_model 32 x 1 width since docs/experiments.md,
-# "Experiment A with the `cpu` preset's TTGAN width") for 1.5 minutes, without the weight average or the decay,
-# and without the sliced term (measured at 15 minutes on Stocks and Sines, not in experiment A).
+# "Experiment A with the `cpu` preset's TTGAN width") for 1.5 minutes, without the weight average or the decay.
+# They keep the preset's sliced term: in 6 paired seeds of experiment A it lowered Synthetic's force NRMSE from
+# 19.0 to 11.3 % (lower on 6 of 6) and left Mixed unchanged (docs/experiments.md, "Experiment A with the sliced
+# distance"). Both GAN configs are resolved as TTGAN's and TimeGAN's, so experiment B's CTTGAN has it too.
 QUICK_GAN: dict[str, Any] = dict(
     preset="cpu",
     budget_minutes=1.5,
@@ -67,7 +69,6 @@ QUICK_GAN: dict[str, Any] = dict(
     joint_lr_decay=0.0,
     log_every=50,
     checkpoint_every=0,
-    model_args=dict(sliced=0.0),
 )
 
 PRESETS: dict[str, dict[str, Any]] = {

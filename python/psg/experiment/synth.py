@@ -48,9 +48,10 @@ def describe_generator(cfg: Any, model: str) -> str:
         if t.budget_minutes
         else f"{t.iterations} iterations per phase"
     )
+    loss = f"; the sliced distance, weight {m['sliced']:g}" if m.get("sliced") else ""  # not the protocol's loss
     return (
         f"{model.upper()} from preset `{t.preset}`: {steps}, batch {t.batch_size}, "
-        f"windows of {t.seq_len}, lr {t.lr:g}; " + ", ".join(f"{k} {m[k]}" for k in widths)
+        f"windows of {t.seq_len}, lr {t.lr:g}; " + ", ".join(f"{k} {m[k]}" for k in widths) + loss
     )
 
 
